@@ -13,6 +13,10 @@ __all__ = [
     "DataPackageMissingError",
     "InvalidCurveError",
     "InvalidConfigError",
+    "MenagerieModelMissingError",
+    "UnreachableTargetError",
+    "InvalidImageError",
+    "ArchitectureMismatchError",
 ]
 
 
@@ -37,3 +41,19 @@ class InvalidCurveError(EslMjxError, ValueError):
 
 class InvalidConfigError(EslMjxError, ValueError):
     """A configuration or hyperparameter value outside its valid range."""
+
+
+class MenagerieModelMissingError(EslMjxError, FileNotFoundError):
+    """The Menagerie robot model cannot be found offline (``MENAGERIE_ROOT`` unset or wrong)."""
+
+
+class UnreachableTargetError(EslMjxError, ValueError):
+    """A pen target outside the board region or the arm's workspace."""
+
+
+class InvalidImageError(EslMjxError, ValueError):
+    """A task-conditioning image of the wrong size, rank or dtype, or with non-finite pixels."""
+
+
+class ArchitectureMismatchError(EslMjxError, ValueError):
+    """A checkpoint or parameter tree written by another architecture than the one asked for."""
