@@ -57,11 +57,3 @@ class InvalidImageError(EslMjxError, ValueError):
 
 class ArchitectureMismatchError(EslMjxError, ValueError):
     """A checkpoint or parameter tree written by another architecture than the one asked for."""
-
-
-class InvalidImageError(EslMjxError, ValueError):
-    """A task-conditioning image of the wrong size, rank or dtype, or with non-finite pixels."""
-
-
-class ArchitectureMismatchError(EslMjxError, ValueError):
-    """A checkpoint or parameter tree written by another architecture than the one asked for."""
