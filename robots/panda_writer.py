@@ -143,8 +143,8 @@ def _add_board(spec: mujoco.MjSpec, board_height: float) -> None:
 
 
 def build_spec(
-    *, visual_meshes: bool = True, contacts: bool = False, board_height: float = BOARD_HEIGHT,
-    timestep: float = TIMESTEP,
+    *, visual_meshes: bool = True, contacts: bool = False, joint_limits: bool = False,
+    board_height: float = BOARD_HEIGHT, timestep: float = TIMESTEP,
 ) -> mujoco.MjSpec:
     """The writer scene as a spec (a fresh one per call: callers may edit it).
 
@@ -153,6 +153,9 @@ def build_spec(
         mesh, giving a standalone XML of a few KB with identical dynamics.
       contacts: enable the pen-tip/board contact. Off by default: the differentiable
         configuration (ENVIRONMENT.md pitfall 3) needs no constraints.
+      joint_limits: enforce joint limits as constraints in the simulation. Off by default
+        (no constraint rows at all: cheap and differentiable); the IK keeps every position
+        target inside the limits instead.
       board_height: z of the board's top surface in metres.
       timestep: physics step in seconds.
     """
@@ -174,6 +177,8 @@ def build_spec(
     opt.iterations, opt.ls_iterations = 1, 4  # one solver iteration: reverse-differentiable
     if not contacts:
         opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    if not joint_limits:
+        opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT
     spec.add_key(name="home", qpos=HOME_QPOS.tolist(), ctrl=HOME_QPOS.tolist())
     return spec
 
