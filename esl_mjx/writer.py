@@ -1,0 +1,209 @@
+"""The batched MJX writer: a Panda tracks LASA waypoints with IK + position servos.
+
+Playground style, but with the model passed in (never jit-captured, ENVIRONMENT.md
+pitfall 5): ``reset(params, rng, start)`` and ``step(params, state, waypoint)`` are pure
+functions of pytrees; ``jax.vmap`` them at the outermost call for a batch of arms.
+
+Timing: one LASA point is one control step of ``ctrl_dt = 0.01 s`` (a 1000-point demo
+takes 10 s), made of ``ctrl_dt / timestep = 5`` physics steps of 2 ms (``lax.scan``).
+Each control step: waypoint (LASA units) -> board target (m) -> ``ik_iterations`` DLS
+steps warm-started from the previous IK solution -> joint noise (``JointNoise``) ->
+position targets -> physics -> pen tip projected on the board, back in LASA units.
+
+Everything is reverse-differentiable: no contacts or limit constraints in the default
+model, IK is a fixed number of 7x7 solves, substeps are a scan (see :func:`rollout`).
+Bad inputs never turn into silent NaNs: a non-finite waypoint holds the previous target
+and raises the ``invalid_waypoint`` flag; an IK residual above ``unreachable_tol`` (or a
+waypoint off the board region) raises ``unreachable``; flags are per arm and per step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+import robots
+from esl_mjx import ik
+from esl_mjx.board import BoardMapping
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.joint_noise import JointNoise, perturb
+
+__all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints"]
+
+
+@dataclasses.dataclass(frozen=True)
+class WriterConfig:
+    """Static settings of the writer (hashable; a fresh one per :func:`default_config`)."""
+
+    ctrl_dt: float = 0.01  # s per LASA point
+    timestep: float = robots.TIMESTEP  # s per physics step
+    ik_iterations: int = 2  # DLS steps per control step
+    reset_ik_iterations: int = 40  # DLS steps from HOME_QPOS to the start point
+    ik: ik.IKConfig = dataclasses.field(default_factory=ik.IKConfig)
+    mapping: BoardMapping = dataclasses.field(default_factory=BoardMapping)
+    qpos_noise: float = 0.0  # rad, default JointNoise of params()
+    ctrl_noise: float = 0.0  # rad
+    contacts: bool = False  # pen/board contact (off: differentiable configuration)
+    unreachable_tol: float = 0.005  # m, IK residual that flags a target unreachable
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.ctrl_dt / self.timestep))
+
+    def __post_init__(self):
+        n = self.ctrl_dt / self.timestep
+        if not (self.timestep > 0 and n >= 1 and abs(n - round(n)) < 1e-6):
+            raise InvalidConfigError(
+                f"ctrl_dt={self.ctrl_dt!r} must be a positive multiple of timestep={self.timestep!r}"
+            )
+        for name in ("ik_iterations", "reset_ik_iterations"):
+            if int(getattr(self, name)) < 1:
+                raise InvalidConfigError(f"WriterConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+        if not self.unreachable_tol > 0:
+            raise InvalidConfigError(f"WriterConfig.unreachable_tol must be > 0, got {self.unreachable_tol!r}")
+
+
+def default_config(**overrides) -> WriterConfig:
+    """A new default configuration, with ``overrides`` applied."""
+    return dataclasses.replace(WriterConfig(), **overrides)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class WriterParams:
+    """Everything array-valued a jitted step needs: pass it, don't capture it."""
+
+    model: mjx.Model
+    problem: ik.IKProblem
+    noise: JointNoise
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class WriterState:
+    """One arm's state (add a leading batch axis with ``vmap``)."""
+
+    data: mjx.Data
+    q_ref: jax.Array  # (nq,) last IK solution (the noise-free position targets)
+    target: jax.Array  # (3,) last valid pen-tip target, metres
+    pen: jax.Array  # (2,) pen tip projected on the board, LASA units
+    rng: jax.Array  # PRNG key
+    metrics: dict  # ik_error (m), pen_height (m), unreachable, invalid_waypoint (sticky bools)
+
+    def replace(self, **kw) -> WriterState:
+        return dataclasses.replace(self, **kw)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Trace:
+    """Per-step outputs of :meth:`Writer.rollout` (time axis first)."""
+
+    pen: jax.Array  # (T, 2) LASA units
+    qpos: jax.Array  # (T, nq)
+    ik_error: jax.Array  # (T,) metres
+    unreachable: jax.Array  # (T,) bool
+    invalid_waypoint: jax.Array  # (T,) bool
+
+
+class Writer:
+    """The writer environment: static ids and config; arrays go in :class:`WriterParams`.
+
+    Args:
+      config: a :class:`WriterConfig`; ``None`` is :func:`default_config`.
+      mj_model: a compiled writer model (e.g. from a stripped standalone XML); ``None``
+        builds it from Menagerie with :func:`robots.load_model` (meshes stripped:
+        identical dynamics, fast to put on the device).
+    """
+
+    def __init__(self, config: WriterConfig | None = None, mj_model: mujoco.MjModel | None = None):
+        self.config = config or default_config()
+        c = self.config
+        if mj_model is None:
+            mj_model = robots.load_model(
+                visual_meshes=False, contacts=c.contacts, timestep=c.timestep,
+                board_height=c.mapping.board_height,
+            )  # fmt: skip
+        if abs(mj_model.opt.timestep - c.timestep) > 1e-12:
+            raise InvalidConfigError(f"model timestep {mj_model.opt.timestep} != config timestep {c.timestep}")
+        if (mj_model.nq, mj_model.nu) != (len(robots.ARM_JOINTS), len(robots.ACTUATORS)):
+            raise InvalidConfigError(f"expected the 7-joint writer model, got nq={mj_model.nq} nu={mj_model.nu}")
+        self.mj_model = mj_model
+        self.site_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, robots.PEN_TIP_SITE)
+        if self.site_id < 0:
+            raise InvalidConfigError(f"model has no site {robots.PEN_TIP_SITE!r}")
+        self._problem = ik.make_problem(mj_model, robots.PEN_TIP_SITE, robots.HOME_QPOS, robots.PEN_DOWN)
+
+    def params(self, qpos_noise: float | None = None, ctrl_noise: float | None = None) -> WriterParams:
+        """Device arrays of the model, IK constants and noise scales (rad)."""
+        c = self.config
+        noise = JointNoise.create(
+            c.qpos_noise if qpos_noise is None else qpos_noise, c.ctrl_noise if ctrl_noise is None else ctrl_noise
+        )
+        return WriterParams(model=mjx.put_model(self.mj_model), problem=self._problem, noise=noise)
+
+    def _pen(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+        tip = data.site_xpos[self.site_id]  # (3,)
+        return self.config.mapping.to_lasa(tip), tip[2] - self.config.mapping.board_height
+
+    def reset(self, params: WriterParams, rng: jax.Array, start: jax.Array) -> WriterState:
+        """Arm at rest with the pen on LASA point ``start`` (2,) (IK from ``HOME_QPOS``)."""
+        m, c = params.model, self.config
+        d = mjx.make_data(m)
+        target = c.mapping.to_board(start)
+        q0 = jnp.asarray(robots.HOME_QPOS, d.qpos.dtype)
+        q, err = ik.solve(m, d, q0, target, params.problem, c.ik, c.reset_ik_iterations)
+        d = mjx.kinematics(m, d.replace(qpos=q, ctrl=q))
+        pen, height = self._pen(d)
+        bad = err > c.unreachable_tol
+        metrics = dict(ik_error=err, pen_height=height, unreachable=bad, invalid_waypoint=jnp.asarray(False))
+        return WriterState(data=d, q_ref=q, target=target, pen=pen, rng=rng, metrics=metrics)
+
+    def step(self, params: WriterParams, state: WriterState, waypoint: jax.Array) -> WriterState:
+        """One control step towards LASA ``waypoint`` (2,)."""
+        m, c = params.model, self.config
+        finite = jnp.all(jnp.isfinite(waypoint))
+        safe_wp = jnp.where(finite, waypoint, 0.0)
+        target = jnp.where(finite, c.mapping.to_board(safe_wp), state.target)  # (3,)
+        on_board = c.mapping.contains(safe_wp) | ~finite
+        q_ref, err = ik.solve(m, state.data, state.q_ref, target, params.problem, c.ik, c.ik_iterations)
+        rng, key = jax.random.split(state.rng)
+        qpos, ctrl = perturb(params.noise, key, state.data.qpos, q_ref)
+        d = state.data.replace(qpos=qpos, ctrl=ctrl)
+        d, _ = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), d, None, length=c.substeps)
+        d = mjx.kinematics(m, d)  # site positions of the final qpos
+        pen, height = self._pen(d)
+        unreachable = (err > c.unreachable_tol) | ~on_board
+        metrics = dict(
+            ik_error=err, pen_height=height,
+            unreachable=state.metrics["unreachable"] | unreachable,
+            invalid_waypoint=state.metrics["invalid_waypoint"] | ~finite,
+        )  # fmt: skip
+        return WriterState(data=d, q_ref=q_ref, target=target, pen=pen, rng=rng, metrics=metrics)
+
+    def rollout(self, params: WriterParams, state: WriterState, waypoints: jax.Array) -> tuple[WriterState, Trace]:
+        """Replays LASA ``waypoints`` (T, 2) with ``lax.scan``: final state and a (T, ...) trace.
+
+        The per-step ``unreachable`` flag is that step's own (not sticky).
+        """
+
+        def body(s, wp):
+            s2 = self.step(params, s, wp)
+            fresh = (s2.metrics["ik_error"] > self.config.unreachable_tol) | ~self.config.mapping.contains(
+                jnp.where(jnp.isfinite(wp), wp, 0.0)
+            )
+            out = Trace(s2.pen, s2.data.qpos, s2.metrics["ik_error"], fresh, ~jnp.all(jnp.isfinite(wp)))
+            return s2, out
+
+        return jax.lax.scan(body, state, waypoints)
+
+
+def check_waypoints(mapping: BoardMapping, waypoints) -> np.ndarray:
+    """Host-side validation before compute: finite, (..., 2), inside the board region."""
+    mapping.check(waypoints)
+    return np.asarray(waypoints, dtype=np.float32)
