@@ -17,6 +17,10 @@ __all__ = [
     "UnreachableTargetError",
     "InvalidImageError",
     "ArchitectureMismatchError",
+    "UnknownDomainError",
+    "UnknownTaskError",
+    "InvalidActionError",
+    "CheckpointMissingError",
 ]
 
 
@@ -57,3 +61,25 @@ class InvalidImageError(EslMjxError, ValueError):
 
 class ArchitectureMismatchError(EslMjxError, ValueError):
     """A checkpoint or parameter tree written by another architecture than the one asked for."""
+
+
+class UnknownDomainError(EslMjxError, KeyError):
+    """A task-suite domain name that is not registered in :mod:`tasks`."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class UnknownTaskError(EslMjxError, KeyError):
+    """A task name that the chosen task-suite domain does not offer."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class InvalidActionError(EslMjxError, ValueError):
+    """An action of the wrong shape, or with non-finite entries, sent to a suite task."""
+
+
+class CheckpointMissingError(EslMjxError, FileNotFoundError):
+    """A run directory without the checkpoint (or config) a policy loader needs."""
