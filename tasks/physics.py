@@ -1,0 +1,93 @@
+"""The writer scene as a dm_control ``Physics``: named accessors for the pen and the arm.
+
+The scene is the sim engineer's (``robots.build_spec``): Panda, pen, board. We only add
+two cameras for rendering (``front``: over the board from its far side, ``top``:
+straight down). Compiling the scene with its visual meshes
+takes ~1.6 s, so the compiled ``MjModel`` is cached per configuration and every
+environment gets its own copy (``Physics`` never shares mutable state between episodes).
+
+>>> p = WriterPhysics.create(visual_meshes=False)
+>>> p.joint_positions().shape, p.pen_tip().shape
+((7,), (3,))
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+
+import mujoco
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco import wrapper
+
+import robots
+
+__all__ = ["WriterPhysics", "CAMERAS", "compiled_model"]
+
+# Cameras added to the writer scene: name -> (position, look-at point, image-up hint), m.
+# Both look from the board's far side back at the robot (the arm never hides the ink);
+# a drawing is therefore seen turned by a half turn (LASA "up" is image-down).
+CAMERAS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
+    "front": ((1.05, 0.0, 1.05), (0.45, 0.0, robots.BOARD_HEIGHT), (0.0, 0.0, 1.0)),
+    "top": ((0.45, 0.0, 1.3), (0.45, 0.0, robots.BOARD_HEIGHT), (-1.0, 0.0, 0.0)),
+}
+MAX_OFFSCREEN = (1920, 1080)  # largest render size (width, height) the model allows
+
+
+def _xyaxes(pos, target, up_hint) -> list[float]:
+    """Camera x (right) and y (up) axes looking from ``pos`` at ``target``."""
+    forward = np.asarray(target, float) - np.asarray(pos, float)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(up_hint, float))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return [*right.tolist(), *up.tolist()]
+
+
+@functools.cache
+def compiled_model(visual_meshes: bool = True, contacts: bool = False) -> mujoco.MjModel:
+    """The writer scene plus :data:`CAMERAS`, compiled once per configuration (do not mutate)."""
+    spec = robots.build_spec(visual_meshes=visual_meshes, contacts=contacts)
+    for name, (pos, target, up) in CAMERAS.items():
+        spec.worldbody.add_camera(name=name, pos=list(pos), xyaxes=_xyaxes(pos, target, up), fovy=45)
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = MAX_OFFSCREEN
+    spec.visual.quality.shadowsize = 0  # no shadow map: ~6x faster on llvmpipe
+    return spec.compile()
+
+
+class WriterPhysics(dm_mujoco.Physics):
+    """``Physics`` of the writer scene with named accessors (metres, radians)."""
+
+    @classmethod
+    def create(cls, visual_meshes: bool = True, contacts: bool = False) -> WriterPhysics:
+        """A fresh physics on a private copy of the cached compiled model."""
+        model = copy.copy(compiled_model(visual_meshes, contacts))
+        return cls.from_model(wrapper.MjModel(model))
+
+    def joint_positions(self) -> np.ndarray:
+        """Arm joint angles (7,) in radians."""
+        return self.named.data.qpos[list(robots.ARM_JOINTS)].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        """Arm joint velocities (7,) in rad/s."""
+        return self.named.data.qvel[list(robots.ARM_JOINTS)].copy()
+
+    def pen_tip(self) -> np.ndarray:
+        """World position (3,) of the pen-tip site."""
+        return self.named.data.site_xpos[robots.PEN_TIP_SITE].copy()
+
+    def pen_height(self, board_height: float = robots.BOARD_HEIGHT) -> float:
+        """Height of the pen tip above the board surface (m; negative: pressed in)."""
+        return float(self.named.data.site_xpos[robots.PEN_TIP_SITE][2] - board_height)
+
+    def ctrl_range(self) -> np.ndarray:
+        """Actuator position-target bounds (7, 2) in radians."""
+        return self.named.model.actuator_ctrlrange[list(robots.ACTUATORS)].copy()
+
+    def set_arm(self, qpos, ctrl=None) -> None:
+        """Puts the arm at ``qpos`` (7,) at rest, servo targets ``ctrl`` (default ``qpos``)."""
+        q = np.asarray(qpos, dtype=np.float64)
+        self.named.data.qpos[list(robots.ARM_JOINTS)] = q
+        self.named.data.qvel[list(robots.ARM_JOINTS)] = 0.0
+        self.named.data.ctrl[list(robots.ACTUATORS)] = q if ctrl is None else np.asarray(ctrl, float)
