@@ -204,6 +204,8 @@ def write_stripped_xml(path: str | os.PathLike, **kwargs) -> pathlib.Path:
     """Writes the mesh-free standalone writer XML (for machines without Menagerie).
 
     Keyword arguments go to :func:`build_spec` (``visual_meshes`` is forced off).
+    ``MjSpec.to_xml`` prints 6 significant digits, so masses and inertias may differ from
+    :func:`load_model`'s by ~1e-6 relative: fine for benchmarks, not bit-identical.
     """
     kwargs["visual_meshes"] = False
     write_text(path, to_xml(build_spec(**kwargs)))
