@@ -1,0 +1,111 @@
+"""Runs every benchmark this machine can run and prints their tables: ``python -m bench.run [--quick]``.
+
+Each benchmark is its own module under ``bench/`` with a ``main(argv)`` that prints a table
+comparing ours with a reference *in the same run*. This runner starts each in a fresh
+process (so one benchmark's compile cache, memory or crash cannot touch another), with a
+time limit, writes each one's full output to ``--out DIR/<name>.txt`` and prints a summary
+table followed by every benchmark's own table. A benchmark whose requirement is missing here
+(a GPU, ReservoirPy) is listed as skipped, with the reason.
+
+Record the figures in ``docs/benchmarks.md`` with the machine named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import pathlib
+import subprocess
+import sys
+import time
+from typing import NamedTuple
+
+__all__ = ["Benchmark", "BENCHMARKS", "main"]
+
+
+class Benchmark(NamedTuple):
+    name: str  # module bench.<name>
+    quick: tuple[str, ...]  # arguments for --quick
+    full: tuple[str, ...]  # arguments otherwise
+    needs: tuple[str, ...] = ()  # importable modules, or "gpu"
+
+
+BENCHMARKS: tuple[Benchmark, ...] = (
+    Benchmark("metrics", ("--oracle-pairs", "5"), (), ("similaritymeasures",)),
+    Benchmark("latency", ("--quick",), ()),
+    Benchmark("latency_multi", ("--quick",), ()),
+    Benchmark("esn_reservoirpy", ("--quick",), (), ("reservoirpy",)),
+    Benchmark("sim", ("--quick",), ()),
+    Benchmark("sim_grad", ("--quick",), ()),
+)
+
+
+def _has_gpu() -> bool:
+    try:
+        out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20)
+        return out.returncode == 0 and "GPU" in out.stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def _missing(b: Benchmark, gpu: bool) -> str | None:
+    if not (pathlib.Path(__file__).parent / f"{b.name}.py").is_file():
+        return f"bench/{b.name}.py not present"
+    for need in b.needs:
+        if need == "gpu" and not gpu:
+            return "needs a GPU"
+        if need != "gpu" and importlib.util.find_spec(need) is None:
+            return f"needs {need} (not installed here)"
+    return None
+
+
+def _table_of(output: str, lines: int) -> str:
+    """The benchmark's own table: its last ``lines`` non-empty lines."""
+    kept = [ln for ln in output.splitlines() if ln.strip()]
+    return "\n".join(kept[-lines:])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="small sizes: minutes, not the full figures")
+    p.add_argument("--only", default="", help="comma-separated benchmark names")
+    p.add_argument("--out", default="runs/bench", help="folder for each benchmark's full output")
+    p.add_argument("--timeout", type=float, default=900.0, help="seconds per benchmark")
+    p.add_argument("--tail", type=int, default=14, help="lines of each benchmark's table to print")
+    args = p.parse_args(argv)
+    only = {n for n in args.only.split(",") if n}
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    gpu = _has_gpu()
+    rows, tables = [], []
+    for b in BENCHMARKS:
+        if only and b.name not in only:
+            continue
+        reason = _missing(b, gpu)
+        if reason:
+            rows.append((b.name, "skipped", "", reason))
+            continue
+        cmd = [sys.executable, "-m", f"bench.{b.name}", *(b.quick if args.quick else b.full)]
+        t0 = time.perf_counter()
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, env=os.environ.copy())
+            status, text = ("ok" if r.returncode == 0 else f"exit {r.returncode}"), r.stdout + r.stderr
+        except subprocess.TimeoutExpired as e:
+            status = "timeout"
+            text = (e.stdout or b"").decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
+        seconds = time.perf_counter() - t0
+        (out / f"{b.name}.txt").write_text(text)
+        rows.append((b.name, status, f"{seconds:.0f}", " ".join(cmd[2:])))
+        tables.append(f"== {b.name} ({status})\n{_table_of(text, args.tail)}")
+        print(f"[bench.run] {b.name}: {status} in {seconds:.0f} s", file=sys.stderr, flush=True)
+    print(f"{'benchmark':<18}{'status':<10}{'seconds':>8}  command / reason")
+    for name, status, sec, what in rows:
+        print(f"{name:<18}{status:<10}{sec:>8}  {what}")
+    print()
+    print("\n\n".join(tables))
+    return 0 if all(r[1] in ("ok", "skipped") for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
