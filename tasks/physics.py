@@ -29,7 +29,7 @@ __all__ = ["WriterPhysics", "CAMERAS", "compiled_model"]
 # Both look from the board's far side back at the robot (the arm never hides the ink);
 # a drawing is therefore seen turned by a half turn (LASA "up" is image-down).
 CAMERAS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
-    "front": ((1.05, 0.0, 1.05), (0.45, 0.0, robots.BOARD_HEIGHT), (0.0, 0.0, 1.0)),
+    "front": ((0.85, 0.0, 0.72), (0.43, 0.0, robots.BOARD_HEIGHT), (0.0, 0.0, 1.0)),
     "top": ((0.45, 0.0, 1.3), (0.45, 0.0, robots.BOARD_HEIGHT), (-1.0, 0.0, 0.0)),
 }
 MAX_OFFSCREEN = (1920, 1080)  # largest render size (width, height) the model allows

@@ -1,0 +1,162 @@
+"""Drive a suite task with a trained policy: closed loop on the *observed* pen, mink IK, CPU.
+
+At every query the model gets the pen position the task observes (the simulated pen tip
+on the board, joint noise included), predicts a chunk (48, 2) in LASA units, and the
+first ``policy.stride`` waypoints are executed one per 10 ms control step through the
+task's pen action space (mink IK inside the task); then it is queried again. The
+episode is as long as the model's own closed-loop drawing (``1 + Q * stride`` points).
+
+    python -m eval.policy --run runs/esl_s --shape S --noise 0.01 --out metrics.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import pathlib
+import sys
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+
+import tasks
+from esl_mjx.atomic_write import write_json
+from esl_mjx.errors import CheckpointMissingError, InvalidConfigError
+from eval.cli import run_cli
+
+__all__ = ["Episode", "LoadedPolicy", "load_run", "episode_steps", "drive", "score", "evaluate", "main"]
+
+DEMO_POINTS = 1000  # every LASA demonstration
+
+
+class LoadedPolicy(NamedTuple):
+    """A policy and its parameters, as the ESL engineer's loader returns them."""
+
+    policy: Any  # esl_mjx.policy.Policy
+    params: Any  # its parameter pytree
+    name: str  # model name ("esl", "esn", "ff", "ff_ens")
+
+
+class Episode(NamedTuple):
+    """One drawing on the simulated arm."""
+
+    qpos: np.ndarray  # (T + 1, 7) joint positions, reset pose first
+    pen: np.ndarray  # (T + 1, 2) observed pen positions, LASA units
+    waypoints: np.ndarray  # (T, 2) commanded waypoints, LASA units
+    rewards: np.ndarray  # (T,) task rewards in [0, 1]
+    reference: np.ndarray  # (1000, 2) the episode's demonstration
+    queries: int  # policy queries made
+    query_seconds: float  # wall time spent inside the policy
+
+
+def load_run(run_dir: str | pathlib.Path) -> LoadedPolicy:
+    """Loads the checkpoint of a training run directory; typed error if there is none.
+
+    Checked before any compute or rendering: the folder must exist and hold a run.
+    """
+    path = pathlib.Path(run_dir)
+    if not path.is_dir():
+        raise CheckpointMissingError(f"run directory {str(path)!r} does not exist")
+    try:
+        from esl_mjx.checkpoint import load_policy
+    except ImportError as e:  # the loader module is the ESL engineer's
+        raise CheckpointMissingError(f"no checkpoint loader available (esl_mjx.checkpoint): {e}") from None
+    try:
+        loaded = load_policy(path)
+    except FileNotFoundError as e:
+        raise CheckpointMissingError(f"run directory {str(path)!r} holds no checkpoint: {e}") from None
+    policy, params = loaded[0], loaded[1]
+    return LoadedPolicy(policy, params, getattr(policy, "name", "model"))
+
+
+def episode_steps(stride: int, points: int = DEMO_POINTS) -> int:
+    """Control steps of a closed-loop drawing of at least ``points`` points (start included)."""
+    if stride < 1:
+        raise InvalidConfigError(f"policy stride must be >= 1, got {stride!r}")
+    return -(-(points - 1) // stride) * stride
+
+
+def drive(env, policy, params) -> Episode:
+    """Runs one episode of ``env`` (pen action space) under ``policy``; see the module docstring."""
+    import jax
+    import jax.numpy as jnp
+
+    if env.action_spec().shape != (2,):
+        raise InvalidConfigError("the policy runner needs the pen action space (task_kwargs action_space='pen')")
+    step = jax.jit(policy.policy_step)
+    ts = env.reset()
+    carry = policy.init_carry(params, ())
+    qpos, pen = [ts.observation["joint_positions"]], [ts.observation["pen_position"]]
+    waypoints, rewards, queries, seconds = [], [], 0, 0.0
+    while not ts.last():
+        t0 = time.perf_counter()
+        carry, chunk = step(params, carry, jnp.asarray(ts.observation["pen_position"], jnp.float32))
+        chunk = np.asarray(chunk, dtype=np.float64)[: policy.stride]  # (stride, 2)
+        seconds += time.perf_counter() - t0
+        queries += 1
+        for waypoint in chunk:
+            ts = env.step(waypoint)
+            qpos.append(ts.observation["joint_positions"])
+            pen.append(ts.observation["pen_position"])
+            waypoints.append(waypoint)
+            rewards.append(ts.reward)
+            if ts.last():
+                break
+    return Episode(np.array(qpos), np.array(pen), np.array(waypoints), np.array(rewards),
+                   np.array(env.task.reference), queries, seconds)  # fmt: skip
+
+
+def score(episode: Episode) -> dict[str, float]:
+    """Fréchet and DTW (LASA units) of the pen trace against the demo, and the mean reward."""
+    from esl_mjx import metrics
+
+    return {
+        "frechet": float(metrics.frechet(episode.pen, episode.reference)),
+        "dtw": float(metrics.dtw(episode.pen, episode.reference)),
+        "mean_reward": float(np.mean(episode.rewards)),
+        "final_distance": float(np.linalg.norm(episode.pen[-1] - episode.reference[-1])),
+    }
+
+
+def evaluate(loaded: LoadedPolicy, shape: str, noise: float = 0.0, seed: int = 0, demo: int | None = 0,
+             visual_meshes: bool = False) -> tuple[Episode, dict[str, Any]]:  # fmt: skip
+    """Builds the task, drives it, scores it: (episode, metrics dict)."""
+    steps = episode_steps(loaded.policy.stride)
+    env = tasks.load("panda_write", shape, task_kwargs={
+        "action_space": "pen", "joint_noise": noise, "random": seed, "demo": demo,
+        "time_limit": steps * tasks.panda_write.CONTROL_TIMESTEP, "visual_meshes": visual_meshes,
+    })  # fmt: skip
+    t0 = time.perf_counter()
+    episode = drive(env, loaded.policy, loaded.params)
+    result = {"model": loaded.name, "shape": env.task.shape, "joint_noise": noise, "seed": seed, "demo": demo,
+              "steps": len(episode.rewards), "queries": episode.queries, "wall_seconds": time.perf_counter() - t0,
+              "ms_per_query": 1e3 * episode.query_seconds / max(episode.queries, 1), **score(episode)}  # fmt: skip
+    return episode, result
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m eval.policy", description=__doc__.split("\n\n")[0])
+    p.add_argument("--run", required=True, help="training run directory (checkpoint + config)")
+    p.add_argument("--shape", default="Sshape", help="LASA shape (task) name or alias")
+    p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) on the position targets")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--demo", type=int, default=0, help="reference demonstration 0..6")
+    p.add_argument("--out", default=None, help="write the metrics as JSON here")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = _parser().parse_args(argv)
+    if not (np.isfinite(args.noise) and args.noise >= 0):
+        raise InvalidConfigError(f"--noise {args.noise} must be finite and >= 0")
+    shape = tasks.resolve_task("panda_write", args.shape)
+    loaded = load_run(args.run)
+    _, result = evaluate(loaded, shape, args.noise, args.seed, args.demo)
+    if args.out:
+        write_json(args.out, result)
+    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items()))
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main))
