@@ -21,6 +21,7 @@ __all__ = [
     "UnknownTaskError",
     "InvalidActionError",
     "CheckpointMissingError",
+    "WorkdirError",
 ]
 
 
@@ -83,3 +84,7 @@ class InvalidActionError(EslMjxError, ValueError):
 
 class CheckpointMissingError(EslMjxError, FileNotFoundError):
     """A run directory without the checkpoint (or config) a policy loader needs."""
+
+
+class WorkdirError(EslMjxError, OSError):
+    """A run directory that cannot be written, or that holds a run of another configuration."""
