@@ -1,0 +1,92 @@
+"""The policy runner: closed loop on the observed pen, one waypoint per step, joint noise."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import tasks
+from esl_mjx import lasa
+from esl_mjx.errors import CheckpointMissingError, EslMjxError
+from esl_mjx.policy import Policy, init_policy
+from esl_mjx.run_config import RunConfig
+from esl_mjx.windows import fit_normaliser
+from eval import policy as runner
+from eval.cli import run_cli
+
+DEMO = np.asarray(lasa.load("S").pos[0], np.float32)  # (1000, 2)
+
+
+def _offset_policy(v, stride=48):
+    """chunk[k] = observed pen + (k + 1) v: reveals exactly which position the model saw."""
+    ks = jnp.arange(1, 49, dtype=jnp.float32)[:, None]
+    return Policy("offset", lambda p, b: (), lambda p, c, pos: (c, pos[..., None, :] + ks * jnp.asarray(v)), stride)
+
+
+def _replay_policy():
+    """Replays the demo chunk by chunk (carry: query count), ignoring the pen position."""
+    padded = jnp.asarray(np.concatenate([DEMO, np.repeat(DEMO[-1:], 60, 0)]))
+
+    def step(params, q, pos):
+        return q + 1, jnp.take(padded, 1 + 48 * q + jnp.arange(48), axis=0)
+
+    return Policy("replay", lambda p, b: jnp.int32(0), step, 48)
+
+
+def _env(noise=0.0, seed=0, steps=None, stride=48):
+    steps = steps or runner.episode_steps(stride)
+    return tasks.load("panda_write", "S", task_kwargs={"action_space": "pen", "demo": 0, "random": seed,
+                                                        "joint_noise": noise, "time_limit": steps * 0.01,
+                                                        "visual_meshes": False})  # fmt: skip
+
+
+def test_episode_length_matches_the_models_drawing():
+    assert runner.episode_steps(48) == 21 * 48 and runner.episode_steps(24) == 42 * 24
+
+
+@pytest.mark.parametrize("stride", [48, 24])
+def test_model_sees_the_observed_pen_and_waypoints_run_one_per_step(stride):
+    v = np.array([0.05, -0.03], np.float32)
+    ep = runner.drive(_env(steps=4 * stride), _offset_policy(v, stride), params=None)
+    assert ep.queries == 4 and len(ep.waypoints) == 4 * stride and ep.qpos.shape == (4 * stride + 1, 7)
+    for q in range(4):
+        i = q * stride  # pen observed at the query; waypoints k = 0..stride-1 follow it
+        np.testing.assert_allclose(ep.waypoints[i : i + stride] - ep.pen[i], np.outer(np.arange(1, stride + 1), v),
+                                   atol=1e-4)  # fmt: skip
+    assert not np.allclose(ep.pen[stride], ep.pen[0] + stride * v, atol=1e-6)  # observed, not predicted
+
+
+def test_replayed_demo_is_traced_closely_and_noise_hurts():
+    clean = runner.drive(_env(), _replay_policy(), None)
+    score = runner.score(clean)
+    assert clean.queries == 21 and len(clean.rewards) == 1008
+    assert score["frechet"] < 2.0 and score["mean_reward"] > 0.98 and score["final_distance"] < 1.0, score
+    noisy_a = runner.drive(_env(noise=0.02, seed=1), _replay_policy(), None)
+    noisy_b = runner.drive(_env(noise=0.02, seed=1), _replay_policy(), None)
+    np.testing.assert_array_equal(noisy_a.qpos, noisy_b.qpos)  # same seed, same rollout
+    assert runner.score(noisy_a)["frechet"] > score["frechet"] + 1.0
+
+
+def test_a_real_esl_runs_through_evaluate():
+    cfg = RunConfig(model="esl", n_nodes=100, hidden=8)
+    policy, params, _ = init_policy(cfg, fit_normaliser(lasa.load("S").pos))
+    loaded = runner.LoadedPolicy(policy, params, "esl")
+    ep, result = runner.evaluate(loaded, "S", noise=0.005, seed=0)
+    assert result["steps"] == 1008 and result["queries"] == 21 and result["shape"] == "Sshape"
+    assert np.all(np.isfinite(ep.pen)) and 0.0 <= result["mean_reward"] <= 1.0
+    assert result["frechet"] == pytest.approx(runner.score(ep)["frechet"])
+
+
+def test_joint_action_space_is_refused():
+    env = tasks.load("panda_write", "S", task_kwargs={"visual_meshes": False})
+    with pytest.raises(Exception, match="pen action space"):
+        runner.drive(env, _replay_policy(), None)
+
+
+def test_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(CheckpointMissingError, match="does not exist"):
+        runner.load_run(tmp_path / "nope")
+    assert run_cli(runner.main, ["--run", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: run directory") and "\n" not in err
+    with pytest.raises(EslMjxError):
+        runner.load_run(tmp_path)  # exists, but holds no run
