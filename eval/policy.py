@@ -58,16 +58,10 @@ def load_run(run_dir: str | pathlib.Path) -> LoadedPolicy:
     path = pathlib.Path(run_dir)
     if not path.is_dir():
         raise CheckpointMissingError(f"run directory {str(path)!r} does not exist")
-    try:
-        from esl_mjx.checkpoint import load_policy
-    except ImportError as e:  # the loader module is the ESL engineer's
-        raise CheckpointMissingError(f"no checkpoint loader available (esl_mjx.checkpoint): {e}") from None
-    try:
-        loaded = load_policy(path)
-    except FileNotFoundError as e:
-        raise CheckpointMissingError(f"run directory {str(path)!r} holds no checkpoint: {e}") from None
-    policy, params = loaded[0], loaded[1]
-    return LoadedPolicy(policy, params, getattr(policy, "name", "model"))
+    from esl_mjx.checkpoint import load_policy  # the ESL engineer's loader: typed errors of its own
+
+    policy, params, cfg = load_policy(path)
+    return LoadedPolicy(policy, params, cfg.model)
 
 
 def episode_steps(stride: int, points: int = DEMO_POINTS) -> int:

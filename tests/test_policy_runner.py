@@ -90,3 +90,22 @@ def test_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
     assert err.startswith("error: run directory") and "\n" not in err
     with pytest.raises(EslMjxError):
         runner.load_run(tmp_path)  # exists, but holds no run
+
+
+def test_load_run_restores_a_saved_checkpoint(tmp_path):
+    from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
+    from esl_mjx.training import init_train_state
+
+    cfg = RunConfig(model="esl", n_nodes=100, hidden=8, seed=3)
+    norm = fit_normaliser(lasa.load("S").pos)
+    policy, params, _ = init_policy(cfg, norm)
+    prepare_workdir(tmp_path, cfg)
+    store = CheckpointStore(tmp_path)
+    store.save(0, checkpoint_tree(init_train_state(cfg, params["trainable"]), norm))
+    store.close()
+    loaded = runner.load_run(tmp_path)
+    assert loaded.name == "esl" and loaded.policy.stride == 48
+    start = jnp.asarray(DEMO[0])
+    _, want = policy.policy_step(params, policy.init_carry(params, ()), start)
+    _, got = loaded.policy.policy_step(loaded.params, loaded.policy.init_carry(loaded.params, ()), start)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
