@@ -1,0 +1,123 @@
+"""Run directories: the run's ``config.json``, orbax checkpoints, and :func:`load_policy`.
+
+Layout of a run directory::
+
+    config.json        the RunConfig (written first; a rerun with another config is refused)
+    checkpoints/<step> orbax checkpoints of {"state": TrainState, "norm": Normaliser}
+    metrics.json, rollouts.npz   written by the evaluation
+
+Orbax writes each checkpoint to a temporary folder and renames it when complete, so a
+crash never leaves a half checkpoint under its final name; rerunning the same command
+resumes from the latest step. The fixed reservoir is not stored: it is rebuilt from the
+config's seed, which is deterministic (tested).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+from esl_mjx.atomic_write import write_json
+from esl_mjx.errors import ArchitectureMismatchError, CheckpointMissingError, WorkdirError
+from esl_mjx.policy import Params, Policy, init_policy
+from esl_mjx.run_config import RunConfig
+from esl_mjx.training import TrainState, init_train_state
+from esl_mjx.windows import Normaliser
+
+__all__ = ["prepare_workdir", "read_config", "CheckpointStore", "checkpoint_tree", "load_policy"]
+
+
+def read_config(workdir: str | os.PathLike) -> RunConfig:
+    path = pathlib.Path(workdir) / "config.json"
+    if not path.is_file():
+        raise CheckpointMissingError(f"no config.json in run directory {str(workdir)!r}")
+    return RunConfig.from_dict(json.loads(path.read_text()))
+
+
+def prepare_workdir(workdir: str | os.PathLike, cfg: RunConfig) -> pathlib.Path:
+    """Creates ``workdir`` and writes the config, or checks that it holds a run of ``cfg``.
+
+    Only ``steps`` may differ (train longer/shorter from the same run).
+    """
+    wd = pathlib.Path(workdir).absolute()
+    try:
+        wd.mkdir(parents=True, exist_ok=True)
+        if not os.access(wd, os.W_OK):
+            raise PermissionError(f"not writable: {wd}")
+    except OSError as e:
+        raise WorkdirError(f"cannot write run directory {str(workdir)!r}: {e.strerror or e}") from None
+    if (wd / "config.json").is_file():
+        old = read_config(wd).to_dict()
+        new = cfg.to_dict()
+        diff = sorted(k for k in new if k != "steps" and old.get(k) != new[k])
+        if diff:
+            shown = ", ".join(f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in diff[:4])
+            raise WorkdirError(f"{str(workdir)!r} holds a run of another config ({shown}); use a new --workdir")
+    write_json(wd / "config.json", cfg.to_dict())
+    return wd
+
+
+class CheckpointStore:
+    """Orbax checkpoints of a pytree whose structure is given by a template."""
+
+    def __init__(self, workdir: str | os.PathLike, max_to_keep: int = 2):
+        self.directory = pathlib.Path(workdir).absolute() / "checkpoints"
+        self.manager = ocp.CheckpointManager(self.directory, options=ocp.CheckpointManagerOptions(
+            max_to_keep=max_to_keep, create=True))
+
+    def latest_step(self) -> int | None:
+        return self.manager.latest_step()
+
+    def save(self, step: int, tree: Any) -> None:
+        leaves = [jnp.asarray(x) for x in jax.tree.leaves(tree)]
+        self.manager.save(step, args=ocp.args.StandardSave({"leaves": leaves}))
+        self.manager.wait_until_finished()
+
+    def restore(self, template: Any, step: int | None = None) -> Any:
+        """The checkpoint at ``step`` (default latest) in the structure of ``template``."""
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise CheckpointMissingError(f"no checkpoint under {str(self.directory)!r}")
+        leaves, treedef = jax.tree.flatten(template)
+        meta = self.manager.item_metadata(step)
+        stored = meta["leaves"] if meta is not None and "leaves" in meta else None
+        if stored is not None and (len(stored) != len(leaves) or any(
+                tuple(m.shape) != tuple(jnp.shape(x)) for m, x in zip(stored, leaves))):
+            raise ArchitectureMismatchError(
+                f"checkpoint {step} under {str(self.directory)!r} has {len(stored)} arrays, "
+                f"this model expects {len(leaves)} of other shapes: written by another architecture")
+        abstract = {"leaves": [jax.ShapeDtypeStruct(jnp.shape(x), jnp.asarray(x).dtype) for x in leaves]}
+        restored = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
+        return jax.tree.unflatten(treedef, restored["leaves"])
+
+    def close(self) -> None:
+        self.manager.close()
+
+
+def load_policy(run_dir: str | os.PathLike, expect_model: str | None = None) -> tuple[Policy, Params, RunConfig]:
+    """Restores ``(policy, params, config)`` of a trained run from its directory.
+
+    ``expect_model`` (e.g. ``"esl"``) is checked against the run's config before any compute.
+    """
+    cfg = read_config(run_dir)
+    if expect_model is not None and cfg.model != expect_model:
+        raise ArchitectureMismatchError(f"{str(run_dir)!r} holds a {cfg.model!r} run, not {expect_model!r}")
+    store = CheckpointStore(run_dir)
+    if store.latest_step() is None:
+        raise CheckpointMissingError(f"no checkpoint under {str(run_dir)!r}: train it first")
+    norm0 = Normaliser(jnp.zeros(2, jnp.float32), jnp.ones((), jnp.float32))
+    policy, params, _ = init_policy(cfg, norm0)
+    saved = store.restore(checkpoint_tree(init_train_state(cfg, params["trainable"]), norm0))
+    store.close()
+    return policy, {"trainable": saved["state"].trainable, "fixed": params["fixed"], "norm": saved["norm"]}, cfg
+
+
+def checkpoint_tree(state: TrainState, norm: Normaliser) -> dict[str, Any]:
+    """What a checkpoint holds: the training state and the data normaliser."""
+    return {"state": state, "norm": norm}

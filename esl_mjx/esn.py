@@ -1,0 +1,88 @@
+"""The ESN baseline (paper, Sec. 5.2.1): the same reservoir and sampling, a linear readout fit
+in closed form by ridge regression on teacher-forced states.
+
+An ESN is an :class:`~esl_mjx.esl.EchoStateLayer` whose ``f_θ`` is zero and whose ``g_θ``
+is linear (``W_out [x; 1]``), so it shares the layer's step and rollout code exactly.
+The readout is solved, not trained: ``W = argmin |[X 1] W - Y|² + λ|W|²`` over the states
+of every window of every demo, after dropping ``washout`` leading windows per demo.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.esl import EchoStateLayer
+from esl_mjx.reservoir import Reservoir
+
+__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "fit_readout"]
+
+
+class ZeroEmbedding(nnx.Module):
+    """``f_θ ≡ 0``: the ESN drives its reservoir with ``W_in u`` alone."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def __call__(self, u: jax.Array, task=None) -> jax.Array:
+        return jnp.zeros((*u.shape[:-1], self.n), u.dtype)
+
+
+class LinearReadout(nnx.Module):
+    """``W_out x + b`` reshaped to a chunk (..., chunk, d)."""
+
+    def __init__(self, n: int, chunk: int, out_dim: int, *, rngs: nnx.Rngs):
+        self.linear = nnx.Linear(n, chunk * out_dim, kernel_init=nnx.initializers.zeros, rngs=rngs)
+        self.chunk, self.out_dim = chunk, out_dim
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        return self.linear(x).reshape(*x.shape[:-1], self.chunk, self.out_dim)
+
+
+def build_esn(reservoir: Reservoir, chunk: int = 48, dim: int = 2) -> EchoStateLayer:
+    """An unfitted ESN (zero readout) on ``reservoir``."""
+    n = reservoir.w_in.shape[0]
+    return EchoStateLayer(reservoir, ZeroEmbedding(n), LinearReadout(n, chunk, dim, rngs=nnx.Rngs(0)))
+
+
+def harvest_states(layer: EchoStateLayer, inputs: jax.Array) -> jax.Array:
+    """Teacher-forced states x(i) (D, W, N) for window inputs (D, W, d), from the zero state."""
+    def step(x, u):
+        x, _ = layer(x, u)
+        return x, x
+    _, xs = jax.lax.scan(step, layer.initialize_carry(inputs.shape[:1]), jnp.swapaxes(inputs, 0, 1))
+    return jnp.swapaxes(xs, 0, 1)
+
+
+def ridge(x, y, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge regression with a (regularised) bias column: x (S, N), y (S, K) -> (W (N, K), b (K,)).
+
+    A one-off fit in float64 NumPy, solving the smaller of the primal (N+1) and dual (S)
+    normal equations; both give the same minimiser.
+    """
+    if lam < 0:
+        raise InvalidConfigError(f"ridge penalty must be >= 0, got {lam!r}")
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
+    s, f = xa.shape
+    if s < f:  # dual: W = Xᵀ (X Xᵀ + λ I)⁻¹ Y
+        w = xa.T @ np.linalg.solve(xa @ xa.T + lam * np.eye(s), y)
+    else:
+        w = np.linalg.solve(xa.T @ xa + lam * np.eye(f), xa.T @ y)
+    return w[:-1], w[-1]
+
+
+def fit_readout(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array, lam: float,
+                washout: int = 0) -> EchoStateLayer:
+    """Fits the readout in place on windows: inputs (D, W, d), targets (D, W, chunk, d)."""
+    if not 0 <= washout < inputs.shape[1]:
+        raise InvalidConfigError(f"washout={washout} must be in [0, {inputs.shape[1]}) windows")
+    xs = harvest_states(layer, inputs)[:, washout:]  # (D, W', N)
+    ys = targets[:, washout:].reshape(*xs.shape[:2], -1)  # (D, W', chunk*d)
+    w, b = ridge(xs.reshape(-1, xs.shape[-1]), ys.reshape(-1, ys.shape[-1]), lam)
+    layer.readout.linear.kernel[...] = jnp.asarray(w, jnp.float32)
+    layer.readout.linear.bias[...] = jnp.asarray(b, jnp.float32)
+    return layer

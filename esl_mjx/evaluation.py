@@ -1,0 +1,75 @@
+"""Closed-loop evaluation of a policy on a shape's demos: precision, smoothness, latency, robustness.
+
+For every demo the policy draws from the demo's start point (:mod:`esl_mjx.rollout`) and
+the drawing is compared with the demo: discrete Fréchet distance (per demo), mean squared
+jerk, DTW distance of velocity profiles; the noise sweep repeats the Fréchet evaluation
+with Gaussian noise on the fed-back position at every query. Latency is the wall time of
+one whole compiled drawing at batch 1 (median of repeats after a warm-up call), on the
+device named in the result.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from esl_mjx import metrics
+from esl_mjx.policy import Params, Policy
+from esl_mjx.rollout import make_rollout, n_queries
+
+__all__ = ["device_name", "median_ms", "evaluate"]
+
+
+def device_name() -> str:
+    """E.g. ``'cpu (2 cores)'`` or ``'NVIDIA H100 80GB HBM3'``."""
+    import os
+    d = jax.devices()[0]
+    if d.platform == "cpu":
+        return f"cpu ({os.cpu_count()} cores)"
+    return getattr(d, "device_kind", d.platform)
+
+
+def median_ms(fn: Callable, *args, repeats: int = 50) -> float:
+    """Median wall time (ms) of ``fn(*args)`` to completion, after one warm-up call."""
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(times))
+
+
+def _curve_metrics(pred: jax.Array, demo: jax.Array, dt: float):
+    return (jax.vmap(metrics.frechet)(pred, demo), jax.vmap(lambda p: metrics.mean_squared_jerk(p, dt))(pred),
+            jax.vmap(lambda p, d: metrics.dtw_velocity(p, d, dt))(pred, demo))
+
+
+def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, noise_scales=(0.0,),
+             noise_repeats: int = 3, latency_repeats: int = 50, seed: int = 0) -> tuple[dict[str, Any], np.ndarray]:
+    """Metrics dict (see module doc) and the noise-free drawings (D, T', 2) in dataset units."""
+    demos = jnp.asarray(demos, jnp.float32)  # (D, T, 2)
+    q = n_queries(demos.shape[1], policy.stride)
+    draw = make_rollout(policy, q, noisy=False)
+    pred = draw(params, demos[:, 0])  # (D, 1 + q*stride, 2)
+    fr, jerk, dtwv = jax.jit(_curve_metrics, static_argnums=2)(pred, demos, dt)
+    latency = median_ms(draw, params, demos[:1, 0], repeats=latency_repeats)
+
+    noisy = make_rollout(policy, q)
+    frechet_b = jax.jit(jax.vmap(metrics.frechet))
+    sweep = {}
+    for i, scale in enumerate(noise_scales):
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), noise_repeats)
+        vals = [frechet_b(noisy(params, demos[:, 0], k, jnp.float32(scale)), demos) for k in keys]
+        sweep[str(float(scale))] = float(jnp.mean(jnp.stack(vals)))
+    result = {
+        "frechet_mean": float(fr.mean()), "frechet_per_demo": np.asarray(fr).tolist(),
+        "jerk_mean": float(jerk.mean()), "dtw_velocity_mean": float(dtwv.mean()),
+        "latency_ms": latency, "device": device_name(), "n_queries": q, "points": int(pred.shape[1]),
+        "noise_sweep": sweep,
+    }
+    return result, np.asarray(pred)

@@ -1,0 +1,85 @@
+"""One run from config to outputs: ``train_and_evaluate(config, workdir)``.
+
+Loads the shape, fits the normaliser and windows (all 7 demos), trains (ESL, FF, FF+Ens:
+gradient steps with checkpoints every ``checkpoint_every`` steps, resumed on rerun; ESN:
+the closed-form ridge readout), then evaluates closed loop and writes, atomically,
+``metrics.json`` and ``rollouts.npz`` (``pred`` (D, T', 2), ``demo`` (D, 1000, 2)).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import nnx
+from tqdm import tqdm
+
+from esl_mjx import lasa
+from esl_mjx.atomic_write import write_json, write_npz
+from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
+from esl_mjx.esn import fit_readout
+from esl_mjx.evaluation import evaluate
+from esl_mjx.policy import init_policy
+from esl_mjx.run_config import RunConfig
+from esl_mjx.training import init_train_state, make_train_step
+from esl_mjx.windows import fit_normaliser, make_windows, normalise
+
+__all__ = ["train_and_evaluate", "fit_esn_readout"]
+
+_ESN_NOISE_COPIES = 8
+
+
+def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.State:
+    """Ridge readout on teacher-forced states; with ``input_noise``, on noisy copies too."""
+    model = nnx.merge(graphdef, params["trainable"], params["fixed"])
+    if cfg.input_noise > 0:
+        keys = jax.random.split(jax.random.key(cfg.seed), _ESN_NOISE_COPIES)
+        noisy = [inputs + cfg.input_noise * jax.random.normal(k, inputs.shape) for k in keys]
+        inputs = jnp.concatenate([inputs, *noisy])
+        targets = jnp.concatenate([targets] * (_ESN_NOISE_COPIES + 1))
+    fit_readout(model, inputs, targets, cfg.ridge, cfg.washout)
+    return nnx.split(model, nnx.Param, ...)[1]
+
+
+def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: bool = True) -> dict[str, Any]:
+    """Trains (or resumes) ``cfg`` in ``workdir``, evaluates, writes outputs; returns the metrics."""
+    wd = prepare_workdir(workdir, cfg)
+    data = lasa.load(cfg.shape)
+    norm = fit_normaliser(data.pos)
+    win = make_windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    policy, params, graphdef = init_policy(cfg, norm)
+    state = init_train_state(cfg, params["trainable"])
+    store = CheckpointStore(wd)
+    t0 = time.perf_counter()
+    if store.latest_step() is not None:
+        state = store.restore(checkpoint_tree(state, norm))["state"]
+    if cfg.model == "esn":
+        if store.latest_step() is None:
+            state = state._replace(trainable=fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))
+            store.save(0, checkpoint_tree(state, norm))
+    else:
+        step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
+        start = int(state.step)
+        bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,
+                   desc=f"{cfg.model} {cfg.shape} seed {cfg.seed}", dynamic_ncols=True)
+        for i in bar:
+            state, loss = step_fn(state, params["fixed"], win.inputs, win.targets)
+            if (i + 1) % 50 == 0:
+                bar.set_postfix(loss=f"{float(loss):.2e}")
+            if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:
+                store.save(i + 1, checkpoint_tree(state, norm))
+        if store.latest_step() is None:  # steps == 0: still leave a loadable checkpoint
+            store.save(0, checkpoint_tree(state, norm))
+    store.close()
+    train_s = time.perf_counter() - t0
+    params = {**params, "trainable": state.trainable}
+    result, pred = evaluate(policy, params, data.pos, data.dt, noise_scales=cfg.noise_scales,
+                            noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed)
+    metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, **result,
+               "train_seconds": train_s, "steps": int(state.step)}
+    write_json(wd / "metrics.json", metrics)
+    write_npz(wd / "rollouts.npz", pred=pred, demo=data.pos)
+    return metrics

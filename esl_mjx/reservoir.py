@@ -1,0 +1,212 @@
+"""The fixed reservoir: construction from a seed, spectral radius, sparse (ELL) format, step.
+
+Construction follows the paper (Sec. 4.1.1 and App. C tables): adjacency ``A_ij ~ Bernoulli(p)``,
+weights ``U[lo, hi]`` on the edges, scaled to unit spectral radius and then by ``S``;
+``W_in ~ U[-s, s]``. Everything is drawn from ``numpy.random.default_rng(seed)``, and the
+spectral radius comes from ARPACK's Arnoldi iteration with a fixed start vector, so the
+same seed gives bit-identical matrices without a dense eigendecomposition.
+
+The matrix is stored as a fixed-fan-in ELL layout: ``indices`` and ``values`` (N, k), row
+``i`` holding its ``k`` column indices (padding: index 0, value 0). A step is a gather and
+a row sum, O(N k) = O(nnz) work that vmaps over a batch and suits GPUs. The transposed
+matrix is stored the same way, so the backward pass is a gather too (no scatter-add).
+
+``topology="bernoulli"`` is the paper's sampling (rows have Binomial(N, p) entries, padded to
+the longest row: 84 slots for 50 on average at N = 5000); ``topology="fixed"`` is the
+union of ``k = round(p N)`` random permutation matrices, so every row and every column
+holds ``k`` entries (minus the rare repeats) - the same density with no padding in either
+layout, about 1.6x less work per step forward and backward.
+
+Spectral radius ``S >= 1`` is allowed with an :class:`EchoStatePropertyWarning` (the
+echo-state diagnostic needs such reservoirs); ``S <= 0`` is refused.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from esl_mjx.errors import InvalidConfigError
+
+__all__ = [
+    "Ell",
+    "Reservoir",
+    "EchoStatePropertyWarning",
+    "check_hyperparameters",
+    "sample_matrix",
+    "spectral_radius",
+    "ell_from_csr",
+    "ell_to_dense",
+    "build_reservoir",
+    "ell_matvec",
+    "leaky_step",
+]
+
+
+class EchoStatePropertyWarning(UserWarning):
+    """A reservoir scaled to spectral radius >= 1 may not have the echo state property."""
+
+
+class Ell(NamedTuple):
+    """A sparse square matrix in ELL layout, with its transpose for the backward pass."""
+
+    indices: jax.Array  # (N, k) int32 column of each stored entry
+    values: jax.Array  # (N, k) float32, 0 where padded
+    t_indices: jax.Array  # (N, k') int32, ELL of the transpose
+    t_values: jax.Array  # (N, k') float32
+
+
+class Reservoir(NamedTuple):
+    """The fixed part of an echo state layer (a pytree of arrays: pass it as an argument)."""
+
+    w: Ell  # W_dynamics, spectral radius S
+    w_in: jax.Array  # (N, d_in) fixed input projection
+    leak: jax.Array  # () leak rate alpha
+
+
+def check_hyperparameters(n: int, p: float, leak: float, spectral_radius: float, input_scale: float) -> None:
+    """Raises :class:`InvalidConfigError` naming the first bad value; warns for ``S >= 1``."""
+    if not isinstance(n, (int, np.integer)) or n < 2:
+        raise InvalidConfigError(f"reservoir size must be an integer >= 2, got {n!r}")
+    if not 0 < p <= 1:
+        raise InvalidConfigError(f"connection probability p must be in (0, 1], got {p!r}")
+    if not 0 < leak <= 1:
+        raise InvalidConfigError(f"leak rate alpha must be in (0, 1], got {leak!r}")
+    if not spectral_radius > 0:
+        raise InvalidConfigError(f"spectral radius S must be > 0, got {spectral_radius!r}")
+    if not input_scale >= 0:
+        raise InvalidConfigError(f"input scale must be >= 0, got {input_scale!r}")
+    if spectral_radius >= 1:
+        warnings.warn(f"spectral radius S={spectral_radius} >= 1: the echo state property may fail",
+                      EchoStatePropertyWarning, stacklevel=3)
+
+
+def sample_matrix(rng: np.random.Generator, n: int, p: float, weight_range=(-0.5, 0.5),
+                  topology: str = "bernoulli") -> sp.csr_matrix:
+    """Sparse random weights: Bernoulli(p) adjacency (or fixed fan-in), ``U[lo, hi]`` entries."""
+    lo, hi = weight_range
+    if topology == "bernoulli":
+        rows, cols = [], []
+        for start in range(0, n, 1024):  # chunks keep the dense mask small
+            r, c = np.nonzero(rng.random((min(1024, n - start), n)) < p)
+            rows.append(r + start)
+            cols.append(c)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+    elif topology == "fixed":  # k random permutations: every row AND column holds k entries
+        k = max(1, int(round(p * n)))
+        rows = np.tile(np.arange(n), k)
+        cols = np.concatenate([rng.permutation(n) for _ in range(k)])
+        _, first = np.unique(rows * n + cols, return_index=True)  # drop repeated (i, j) pairs
+        keep = np.zeros(rows.shape[0], bool)
+        keep[first] = True
+        rows, cols = rows[keep], cols[keep]
+    else:
+        raise InvalidConfigError(f"topology must be 'bernoulli' or 'fixed', got {topology!r}")
+    vals = rng.uniform(lo, hi, size=rows.shape[0])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def spectral_radius(w: sp.spmatrix, dense_below: int = 32) -> float:
+    """Largest |eigenvalue| of ``w`` by Arnoldi (ARPACK) from the fixed start vector 1/sqrt(N).
+
+    Small matrices (``N < dense_below``) use a dense eigendecomposition.
+    """
+    n = w.shape[0]
+    if n < dense_below:
+        return float(np.max(np.abs(np.linalg.eigvals(w.toarray()))))
+    v0 = np.full(n, 1.0 / np.sqrt(n))
+    vals = spla.eigs(w.astype(np.float64), k=1, which="LM", v0=v0, ncv=min(n - 1, 40),
+                     tol=1e-10, maxiter=10 * n, return_eigenvectors=False)
+    return float(np.abs(vals).max())
+
+
+def _ell_rows(m: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
+    m = m.tocsr()
+    m.sort_indices()
+    counts = np.diff(m.indptr)
+    k = max(1, int(counts.max()))
+    n = m.shape[0]
+    idx = np.zeros((n, k), np.int32)
+    val = np.zeros((n, k), np.float32)
+    slot = np.arange(m.nnz) - np.repeat(m.indptr[:-1], counts)  # position within its row
+    row = np.repeat(np.arange(n), counts)
+    idx[row, slot] = m.indices
+    val[row, slot] = m.data
+    return idx, val
+
+
+def ell_from_csr(m: sp.csr_matrix) -> Ell:
+    """ELL layout of ``m`` and of its transpose."""
+    idx, val = _ell_rows(m)
+    t_idx, t_val = _ell_rows(m.T.tocsr())
+    return Ell(jnp.asarray(idx), jnp.asarray(val), jnp.asarray(t_idx), jnp.asarray(t_val))
+
+
+def ell_to_dense(e: Ell) -> jax.Array:
+    """The dense (N, N) matrix (tests, the dense benchmark)."""
+    n = e.indices.shape[0]
+    return jnp.zeros((n, n), e.values.dtype).at[jnp.arange(n)[:, None], e.indices].add(e.values)
+
+
+def build_reservoir(seed: int, n: int = 5000, p: float = 0.01, *, spectral_radius_: float = 0.2,
+                    leak: float = 0.25, input_scale: float = 0.1, in_dim: int = 2,
+                    weight_range=(-0.5, 0.5), topology: str = "bernoulli") -> Reservoir:
+    """The paper's reservoir, deterministic in ``seed`` (defaults: App. C tables)."""
+    check_hyperparameters(n, p, leak, spectral_radius_, input_scale)
+    rng = np.random.default_rng(seed)
+    w = sample_matrix(rng, n, p, weight_range, topology)
+    rho = spectral_radius(w)
+    if not rho > 0:
+        raise InvalidConfigError(f"sampled reservoir (n={n}, p={p}, seed={seed}) is nilpotent: radius {rho}")
+    w = w * (spectral_radius_ / rho)
+    w_in = rng.uniform(-input_scale, input_scale, size=(n, in_dim)).astype(np.float32)
+    return Reservoir(ell_from_csr(w), jnp.asarray(w_in), jnp.asarray(leak, jnp.float32))
+
+
+def _gather_matvec(x, idx, val):
+    """``sum_j val[i, j] x[..., idx[i, j]]``: x (..., N) -> (..., N).
+
+    XLA:CPU gathers fast only from a 1-D operand, so one drawing (batch 1) squeezes to
+    (N,); a batch gathers whole rows of the transposed state (N, B) -> (N, k, B), which is
+    also the coalesced layout on GPUs.
+    """
+    batch, n = x.shape[:-1], x.shape[-1]
+    size = math.prod(batch)
+    if size == 1:
+        return jnp.sum(x.reshape(n)[idx] * val, axis=-1).reshape(x.shape)
+    xt = x.reshape(size, n).T  # (N, B)
+    return jnp.sum(xt[idx] * val[..., None], axis=1).T.reshape(x.shape)  # (N, k, B) -> (N, B)
+
+
+@jax.custom_vjp
+def ell_matvec(x: jax.Array, w: Ell) -> jax.Array:
+    """``W x`` for x (..., N); the VJP w.r.t. ``x`` is ``W^T g``, also a gather.
+
+    ``w`` is fixed: its cotangent is zero by design.
+    """
+    return _gather_matvec(x, w.indices, w.values)
+
+
+def _matvec_fwd(x, w):
+    return _gather_matvec(x, w.indices, w.values), w
+
+
+def _matvec_bwd(w, g):
+    zero_w = jax.tree.map(lambda a: np.zeros(a.shape, jax.dtypes.float0) if jnp.issubdtype(a.dtype, jnp.integer)
+                          else jnp.zeros_like(a), w)
+    return _gather_matvec(g, w.t_indices, w.t_values), zero_w
+
+
+ell_matvec.defvjp(_matvec_fwd, _matvec_bwd)
+
+
+def leaky_step(res: Reservoir, x: jax.Array, drive: jax.Array) -> jax.Array:
+    """``(1 - a) x + a tanh(drive + W x)``; x, drive (..., N) (paper, Eqn. 4)."""
+    return (1 - res.leak) * x + res.leak * jnp.tanh(drive + ell_matvec(x, res.w))

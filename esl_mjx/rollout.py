@@ -1,0 +1,54 @@
+"""Closed-loop drawing: the policy is fed its own previous prediction, never the demo.
+
+From the start point ``p_0`` the policy returns a chunk; its first ``stride`` points are
+drawn and the last drawn point is the next input (plus optional Gaussian noise of std
+``noise_scale`` dataset units, drawn afresh at every query, on the *fed-back* position only).
+The drawing is complete when it has at least as many points as the demo (1000):
+``n_queries = ceil((T - 1) / stride)`` queries, ``1 + n_queries * stride`` points
+(21 queries and 1009 points for chunks of 48). The whole drawing is one ``lax.scan``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.policy import Params, Policy
+
+__all__ = ["n_queries", "rollout", "make_rollout"]
+
+
+def n_queries(demo_len: int, stride: int) -> int:
+    """Queries needed to draw at least ``demo_len`` points including the start point."""
+    if demo_len < 2 or stride < 1:
+        raise InvalidConfigError(f"need demo_len >= 2 and stride >= 1, got {demo_len}, {stride}")
+    return math.ceil((demo_len - 1) / stride)
+
+
+def rollout(policy: Policy, params: Params, start: jax.Array, queries: int,
+            key: jax.Array | None = None, noise_scale: jax.Array | float = 0.0) -> jax.Array:
+    """Draws from ``start`` (..., 2): returns (..., 1 + queries * stride, 2) in dataset units."""
+    batch = start.shape[:-1]
+    keys = jax.random.split(key, queries) if key is not None else None  # None: no noise at all
+
+    def step(c, k):
+        carry, pos = c
+        fed = pos if k is None else pos + noise_scale * jax.random.normal(k, pos.shape, pos.dtype)
+        carry, chunk = policy.policy_step(params, carry, fed)
+        drawn = chunk[..., : policy.stride, :]  # (..., stride, 2)
+        return (carry, drawn[..., -1, :]), drawn
+
+    _, drawn = jax.lax.scan(step, (policy.init_carry(params, batch), start), keys, length=queries)  # (Q, ..., stride, 2)
+    drawn = jnp.moveaxis(drawn, 0, -3).reshape(*batch, queries * policy.stride, start.shape[-1])
+    return jnp.concatenate([start[..., None, :], drawn], axis=-2)
+
+
+def make_rollout(policy: Policy, queries: int, noisy: bool = True) -> Callable:
+    """Jitted ``(params, start, key, noise_scale) -> drawing`` (``noisy=False``: ``(params, start)``)."""
+    if not noisy:
+        return jax.jit(lambda params, start: rollout(policy, params, start, queries))
+    return jax.jit(lambda params, start, key, noise_scale: rollout(policy, params, start, queries, key, noise_scale))

@@ -1,0 +1,96 @@
+"""The configuration of one training run: a frozen dataclass, validated at construction.
+
+Configs are code: ``train/configs/<model>.py::default_config()`` returns one of these,
+and ``dataclasses.replace`` derives variants. ``to_dict``/``from_dict`` round-trip it
+through the ``config.json`` of a run directory (used to refuse a workdir of another run).
+
+>>> c = RunConfig(model="esl", shape="S")
+>>> RunConfig.from_dict(c.to_dict()) == c
+True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from esl_mjx.errors import InvalidConfigError
+
+__all__ = ["MODELS", "RunConfig"]
+
+MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """Every knob of one run; defaults are the paper's (App. C) unless stated."""
+
+    model: str = "esl"
+    shape: str = "Sshape"
+    seed: int = 0
+    # Reservoir (ESL, ESN): App. C tables; spectral_radius, leak, input_scale from the grid search.
+    n_nodes: int = 5000
+    connectivity: float = 0.01
+    weight_range: tuple[float, float] = (-0.5, 0.5)
+    spectral_radius: float = 0.2
+    leak: float = 0.25
+    input_scale: float = 0.1
+    topology: str = "bernoulli"
+    # Learnable layers (ESL, FF): hidden 48 puts the ESL at the ESN's parameter count (~0.48 M).
+    hidden: int = 48
+    # Optimiser (App. C): AdamW, clip 1.0, warmup-cosine 1e-7 -> 1e-3 -> 1e-5.
+    steps: int = 2010
+    weight_decay: float = 1e-4
+    clip_norm: float = 1.0
+    lr_init: float = 1e-7
+    lr_peak: float = 1e-3
+    lr_end: float = 1e-5
+    warmup_steps: int = 10
+    decay_steps: int = 2000
+    # Training tricks (not in the paper; see docs/results.md).
+    feedback: str = "teacher"  # "teacher": demo inputs (Alg. 1); "closed": own last predicted point
+    input_noise: float = 0.0  # std (model units) of Gaussian noise on every training input
+    # ESN readout.
+    ridge: float = 1e-6
+    washout: int = 0
+    # FF + temporal ensembling (ACT): weights exp(-m i), query every `period` points.
+    ens_m: float = 0.01
+    ens_period: int = 24
+    # Evaluation.
+    noise_scales: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 4.0)
+    noise_repeats: int = 3
+    latency_repeats: int = 50
+    checkpoint_every: int = 500
+    searched: str = ""  # where the reservoir values came from (grid search record)
+
+    def __post_init__(self):
+        def bad(name, why):
+            raise InvalidConfigError(f"{name}={getattr(self, name)!r}: {why}")
+        if self.model not in MODELS:
+            bad("model", f"unknown model; valid: {', '.join(MODELS)}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            bad("seed", "must be a non-negative integer")
+        if not isinstance(self.steps, int) or self.steps < 0:
+            bad("steps", "must be a non-negative integer")
+        if self.feedback not in ("teacher", "closed"):
+            bad("feedback", "must be 'teacher' or 'closed'")
+        if self.hidden < 1:
+            bad("hidden", "must be >= 1")
+        if not 1 <= self.ens_period <= 48:
+            bad("ens_period", "must be in [1, 48]")
+        if self.input_noise < 0 or self.ridge < 0 or self.washout < 0:
+            bad("input_noise" if self.input_noise < 0 else "ridge" if self.ridge < 0 else "washout", "must be >= 0")
+        if self.checkpoint_every < 1:
+            bad("checkpoint_every", "must be >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - fields
+        if unknown:
+            raise InvalidConfigError(f"unknown config keys {sorted(unknown)}")
+        d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**d)

@@ -1,0 +1,89 @@
+"""Training per Algorithm 1 and App. C: BPTT through the reservoir in ``lax.scan``, batched over demos.
+
+The optimiser is AdamW (weight decay 1e-4) after global-norm clipping (1.0), with a linear
+warmup 1e-7 -> 1e-3 over 10 steps and a cosine decay to 1e-5 over the next 2000. It is
+handed only the ``nnx.Param`` state, so the fixed reservoir is never updated (this is what
+``nnx.Optimizer(model, tx, wrt=nnx.Param)`` does, written functionally so the step jits
+with the fixed arrays as arguments and can be vmapped over reservoirs in the grid search).
+
+Tricks beyond the paper, both off by default (see docs/results.md):
+``feedback="closed"`` feeds the model its own last predicted point as the next window's
+input (gradient stopped through the feedback), which is exactly what it sees when
+drawing; ``input_noise`` adds Gaussian noise to every input, teaching it to correct drift.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import nnx
+
+from esl_mjx.run_config import RunConfig
+
+__all__ = ["TrainState", "make_schedule", "make_optimizer", "loss_fn", "make_train_step", "init_train_state"]
+
+
+class TrainState(NamedTuple):
+    step: jax.Array  # () int32
+    trainable: nnx.State
+    opt_state: optax.OptState
+    key: jax.Array  # PRNG key data (uint32) for the training noise
+
+
+def make_schedule(cfg: RunConfig) -> optax.Schedule:
+    """1e-7 -> 1e-3 (linear, 10 steps) -> 1e-5 (cosine, 2000 steps), then constant."""
+    return optax.warmup_cosine_decay_schedule(cfg.lr_init, cfg.lr_peak, cfg.warmup_steps,
+                                              cfg.warmup_steps + cfg.decay_steps, cfg.lr_end)
+
+
+def make_optimizer(cfg: RunConfig) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(cfg.clip_norm),
+                       optax.adamw(make_schedule(cfg), weight_decay=cfg.weight_decay))
+
+
+def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,
+            targets: jax.Array, key: jax.Array, closed: bool, noise: float) -> jax.Array:
+    """Mean squared error over all windows of all demos (Alg. 1), model units.
+
+    inputs (D, W, d) and targets (D, W, chunk, d) are normalised windows; the state starts at 0.
+    """
+    model = nnx.merge(graphdef, trainable, fixed)
+    keys = jax.random.split(key, inputs.shape[1])
+
+    def step(c, xs):
+        carry, prev_last, first = c
+        u_demo, k = xs
+        u = jnp.where(first | (not closed), u_demo, jax.lax.stop_gradient(prev_last))
+        u = u + noise * jax.random.normal(k, u.shape, u.dtype)
+        carry, y = model(carry, u)  # y (D, chunk, d)
+        return (carry, y[:, -1], jnp.zeros((), bool)), y
+
+    init = (model.initialize_carry(inputs.shape[:1]), inputs[:, 0], jnp.ones((), bool))
+    _, ys = jax.lax.scan(step, init, (jnp.swapaxes(inputs, 0, 1), keys))  # (W, D, chunk, d)
+    return jnp.mean((jnp.swapaxes(ys, 0, 1) - targets) ** 2)
+
+
+def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
+    """Pure ``(TrainState, fixed, inputs, targets) -> (TrainState, loss)``; jit or vmap it outside."""
+    tx = make_optimizer(cfg)
+    closed, noise = cfg.feedback == "closed", cfg.input_noise
+
+    def train_step(state: TrainState, fixed, inputs, targets):
+        key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
+        loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
+                                                  sub, closed, noise)
+        updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
+        trainable = optax.apply_updates(state.trainable, updates)
+        return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), loss
+
+    return train_step
+
+
+def init_train_state(cfg: RunConfig, trainable: nnx.State) -> TrainState:
+    """Step 0; the noise key derives from ``cfg.seed``."""
+    opt_state = make_optimizer(cfg).init(trainable)
+    key = jax.random.key_data(jax.random.fold_in(jax.random.key(cfg.seed), 1))
+    return TrainState(jnp.zeros((), jnp.int32), trainable, opt_state, key)

@@ -1,0 +1,7 @@
+"""Default config of the esl model (reservoir values: see docs/results.md, grid search)."""
+
+from esl_mjx.run_config import RunConfig
+
+
+def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
+    return RunConfig(model="esl", shape=shape, seed=seed)

@@ -1,0 +1,7 @@
+"""Default config of the esn model (reservoir values: see docs/results.md, grid search)."""
+
+from esl_mjx.run_config import RunConfig
+
+
+def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
+    return RunConfig(model="esn", shape=shape, seed=seed)
