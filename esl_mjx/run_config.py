@@ -35,7 +35,7 @@ class RunConfig:
     spectral_radius: float = 0.2
     leak: float = 0.25
     input_scale: float = 0.1
-    topology: str = "bernoulli"
+    topology: str = "fixed"  # k permutations (no ELL padding); "bernoulli" is the paper's sampling
     # Learnable layers (ESL, FF): hidden 48 puts the ESL at the ESN's parameter count (~0.48 M).
     hidden: int = 48
     # Optimiser (App. C): AdamW, clip 1.0, warmup-cosine 1e-7 -> 1e-3 -> 1e-5.
