@@ -1,0 +1,135 @@
+"""The paper's multi-task architecture (Fig. 1): one model draws every character.
+
+    pen u (..., 2) ─ MLP ───────────────┐ token 0 (..., d)
+    image (S, H, W, 1) ─ ResNet ────────┤ token 1 (S, 1, d)   (once per shape, not per step)
+                                        ▼
+              + token-type embedding ─ self-attention blocks ─ concat (..., 2d) ─ Linear ─ f_θ (..., N)
+    I(t) = W_in u + f_θ(u, image);  x(t) = (1-α) x + α tanh(I + W x);  chunk = g_θ(x) (..., 48, 2)
+
+:class:`MultiTaskConditioner` is the ``embed(u, task)`` module of the ESL engineer's
+:class:`~esl_mjx.esl.EchoStateLayer` (ESL) and :class:`~esl_mjx.feedforward.FeedForward`
+(FF, FF + ensembling); its ``task`` argument is the image token from :meth:`encode`, so
+the ResNet runs once per shape per training step and once per drawing. The ESN baseline
+has no learnable input map: it takes the task as a one-hot vector appended to ``u``
+(``W_in`` is (N, 2 + S)) and keeps the ridge readout.
+
+Every model is then a :class:`~esl_mjx.policy.Policy` over params
+``{"trainable", "fixed", "norm", "task"}`` where ``task`` is (S, 1, d) image tokens or
+(S, 1, S) one-hots, broadcast against positions (S, D, 2): one rollout draws all shapes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import nnx
+
+from esl_mjx import temporal_ensemble as te
+from esl_mjx.attention import AttentionStack
+from esl_mjx.esl import ChunkReadout, EchoStateLayer, Mlp
+from esl_mjx.esn import LinearReadout, ZeroEmbedding
+from esl_mjx.feedforward import FeedForward
+from esl_mjx.multitask_config import MultiTaskConfig
+from esl_mjx.policy import Params, Policy, split_model
+from esl_mjx.reservoir import build_reservoir
+from esl_mjx.resnet import ResNet
+from esl_mjx.windows import CHUNK, denormalise, normalise
+
+__all__ = ["MultiTaskConditioner", "build_multitask_model", "task_inputs", "model_inputs",
+           "make_multitask_policy", "init_multitask"]
+
+
+class MultiTaskConditioner(nnx.Module):
+    """``f_θ(u, T)`` of Fig. 1: pen MLP + character ResNet -> attention -> (..., N)."""
+
+    def __init__(self, n: int, d: int = 64, heads: int = 4, depth: int = 2,
+                 widths: tuple[int, ...] = (16, 32, 64), in_dim: int = 2, *, rngs: nnx.Rngs):
+        self.pen = Mlp((in_dim, d, d), rngs=rngs)
+        self.image = ResNet(1, widths, d, rngs=rngs)
+        self.token_type = nnx.Param(0.02 * jax.random.normal(rngs.params(), (2, d)))  # (2, d)
+        self.attention = AttentionStack(d, heads, depth, rngs=rngs)
+        self.out = nnx.Linear(2 * d, n, rngs=rngs)
+
+    def encode(self, images: jax.Array) -> jax.Array:
+        """Character images (..., H, W, 1) -> task tokens (..., d)."""
+        return self.image(images)
+
+    def __call__(self, u: jax.Array, task: jax.Array) -> jax.Array:
+        """u (..., in_dim), task tokens broadcastable to (..., d) -> learnt drive (..., N)."""
+        pen = self.pen(u)  # (..., d)
+        img = jnp.broadcast_to(task, pen.shape)  # (..., d)
+        tokens = jnp.stack([pen, img], axis=-2) + self.token_type[...]  # (..., 2, d)
+        tokens = self.attention(tokens)  # (..., 2, d)
+        return self.out(tokens.reshape(*tokens.shape[:-2], -1))  # (..., N)
+
+
+def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
+    """The cell of ``cfg.model`` for ``len(cfg.shapes)`` tasks; fixed parts drawn from ``cfg.seed``."""
+    n_tasks, run = len(cfg.shapes), cfg.run_config()
+    if cfg.model == "esn":
+        res = build_reservoir(cfg.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
+                              leak=run.leak, input_scale=run.input_scale, in_dim=2 + n_tasks,
+                              weight_range=run.weight_range, topology=run.topology)
+        return EchoStateLayer(res, ZeroEmbedding(run.n_nodes), LinearReadout(run.n_nodes, CHUNK, 2,
+                                                                              rngs=nnx.Rngs(0)))
+    rngs = nnx.Rngs(cfg.seed)
+    embed = MultiTaskConditioner(run.n_nodes, cfg.d_model, cfg.heads, cfg.depth, cfg.widths, rngs=rngs)
+    readout = ChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
+    if cfg.model in ("ff", "ff_ens"):
+        return FeedForward(embed, readout)
+    res = build_reservoir(cfg.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
+                          leak=run.leak, input_scale=run.input_scale, weight_range=run.weight_range,
+                          topology=run.topology)
+    return EchoStateLayer(res, embed, readout)
+
+
+def task_inputs(model_name: str, model: nnx.Module, images: jax.Array) -> jax.Array:
+    """The per-shape task input (S, 1, k): image tokens (k = d) or, for the ESN, one-hots (k = S)."""
+    if model_name == "esn":
+        return jnp.eye(images.shape[0], dtype=jnp.float32)[:, None, :]
+    return model.embed.encode(images)[:, None, :]
+
+
+def model_inputs(model_name: str, u: jax.Array, task: jax.Array) -> tuple[jax.Array, Any]:
+    """What the cell is called with: ``(u, task)``, or ``([u, one-hot], None)`` for the ESN."""
+    if model_name == "esn":
+        return jnp.concatenate([u, jnp.broadcast_to(task, (*u.shape[:-1], task.shape[-1]))], -1), None
+    return u, task
+
+
+def make_multitask_policy(cfg: MultiTaskConfig, graphdef: nnx.GraphDef) -> Policy:
+    """The closed-loop :class:`Policy` of ``cfg.model``; ``params["task"]`` from :func:`task_inputs`."""
+    name = cfg.model
+
+    def cell_init(params: Params, batch_shape):
+        return nnx.merge(graphdef, params["trainable"], params["fixed"]).initialize_carry(tuple(batch_shape))
+
+    def cell_step(params: Params, carry, position):
+        model = nnx.merge(graphdef, params["trainable"], params["fixed"])
+        u, task = model_inputs(name, normalise(position, params["norm"]), params["task"])
+        carry, y = model(carry, u, task)
+        return carry, denormalise(y, params["norm"])  # (..., 48, 2) dataset units
+
+    if name != "ff_ens":
+        return Policy(name, cell_init, cell_step, CHUNK)
+    run = cfg.run_config()
+    period, m = run.ens_period, run.ens_m
+    history = te.history_length(CHUNK, period)
+
+    def ens_init(params, batch_shape):
+        return cell_init(params, batch_shape), te.init_state(tuple(batch_shape), history, CHUNK, 2)
+
+    def ens_step(params, carry, position):
+        inner, ens = carry
+        inner, chunk = cell_step(params, inner, position)
+        ens, out = te.update(ens, chunk, period, m)
+        return (inner, ens), out
+
+    return Policy("ff_ens", ens_init, ens_step, period)
+
+
+def init_multitask(cfg: MultiTaskConfig) -> tuple[nnx.GraphDef, nnx.State, nnx.State]:
+    """A fresh model of ``cfg`` split into (graphdef, trainable, fixed)."""
+    return split_model(build_multitask_model(cfg))

@@ -1,0 +1,103 @@
+"""Evaluating a multi-task model: closed-loop drawings of every shape, metrics, latency.
+
+Every (shape, demo) pair is drawn from that demo's start point in one batched
+:func:`~esl_mjx.rollout.rollout` (positions (S, D, 2), task inputs (S, 1, k)) and
+compared with that demo: discrete Fréchet, velocity DTW and mean squared jerk, each with
+the shape's own ``dt``. The noise sweep repeats the drawing with Gaussian noise on the
+fed-back position (as the single-task run does). Latency is the wall time of one whole
+drawing of one character, image encoding included, on whatever device JAX runs on.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+
+from esl_mjx import lasa, metrics
+from esl_mjx.multitask import task_inputs
+from esl_mjx.policy import Params, Policy
+from esl_mjx.rollout import n_queries, rollout
+
+__all__ = ["make_params", "draw", "score", "evaluate_drawings", "drawing_latency_ms"]
+
+_frechet = jax.jit(jax.vmap(jax.vmap(metrics.frechet)))  # (S, D, n, 2) x (S, D, m, 2) -> (S, D)
+_dtw_velocity = jax.jit(jax.vmap(metrics.dtw_velocity, in_axes=(0, 0, None)))  # (D, n, 2) x (D, m, 2) -> (D,)
+_jerk = jax.jit(jax.vmap(metrics.mean_squared_jerk, in_axes=(0, None)))  # (D, n, 2) -> (D,)
+
+
+@functools.cache
+def _draw_fn(policy: Policy, queries: int):
+    """One jitted drawing function per (policy, length): repeated draws never recompile."""
+    return jax.jit(lambda p, s, k, n: rollout(policy, p, s, queries, k, n))
+
+
+def make_params(name: str, graphdef: nnx.GraphDef, trainable, fixed, norm, images: jax.Array) -> Params:
+    """Policy params with the task inputs (S, 1, k) computed once from ``images`` (S, H, H, 1)."""
+    model = nnx.merge(graphdef, trainable, fixed)
+    return {"trainable": trainable, "fixed": fixed, "norm": norm, "task": task_inputs(name, model, images)}
+
+
+def draw(policy: Policy, params: Params, starts: jax.Array, demo_len: int = 1000,
+         key: jax.Array | None = None, noise: float = 0.0) -> jax.Array:
+    """Drawings (S, D, 1 + Q·stride, 2) from starts (S, D, 2); jitted per policy."""
+    fn = _draw_fn(policy, n_queries(demo_len, policy.stride))
+    return fn(params, jnp.asarray(starts, jnp.float32), key if key is not None else jax.random.key(0),
+              jnp.float32(noise))
+
+
+def score(pred: np.ndarray, demos: np.ndarray, shapes: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Per (shape, demo) Fréchet, velocity DTW and jerk (S, D) in dataset units."""
+    pred, demos = jnp.asarray(pred), jnp.asarray(demos)
+    fr = np.asarray(_frechet(pred, demos))
+    dtw, jerk = np.zeros(fr.shape), np.zeros(fr.shape)
+    for i, s in enumerate(shapes):
+        dt = jnp.float32(lasa.load(s).dt)
+        dtw[i] = np.asarray(_dtw_velocity(pred[i], demos[i], dt))
+        jerk[i] = np.asarray(_jerk(pred[i], dt))
+    return {"frechet": fr, "dtw_velocity": dtw, "jerk": jerk}
+
+
+def evaluate_drawings(policy: Policy, params: Params, demos: np.ndarray, shapes: tuple[str, ...],
+                      noise_scales=(0.0,), noise_repeats: int = 1, seed: int = 0) -> dict[str, Any]:
+    """Draws every demo of ``demos`` (S, D, T, 2) from its start; metrics and the noise sweep."""
+    starts = demos[:, :, 0]
+    pred = np.asarray(draw(policy, params, starts, demos.shape[2]))
+    out = score(pred, demos, shapes)
+    sweep = {}
+    for scale in noise_scales:
+        vals = []
+        for r in range(noise_repeats if scale > 0 else 0):
+            key = jax.random.fold_in(jax.random.key(seed), r)
+            noisy = draw(policy, params, starts, demos.shape[2], key, scale)
+            vals.append(float(np.asarray(_frechet(noisy, jnp.asarray(demos))).mean()))
+        sweep[str(scale)] = float(np.mean(vals)) if vals else float(out["frechet"].mean())
+    return {"pred": pred, **out, "noise_sweep": sweep}
+
+
+def drawing_latency_ms(policy: Policy, name: str, graphdef: nnx.GraphDef, trainable, fixed, norm,
+                       image: jax.Array, start: jax.Array, repeats: int = 20) -> dict[str, float]:
+    """Median and min wall time (ms) of one drawing of one character: encode + 21 queries.
+
+    ``image`` (1, H, H, 1), ``start`` (2,). Compiled once before timing; results are
+    blocked on, so the time is the device's, not the dispatch's.
+    """
+    q = n_queries(1000, policy.stride)
+
+    def one(trainable, fixed, norm, image, start):
+        params = make_params(name, graphdef, trainable, fixed, norm, image)
+        return rollout(policy, params, start[None, None], q)  # (1, 1, 1 + Q·stride, 2)
+
+    fn = jax.jit(one)
+    jax.block_until_ready(fn(trainable, fixed, norm, image, start))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(trainable, fixed, norm, image, start))
+        times.append((time.perf_counter() - t) * 1e3)
+    return {"median_ms": float(np.median(times)), "min_ms": float(np.min(times)), "repeats": repeats}

@@ -1,0 +1,140 @@
+"""Training one model across shapes: data, the teacher-forced loss, the step, the ESN fit.
+
+Alg. 1 batched over shapes and demos: every step draws ``demos_per_step`` demos of every
+shape, so a batch is (S, D) sequences of 20 windows. Three things make it cheap on a CPU:
+
+1. The conditioner runs once per step outside the time loop: the image tokens (S, 1, d)
+   once per shape, and with teacher forcing the drive ``W_in u + f_θ(u, T)`` of all
+   (S, D, W) windows in one batched call, since it does not depend on the state.
+2. The time loop holds the reservoir alone, in a batch-last layout (N, B): the ELL gather
+   then reads rows of B contiguous floats (2.3x faster than the batch-first
+   :func:`~esl_mjx.reservoir.ell_matvec` at B = 10 on this CPU).
+3. BPTT keeps the leak path ``(1 - α) x(t-1)`` and the tanh but stops the gradient
+   through ``W x(t-1)`` (its Jacobian is ~αS = 0.05 of the leak's 0.75): no backward
+   gather. The forward pass is exact; ``tests/test_multitask.py`` bounds the gradient error.
+
+The optimiser is the single-task recipe (:func:`esl_mjx.training.make_optimizer`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx
+
+from esl_mjx import character_image, lasa
+from esl_mjx.esn import fit_readout
+from esl_mjx.multitask import model_inputs, task_inputs
+from esl_mjx.multitask_config import MultiTaskConfig
+from esl_mjx.reservoir import Reservoir
+from esl_mjx.training import TrainState, init_train_state, make_optimizer
+from esl_mjx.windows import WINDOW, Normaliser, fit_normaliser, make_windows, normalise
+
+__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "reservoir_scan", "chunks_teacher_forced",
+           "loss_fn", "make_train_step", "init_train_state", "fit_esn"]
+
+
+class MultiTaskData(NamedTuple):
+    """Everything a run trains and evaluates on; windows in model units."""
+
+    shapes: tuple[str, ...]
+    demos: np.ndarray  # (S, 7, 1000, 2) dataset units, every demo
+    train_ids: np.ndarray  # (S, D) demo indices used for training
+    inputs: jax.Array  # (S, D, W, 2) normalised window inputs of the training demos
+    targets: jax.Array  # (S, D, W, 48, 2)
+    images: jax.Array  # (S, H, H, 1)
+    norm: Normaliser
+
+
+def train_demo_ids(n_shapes: int, heldout: bool) -> np.ndarray:
+    """(S, 7) all demos, or (S, 6) without the 7th demo (index 6) of each shape."""
+    ids = np.arange(6 if heldout else 7)
+    return np.tile(ids, (n_shapes, 1))
+
+
+def prepare_data(cfg: MultiTaskConfig, heldout: bool = False) -> MultiTaskData:
+    """Loads the shapes, draws their images, fits one normaliser over all training demos."""
+    demos = np.stack([lasa.load(s).pos for s in cfg.shapes]).astype(np.float32)  # (S, 7, 1000, 2)
+    ids = train_demo_ids(len(cfg.shapes), heldout)
+    train = np.take_along_axis(demos, ids[:, :, None, None], axis=1)  # (S, D, 1000, 2)
+    norm = fit_normaliser(train)
+    s, d = train.shape[:2]
+    w = make_windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm), WINDOW)
+    images = character_image.check_images(character_image.character_images(cfg.shapes, cfg.image_size),
+                                          cfg.image_size)
+    return MultiTaskData(cfg.shapes, demos, ids, w.inputs.reshape(s, d, *w.inputs.shape[1:]),
+                         w.targets.reshape(s, d, *w.targets.shape[1:]), jnp.asarray(images), norm)
+
+
+def reservoir_scan(res: Reservoir, drive: jax.Array) -> jax.Array:
+    """States x(1..W) (W, ..., N) from x(0) = 0 for drives (W, ..., N); see the module docstring."""
+    w, batch, n = drive.shape[0], drive.shape[1:-1], drive.shape[-1]
+    d = drive.reshape(w, -1, n).swapaxes(1, 2)  # (W, N, B)
+    idx, val = res.w.indices, res.w.values  # (N, k)
+
+    def step(x, di):  # x (N, B)
+        wx = jnp.einsum("nkb,nk->nb", jax.lax.stop_gradient(x)[idx], val)  # W x(t-1), no gradient
+        x = (1 - res.leak) * x + res.leak * jnp.tanh(di + wx)
+        return x, x
+
+    _, xs = jax.lax.scan(step, jnp.zeros(d.shape[1:], drive.dtype), d)  # (W, N, B)
+    return xs.swapaxes(1, 2).reshape(w, *batch, n)
+
+
+def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, images: jax.Array) -> jax.Array:
+    """Predicted chunks (S, D, W, 48, 2) for window inputs (S, D, W, 2), model units."""
+    task = task_inputs(name, model, images)[:, None]  # (S, 1, 1, k): one encoding per shape
+    if name in ("ff", "ff_ens"):
+        return model.readout(jnp.tanh(model.embed(inputs, task)))
+    res = model.reservoir()
+    u, t = model_inputs(name, inputs, task)
+    drive = u @ res.w_in.T + model.embed(u, t)  # (S, D, W, N), all windows in one call
+    xs = reservoir_scan(res, jnp.moveaxis(drive, 2, 0))  # (W, S, D, N)
+    return model.readout(jnp.moveaxis(xs, 0, 2))
+
+
+def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name: str, inputs: jax.Array,
+            targets: jax.Array, images: jax.Array, key: jax.Array, noise: float) -> jax.Array:
+    """Mean squared error over all windows of all (shape, demo) sequences, model units."""
+    model = nnx.merge(graphdef, trainable, fixed)
+    inputs = inputs + noise * jax.random.normal(key, inputs.shape, inputs.dtype)
+    return jnp.mean((chunks_teacher_forced(model, name, inputs, images) - targets) ** 2)
+
+
+def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, demos_per_step: int):
+    """Pure ``(TrainState, fixed, inputs, targets, images) -> (TrainState, loss)``; jit it outside.
+
+    Each step draws ``demos_per_step`` of the D training demos of every shape (without
+    replacement); all D when ``demos_per_step >= D``.
+    """
+    tx = make_optimizer(cfg.run_config())
+
+    def train_step(state: TrainState, fixed, inputs, targets, images):
+        key, k_pick, k_noise = jax.random.split(jax.random.wrap_key_data(state.key), 3)
+        s, d = inputs.shape[:2]
+        if demos_per_step < d:
+            pick = jax.vmap(lambda k: jax.random.permutation(k, d)[:demos_per_step])(jax.random.split(k_pick, s))
+            inputs = jnp.take_along_axis(inputs, pick[:, :, None, None], axis=1)
+            targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
+        loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, cfg.model, inputs,
+                                                  targets, images, k_noise, cfg.input_noise)
+        updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
+        trainable = optax.apply_updates(state.trainable, updates)
+        return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), loss
+
+    return train_step
+
+
+def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float) -> nnx.Module:
+    """Ridge readout of the multi-task ESN on teacher-forced states of every training window.
+
+    The task enters as a one-hot appended to each input: inputs (S·D, W, 2 + S).
+    """
+    s, d, w = data.inputs.shape[:3]
+    onehot = jnp.broadcast_to(jnp.eye(s)[:, None, None, :], (s, d, w, s))
+    u = jnp.concatenate([data.inputs, onehot], axis=-1).reshape(s * d, w, 2 + s)
+    return fit_readout(model, u, data.targets.reshape(s * d, *data.targets.shape[3:]), lam)

@@ -1,0 +1,121 @@
+"""Train and evaluate one multi-task model (paper, Table 2) on a list of LASA shapes.
+
+    python -m train.lasa_multi --model {esl,esn,ff,ff_ens} --shapes {paper,all,S,C,...} \\
+        --seed N --workdir DIR [--steps N] [--no-heldout]
+
+Writes (atomically) ``DIR/config.json``, ``DIR/metrics.json`` and ``DIR/rollouts.npz``
+(``pred_<shape>`` (7, 1009, 2), ``demo_<shape>`` (7, 1000, 2), ``heldout_pred_<shape>``
+(1009, 2)); training resumes from the newest orbax checkpoint under ``DIR/ckpt*``.
+Configs are code: :func:`default_config`; the CLI only picks model, shapes, seed, steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+
+from esl_mjx import atomic_write
+from esl_mjx import multitask as mt
+from esl_mjx import multitask_checkpoint as ckpt
+from esl_mjx import multitask_training as mtt
+from esl_mjx.multitask_config import MultiTaskConfig, resolve_shapes
+from esl_mjx.multitask_eval import drawing_latency_ms, evaluate_drawings, make_params
+from esl_mjx.run_config import MODELS
+from eval.cli import run_cli, writable_dir
+
+__all__ = ["default_config", "train_model", "train_and_evaluate", "main"]
+
+
+def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, **kw) -> MultiTaskConfig:
+    """The multi-task run of the paper's App. C (full batch: all 7 demos of every shape per step)."""
+    return MultiTaskConfig(model=model, shapes=resolve_shapes(shapes), seed=seed, demos_per_step=7, **kw)
+
+
+def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, ckpt_dir: pathlib.Path, log=print):
+    """(graphdef, trainable, fixed) after training (or the ESN ridge fit), resuming from ``ckpt_dir``."""
+    graphdef, trainable, fixed = mt.init_multitask(cfg)
+    if cfg.model == "esn":
+        model = mtt.fit_esn(nnx.merge(graphdef, trainable, fixed), data, cfg.ridge)
+        return (*nnx.split(model, nnx.Param, ...),)
+    state = mtt.init_train_state(cfg.run_config(), trainable)
+    start = ckpt.latest_step(ckpt_dir)
+    if start is not None:
+        state = ckpt.restore(ckpt_dir, start, state)
+        log(f"resumed from step {start}")
+    step_fn = jax.jit(mtt.make_train_step(graphdef, cfg, cfg.demos_per_step))
+    loss, t0 = jnp.nan, time.time()
+    for i in range(int(state.step), cfg.steps):
+        state, loss = step_fn(state, fixed, data.inputs, data.targets, data.images)
+        if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:
+            ckpt.save(ckpt_dir, i + 1, state)
+        if i % 100 == 0 or i + 1 == cfg.steps:
+            log(f"step {i + 1}/{cfg.steps} loss {float(loss):.5f} ({time.time() - t0:.0f} s)")
+    return graphdef, state.trainable, fixed
+
+
+def _per_shape(shapes, values) -> dict[str, float]:
+    return {s: float(np.mean(v)) for s, v in zip(shapes, values)}
+
+
+def train_and_evaluate(cfg: MultiTaskConfig, workdir: str | pathlib.Path, log=print) -> dict:
+    """Trains (resumably), draws every demo of every shape closed-loop, writes metrics and rollouts."""
+    workdir = pathlib.Path(workdir)
+    ckpt.check_workdir(cfg, workdir)  # refuses another architecture's folder before any compute
+    t0 = time.time()
+    data = mtt.prepare_data(cfg)
+    graphdef, trainable, fixed = train_model(cfg, data, workdir / "ckpt", log)
+    train_s = time.time() - t0
+    policy = mt.make_multitask_policy(cfg, graphdef)
+    params = make_params(cfg.model, graphdef, trainable, fixed, data.norm, data.images)
+    ev = evaluate_drawings(policy, params, data.demos, cfg.shapes, cfg.noise_scales, cfg.noise_repeats, cfg.seed)
+    lat = drawing_latency_ms(policy, cfg.model, graphdef, trainable, fixed, data.norm, data.images[:1],
+                             jnp.asarray(data.demos[0, 0, 0]), cfg.latency_repeats)
+    arrays = {f"pred_{s}": ev["pred"][i] for i, s in enumerate(cfg.shapes)}
+    arrays.update({f"demo_{s}": data.demos[i] for i, s in enumerate(cfg.shapes)})
+    held = None
+    if cfg.heldout:  # leave-one-demo-out: train on demos 0-5, draw demo 6 from its start
+        hdata = mtt.prepare_data(cfg, heldout=True)
+        hg, ht, hf = train_model(cfg, hdata, workdir / "ckpt_heldout", log)
+        hparams = make_params(cfg.model, hg, ht, hf, hdata.norm, hdata.images)
+        held = evaluate_drawings(mt.make_multitask_policy(cfg, hg), hparams, data.demos[:, 6:7], cfg.shapes)
+        arrays.update({f"heldout_pred_{s}": held["pred"][i, 0] for i, s in enumerate(cfg.shapes)})
+    metrics = {
+        "model": cfg.model, "shapes": list(cfg.shapes), "seed": cfg.seed, "steps": cfg.steps,
+        "frechet_mean": float(ev["frechet"].mean()), "frechet_per_demo": ev["frechet"].tolist(),
+        "per_shape": _per_shape(cfg.shapes, ev["frechet"]),
+        "jerk_mean": float(ev["jerk"].mean()), "dtw_velocity_mean": float(ev["dtw_velocity"].mean()),
+        "latency_ms": lat["median_ms"], "latency": lat, "device": jax.devices()[0].device_kind,
+        "noise_sweep": ev["noise_sweep"],
+        "heldout_frechet_mean": None if held is None else float(held["frechet"].mean()),
+        "heldout_per_shape": None if held is None else _per_shape(cfg.shapes, held["frechet"]),
+        "train_seconds": train_s, "total_seconds": time.time() - t0,
+    }
+    atomic_write.write_npz(workdir / "rollouts.npz", **arrays)
+    atomic_write.write_json(workdir / "metrics.json", metrics)
+    log(f"{cfg.model} on {len(cfg.shapes)} shapes: Fréchet {metrics['frechet_mean']:.3f}, held-out "
+        f"{metrics['heldout_frechet_mean']}, latency {lat['median_ms']:.2f} ms")
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m train.lasa_multi", description=__doc__.splitlines()[0])
+    p.add_argument("--model", required=True, choices=MODELS)
+    p.add_argument("--shapes", default="paper", help="'paper' (10 letters), 'all' (30) or names, comma-separated")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workdir", required=True)
+    p.add_argument("--steps", type=int, default=None, help="training steps (default: the paper's 2010)")
+    p.add_argument("--no-heldout", action="store_true", help="skip the leave-one-demo-out model")
+    a = p.parse_args(argv)
+    extra = {} if a.steps is None else {"steps": a.steps}
+    cfg = default_config(a.model, a.shapes, a.seed, heldout=not a.no_heldout, **extra)  # validates first
+    train_and_evaluate(cfg, writable_dir(a.workdir, "--workdir"))
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_cli(main))
