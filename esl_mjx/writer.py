@@ -20,6 +20,7 @@ waypoint off the board region) raises ``unreachable``; flags are per arm and per
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -33,7 +34,7 @@ from esl_mjx.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.joint_noise import JointNoise, perturb
 
-__all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints"]
+__all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,6 +202,22 @@ class Writer:
             return s2, out
 
         return jax.lax.scan(body, state, waypoints)
+
+    def replay_one(self, params: WriterParams, rng: jax.Array, waypoints: jax.Array) -> Trace:
+        """Reset on ``waypoints[0]`` then :meth:`rollout` all of ``waypoints`` (T, 2)."""
+        return self.rollout(params, self.reset(params, rng, waypoints[0]), waypoints)[1]
+
+    @functools.cached_property
+    def replay(self):
+        """Jitted, batched :meth:`replay_one`: ``(params, rngs (B,), waypoints (B, T, 2)) -> Trace``
+        with (B, T, ...) leaves; compiled once per shape and shared by every caller."""
+        return jax.jit(jax.vmap(self.replay_one, in_axes=(None, 0, 0)))
+
+
+@functools.lru_cache(maxsize=8)
+def get_writer(config: WriterConfig | None = None) -> Writer:
+    """A shared :class:`Writer` per configuration (so compiled replays are reused)."""
+    return Writer(config)
 
 
 def check_waypoints(mapping: BoardMapping, waypoints) -> np.ndarray:

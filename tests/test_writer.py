@@ -1,0 +1,142 @@
+"""The MJX writer: MJX vs CPU MuJoCo, demo replay fidelity, noise, flags, determinism, grad."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+import robots
+from esl_mjx import lasa, writer
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.metrics import frechet
+
+B = 4  # one batch shape for every replay below: one compile
+
+
+@pytest.fixture(scope="module")
+def env():
+    return writer.get_writer(writer.default_config())
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return lasa.load("S").pos.astype(np.float32)  # (7, 1000, 2)
+
+
+def _frechet(pen, demo):  # (B, T, 2), (T, 2) -> (B,)
+    return np.asarray(jax.jit(jax.vmap(frechet, (0, None)))(jnp.asarray(pen), jnp.asarray(demo)))
+
+
+def test_same_controls_same_trajectory_on_mjx_and_cpu(env):
+    m = env.mj_model
+    rng = np.random.default_rng(0)
+    n_ctrl, sub = 60, env.config.substeps
+    ctrls = robots.HOME_QPOS + np.cumsum(rng.normal(0, 0.01, (n_ctrl, 7)), 0)  # (60, 7) smooth walk
+    d = mujoco.MjData(m)
+    d.qpos[:] = robots.HOME_QPOS
+    cpu = []
+    for u in ctrls:
+        d.ctrl[:] = u
+        for _ in range(sub):
+            mujoco.mj_step(m, d)
+        cpu.append(d.qpos.copy())
+
+    @jax.jit
+    def run(mx, ctrls):
+        d0 = mjx.make_data(mx).replace(qpos=jnp.asarray(robots.HOME_QPOS, jnp.float32))
+
+        def ctrl_step(d, u):
+            d, _ = jax.lax.scan(lambda d, _: (mjx.step(mx, d.replace(ctrl=u)), None), d, None, length=sub)
+            return d, d.qpos
+
+        return jax.lax.scan(ctrl_step, d0, ctrls)[1]
+
+    ours = np.asarray(run(mjx.put_model(m), jnp.asarray(ctrls, jnp.float32)))
+    assert np.abs(np.asarray(cpu) - robots.HOME_QPOS).max() > 0.05  # it really moved
+    np.testing.assert_allclose(ours, np.asarray(cpu), atol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def clean(env, demos):
+    """sigma = 0: two demos as they are, one with a NaN waypoint, one with an off-board one."""
+    wps = np.stack([demos[0], demos[1], demos[0].copy(), demos[0].copy()])  # (B, T, 2)
+    wps[2, 500] = np.nan
+    wps[3, 300] = [0.0, 90.0]  # 0.72 m forward: off the board
+    tr = env.replay(env.params(), jax.random.split(jax.random.key(0), B), jnp.asarray(wps))
+    return wps, jax.tree.map(np.asarray, tr)
+
+
+def test_replaying_a_demo_reproduces_it(clean, demos):
+    _, tr = clean
+    fr = _frechet(tr.pen[:2], demos[0]), _frechet(tr.pen[1:2], demos[1])
+    assert fr[0][0] < 0.5 and fr[1][0] < 0.5, fr
+    assert not tr.unreachable[:2].any() and not tr.invalid_waypoint[:2].any()
+    assert tr.ik_error[:2].max() < 1e-3
+    assert tr.pen.shape == (B, 1000, 2) and tr.qpos.shape == (B, 1000, 7)
+
+
+def test_bad_waypoints_are_flagged_never_nan(clean, demos):
+    _, tr = clean
+    assert np.all(np.isfinite(tr.pen)) and np.all(np.isfinite(tr.qpos))
+    assert tr.invalid_waypoint[2].nonzero()[0].tolist() == [500]
+    assert not tr.unreachable[2].any()
+    assert 300 in tr.unreachable[3].nonzero()[0].tolist()
+    assert _frechet(tr.pen[2:3], demos[0])[0] < 0.5  # the held target is harmless
+
+
+@pytest.fixture(scope="module")
+def noisy(env, demos):
+    wps = jnp.asarray(np.broadcast_to(demos[0], (B,) + demos[0].shape))
+    keys = jax.random.split(jax.random.key(1), B)
+    out = {}
+    for sigma in (0.0, 0.005, 0.01, 0.02):
+        out[sigma] = np.asarray(env.replay(env.params(qpos_noise=sigma), keys, wps).pen)
+    out["again"] = np.asarray(env.replay(env.params(qpos_noise=0.01), keys, wps).pen)
+    return out
+
+
+def test_degradation_is_monotone_in_sigma(noisy, demos):
+    means = [_frechet(noisy[s], demos[0]).mean() for s in (0.0, 0.005, 0.01, 0.02)]
+    assert all(a < b for a, b in zip(means, means[1:])), means
+    assert means[0] < 0.5 < means[-1]
+
+
+def test_noise_is_seeded(noisy):
+    np.testing.assert_array_equal(noisy[0.01], noisy["again"])  # same keys, same trace
+    assert np.abs(noisy[0.01][0] - noisy[0.01][1]).max() > 1e-3  # arms draw their own noise
+
+
+def test_ctrl_noise_perturbs_independently(env, demos):
+    p = env.params(qpos_noise=0.0, ctrl_noise=0.02)
+    assert float(p.noise.qpos_sigma) == 0.0 and float(p.noise.ctrl_sigma) == pytest.approx(0.02)
+    with pytest.raises(InvalidConfigError, match="-0.1"):
+        env.params(qpos_noise=-0.1)
+
+
+def test_invalid_config():
+    with pytest.raises(InvalidConfigError, match="multiple"):
+        writer.default_config(ctrl_dt=0.003)
+    with pytest.raises(InvalidConfigError, match="ik_iterations"):
+        writer.default_config(ik_iterations=0)
+
+
+@pytest.mark.slow
+def test_grad_through_rollout_matches_finite_differences(env, demos):
+    """Reverse mode through reset + scan(step) (IK + noise + physics); ~2-3 min to compile."""
+    p = env.params(qpos_noise=0.001)
+    wps = jnp.asarray(demos[0][:6])
+    s0 = jax.jit(env.reset)(p, jax.random.key(0), wps[0])
+
+    def loss(w):
+        _, tr = env.rollout(p, s0, w)
+        return jnp.sum(tr.pen[-1] * jnp.array([1.0, -0.5])) + jnp.sum(tr.pen[2])
+
+    vg = jax.jit(jax.value_and_grad(loss))
+    g = np.asarray(vg(wps)[1])
+    v = np.random.default_rng(0).normal(size=wps.shape).astype(np.float32)
+    eps = 0.05
+    fd = (vg(wps + eps * v)[0] - vg(wps - eps * v)[0]) / (2 * eps)
+    assert np.all(np.isfinite(g)) and np.abs(g).max() > 1e-3
+    np.testing.assert_allclose(float(np.sum(g * v)), float(fd), rtol=5e-2)
