@@ -47,7 +47,7 @@ class Episode(NamedTuple):
     rewards: np.ndarray  # (T,) task rewards in [0, 1]
     reference: np.ndarray  # (1000, 2) the episode's demonstration
     queries: int  # policy queries made
-    query_seconds: float  # wall time spent inside the policy
+    query_ms: np.ndarray  # (queries,) wall time of each query (the first one compiles)
 
 
 def load_run(run_dir: str | pathlib.Path) -> LoadedPolicy:
@@ -82,13 +82,12 @@ def drive(env, policy, params) -> Episode:
     ts = env.reset()
     carry = policy.init_carry(params, ())
     qpos, pen = [ts.observation["joint_positions"]], [ts.observation["pen_position"]]
-    waypoints, rewards, queries, seconds = [], [], 0, 0.0
+    waypoints, rewards, query_ms = [], [], []
     while not ts.last():
         t0 = time.perf_counter()
         carry, chunk = step(params, carry, jnp.asarray(ts.observation["pen_position"], jnp.float32))
         chunk = np.asarray(chunk, dtype=np.float64)[: policy.stride]  # (stride, 2)
-        seconds += time.perf_counter() - t0
-        queries += 1
+        query_ms.append(1e3 * (time.perf_counter() - t0))
         for waypoint in chunk:
             ts = env.step(waypoint)
             qpos.append(ts.observation["joint_positions"])
@@ -98,7 +97,7 @@ def drive(env, policy, params) -> Episode:
             if ts.last():
                 break
     return Episode(np.array(qpos), np.array(pen), np.array(waypoints), np.array(rewards),
-                   np.array(env.task.reference), queries, seconds)  # fmt: skip
+                   np.array(env.task.reference), len(query_ms), np.array(query_ms))  # fmt: skip
 
 
 def score(episode: Episode) -> dict[str, float]:
@@ -125,7 +124,8 @@ def evaluate(loaded: LoadedPolicy, shape: str, noise: float = 0.0, seed: int = 0
     episode = drive(env, loaded.policy, loaded.params)
     result = {"model": loaded.name, "shape": env.task.shape, "joint_noise": noise, "seed": seed, "demo": demo,
               "steps": len(episode.rewards), "queries": episode.queries, "wall_seconds": time.perf_counter() - t0,
-              "ms_per_query": 1e3 * episode.query_seconds / max(episode.queries, 1), **score(episode)}  # fmt: skip
+              "ms_per_query": float(np.median(episode.query_ms[1:] if episode.queries > 1 else episode.query_ms)),
+              **score(episode)}  # fmt: skip
     return episode, result
 
 

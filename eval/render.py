@@ -55,7 +55,7 @@ def render_video(qpos, out: str | None, *, ghost=None, png: str | None = None, w
     q = np.asarray(qpos, dtype=np.float64)
     n, steps = q.shape[:2]
     cols = cols or n
-    times = frame_times(steps, every)
+    times = frame_times(steps, every) if out else [steps - 1]  # a picture alone needs one frame
     shape = (height * -(-n // cols), width * cols)
     t0 = time.perf_counter()
     with InkRenderer(width, height, camera) as r:
