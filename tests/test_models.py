@@ -1,0 +1,166 @@
+"""ESL cell, FF, ESN ridge, temporal ensembling and the Policy interface, on tiny models."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import nnx
+
+from esl_mjx import esn, temporal_ensemble as te
+from esl_mjx.esl import Fixed
+from esl_mjx.policy import count_trainable, init_policy
+from esl_mjx.reservoir import ell_to_dense
+from esl_mjx.rollout import make_rollout, rollout
+from esl_mjx.run_config import RunConfig
+from esl_mjx.training import init_train_state, loss_fn, make_train_step
+from esl_mjx.windows import Normaliser
+
+TINY = dict(n_nodes=64, connectivity=0.1, hidden=8)
+NORM = Normaliser(jnp.array([1.0, -2.0]), jnp.asarray(10.0))
+
+
+def _policy(model, **kw):
+    return init_policy(RunConfig(model=model, **(TINY | kw)), NORM)
+
+
+def test_esl_cell_matches_numpy_reference():
+    pol, params, gd = _policy("esl")
+    layer = nnx.merge(gd, params["trainable"], params["fixed"])
+    res = layer.reservoir()
+    w, win = np.asarray(ell_to_dense(res.w)), np.asarray(res.w_in)
+    u = jnp.array([[0.3, -0.2]])
+    x0 = jnp.full((1, 64), 0.05)
+    x1, y = layer(x0, u)
+    ref = 0.75 * x0 + 0.25 * np.tanh(u @ win.T + layer.embed(u) + x0 @ w.T)
+    np.testing.assert_allclose(x1, ref, atol=1e-6)
+    assert y.shape == (1, 48, 2)
+    np.testing.assert_allclose(y, layer.readout(x1), atol=1e-6)
+
+
+def test_fixed_parts_are_not_params_and_never_change():
+    cfg = RunConfig(model="esl", **TINY, steps=2)
+    pol, params, gd = init_policy(cfg, NORM)
+    assert all(isinstance(v, Fixed) for v in jax.tree.leaves(params["fixed"], is_leaf=lambda v: isinstance(v, nnx.Variable)))
+    assert count_trainable(params) == (2 * 8 + 8 + 8 * 64 + 64) + (64 * 8 + 8 + 8 * 96 + 96)
+    state = init_train_state(cfg, params["trainable"])
+    step = jax.jit(make_train_step(gd, cfg))
+    x = jax.random.normal(jax.random.key(0), (3, 4, 2)) * 0.5
+    before = jax.tree.map(np.asarray, params["fixed"])
+    state2, loss = step(state, params["fixed"], x, jnp.zeros((3, 4, 48, 2)))
+    jax.tree.map(np.testing.assert_array_equal, before, jax.tree.map(np.asarray, params["fixed"]))
+    assert not np.allclose(jax.tree.leaves(state2.trainable)[0], jax.tree.leaves(state.trainable)[0])
+
+
+def test_bptt_gradient_matches_finite_differences():
+    jax.config.update("jax_enable_x64", True)
+    try:
+        pol, params, gd = _policy("esl")
+        tr, fx = jax.tree.map(lambda a: a.astype(jnp.float64) if a.dtype == jnp.float32 else a,
+                              (params["trainable"], params["fixed"]))
+        x = jax.random.normal(jax.random.key(1), (2, 5, 2), jnp.float64) * 0.5
+        t = jax.random.normal(jax.random.key(2), (2, 5, 48, 2), jnp.float64) * 0.1
+        f = lambda tr: loss_fn(tr, fx, gd, x, t, jax.random.key(0), False, 0.0)
+        g = jax.grad(f)(tr)
+        leaves, treedef = jax.tree.flatten(tr)
+        gl = jax.tree.leaves(g)
+        for li in (0, 1):  # the embedding's first layer: gradient flows back through the reservoir
+            e = np.zeros(leaves[li].shape)
+            e.flat[3] = 1e-6
+            plus = jax.tree.unflatten(treedef, [l + e if i == li else l for i, l in enumerate(leaves)])
+            minus = jax.tree.unflatten(treedef, [l - e if i == li else l for i, l in enumerate(leaves)])
+            fd = (f(plus) - f(minus)) / 2e-6
+            assert float(np.asarray(gl[li]).flat[3]) == pytest.approx(float(fd), rel=1e-5, abs=1e-10)
+    finally:
+        jax.config.update("jax_enable_x64", False)
+
+
+def test_ridge_matches_numpy_lstsq():
+    rng = np.random.default_rng(0)
+    for s, n in [(30, 80), (200, 20)]:  # dual and primal branches
+        x, y, lam = rng.normal(size=(s, n)), rng.normal(size=(s, 3)), 0.1
+        w, b = esn.ridge(x, y, lam)
+        xa = np.concatenate([x, np.ones((s, 1))], 1)
+        ref = np.linalg.lstsq(np.concatenate([xa, np.sqrt(lam) * np.eye(n + 1)]),
+                              np.concatenate([y, np.zeros((n + 1, 3))]), rcond=None)[0]
+        np.testing.assert_allclose(np.concatenate([w, b[None]]), ref, atol=1e-8)
+
+
+def test_esn_fit_washout_and_teacher_forced_fit():
+    pol, params, gd = _policy("esn")
+    layer = nnx.merge(gd, params["trainable"], params["fixed"])
+    x = jax.random.normal(jax.random.key(0), (4, 6, 2)) * 0.5
+    states = esn.harvest_states(layer, x)
+    y = jnp.einsum("dwn,nk->dwk", states, jax.random.normal(jax.random.key(1), (64, 96))).reshape(4, 6, 48, 2)
+    esn.fit_readout(layer, x, y, lam=1e-10, washout=2)
+    _, pred = layer(states[:, 3 - 1], x[:, 3])  # state after window 3, teacher forced
+    np.testing.assert_allclose(pred, y[:, 3], atol=2e-3)
+    with pytest.raises(Exception):
+        esn.fit_readout(layer, x, y, lam=1.0, washout=6)
+
+
+def test_ensemble_hand_computed():
+    m = 0.5
+    st = te.init_state((), history=3, chunk=4, dim=1)
+    outs = []
+    for v in (1.0, 2.0, 4.0):
+        st, out = te.update(st, jnp.full((4, 1), v) + jnp.arange(4.0)[:, None], period=2, m=m)
+        outs.append(out[:, 0])
+    # third query: point 0 is covered by chunk 2 (oldest, idx 2: 2+2=4) and chunk 3 (newest, idx 0: 4).
+    w0, w1 = 1.0, np.exp(-m)
+    np.testing.assert_allclose(outs[2][0], (w0 * 4.0 + w1 * 4.0) / (w0 + w1), rtol=1e-6)
+    np.testing.assert_allclose(outs[1][:2], (w0 * np.array([3.0, 4.0]) + w1 * np.array([2.0, 3.0])) / (w0 + w1), rtol=1e-6)
+    np.testing.assert_allclose(outs[2][2:], [6.0, 7.0])  # only the newest reaches that far
+
+
+def test_ensemble_zero_actions_are_valid():
+    st = te.init_state((), history=2, chunk=4, dim=1)
+    st, _ = te.update(st, jnp.zeros((4, 1)), period=2, m=0.0)
+    _, out = te.update(st, jnp.full((4, 1), 2.0), period=2, m=0.0)
+    np.testing.assert_allclose(out[:2, 0], [1.0, 1.0])  # a genuine zero action is averaged in
+
+
+@pytest.mark.parametrize("model", ["esl", "esn", "ff", "ff_ens"])
+def test_rollout_scan_matches_python_loop(model):
+    pol, params, gd = _policy(model, ens_period=16)
+    start = jnp.array([[5.0, 3.0], [-4.0, 1.0]])
+    out = rollout(pol, params, start, 4)
+    carry, pos, ref = pol.init_carry(params, (2,)), start, [start[:, None]]
+    for _ in range(4):
+        carry, chunk = pol.policy_step(params, carry, pos)
+        ref.append(chunk[:, : pol.stride])
+        pos = chunk[:, pol.stride - 1]
+    np.testing.assert_allclose(out, jnp.concatenate(ref, 1), atol=1e-5)
+    assert out.shape == (2, 1 + 4 * pol.stride, 2)
+
+
+def test_jitted_drawing_does_not_recompile():
+    pol, params, gd = _policy("esl")
+    draw = make_rollout(pol, 21)
+    start = jnp.zeros((1, 2))
+    draw(params, start, jax.random.key(0), 0.0)
+    start2, key2 = jax.block_until_ready((start + 1.0, jax.random.key(1)))
+    with jax.log_compiles():
+        import logging
+        records = []
+        handler = logging.Handler()
+        handler.emit = records.append
+        logging.getLogger("jax").addHandler(handler)
+        try:
+            draw(params, start2, key2, 0.5)
+        finally:
+            logging.getLogger("jax").removeHandler(handler)
+    assert not [r for r in records if "Compiling" in r.getMessage()]
+    assert draw._cache_size() == 1
+
+
+def test_grad_through_policy_in_scan():
+    pol, params, gd = _policy("esl")
+
+    def loss(trainable):
+        p = {**params, "trainable": trainable}
+        return jnp.sum(rollout(pol, p, jnp.ones((1, 2)), 3) ** 2)
+
+    g = jax.grad(loss)(params["trainable"])
+    assert all(np.isfinite(np.asarray(a)).all() for a in jax.tree.leaves(g))
+    assert any(np.abs(np.asarray(a)).max() > 0 for a in jax.tree.leaves(g))
