@@ -10,6 +10,7 @@ and the per-pair speed ratio are printed.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import platform
 import statistics
 import time
@@ -58,14 +59,18 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     a, b = demo_pairs()
     ours_s, compile_s, ours = time_ours(jnp.asarray(a), jnp.asarray(b), args.repeats)
-    k = max(1, min(args.oracle_pairs, len(a)))
-    oracle_s, oracle = time_oracle(a.astype(np.float64), b.astype(np.float64), k)
-    err = np.max(np.abs(ours[:k] - oracle) / np.maximum(oracle, 1e-9))
-    per_ours, per_oracle = ours_s / len(a), oracle_s / k
+    per_ours = ours_s / len(a)
     print(f"device: {jax.devices()[0].device_kind} ({platform.processor() or platform.machine()}), jax {jax.__version__}")
     print(f"{'what':<42}{'pairs':>7}{'total s':>10}{'ms/pair':>10}")
     print(f"{'esl_mjx frechet, jit+vmap (median)':<42}{len(a):>7}{ours_s:>10.3f}{per_ours * 1e3:>10.2f}")
     print(f"{'  (first call incl. compile)':<42}{len(a):>7}{compile_s:>10.3f}{'':>10}")
+    k = min(args.oracle_pairs, len(a))
+    if k <= 0 or importlib.util.find_spec("similaritymeasures") is None:
+        print("oracle skipped (similaritymeasures not installed or --oracle-pairs 0)")
+        return
+    oracle_s, oracle = time_oracle(a.astype(np.float64), b.astype(np.float64), k)
+    err = np.max(np.abs(ours[:k] - oracle) / np.maximum(oracle, 1e-9))
+    per_oracle = oracle_s / k
     print(f"{'similaritymeasures.frechet_dist':<42}{k:>7}{oracle_s:>10.3f}{per_oracle * 1e3:>10.2f}")
     print(f"speed ratio per pair (oracle / ours): {per_oracle / per_ours:.1f}x   max rel. difference: {err:.2e}")
 
