@@ -22,6 +22,7 @@ __all__ = [
     "InvalidActionError",
     "CheckpointMissingError",
     "WorkdirError",
+    "BatchShardingError",
 ]
 
 
@@ -88,3 +89,7 @@ class CheckpointMissingError(EslMjxError, FileNotFoundError):
 
 class WorkdirError(EslMjxError, OSError):
     """A run directory that cannot be written, or that holds a run of another configuration."""
+
+
+class BatchShardingError(EslMjxError, ValueError):
+    """A batch that cannot be split evenly over the devices of a data-parallel mesh."""
