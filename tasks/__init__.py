@@ -4,10 +4,9 @@ One domain, ``panda_write`` (a Panda writing LASA shapes on a board, CPU MuJoCo 
 Task names are the 30 LASA spellings; aliases resolve (``"S"`` -> ``"Sshape"``).
 
 >>> import tasks
->>> env = tasks.load("panda_write", "S", task_kwargs={"random": 0, "time_limit": 0.05})
->>> ts = env.reset()
->>> sorted(ts.observation)[:3]
-['joint_positions', 'joint_velocities', 'pen_height']
+>>> env = tasks.load("panda_write", "S", task_kwargs={"random": 0, "action_space": "pen"})
+>>> env.task.shape, env.action_spec().shape, sorted(env.observation_spec())[:3]
+('Sshape', (2,), ['joint_positions', 'joint_velocities', 'pen_height'])
 >>> len(tasks.ALL_TASKS), tasks.ALL_TASKS[0]
 (30, ('panda_write', 'Angle'))
 """

@@ -94,7 +94,9 @@ class InkRenderer:
     def __init__(self, width: int = 320, height: int = 240, camera: str = "front",
                  style: InkStyle | None = None, board_height: float = robots.BOARD_HEIGHT):  # fmt: skip
         if not (0 < int(width) <= MAX_OFFSCREEN[0] and 0 < int(height) <= MAX_OFFSCREEN[1]):
-            raise InvalidConfigError(f"render size {width}x{height} must be within 1..{MAX_OFFSCREEN[0]}x{MAX_OFFSCREEN[1]}")
+            raise InvalidConfigError(
+                f"render size {width}x{height} must be within 1..{MAX_OFFSCREEN[0]}x{MAX_OFFSCREEN[1]}"
+            )
         self.model = compiled_model(visual_meshes=True)
         valid = (*CAMERAS, "board_cam")
         if camera not in valid:
@@ -103,7 +105,8 @@ class InkRenderer:
         self.style = style or InkStyle()
         self.board_height = float(board_height)
         self.data = mujoco.MjData(self.model)
-        self._renderer = mujoco.Renderer(self.model, self.height, self.width, max_geom=2 * self.style.max_segments + 500)
+        max_geom = 2 * self.style.max_segments + 500  # the scene's own ~70 geoms, ghost, ink
+        self._renderer = mujoco.Renderer(self.model, self.height, self.width, max_geom=max_geom)
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False

@@ -54,17 +54,18 @@ def run_story(workdir, *, shape: str = "Sshape", seed: int = 0, nodes: int = 100
     trained = train_and_evaluate(story_config(shape, seed, nodes, steps), wd / "train", progress=progress)
     t_train = time.perf_counter() - t0
     loaded = load_run(wd / "train")
-    deploy = {f"{sigma:g}": evaluate(loaded, shape, sigma, seed, demo=0, visual_meshes=True) for sigma in (0.0, noise)}
+    deploy = {f"{sigma:g}": evaluate(loaded, shape, sigma, seed, demo=0) for sigma in (0.0, noise)}
     t_deploy = time.perf_counter() - t0 - t_train
     episode = deploy[f"{noise:g}"][0]
-    video = render_video(episode.qpos[None], str(wd / "story.mp4"), ghost=_ghost(shape, 0), png=str(wd / "story.png"),
-                         width=width, height=height, every=every, progress=progress)  # fmt: skip
+    video = render_video(episode.qpos[None], str(wd / "story.mp4"), ghost=_ghost(shape, 0),
+                         png=str(wd / "story.png"), width=width, height=height, every=every, progress=progress)
     summary = {
         "shape": shape, "seed": seed, "nodes": nodes, "steps": steps, "joint_noise": noise,
         "train": {k: trained[k] for k in ("frechet_mean", "latency_ms", "train_seconds", "noise_sweep", "device")},
         "sim": {sigma: result for sigma, (_, result) in deploy.items()},
-        "video": {"path": str(wd / "story.mp4"), "png": str(wd / "story.png"), "width": width, "height": height, **video},
-        "seconds": {"train": t_train, "deploy": t_deploy, "render": video["seconds"], "total": time.perf_counter() - t0},
+        "video": {"path": str(wd / "story.mp4"), "png": str(wd / "story.png"), "size": [width, height], **video},
+        "seconds": {"train": t_train, "deploy": t_deploy, "render": video["seconds"],
+                    "total": time.perf_counter() - t0},
     }  # fmt: skip
     write_json(wd / "story.json", summary)
     return summary
