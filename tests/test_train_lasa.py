@@ -1,0 +1,55 @@
+"""CLI error paths (no compute) and a tiny end-to-end run: outputs, resume, load_policy."""
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from esl_mjx.checkpoint import load_policy
+from esl_mjx.errors import ArchitectureMismatchError, WorkdirError
+from esl_mjx.experiment import train_and_evaluate
+from esl_mjx.rollout import rollout
+from esl_mjx.run_config import RunConfig
+from train.lasa import main
+
+TINY = dict(n_nodes=64, connectivity=0.1, hidden=8, steps=4, checkpoint_every=2, noise_scales=(0.0, 1.0),
+            noise_repeats=1, latency_repeats=2)
+
+
+@pytest.mark.parametrize("argv", [
+    ["--model", "lstm", "--shape", "S", "--workdir", "x"],
+    ["--model", "esl", "--shape", "Q", "--workdir", "{tmp}/a"],
+    ["--model", "esl", "--shape", "S", "--seed", "-1", "--workdir", "{tmp}/b"],
+    ["--model", "esl", "--shape", "S", "--steps", "-5", "--workdir", "{tmp}/c"],
+    ["--model", "esl", "--shape", "S", "--workdir", "/proc/no_such_dir/x"],
+])
+def test_cli_user_errors_exit_nonzero_one_line(argv, tmp_path, capsys):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    try:
+        rc = main(argv)
+    except SystemExit as e:
+        rc = e.code
+    err = capsys.readouterr().err.strip()
+    assert rc != 0 and err.startswith("error:") and len(err.splitlines()) == 1
+
+
+def test_tiny_run_outputs_resume_and_load(tmp_path):
+    cfg = RunConfig(model="esl", shape="LShape", **TINY)
+    m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
+    for k in ("model", "shape", "seed", "frechet_mean", "frechet_per_demo", "jerk_mean", "dtw_velocity_mean",
+              "latency_ms", "device", "noise_sweep"):
+        assert k in m
+    assert set(m["noise_sweep"]) == {"0.0", "1.0"} and len(m["frechet_per_demo"]) == 7
+    r = np.load(tmp_path / "run" / "rollouts.npz")
+    assert r["pred"].shape == (7, 1009, 2) and r["demo"].shape == (7, 1000, 2)
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["steps"] == 4
+    # resume: more steps continue from step 4
+    m2 = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(steps=6))), tmp_path / "run", progress=False)
+    assert m2["steps"] == 6
+    policy, params, cfg2 = load_policy(tmp_path / "run")
+    pred = rollout(policy, params, jnp.asarray(r["demo"][:, 0], jnp.float32), 21)
+    assert cfg2.steps == 6 and pred.shape == (7, 1009, 2)
+    with pytest.raises(ArchitectureMismatchError):
+        load_policy(tmp_path / "run", expect_model="esn")
+    with pytest.raises(WorkdirError):  # another config in the same workdir
+        train_and_evaluate(RunConfig(model="ff", shape="LShape", **TINY), tmp_path / "run", progress=False)
