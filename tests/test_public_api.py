@@ -1,0 +1,40 @@
+"""Every public name of esl_mjx resolves, and each module's __all__ is honest."""
+
+import importlib
+import pkgutil
+import subprocess
+import sys
+
+import esl_mjx
+
+
+def test_every_exported_name_imports():
+    for name in esl_mjx.__all__:
+        assert getattr(esl_mjx, name) is not None, name
+
+
+def test_every_module_all_names_exist():
+    for info in pkgutil.iter_modules(esl_mjx.__path__):
+        if info.name.startswith("_"):
+            continue
+        mod = importlib.import_module(f"esl_mjx.{info.name}")
+        assert hasattr(mod, "__all__"), f"esl_mjx.{info.name} has no __all__"
+        missing = [n for n in mod.__all__ if not hasattr(mod, n)]
+        assert not missing, f"esl_mjx.{info.name}.__all__ names missing objects: {missing}"
+
+
+def test_unknown_attribute_is_attribute_error():
+    try:
+        esl_mjx.no_such_name  # noqa: B018
+    except AttributeError as e:
+        assert "no_such_name" in str(e)
+    else:
+        raise AssertionError("expected AttributeError")
+
+
+def test_import_is_light_and_sets_the_cpu_flag():
+    code = "import os, sys, esl_mjx; print('jax' in sys.modules, 'mujoco' in sys.modules, os.environ.get('XLA_FLAGS', ''))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PATH": "/usr/bin:/bin"}).stdout.split()
+    assert out[:2] == ["False", "False"]
+    assert "--xla_cpu_use_fusion_emitters=false" in out[2:]
