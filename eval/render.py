@@ -34,6 +34,8 @@ from tasks.video_file import VideoFile, write_png
 
 __all__ = ["frame_times", "render_video", "load_qpos", "main"]
 
+_BOARD = BoardAffine.from_mapping(BoardMapping())  # the default mapping of the suite and the writer
+
 
 def frame_times(steps: int, every: int) -> list[int]:
     """Indices of the qpos rows shown: 0, every, 2 every, ..., always ending on ``steps - 1``."""
@@ -81,8 +83,9 @@ class _NoVideo:
         pass
 
 
-def load_qpos(path: str) -> np.ndarray:
-    """``qpos`` of an ``.npz`` as (levels, batch, T, 7) (fewer leading axes are added)."""
+def load_qpos(path: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """``qpos`` of an ``.npz`` as (levels, batch, T, 7) (fewer leading axes are added), and
+    its ``demo`` (T, 2) in LASA units when the file has one (``eval.sim_replay`` writes it)."""
     p = pathlib.Path(path)
     if not p.is_file():
         raise InvalidConfigError(f"--qpos file {path!r} does not exist")
@@ -90,11 +93,14 @@ def load_qpos(path: str) -> np.ndarray:
         if "qpos" not in z:
             raise InvalidConfigError(f"--qpos file {path!r} has no 'qpos' array (keys: {', '.join(z.files)})")
         q = np.asarray(z["qpos"], dtype=np.float64)
+        demo = np.asarray(z["demo"], dtype=np.float64) if "demo" in z else None
     while q.ndim < 4:
         q = q[None]
     if q.ndim != 4 or q.shape[-1] != 7 or q.shape[2] < 2 or not np.all(np.isfinite(q)):
         raise InvalidConfigError(f"--qpos must be finite (levels, batch, T, 7) with T >= 2, got {q.shape}")
-    return q
+    if demo is not None and (demo.ndim != 2 or demo.shape[-1] != 2):
+        raise InvalidConfigError(f"--qpos file's 'demo' must be (T, 2), got {demo.shape}")
+    return q, demo
 
 
 def _ghost(shape: str | None, demo: int | None) -> np.ndarray | None:
@@ -102,7 +108,7 @@ def _ghost(shape: str | None, demo: int | None) -> np.ndarray | None:
     if shape is None:
         return None
     pos = np.asarray(lasa.load(shape).pos)  # (7, 1000, 2)
-    return BoardAffine.from_mapping(BoardMapping()).to_board(pos if demo is None else pos[demo : demo + 1])
+    return _BOARD.to_board(pos if demo is None else pos[demo : demo + 1])
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -110,7 +116,8 @@ def _parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", help="training run directory: render the policy driving the task")
     src.add_argument("--qpos", help="npz with qpos (levels, batch, T, 7): render a tiled replay")
-    p.add_argument("--shape", default=None, help="LASA shape (task); required with --run, ghost with --qpos")
+    p.add_argument("--shape", default=None,
+                   help="LASA shape (task); required with --run; with --qpos ghosts its 7 demos (default: the file's demo)")
     p.add_argument("--out", default=None, help="output video (.mp4)")
     p.add_argument("--png", default=None, help="also write the final frame (.png)")
     p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) with --run")
@@ -157,9 +164,10 @@ def main(argv: list[str] | None = None) -> None:
         stats = render_video(episode.qpos[None], args.out, ghost=_ghost(shape, args.demo), **common)
         print(f"frechet={result['frechet']:.3f} mean_reward={result['mean_reward']:.3f}", end=" ")
     else:
-        q = load_qpos(args.qpos)[:, : args.tiles]  # (levels, tiles, T, 7)
-        stats = render_video(q.reshape(-1, *q.shape[2:]), args.out, ghost=_ghost(shape, None),
-                             cols=q.shape[1], **common)  # fmt: skip
+        q, demo = load_qpos(args.qpos)
+        q = q[:, : args.tiles]  # (levels, tiles, T, 7)
+        ghost = _ghost(shape, None) if shape else None if demo is None else _BOARD.to_board(demo)[None]
+        stats = render_video(q.reshape(-1, *q.shape[2:]), args.out, ghost=ghost, cols=q.shape[1], **common)
     wrote = " ".join(p for p in (args.out, args.png) if p)
     print(f"wrote {wrote}: {stats['frames']} frames, {stats['fps']:.1f} frames/s")
 

@@ -98,9 +98,10 @@ def test_video_roundtrip_and_atomicity(tmp_path):
 
 def test_qpos_cli_writes_tiled_video_and_png(tmp_path, s_qpos, capsys):
     npz = tmp_path / "sim_rollouts.npz"
-    np.savez(npz, qpos=np.stack([s_qpos[:9], s_qpos[:9]])[None])  # (1 level, 2 batch, 9, 7)
+    # As eval.sim_replay writes it: qpos (1 level, 2 batch, 9, 7) and the demo (ghosted).
+    np.savez(npz, qpos=np.stack([s_qpos[:9], s_qpos[:9]])[None], demo=lasa.load("S").pos[0])
     out, png = tmp_path / "b.mp4", tmp_path / "b.png"
-    argv = ["--qpos", str(npz), "--shape", "S", "--out", str(out), "--png", str(png),
+    argv = ["--qpos", str(npz), "--out", str(out), "--png", str(png),
             "--width", "96", "--height", "64", "--every", "4"]
     assert run_cli(render_cli.main, argv) == 0
     import mediapy
