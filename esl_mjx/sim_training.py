@@ -1,0 +1,134 @@
+"""End-to-end gradients through the simulator: MJX physics, the JAX IK and the reservoir.
+
+The loss of one arm is the time-aligned squared error of its pen trace against the
+demonstration it started from, in model units (dataset units / the normaliser's scale)::
+
+    L_arm = mean_{t < P} | (pen_t - demo_t) / scale |^2          # P = drawn points compared
+
+(no soft-DTW/Fréchet-aligned term: the kinematic model already follows the demo's
+timing, and the trace is compared point for point). Reverse mode runs through the whole
+drawing (BPTT over every policy query and control step) w.r.t. ``params["trainable"]``
+only; the fixed reservoir, ``W_in``, leak, normaliser and MJX model are arguments that
+receive no gradient. ``remat=True`` wraps each policy query in ``jax.checkpoint``.
+
+Why MJX is reverse-differentiable here (ENVIRONMENT.md pitfall 3; set by
+``robots.build_spec`` and ``WriterConfig(contacts=False)``): contacts and joint-limit
+constraints are disabled, so the constraint solver has no rows and no ``while_loop``;
+``opt.iterations = 1`` (``ls_iterations = 4``) bounds it anyway; the integrator is
+``implicitfast``; substeps and IK iterations are ``lax.scan`` of fixed length.
+
+NaN safety: gradients are taken *per arm* (``vmap(value_and_grad)``), and an arm that
+diverged (non-finite pen/qpos/loss, or the writer's unreachable / invalid-waypoint
+flags) is dropped with ``jnp.where`` before the batch reduction, so its loss and
+gradient are exactly zero and NaNs never reach the sum. The count is reported.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.policy import Policy
+from esl_mjx.sim_loop import closed_loop
+from esl_mjx.windows import Normaliser
+
+__all__ = ["SimBatch", "SimSetup", "TrainingState", "make_batch", "trace_loss", "arm_loss", "loss_fn",
+           "train_step", "init_training_state"]
+
+
+@struct.dataclass
+class SimBatch:
+    """A flat batch of arms (shard it along axis 0)."""
+
+    key: jax.Array  # (B, 2) uint32 PRNG key data, one per arm (joint noise)
+    start: jax.Array  # (B, 2) LASA start point of each arm's demo
+    demo: jax.Array  # (B, P, 2) the demo each arm is scored against (first P points)
+
+
+class SimSetup(NamedTuple):
+    """Static half of a train step (hashable: pass it as a static argument of ``jit``)."""
+
+    policy: Policy
+    writer: Any  # a Writer (or any object with its pure reset/step)
+    tx: optax.GradientTransformation
+    queries: int  # policy queries per drawing
+    remat: bool = True  # jax.checkpoint per policy query
+
+
+@struct.dataclass
+class TrainingState:
+    """Everything that changes during training (a pytree; checkpointed)."""
+
+    step: jax.Array  # () int32
+    trainable: Any  # nnx.State of the nnx.Param leaves
+    opt_state: optax.OptState
+    key: jax.Array  # (2,) uint32 PRNG key data (batch noise keys derive from it)
+
+
+def make_batch(demos: np.ndarray, batch: int, points: int, key: jax.Array) -> SimBatch:
+    """Arm ``i`` draws demo ``i % D`` with its own noise key; demos (D, T, 2) -> a :class:`SimBatch`."""
+    demos = np.asarray(demos, np.float32)
+    if demos.ndim != 3 or demos.shape[-1] != 2 or not 2 <= points <= demos.shape[1]:
+        raise InvalidConfigError(f"need demos (D, T, 2) with 2 <= points <= T, got {demos.shape}, points={points!r}")
+    if batch < 1:
+        raise InvalidConfigError(f"batch must be >= 1, got {batch!r}")
+    idx = np.arange(batch) % demos.shape[0]
+    keys = jax.random.key_data(jax.random.split(key, batch))
+    return SimBatch(key=keys, start=jnp.asarray(demos[idx, 0]), demo=jnp.asarray(demos[idx, :points]))
+
+
+def trace_loss(pen: jax.Array, demo: jax.Array, norm: Normaliser) -> jax.Array:
+    """Time-aligned mean squared error, model units: pen (>= P, 2) vs demo (P, 2) -> ()."""
+    err = (pen[: demo.shape[0]] - demo) / norm.scale  # (P, 2)
+    return jnp.mean(jnp.sum(err**2, axis=-1))
+
+
+def arm_loss(trainable, params, wparams, key, start, demo, setup: SimSetup):
+    """Loss of one arm and its validity: ``(loss (), valid () bool)``."""
+    p = {**params, "trainable": trainable}
+    tr = closed_loop(setup.policy, setup.writer, p, wparams, jax.random.wrap_key_data(key), start,
+                     setup.queries, setup.remat)
+    loss = trace_loss(tr.pen, demo, params["norm"])
+    return loss, tr.valid & jnp.isfinite(loss)
+
+
+def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
+    """Masked batch loss and gradient: ``(loss, grads, metrics)``; diverged arms contribute exactly 0.
+
+    ``params`` holds ``"fixed"`` and ``"norm"`` (its ``"trainable"`` entry is ignored).
+    """
+    per_arm = jax.vmap(jax.value_and_grad(arm_loss, has_aux=True), in_axes=(None, None, None, 0, 0, 0, None))
+    (losses, valid), grads = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo, setup)
+    n_valid = jnp.sum(valid)
+    denom = jnp.maximum(n_valid, 1).astype(losses.dtype)
+    loss = jnp.sum(jnp.where(valid, losses, 0.0)) / denom
+
+    def reduce(g):  # (B, ...) -> (...), masked before the sum
+        mask = valid.reshape(valid.shape + (1,) * (g.ndim - 1))
+        return jnp.sum(jnp.where(mask, g, 0.0), axis=0) / denom.astype(g.dtype)
+
+    grads = jax.tree.map(reduce, grads)
+    metrics = dict(loss=loss, valid_arms=n_valid, diverged_arms=valid.shape[0] - n_valid,
+                   grad_norm=optax.global_norm(grads))
+    return loss, grads, metrics
+
+
+def train_step(state: TrainingState, params, wparams, batch: SimBatch, setup: SimSetup):
+    """One AdamW step on the masked end-to-end loss: ``(state, metrics)``. Jit it outside
+    (``static_argnames="setup"``); ``batch`` may be sharded over devices."""
+    _, grads, metrics = loss_fn(state.trainable, params, wparams, batch, setup)
+    updates, opt_state = setup.tx.update(grads, state.opt_state, state.trainable)
+    trainable = optax.apply_updates(state.trainable, updates)
+    return TrainingState(step=state.step + 1, trainable=trainable, opt_state=opt_state, key=state.key), metrics
+
+
+def init_training_state(trainable, tx: optax.GradientTransformation, seed: int) -> TrainingState:
+    """Step 0 with a fresh optimiser state; the batch key derives from ``seed``."""
+    key = jax.random.key_data(jax.random.fold_in(jax.random.key(seed), 6))
+    return TrainingState(step=jnp.zeros((), jnp.int32), trainable=trainable, opt_state=tx.init(trainable), key=key)

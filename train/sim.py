@@ -1,0 +1,228 @@
+"""Train a policy for the simulated Panda: kinematic (LASA data only) or end to end through MJX.
+
+    python -m train.sim --shape S --mode {kinematic,end_to_end} --batch N --noise SIGMA --seed N
+        --workdir DIR [--steps N] [--init-run DIR] [--model esl] [--model-xml PATH] [--gpu]
+
+``kinematic`` trains on the LASA windows with the ESL engineer's recipe
+(:func:`esl_mjx.experiment.train_and_evaluate`, Alg. 1), then deploys on the arm.
+``end_to_end`` fine-tunes ``--init-run`` (or trains from scratch) through the closed loop
+on the arm: the loss of :mod:`esl_mjx.sim_training`, BPTT through MJX + IK + reservoir,
+AdamW + clip 1.0, the batch of arms sharded over every device (:mod:`esl_mjx.data_parallel`).
+Either way ``DIR`` is a run directory that :func:`esl_mjx.checkpoint.load_policy` reads
+(``config.json`` + orbax ``checkpoints/``), plus ``sim_config.json``, ``sim_metrics.json``
+(scores on the arm) and TensorBoard scalars under ``tb/``. Rerunning resumes.
+``--seed 0,1,2`` with ``{seed}`` in ``--workdir``/``--init-run`` trains several seeds in
+one process (one compile). User errors exit with status 2 and one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+import time
+
+import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
+from esl_mjx.errors import EslMjxError, InvalidConfigError, WorkdirError
+from train.sim_configs import MODES, SimConfig, build_writer, default_config, gpu_config
+
+__all__ = ["train_and_evaluate", "main"]
+
+_SETUPS: dict = {}  # structure key -> SimSetup: seeds of one architecture share one compile
+
+
+def _prepare(config: SimConfig, wd: pathlib.Path) -> None:
+    from esl_mjx.atomic_write import write_json
+
+    path = wd / "sim_config.json"
+    if path.is_file():
+        old = json.loads(path.read_text())
+        for k in ("model", "shape", "seed", "mode", "batch", "points"):
+            if old.get(k) != getattr(config, k):
+                raise WorkdirError(f"{str(wd)!r} holds a sim run with {k}={old.get(k)!r}, not {getattr(config, k)!r}")
+    write_json(path, config.to_dict())
+
+
+def _run_config(config: SimConfig):
+    from train.configs import get_config
+
+    cfg = get_config(config.model, config.shape, config.seed)
+    over = {k: v for k, v in (("steps", config.lasa_steps), ("n_nodes", config.n_nodes)) if v is not None}
+    return dataclasses.replace(cfg, **over)
+
+
+def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> dict:
+    import jax
+    import numpy as np
+    from tensorboardX import SummaryWriter
+    from tqdm import tqdm
+
+    from esl_mjx import lasa
+    from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
+    from esl_mjx.data_parallel import check_batch, make_mesh, replicate, shard_batch
+    from esl_mjx.policy import init_policy
+    from esl_mjx.sim_loop import sim_queries
+    from esl_mjx.sim_training import SimSetup, TrainingState, init_training_state, make_batch, train_step
+    from esl_mjx.training import TrainState, make_optimizer
+    from esl_mjx.windows import fit_normaliser
+
+    mesh = make_mesh()
+    check_batch(config.batch, mesh)  # before any compute
+    data = lasa.load(config.shape)
+    if config.init_run:
+        policy, params, rcfg = load_policy(config.init_run, expect_model=config.model)
+        if lasa.resolve_name(rcfg.shape) != data.name:
+            raise InvalidConfigError(f"--init-run {config.init_run!r} was trained on {rcfg.shape!r}, not {data.name!r}")
+    else:
+        rcfg = _run_config(config)
+        policy, params, _ = init_policy(rcfg, fit_normaliser(data.pos))
+    prepare_workdir(wd, rcfg)
+    tx = make_optimizer(dataclasses.replace(
+        rcfg, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak, lr_end=config.lr_end,
+        warmup_steps=config.warmup_steps, decay_steps=max(config.steps - config.warmup_steps, 1),
+        weight_decay=config.weight_decay, clip_norm=config.clip_norm))
+    queries = sim_queries(config.points, policy.stride)
+    skey = (rcfg.model, rcfg.n_nodes, rcfg.hidden, rcfg.ens_period, id(writer), queries, config.remat,
+            config.lr_peak, config.steps, config.warmup_steps)
+    setup = _SETUPS.setdefault(skey, SimSetup(policy, writer, tx, queries, config.remat))
+    state = init_training_state(params["trainable"], tx, config.seed)
+    store = CheckpointStore(wd)
+    if store.latest_step() is not None:
+        saved = store.restore(checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
+                                              params["norm"]))
+        s, params = saved["state"], {**params, "norm": saved["norm"]}
+        state = TrainingState(step=s.step, trainable=s.trainable, opt_state=s.opt_state, key=s.key)
+    shared = replicate({"fixed": params["fixed"], "norm": params["norm"]}, mesh)
+    wparams = replicate(writer.params(qpos_noise=config.noise, ctrl_noise=config.ctrl_noise), mesh)
+    state = replicate(state, mesh)
+    step_fn = jax.jit(train_step, static_argnames="setup", donate_argnums=0)
+    tb = SummaryWriter(str(wd / "tb"))
+    start, arm_steps = int(state.step), config.batch * queries * policy.stride
+    bar = tqdm(range(start, config.steps), initial=start, total=config.steps, disable=not progress,
+               desc=f"e2e {rcfg.model} {data.name} seed {config.seed}", dynamic_ncols=True)
+    t0, history, diverged = time.perf_counter(), [], 0
+    for i in bar:
+        key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
+        batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
+        ts = time.perf_counter()
+        state, m = step_fn(state, shared, wparams, batch, setup=setup)
+        m = {k: float(v) for k, v in m.items()}
+        rate = arm_steps / (time.perf_counter() - ts)
+        history.append(m["loss"])
+        diverged += int(m["diverged_arms"])
+        bar.set_postfix(loss=f"{m['loss']:.3e}", arm_steps_s=f"{rate:.3g}", diverged=diverged)
+        for k, v in {**m, "arm_steps_per_s": rate}.items():
+            tb.add_scalar(f"train/{k}", v, i + 1)
+        if (i + 1) % config.checkpoint_every == 0 or i + 1 == config.steps:
+            store.save(i + 1, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
+                                              params["norm"]))
+    if store.latest_step() is None:
+        store.save(0, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
+                                      params["norm"]))
+    store.close()
+    tb.close()
+    params = {**params, "trainable": jax.device_get(state.trainable)}
+    return dict(policy=policy, params=params, cfg=rcfg, data=data, loss_history=history,
+                diverged_arms=diverged, train_seconds=time.perf_counter() - t0, steps=int(state.step))
+
+
+def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: bool = True) -> dict:
+    """Trains (or resumes) ``config`` in ``workdir``, scores it on the arm, writes ``sim_metrics.json``.
+
+    ``writer`` defaults to :func:`train.sim_configs.build_writer` of ``config.model_xml``.
+    """
+    from esl_mjx import lasa
+    from esl_mjx.atomic_write import write_json
+    from esl_mjx.checkpoint import load_policy
+    from esl_mjx.data_parallel import maybe_initialize_distributed
+    from esl_mjx.experiment import train_and_evaluate as train_lasa
+    from eval.sim import evaluate_policy
+
+    maybe_initialize_distributed()
+    writer = writer if writer is not None else build_writer(config.model_xml)
+    wd = pathlib.Path(workdir).absolute()
+    wd.mkdir(parents=True, exist_ok=True)
+    _prepare(config, wd)
+    if config.mode == "kinematic":
+        t0 = time.perf_counter()
+        lasa_metrics = train_lasa(_run_config(config), wd, progress=progress)
+        policy, params, rcfg = load_policy(wd)
+        out = dict(policy=policy, params=params, cfg=rcfg, data=lasa.load(config.shape), loss_history=[],
+                   diverged_arms=0, train_seconds=time.perf_counter() - t0, steps=lasa_metrics["steps"],
+                   lasa_frechet=lasa_metrics.get("frechet_mean"))
+    else:
+        out = _end_to_end(config, wd, writer, progress)
+    data = out["data"]
+    scores = evaluate_policy(out["policy"], out["params"], out["cfg"], writer, data.pos, data.dt,
+                             config.eval_noise, config.eval_repeats, config.eval_len, config.seed)
+    metrics = dict(model=config.model, mode=config.mode, shape=data.name, seed=config.seed, batch=config.batch,
+                   noise=config.noise, points=config.points, steps=out["steps"],
+                   train_seconds=out["train_seconds"], loss_history=out["loss_history"],
+                   diverged_arms=out["diverged_arms"], eval=scores,
+                   **({"lasa_frechet": out["lasa_frechet"]} if "lasa_frechet" in out else {}))
+    write_json(wd / "sim_metrics.json", metrics)
+    return metrics
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise InvalidConfigError(f"--seed must be an integer or a comma-separated list, got {text!r}") from None
+    if not seeds or min(seeds) < 0:
+        raise InvalidConfigError(f"--seed needs non-negative integers, got {text!r}")
+    return seeds
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.sim", description=__doc__.splitlines()[0])
+    p.add_argument("--shape", required=True)
+    p.add_argument("--mode", required=True, choices=MODES)
+    p.add_argument("--model", default="esl")
+    p.add_argument("--batch", type=int, default=None)
+    p.add_argument("--noise", type=float, default=None)
+    p.add_argument("--seed", default="0")
+    p.add_argument("--workdir", required=True)
+    p.add_argument("--steps", type=int, default=None, help="end-to-end steps (kinematic: LASA steps)")
+    p.add_argument("--points", type=int, default=None, help="pen points per drawing (1000: whole demo)")
+    p.add_argument("--init-run", default=None)
+    p.add_argument("--model-xml", default=None)
+    p.add_argument("--gpu", action="store_true", help="start from gpu_config() instead of the CPU default")
+    p.add_argument("--no-remat", action="store_true")
+    p.add_argument("--compilation-cache", default=None, help="persistent XLA cache directory")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        from esl_mjx.lasa import resolve_name
+
+        if args.compilation_cache:
+            import jax
+
+            jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
+        seeds = _seeds(args.seed)
+        if len(seeds) > 1 and ("{seed}" not in args.workdir or (args.init_run and "{seed}" not in args.init_run)):
+            raise InvalidConfigError("several --seed values need '{seed}' in --workdir (and --init-run)")
+        base = (gpu_config if args.gpu else default_config)(model=args.model, shape=resolve_name(args.shape),
+                                                            mode=args.mode, model_xml=args.model_xml)
+        over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points).items() if v is not None}
+        if args.steps is not None:
+            over["steps" if args.mode == "end_to_end" else "lasa_steps"] = args.steps
+        base = dataclasses.replace(base, remat=not args.no_remat, **over)
+        writer = build_writer(args.model_xml)
+        for seed in seeds:
+            init = args.init_run.format(seed=seed) if args.init_run else None
+            cfg = dataclasses.replace(base, seed=seed, init_run=init)
+            m = train_and_evaluate(cfg, args.workdir.format(seed=seed), writer=writer, progress=not args.no_progress)
+            fr = "  ".join(f"σ={k}: {v['frechet_mean']:.3f}" for k, v in m["eval"].items())
+            print(f"{m['model']} {m['mode']} {m['shape']} seed {seed}: arm Fréchet {fr} "
+                  f"({m['steps']} steps, {m['train_seconds']:.0f} s, {m['diverged_arms']} diverged arms)")
+    except EslMjxError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""Configs as code for ``train.sim`` / ``eval.sim``: :class:`SimConfig`, CPU and GPU defaults.
+
+``default_config()`` is small enough for this 2-core CPU (a 97-point drawing, 4 arms,
+a few steps); ``gpu_config()`` is the H100 study (full 1000-point drawings, 64 arms).
+Joint noise ``noise`` is the writer's ``qpos_noise`` (rad, added to the simulated joint
+positions at every control step); ``ctrl_noise`` is off unless set.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.run_config import MODELS
+
+__all__ = ["MODES", "SimConfig", "default_config", "gpu_config", "build_writer"]
+
+MODES = ("kinematic", "end_to_end")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Every knob of one ``train.sim`` run."""
+
+    model: str = "esl"
+    shape: str = "Sshape"
+    seed: int = 0
+    mode: str = "end_to_end"
+    batch: int = 4  # arms per step (demo i % 7, each its own noise key)
+    noise: float = 0.01  # rad, joint-position noise during training
+    ctrl_noise: float = 0.0  # rad, actuator-target noise
+    points: int = 97  # pen points compared per drawing (1000: the whole demo)
+    steps: int = 3  # end-to-end gradient steps
+    lasa_steps: int | None = None  # kinematic training steps (None: train.configs default, 2010)
+    n_nodes: int | None = None  # reservoir size override for from-scratch smoke runs
+    # Optimiser: the paper's recipe (AdamW, clip 1.0), warmup-cosine at a fine-tuning peak.
+    lr_peak: float = 1e-4
+    lr_end: float = 1e-5
+    warmup_steps: int = 2
+    weight_decay: float = 1e-4
+    clip_norm: float = 1.0
+    remat: bool = True  # jax.checkpoint per policy query
+    checkpoint_every: int = 10
+    # Evaluation on the arm after training.
+    eval_noise: tuple[float, ...] = (0.0, 0.01)
+    eval_repeats: int = 1  # noise samples per demo
+    eval_points: int | None = None  # None: same as ``points``
+    init_run: str | None = None  # kinematic run to fine-tune (end_to_end)
+    model_xml: str | None = None  # stripped standalone writer XML (no Menagerie)
+
+    def __post_init__(self):
+        def bad(name, why):
+            raise InvalidConfigError(f"SimConfig.{name}={getattr(self, name)!r}: {why}")
+        if self.model not in MODELS:
+            bad("model", f"valid: {', '.join(MODELS)}")
+        if self.mode not in MODES:
+            bad("mode", f"valid: {', '.join(MODES)}")
+        for name in ("batch", "points", "checkpoint_every", "eval_repeats"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < (2 if name == "points" else 1):
+                bad(name, "must be a positive integer (points >= 2)")
+        if not isinstance(self.steps, int) or self.steps < 0 or self.seed < 0:
+            bad("steps" if self.seed >= 0 else "seed", "must be a non-negative integer")
+        if not (self.noise >= 0 and self.ctrl_noise >= 0 and all(s >= 0 for s in self.eval_noise)):
+            bad("noise", "noise scales must be >= 0")
+        if not (self.clip_norm > 0 and self.lr_peak > 0):
+            bad("clip_norm" if not self.clip_norm > 0 else "lr_peak", "must be > 0")
+
+    @property
+    def eval_len(self) -> int:
+        return self.eval_points or self.points
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SimConfig:
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+def default_config(**overrides) -> SimConfig:
+    """The CPU smoke configuration (a few minutes here), with ``overrides`` applied."""
+    return dataclasses.replace(SimConfig(), **overrides)
+
+
+def gpu_config(**overrides) -> SimConfig:
+    """The H100 study: whole drawings, 64 arms, 40 end-to-end steps, eval at 5 noise levels."""
+    base = SimConfig(batch=64, points=1000, steps=40, warmup_steps=4, checkpoint_every=20,
+                     eval_noise=(0.0, 0.005, 0.01, 0.02, 0.05), eval_repeats=4)
+    return dataclasses.replace(base, **overrides)
+
+
+def build_writer(model_xml: str | None = None, **writer_overrides):
+    """The writer: from a stripped standalone XML if given, else Menagerie (cached)."""
+    from esl_mjx import writer
+
+    wcfg = writer.default_config(**writer_overrides)
+    if model_xml is None:
+        return writer.get_writer(wcfg)
+    import mujoco
+
+    try:
+        mj = mujoco.MjModel.from_xml_path(str(model_xml))
+    except (ValueError, OSError) as e:
+        raise InvalidConfigError(f"cannot load --model-xml {str(model_xml)!r}: {e}") from None
+    return writer.Writer(wcfg, mj_model=mj)
