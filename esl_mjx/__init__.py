@@ -31,15 +31,19 @@ _EXPORTS: dict[str, str] = {
     # models under one interface
     "RunConfig": "run_config", "Policy": "policy", "init_policy": "policy", "load_policy": "checkpoint",
     "build_esn": "esn", "fit_readout": "esn", "build_feedforward": "feedforward",
-    "rollout": "rollout", "make_rollout": "rollout", "train_and_evaluate": "experiment",
+    "make_rollout": "rollout", "train_and_evaluate": "experiment",
     # multi-task
-    "MultiTaskConfig": "multitask_config", "character_image": "character_image",
+    "MultiTaskConfig": "multitask_config", "character_images": "character_image",
     # the simulated writer
     "BoardMapping": "board", "Writer": "writer", "WriterConfig": "writer", "MinkIK": "mink_ik",
     "closed_loop": "sim_loop",
 }  # fmt: skip
 
 __all__ = sorted([*_error_names, *_EXPORTS])
+
+
+# A name equal to a submodule's would shadow it (``from esl_mjx import rollout``): never export one.
+assert not set(_EXPORTS) & {m.split(":")[0] for m in _EXPORTS.values()}
 
 
 def __getattr__(name: str):

@@ -23,6 +23,14 @@ def test_every_module_all_names_exist():
         assert not missing, f"esl_mjx.{info.name}.__all__ names missing objects: {missing}"
 
 
+def test_no_export_shadows_a_submodule():
+    modules = {info.name for info in pkgutil.iter_modules(esl_mjx.__path__)}
+    assert not modules & set(esl_mjx.__all__)
+    from esl_mjx import character_image, rollout  # modules, not same-named functions
+
+    assert character_image.__name__ == "esl_mjx.character_image" and rollout.__name__ == "esl_mjx.rollout"
+
+
 def test_unknown_attribute_is_attribute_error():
     try:
         esl_mjx.no_such_name  # noqa: B018
