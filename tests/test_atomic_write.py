@@ -28,3 +28,14 @@ def test_failure_leaves_old_file_and_no_temporary(tmp_path):
     with pytest.raises(TypeError):
         atomic_write.write_json(tmp_path / "bad.json", {"f": object()})
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def test_permissions_follow_the_umask(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        atomic_write.write_text(tmp_path / "a.txt", "x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
