@@ -7,4 +7,5 @@ if [ ! -x .venv/bin/python ]; then python3.11 -m venv .venv; fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[dev]"
 WORKDIR="${1:-runs/demo}"
-.venv/bin/python -m eval.dataset --out "$WORKDIR"
+.venv/bin/python -m eval.dataset --out "$WORKDIR/dataset"
+.venv/bin/python -m train.story --workdir "$WORKDIR"
