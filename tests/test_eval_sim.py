@@ -1,0 +1,70 @@
+"""eval.sim: labels by model + mode, scores against esl_mjx.metrics on the same traces, JSON + PNG."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from esl_mjx import lasa, metrics, sim_loop
+from esl_mjx.checkpoint import load_policy
+from eval import sim as eval_sim
+from point_writer import PointWriter
+from train import sim
+from train.sim_configs import default_config
+
+SMALL = dict(n_nodes=64, points=49, batch=4, eval_noise=(0.0,), eval_points=49, noise=0.1)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    env = PointWriter()
+    root = tmp_path_factory.mktemp("runs")
+    kin, e2e, ff = root / "kin", root / "e2e", root / "ff"
+    sim.train_and_evaluate(default_config(mode="kinematic", lasa_steps=20, **SMALL), kin, writer=env, progress=False)
+    sim.train_and_evaluate(default_config(steps=2, init_run=str(kin), **SMALL), e2e, writer=env, progress=False)
+    sim.train_and_evaluate(default_config(model="ff", mode="kinematic", lasa_steps=20, **SMALL), ff, writer=env,
+                           progress=False)
+    return env, kin, e2e, ff
+
+
+def test_labels(runs):
+    _, kin, e2e, ff = runs
+    assert eval_sim.run_label(kin) == ("ESL (kinematic)", "kinematic")
+    assert eval_sim.run_label(e2e) == ("ESL (end to end)", "end_to_end")
+    assert eval_sim.run_label(ff) == ("FF", "kinematic")
+
+
+def test_scores_match_metrics_on_the_same_traces(runs, tmp_path):
+    env, kin, e2e, ff = runs
+    noise, points, repeats = [0.0, 0.3], 49, 2
+    res = eval_sim.evaluate_runs([kin, e2e, ff], "S", noise, repeats, points, env, seed=5)
+    assert set(res) == {"ESL (kinematic)", "ESL (end to end)", "FF"}
+    data = lasa.load("S")
+    policy, params, _ = load_policy(kin)
+    demos = data.pos.astype(np.float32)[:, :points]
+    idx = np.tile(np.arange(7), repeats)
+    keys = jax.random.split(jax.random.fold_in(jax.random.key(5), 1), len(idx))  # sigma index 1
+    tr = sim_loop.make_closed_loop(policy, env, 1)(params, env.params(0.3), keys, jnp.asarray(demos[idx, 0]))
+    fr = np.array([float(metrics.frechet(tr.pen[i], demos[j])) for i, j in enumerate(idx)])
+    jerk = np.mean([float(metrics.mean_squared_jerk(tr.pen[i], data.dt)) for i in range(len(idx))])
+    got = res["ESL (kinematic)"]["0.3"]
+    np.testing.assert_allclose(got["frechet_mean"], fr.mean(), rtol=1e-4)
+    np.testing.assert_allclose(got["frechet_std"], fr.std(), rtol=1e-3)
+    np.testing.assert_allclose(got["jerk"], jerk, rtol=1e-3)
+    assert got["frechet_mean"] != res["ESL (kinematic)"]["0"]["frechet_mean"] and got["diverged_arms"] == 0
+    eval_sim.plot_robustness(res, tmp_path / "r.png", "Sshape")
+    assert (tmp_path / "r.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_writes_json_and_png(runs, tmp_path, monkeypatch):
+    env, kin, e2e, _ = runs
+    monkeypatch.setattr("train.sim_configs.build_writer", lambda xml=None: env)
+    rc = eval_sim.main(["--runs", str(kin), str(e2e), "--shape", "S", "--noise", "0,0.2", "--workdir",
+                        str(tmp_path), "--repeats", "1", "--points", "49"])
+    assert rc == 0
+    out = json.loads((tmp_path / "sim_eval.json").read_text())
+    assert out["noise"] == [0.0, 0.2] and set(out["results"]["ESL (end to end)"]) >= {"0", "0.2", "runs"}
+    assert (tmp_path / "sim_robustness.png").is_file()
+    assert eval_sim.main(["--runs", str(kin), "--shape", "S", "--noise", "0,-1", "--workdir", str(tmp_path)]) == 2

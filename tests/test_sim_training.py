@@ -1,0 +1,115 @@
+"""End-to-end gradients: jax.grad vs finite differences, exact masking of diverged arms, training."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from esl_mjx import lasa, sim_training
+from esl_mjx.policy import init_policy
+from esl_mjx.run_config import RunConfig
+from esl_mjx.training import make_optimizer
+from esl_mjx.windows import fit_normaliser
+from point_writer import PointWriter
+
+POINTS = 97
+
+
+@pytest.fixture(scope="module")
+def setup():
+    demos = lasa.load("S").pos.astype(np.float32)
+    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
+    policy, params, _ = init_policy(cfg, fit_normaliser(demos))
+    env = PointWriter()
+    s = sim_training.SimSetup(policy, env, make_optimizer(cfg), 2, True)
+    lf = jax.jit(sim_training.loss_fn, static_argnames="setup")
+    return dict(demos=demos, params=params, env=env, setup=s, lf=lf, wp=env.params(0.1))
+
+
+def _flat(tree):
+    return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(tree)])
+
+
+def test_grad_matches_finite_differences(setup):
+    s, p = setup, setup["params"]
+    batch = sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(0))
+    loss, g, _ = s["lf"](p["trainable"], p, s["wp"], batch, setup=s["setup"])
+    leaves, treedef = jax.tree.flatten(p["trainable"])
+    ks = jax.random.split(jax.random.key(7), len(leaves))
+    v = jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
+    eps = 1e-3
+    lp = s["lf"](jax.tree.map(lambda a, b: a + eps * b, p["trainable"], v), p, s["wp"], batch, setup=s["setup"])[0]
+    lm = s["lf"](jax.tree.map(lambda a, b: a - eps * b, p["trainable"], v), p, s["wp"], batch, setup=s["setup"])[0]
+    fd = float(lp - lm) / (2 * eps)
+    ad = float(_flat(g) @ _flat(v))
+    assert abs(ad) > 1e-2
+    np.testing.assert_allclose(ad, fd, rtol=2e-2)
+
+
+def test_diverged_arm_is_masked_exactly(setup):
+    s, p = setup, setup["params"]
+    demos = s["demos"].copy()
+    demos[3] += np.array([5000.0, 0.0], np.float32)  # arm 3 starts far away: inf/NaN within 2 steps
+    batch = sim_training.make_batch(demos, 4, POINTS, jax.random.key(1))
+    good = jax.tree.map(lambda x: x[:3], batch)
+    loss, g, m = s["lf"](p["trainable"], p, s["wp"], batch, setup=s["setup"])
+    loss3, g3, m3 = s["lf"](p["trainable"], p, s["wp"], good, setup=s["setup"])
+    assert int(m["diverged_arms"]) == 1 and int(m["valid_arms"]) == 3 and int(m3["diverged_arms"]) == 0
+    assert bool(jnp.all(jnp.isfinite(_flat(g)))) and np.isfinite(float(loss))
+    np.testing.assert_allclose(float(loss), float(loss3), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(_flat(g)), np.asarray(_flat(g3)), rtol=1e-5, atol=1e-8)
+    # Without the mask the same arm poisons everything: the per-arm gradient really is NaN.
+    per_arm = jax.vmap(jax.grad(lambda t, k, st, d: sim_training.arm_loss(t, p, s["wp"], k, st, d, s["setup"])[0]),
+                       in_axes=(None, 0, 0, 0))
+    raw = per_arm(p["trainable"], batch.key, batch.start, batch.demo)
+    assert not bool(jnp.all(jnp.isfinite(_flat(jax.tree.map(lambda x: x[3], raw)))))
+
+
+def test_remat_gives_the_same_gradient(setup):
+    s, p = setup, setup["params"]
+    batch = sim_training.make_batch(s["demos"], 2, POINTS, jax.random.key(2))
+    g1 = s["lf"](p["trainable"], p, s["wp"], batch, setup=s["setup"])[1]
+    g0 = s["lf"](p["trainable"], p, s["wp"], batch, setup=s["setup"]._replace(remat=False))[1]
+    np.testing.assert_allclose(np.asarray(_flat(g1)), np.asarray(_flat(g0)), rtol=1e-4, atol=1e-7)
+
+
+def test_training_lowers_the_loss_and_leaves_the_reservoir_alone(setup):
+    s, p = setup, setup["params"]
+    tx = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(3e-3, weight_decay=1e-4))
+    st = s["setup"]._replace(tx=tx)
+    state = sim_training.init_training_state(p["trainable"], tx, 0)
+    batch = sim_training.make_batch(s["demos"], 4, POINTS, jax.random.key(3))
+    step = jax.jit(sim_training.train_step, static_argnames="setup")
+    losses = []
+    for _ in range(8):
+        state, m = step(state, p, s["wp"], batch, setup=st)
+        losses.append(float(m["loss"]))
+    assert losses[-1] < 0.7 * losses[0], losses
+    assert int(state.step) == 8
+    assert jax.tree.structure(state.trainable) == jax.tree.structure(p["trainable"])
+
+
+@pytest.mark.slow
+def test_mjx_grad_matches_finite_differences():
+    """Through MJX + IK + reservoir (tiny ESL, one query of 48 control steps): ~8 min to compile here."""
+    from esl_mjx import writer
+
+    demos = lasa.load("S").pos.astype(np.float32)
+    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
+    policy, params, _ = init_policy(cfg, fit_normaliser(demos))
+    env = writer.get_writer(writer.default_config())
+    st = sim_training.SimSetup(policy, env, make_optimizer(cfg), 1, True)
+    wp = env.params(qpos_noise=0.002)
+    batch = sim_training.make_batch(demos, 2, 49, jax.random.key(0))
+    vg = jax.jit(lambda t: sim_training.loss_fn(t, params, wp, batch, st)[:2])
+    loss, g = vg(params["trainable"])
+    leaves, treedef = jax.tree.flatten(params["trainable"])
+    ks = jax.random.split(jax.random.key(7), len(leaves))
+    v = jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
+    eps = 3e-3
+    lp = vg(jax.tree.map(lambda a, b: a + eps * b, params["trainable"], v))[0]
+    lm = vg(jax.tree.map(lambda a, b: a - eps * b, params["trainable"], v))[0]
+    fd, ad = float(lp - lm) / (2 * eps), float(_flat(g) @ _flat(v))
+    assert abs(ad) > 1e-3 and np.all(np.isfinite(np.asarray(_flat(g))))
+    np.testing.assert_allclose(ad, fd, rtol=5e-2)

@@ -1,0 +1,133 @@
+"""train.sim: resumable end-to-end run, kinematic run, sharded == single-device, typed batch error."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from esl_mjx.checkpoint import load_policy
+from esl_mjx.errors import BatchShardingError, InvalidConfigError
+from point_writer import PointWriter
+from train import sim
+from train.sim_configs import default_config
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SMALL = dict(n_nodes=64, points=49, batch=4, eval_noise=(0.0, 0.5), eval_points=49, noise=0.1)
+
+
+def _events(wd):
+    return list((wd / "tb").glob("events.out.tfevents.*"))
+
+
+def _scalars(path):
+    """(tag, step, value) of a TensorBoard event file (TFRecord framing, tensorboardX protos)."""
+    import struct
+
+    from tensorboardX.proto import event_pb2
+
+    data, i = pathlib.Path(path).read_bytes(), 0
+    while i < len(data):
+        (n,) = struct.unpack("<Q", data[i : i + 8])
+        ev = event_pb2.Event.FromString(data[i + 12 : i + 12 + n])
+        i += 12 + n + 4
+        for v in ev.summary.value:
+            yield v.tag, ev.step, v.simple_value
+
+
+def test_end_to_end_run_is_resumable_and_loadable(tmp_path):
+    env = PointWriter()
+    wd = tmp_path / "e2e"
+    m = sim.train_and_evaluate(default_config(steps=3, checkpoint_every=3, **SMALL), wd, writer=env, progress=False)
+    assert m["steps"] == 3 and len(m["loss_history"]) == 3 and m["diverged_arms"] == 0
+    assert (wd / "checkpoints" / "3").is_dir() and _events(wd)
+    m2 = sim.train_and_evaluate(default_config(steps=5, checkpoint_every=3, **SMALL), wd, writer=env, progress=False)
+    assert m2["steps"] == 5 and len(m2["loss_history"]) == 2  # resumed at 3, not restarted
+    policy, params, cfg = load_policy(wd)
+    assert cfg.model == "esl" and cfg.n_nodes == 64
+    saved = json.loads((wd / "sim_metrics.json").read_text())
+    assert set(saved["eval"]) == {"0", "0.5"} and saved["mode"] == "end_to_end"
+    tags = {}
+    for f in _events(wd):
+        for tag, step, value in _scalars(f):
+            tags.setdefault(tag, []).append((step, value))
+    assert [s for s, _ in sorted(tags["train/loss"])] == [1, 2, 3, 4, 5]
+    np.testing.assert_allclose([v for _, v in sorted(tags["train/loss"])], m["loss_history"] + m2["loss_history"],
+                               rtol=1e-6)
+    assert "train/arm_steps_per_s" in tags and "train/diverged_arms" in tags
+
+
+def test_kinematic_then_fine_tune_from_it(tmp_path):
+    env = PointWriter()
+    kin = tmp_path / "kin"
+    m = sim.train_and_evaluate(default_config(mode="kinematic", lasa_steps=30, **SMALL), kin, writer=env,
+                               progress=False)
+    assert m["mode"] == "kinematic" and m["steps"] == 30 and (kin / "metrics.json").is_file()
+    _, p_kin, _ = load_policy(kin)
+    e2e = tmp_path / "e2e"
+    sim.train_and_evaluate(default_config(steps=2, init_run=str(kin), **SMALL), e2e, writer=env, progress=False)
+    _, p_e2e, _ = load_policy(e2e)
+    a, b = (np.concatenate([np.ravel(x) for x in __import__("jax").tree.leaves(p["trainable"])])
+            for p in (p_kin, p_e2e))
+    assert 0 < np.abs(a - b).max() < 0.05  # fine-tuned from the kinematic weights, by small steps
+    with pytest.raises(InvalidConfigError, match="mode"):
+        default_config(mode="bogus")
+
+
+_SHARDED = r"""
+import sys; sys.path.insert(0, sys.argv[1])
+import jax, jax.numpy as jnp, numpy as np
+from point_writer import PointWriter
+from esl_mjx import lasa, sim_training
+from esl_mjx.data_parallel import make_mesh, replicate, shard_batch, check_batch
+from esl_mjx.errors import BatchShardingError
+from esl_mjx.policy import init_policy
+from esl_mjx.run_config import RunConfig
+from esl_mjx.training import make_optimizer
+from esl_mjx.windows import fit_normaliser
+assert len(jax.devices()) == 4, jax.devices()
+demos = lasa.load("S").pos.astype(np.float32)
+cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
+policy, params, _ = init_policy(cfg, fit_normaliser(demos))
+env = PointWriter()
+st = sim_training.SimSetup(policy, env, make_optimizer(cfg), 2, True)
+f = jax.jit(sim_training.loss_fn, static_argnames="setup")
+batch = sim_training.make_batch(demos, 8, 97, jax.random.key(0))
+out = []
+for mesh in (make_mesh(jax.devices()[:1]), make_mesh()):
+    b = shard_batch(batch, mesh)
+    loss, g, m = f(replicate(params["trainable"], mesh), replicate(params, mesh), replicate(env.params(0.1), mesh), b, setup=st)
+    out.append((float(loss), np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)])))
+    print("shards", len(b.start.sharding.device_set))
+np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-5)
+np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-4, atol=1e-7)
+try:
+    check_batch(6, make_mesh()); print("no error")
+except BatchShardingError as e:
+    print("typed:", e)
+print("loss", out[0][0], out[1][0])
+"""
+
+
+def test_sharded_loss_equals_single_device_on_4_cpu_devices():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4 --xla_cpu_use_fusion_emitters=false",
+               JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", _SHARDED, str(ROOT / "tests")], env=env, capture_output=True,
+                       text=True, timeout=300, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "shards 1" in r.stdout and "shards 4" in r.stdout
+    assert "typed: batch 6 is not a positive multiple of the 4 devices" in r.stdout
+
+
+def test_batch_not_divisible_is_refused_before_compute(tmp_path):
+    from esl_mjx.data_parallel import check_batch, make_mesh
+
+    mesh = make_mesh()
+    with pytest.raises(BatchShardingError, match="batch 0"):
+        check_batch(0, mesh)
+    r = subprocess.run([sys.executable, "-m", "train.sim", "--shape", "S", "--mode", "end_to_end", "--seed", "0,1",
+                        "--workdir", str(tmp_path / "x")], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 2 and "{seed}" in r.stderr
