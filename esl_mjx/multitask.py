@@ -85,10 +85,12 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     return EchoStateLayer(res, embed, readout)
 
 
-def task_inputs(model_name: str, model: nnx.Module, images: jax.Array) -> jax.Array:
-    """The per-shape task input (S, 1, k): image tokens (k = d) or, for the ESN, one-hots (k = S)."""
+def task_inputs(model_name: str, model: nnx.Module, images: jax.Array, first: int = 0) -> jax.Array:
+    """The task input (S, 1, k) of ``images`` (S, H, H, 1): image tokens (k = d) or, for the
+    ESN, one-hots of the shapes ``first .. first + S - 1`` of its task list (k = its ``W_in`` width - 2)."""
     if model_name == "esn":
-        return jnp.eye(images.shape[0], dtype=jnp.float32)[:, None, :]
+        n_tasks = model.w_in[...].shape[1] - 2
+        return jnp.eye(n_tasks, dtype=jnp.float32)[first : first + images.shape[0], None, :]
     return model.embed.encode(images)[:, None, :]
 
 

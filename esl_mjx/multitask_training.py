@@ -137,4 +137,4 @@ def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float) -> nnx.Module:
     s, d, w = data.inputs.shape[:3]
     onehot = jnp.broadcast_to(jnp.eye(s)[:, None, None, :], (s, d, w, s))
     u = jnp.concatenate([data.inputs, onehot], axis=-1).reshape(s * d, w, 2 + s)
-    return fit_readout(model, u, data.targets.reshape(s * d, *data.targets.shape[3:]), lam)
+    return fit_readout(model, u, data.targets.reshape(s * d, *data.targets.shape[2:]), lam)

@@ -1,0 +1,119 @@
+"""Multi-task architecture: attention vs NumPy, ResNet shapes, zero conditioner = plain ESL, reservoir scan."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import nnx
+
+from esl_mjx import multitask as mt
+from esl_mjx import multitask_training as mtt
+from esl_mjx.attention import AttentionBlock
+from esl_mjx.errors import InvalidConfigError, UnknownShapeError
+from esl_mjx.esl import EchoStateLayer
+from esl_mjx.esn import ZeroEmbedding
+from esl_mjx.multitask_config import MultiTaskConfig
+from esl_mjx.reservoir import build_reservoir, ell_to_dense, leaky_step
+from esl_mjx.resnet import ResNet
+
+SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8,
+             overrides=(("n_nodes", 64), ("connectivity", 0.1)))
+
+
+def _ln(x, scale, bias, eps=1e-6):
+    mu = x.mean(-1, keepdims=True)
+    var = ((x - mu) ** 2).mean(-1, keepdims=True)
+    return (x - mu) / np.sqrt(var + eps) * scale + bias
+
+
+def test_attention_block_matches_numpy():
+    blk = AttentionBlock(8, 2, rngs=nnx.Rngs(3))
+    x = np.random.default_rng(0).normal(size=(3, 2, 8)).astype(np.float32)
+    p = jax.tree.map(np.asarray, nnx.state(blk, nnx.Param).to_pure_dict())
+    h = _ln(x, p["ln1"]["scale"], p["ln1"]["bias"])
+    q, k, v = (np.einsum("btd,dhe->bthe", h, p["attn"][n]["kernel"]) + p["attn"][n]["bias"]
+               for n in ("query", "key", "value"))
+    logits = np.einsum("bqhe,bkhe->bhqk", q, k) / np.sqrt(q.shape[-1])
+    w = np.exp(logits - logits.max(-1, keepdims=True))
+    w /= w.sum(-1, keepdims=True)
+    att = np.einsum("bhqk,bkhe->bqhe", w, v)
+    y = x + np.einsum("bqhe,hed->bqd", att, p["attn"]["out"]["kernel"]) + p["attn"]["out"]["bias"]
+    h2 = _ln(y, p["ln2"]["scale"], p["ln2"]["bias"]) @ p["fc1"]["kernel"] + p["fc1"]["bias"]
+    gelu = np.asarray(jax.nn.gelu(jnp.asarray(h2)))
+    ref = y + gelu @ p["fc2"]["kernel"] + p["fc2"]["bias"]
+    np.testing.assert_allclose(np.asarray(blk(jnp.asarray(x))), ref, atol=1e-5)
+
+
+def test_resnet_embeds_each_image_independently():
+    net = ResNet(1, (4, 8), 6, rngs=nnx.Rngs(0))
+    imgs = jax.random.uniform(jax.random.key(1), (3, 16, 16, 1))
+    out = net(imgs)
+    assert out.shape == (3, 6)
+    np.testing.assert_allclose(net(imgs[1:2])[0], out[1], atol=1e-5)
+    assert float(jnp.abs(out[0] - out[2]).max()) > 1e-4  # different images, different tokens
+
+
+def test_zero_conditioner_step_equals_plain_esl_step():
+    cfg = MultiTaskConfig(model="esl", shapes=("C", "L"), **SMALL)
+    model = mt.build_multitask_model(cfg)
+    model.embed.out.kernel[...] = jnp.zeros_like(model.embed.out.kernel[...])
+    model.embed.out.bias[...] = jnp.zeros_like(model.embed.out.bias[...])
+    res = model.reservoir()
+    plain = EchoStateLayer(res, ZeroEmbedding(64), model.readout)
+    x = 0.1 * jax.random.normal(jax.random.key(0), (2, 3, 64))
+    u = jax.random.normal(jax.random.key(1), (2, 3, 2))
+    task = mt.task_inputs("esl", model, jax.random.uniform(jax.random.key(2), (2, 16, 16, 1)))
+    (xa, ya), (xb, yb) = model(x, u, task), plain(x, u)
+    np.testing.assert_allclose(xa, xb, atol=1e-6)
+    np.testing.assert_allclose(ya, yb, atol=1e-6)
+    w = np.asarray(ell_to_dense(res.w))  # and the paper's Eqn. 4 by hand
+    ref = 0.75 * np.asarray(x) + 0.25 * np.tanh(np.asarray(u) @ np.asarray(res.w_in).T + np.asarray(x) @ w.T)
+    np.testing.assert_allclose(xa, ref, atol=1e-5)
+
+
+def test_reservoir_scan_forward_exact_gradient_close():
+    res = build_reservoir(0, 200, 0.05)
+    drive = 0.5 * jax.random.normal(jax.random.key(0), (20, 3, 200))
+
+    def exact(d):
+        def step(x, di):
+            x = leaky_step(res, x, di)
+            return x, x
+        return jax.lax.scan(step, jnp.zeros((3, 200)), d)[1]
+
+    np.testing.assert_allclose(mtt.reservoir_scan(res, drive), exact(drive), atol=1e-5)
+    target = jax.random.normal(jax.random.key(1), (20, 3, 200))
+    g_fast = jax.grad(lambda d: jnp.sum(mtt.reservoir_scan(res, d) * target))(drive)
+    g_exact = jax.grad(lambda d: jnp.sum(exact(d) * target))(drive)
+    cos = float(jnp.sum(g_fast * g_exact) / jnp.linalg.norm(g_fast) / jnp.linalg.norm(g_exact))
+    assert 0.99 < cos < 1.0 - 1e-7  # close, and not the exact gradient (the W path is cut)
+
+
+@pytest.mark.parametrize("model", ["esl", "ff", "ff_ens", "esn"])
+def test_policy_draws_all_shapes_at_once(model):
+    cfg = MultiTaskConfig(model=model, shapes=("C", "L", "S"), **SMALL)
+    g, tr, fx = mt.init_multitask(cfg)
+    policy = mt.make_multitask_policy(cfg, g)
+    imgs = jax.random.uniform(jax.random.key(0), (3, 16, 16, 1))
+    from esl_mjx.multitask_eval import make_params
+    from esl_mjx.windows import Normaliser
+    params = make_params(model, g, tr, fx, Normaliser(jnp.zeros(2), jnp.ones(())), imgs)
+    carry = policy.init_carry(params, (3, 7))
+    carry, chunk = policy.policy_step(params, carry, jnp.zeros((3, 7, 2)))
+    assert chunk.shape == (3, 7, 48, 2)
+    # The task changes the prediction (the unfitted ESN's readout is zero: its state then).
+    out = jax.tree.leaves(carry)[0] if model == "esn" else chunk
+    assert float(jnp.abs(out[0] - out[1]).max()) > 1e-6
+
+
+def test_config_errors():
+    with pytest.raises(UnknownShapeError, match="Q"):
+        MultiTaskConfig(shapes=("S", "Q"))
+    with pytest.raises(InvalidConfigError, match="repeats"):
+        MultiTaskConfig(shapes=("S", "Sshape"))
+    with pytest.raises(InvalidConfigError, match="d_model"):
+        MultiTaskConfig(d_model=10, heads=4)
+    assert MultiTaskConfig(steps=100).run_config().decay_steps == 90
+    assert dataclasses.replace(MultiTaskConfig(), steps=2010).run_config().decay_steps == 2000
