@@ -191,6 +191,7 @@ def main(argv=None) -> int:
     p.add_argument("--model-xml", default=None)
     p.add_argument("--gpu", action="store_true", help="start from gpu_config() instead of the CPU default")
     p.add_argument("--no-remat", action="store_true")
+    p.add_argument("--no-arm-eval", action="store_true", help="skip the scores on the arm (eval.sim does them)")
     p.add_argument("--compilation-cache", default=None, help="persistent XLA cache directory")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -209,6 +210,8 @@ def main(argv=None) -> int:
         over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points).items() if v is not None}
         if args.steps is not None:
             over["steps" if args.mode == "end_to_end" else "lasa_steps"] = args.steps
+        if args.no_arm_eval:
+            over["eval_noise"] = ()
         base = dataclasses.replace(base, remat=not args.no_remat, **over)
         writer = build_writer(args.model_xml)
         for seed in seeds:
