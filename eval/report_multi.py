@@ -47,6 +47,8 @@ _NOTES = """## Deviations and notes
   every learnt model here (training MSE 7e-4 ESL, 2.5e-4 FF). Not yet part of the sweep.
 - Latency: one whole drawing of one character (image encoding + 21 queries, 42 for FF + Ensemble),
   median of 20 after compilation, on the device named in the table. The paper's hardware is unknown.
+  On this workplace's 2-core CPU (shared, loaded), `python -m bench.latency_multi --repeats 10` gave
+  median ESL 55.1, ESN 46.9, FF 10.6, FF + Ensemble 21.7 ms: the 5000-node sparse gather dominates.
 """
 
 
