@@ -20,8 +20,8 @@ section() {  # name, time cap (s), command...
   echo "=== $name: rc=$rc in $((SECONDS - t0)) s"
 }
 section latency 100 python3 -m bench.latency --batch 1 1024 --repeats 50 --dense
-section sim 150 python3 -m bench.sim --batches 1,64,1024,4096,16384 --steps 20
+section sim 120 python3 -m bench.sim --batches 1,1024,4096,16384 --steps 10
 section multi 50 python3 -m bench.latency_multi
 section grad 200 python3 -m bench.sim_grad --batch 64 --points 1000 --steps 3 --remat both --model-xml "$ESL_MJX_WRITER_XML"
-section e2e 400 bash bench/gpu_e2e.sh "$OUT"
+section e2e 420 bash bench/gpu_e2e.sh "$OUT"
 exit 0

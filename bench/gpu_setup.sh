@@ -5,6 +5,6 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONPATH=/tmp/site:$(pwd)
 export PYTHONUNBUFFERED=1
 export NCCL_NVLS_ENABLE=0
-export MUJOCO_GL=egl
+export MUJOCO_GL=disable  # no EGL libraries there; nothing renders on the GPU run
 # The writer model travels as a mesh-free standalone XML (no Menagerie there).
 export ESL_MJX_WRITER_XML=$(pwd)/.gpu/writer.xml
