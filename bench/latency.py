@@ -1,67 +1,91 @@
 """Whole-drawing latency of every model: one compiled ``lax.scan`` per drawing (21 queries; 42 for FF+Ens).
 
-    python -m bench.latency [--batch 1 1024] [--repeats 50] [--nodes 5000]
+    python -m bench.latency [--batch 1 1024] [--repeats 50] [--nodes 5000] [--dense] [--quick]
 
-Prints a table: model x topology (sparse ELL bernoulli / fixed, dense) x batch, median ms.
-Untrained weights: latency does not depend on the values. Runs on CPU or GPU (JAX 0.10-0.11).
+Prints a table: model x reservoir (Bernoulli / fixed-fan-in ELL, through the SciPy host
+kernel and the pure-JAX gather; ``--dense``: a dense (N, N) matmul reservoir) x batch,
+median ms. Untrained weights: latency does not depend on the values. Runs on CPU or GPU
+(JAX 0.10-0.11; the host kernel only where the default device is the CPU).
+``--quick``: batch 1 only, 10 repeats, Bernoulli only, no dense (well under 2 minutes).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import esl_mjx  # noqa: F401
 import jax
 import jax.numpy as jnp
+from flax import nnx
 
 from esl_mjx import reservoir
 from esl_mjx.evaluation import device_name, median_ms
-from esl_mjx.policy import init_policy
+from esl_mjx.policy import Policy, init_policy
+from esl_mjx.reservoir import Ell
 from esl_mjx.rollout import make_rollout, n_queries
 from esl_mjx.run_config import RunConfig
-from esl_mjx.windows import Normaliser
+from esl_mjx.windows import Normaliser, denormalise, normalise
 
-__all__ = ["main"]
+__all__ = ["dense_policy", "main"]
 
 
-def _dense_policy_params(params):
-    """Same model with the ELL reservoir replaced by a dense one: indices -> arange (N, N)."""
+def dense_policy(policy: Policy, params, graphdef):
+    """The same model with ``W x`` as a dense (N, N) matmul: (policy, params with ``"dense"``)."""
     fx = params["fixed"]
-    dense = reservoir.ell_to_dense(reservoir.Ell(fx["indices"][...], fx["values"][...],
-                                                 fx["t_indices"][...], fx["t_values"][...]))
-    n = dense.shape[0]
-    full = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32), (n, n))
-    new = jax.tree.map(lambda a: a, fx)
-    new["indices"][...] = full
-    new["values"][...] = dense
-    new["t_indices"][...] = full
-    new["t_values"][...] = dense.T
-    return {**params, "fixed": new}
+    w = reservoir.ell_to_dense(Ell(fx["indices"][...], fx["values"][...], fx["t_indices"][...], fx["t_values"][...]))
+
+    def init(p, batch_shape):
+        return policy.init_carry(p, batch_shape)
+
+    def step(p, carry, position):
+        model = nnx.merge(graphdef, p["trainable"], p["fixed"])
+        u = normalise(position, p["norm"])
+        drive = u @ model.w_in[...].T + model.embed(u)
+        a = model.leak[...]
+        x = (1 - a) * carry + a * jnp.tanh(drive + carry @ p["dense"].T)
+        return x, denormalise(model.readout(x), p["norm"])
+
+    return Policy(policy.name + "-dense", init, step, policy.stride), {**params, "dense": w}
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.latency")
-    p.add_argument("--batch", type=int, nargs="+", default=[1, 1024])
-    p.add_argument("--repeats", type=int, default=50)
+    p.add_argument("--batch", type=int, nargs="+", default=None)
+    p.add_argument("--repeats", type=int, default=None)
     p.add_argument("--nodes", type=int, default=5000)
-    p.add_argument("--dense", action="store_true", help="also time a dense reservoir (slow on CPU)")
+    p.add_argument("--dense", action="store_true", help="also time a dense matmul reservoir (slow on CPU)")
+    p.add_argument("--quick", action="store_true", help="batch 1, 10 repeats, Bernoulli only")
     args = p.parse_args(argv)
+    batches = args.batch or ([1] if args.quick else [1, 1024])
+    repeats = args.repeats or (10 if args.quick else 50)
+    topologies = ["bernoulli"] if args.quick else ["bernoulli", "fixed"]
+    kernels = [reservoir.matvec_backend()] if args.quick else sorted({reservoir.matvec_backend(), "gather"})
     norm = Normaliser(jnp.zeros(2), jnp.ones(()))
     rows = []
+
+    def time_it(model, label, pol, prm):
+        draw = make_rollout(pol, n_queries(1000, pol.stride), noisy=False)
+        for b in batches:
+            ms = median_ms(draw, prm, jnp.zeros((b, 2)), repeats=repeats)
+            rows.append((model, label, b, n_queries(1000, pol.stride), ms))
+            print(f"{model:7s} {label:22s} batch {b:5d}: {ms:8.2f} ms", flush=True)
+
     for model in ("esl", "esn", "ff", "ff_ens"):
-        variants = ["fixed", "bernoulli"] if model in ("esl", "esn") else ["-"]
-        for topo in variants:
-            cfg = RunConfig(model=model, n_nodes=args.nodes, topology=topo if topo != "-" else "fixed")
-            pol, params, _ = init_policy(cfg, norm)
-            kinds = [("sparse", params)] + ([("dense", _dense_policy_params(params))] if args.dense and topo == "fixed" else [])
-            for kind, prm in kinds:
-                draw = make_rollout(pol, n_queries(1000, pol.stride), noisy=False)
-                for b in args.batch:
-                    ms = median_ms(draw, prm, jnp.zeros((b, 2)), repeats=args.repeats)
-                    rows.append((model, topo if kind == "sparse" else "dense-as-ELL", b, n_queries(1000, pol.stride), ms))
-                    print(f"{model:7s} {rows[-1][1]:9s} batch {b:5d}: {ms:8.2f} ms", flush=True)
-    print(f"\n| model | reservoir | batch | queries | ms per drawing ({device_name()}) |\n|---|---|---|---|---|")
+        for topo in (topologies if model in ("esl", "esn") else ["-"]):
+            cfg = RunConfig(model=model, n_nodes=args.nodes, topology=topo if topo != "-" else "bernoulli")
+            pol, params, graphdef = init_policy(cfg, norm)
+            if topo == "-":
+                time_it(model, "-", pol, params)
+                continue
+            for kern in kernels:
+                old = reservoir.set_matvec_backend(kern)
+                try:
+                    time_it(model, f"{topo} ELL ({kern})", pol, params)
+                finally:
+                    reservoir.set_matvec_backend(old)
+            if args.dense and topo == "bernoulli":
+                time_it(model, "dense matmul", *dense_policy(pol, params, graphdef))
+    print(f"\n| model | reservoir (kernel) | batch | queries | ms per drawing ({device_name()}) |\n|---|---|---|---|---|")
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]:.2f} |")
     return 0

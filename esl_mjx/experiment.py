@@ -25,7 +25,7 @@ from esl_mjx.evaluation import evaluate
 from esl_mjx.policy import init_policy
 from esl_mjx.run_config import RunConfig
 from esl_mjx.training import init_train_state, make_train_step
-from esl_mjx.windows import fit_normaliser, make_windows, normalise
+from esl_mjx.windows import fit_normaliser, normalise
 
 __all__ = ["train_and_evaluate", "fit_esn_readout"]
 
@@ -37,7 +37,8 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
     model = nnx.merge(graphdef, params["trainable"], params["fixed"])
     if cfg.input_noise > 0:
         keys = jax.random.split(jax.random.key(cfg.seed), _ESN_NOISE_COPIES)
-        noisy = [inputs + cfg.input_noise * jax.random.normal(k, inputs.shape) for k in keys]
+        mask = (jnp.arange(inputs.shape[1]) >= cfg.noise_from_window)[None, :, None]
+        noisy = [inputs + mask * cfg.input_noise * jax.random.normal(k, inputs.shape) for k in keys]
         inputs = jnp.concatenate([inputs, *noisy])
         targets = jnp.concatenate([targets] * (_ESN_NOISE_COPIES + 1))
     fit_readout(model, inputs, targets, cfg.ridge, cfg.washout)
@@ -49,7 +50,7 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
     wd = prepare_workdir(workdir, cfg)
     data = lasa.load(cfg.shape)
     norm = fit_normaliser(data.pos)
-    win = make_windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
     policy, params, graphdef = init_policy(cfg, norm)
     state = init_train_state(cfg, params["trainable"])
     store = CheckpointStore(wd)

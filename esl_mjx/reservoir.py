@@ -17,13 +17,22 @@ union of ``k = round(p N)`` random permutation matrices, so every row and every 
 holds ``k`` entries (minus the rare repeats) - the same density with no padding in either
 layout, about 1.6x less work per step forward and backward.
 
+Two implementations of the same product, chosen at trace time by :func:`set_matvec_backend`
+(or ``ESL_MATVEC=gather|host|auto``): ``"gather"`` is the pure-JAX gather above (any device,
+``jax.export``-able); ``"host"`` runs SciPy's CSR kernel (padding dropped) through ``jax.pure_callback`` on
+matrices registered by :func:`register_host` (every :func:`ell_from_csr` result is) (jit-able, vmap-able, differentiable through the same custom VJP with
+the transpose). XLA:CPU gathers are slow (~4x slower than SciPy for a batch-7 training step,
+see docs/results.md), so ``"auto"`` (the default) uses ``"host"`` on CPU and ``"gather"`` elsewhere.
+
 Spectral radius ``S >= 1`` is allowed with an :class:`EchoStatePropertyWarning` (the
 echo-state diagnostic needs such reservoirs); ``S <= 0`` is refused.
 """
 
 from __future__ import annotations
 
+import collections
 import math
+import os
 import warnings
 from typing import NamedTuple
 
@@ -47,7 +56,31 @@ __all__ = [
     "build_reservoir",
     "ell_matvec",
     "leaky_step",
+    "set_matvec_backend",
+    "register_host",
+    "matvec_backend",
 ]
+
+_BACKENDS = ("auto", "gather", "host")
+_backend = os.environ.get("ESL_MATVEC", "auto")
+if _backend not in _BACKENDS:
+    raise InvalidConfigError(f"ESL_MATVEC={_backend!r}: must be one of {', '.join(_BACKENDS)}")
+
+
+def set_matvec_backend(name: str) -> str:
+    """Selects ``"auto"``, ``"gather"`` or ``"host"`` for later traces; returns the previous one."""
+    global _backend
+    if name not in _BACKENDS:
+        raise InvalidConfigError(f"matvec backend must be one of {', '.join(_BACKENDS)}, got {name!r}")
+    old, _backend = _backend, name
+    return old
+
+
+def matvec_backend() -> str:
+    """The implementation a trace made now would use: ``"gather"`` or ``"host"``."""
+    if _backend != "auto":
+        return _backend
+    return "host" if jax.default_backend() == "cpu" else "gather"
 
 
 class EchoStatePropertyWarning(UserWarning):
@@ -146,7 +179,9 @@ def ell_from_csr(m: sp.csr_matrix) -> Ell:
     """ELL layout of ``m`` and of its transpose."""
     idx, val = _ell_rows(m)
     t_idx, t_val = _ell_rows(m.T.tocsr())
-    return Ell(jnp.asarray(idx), jnp.asarray(val), jnp.asarray(t_idx), jnp.asarray(t_val))
+    e = Ell(jnp.asarray(idx), jnp.asarray(val), jnp.asarray(t_idx), jnp.asarray(t_val))
+    register_host(e)
+    return e
 
 
 def ell_to_dense(e: Ell) -> jax.Array:
@@ -185,23 +220,90 @@ def _gather_matvec(x, idx, val):
     return jnp.sum(xt[idx] * val[..., None], axis=1).T.reshape(x.shape)  # (N, k, B) -> (N, B)
 
 
+_FP_ROWS = 8  # rows of (indices, values) that identify a registered matrix
+_HOST_CSR: "collections.OrderedDict[tuple, sp.csr_matrix]" = collections.OrderedDict()
+_HOST_CSR_MAX = 64
+
+
+def _fingerprint(idx: np.ndarray, val: np.ndarray) -> tuple:
+    return (idx.shape, np.ascontiguousarray(idx).tobytes(), np.ascontiguousarray(val).tobytes())
+
+
+def register_host(e: Ell) -> None:
+    """Makes the ``"host"`` matvec know ``e`` (and its transpose) as compact SciPy CSR matrices.
+
+    :func:`ell_from_csr` (hence :func:`build_reservoir`) registers every matrix it makes; an
+    ELL assembled by hand must be registered before a ``"host"`` trace uses it. Matrices are
+    recognised by their first rows (a fingerprint of ``8 x k`` entries), so the traced
+    computation passes only those to the host, not the whole matrix.
+    """
+    for idx, val in ((e.indices, e.values), (e.t_indices, e.t_values)):
+        idx, val = np.asarray(idx), np.asarray(val)
+        n, k = idx.shape
+        m = sp.csr_matrix((np.array(val, np.float32).ravel(), np.array(idx, np.int32).ravel(),
+                           np.arange(0, n * k + 1, k)), shape=(n, n))
+        m.eliminate_zeros()  # ELL padding: no work on the host
+        key = _fingerprint(idx[:_FP_ROWS], val[:_FP_ROWS])
+        _HOST_CSR[key] = m
+        _HOST_CSR.move_to_end(key)
+    while len(_HOST_CSR) > _HOST_CSR_MAX:
+        _HOST_CSR.popitem(last=False)
+
+
+def _host_csr_product(x, idx, val):
+    """NumPy side of the host matvec: x (*Lx, *B, N), fingerprints idx/val (*L, 8, k) -> (*L', *B, N).
+
+    ``L`` are vmapped axes of the matrix (``vmap_method="expand_dims"`` gives unbatched
+    operands size-1 axes there), ``B`` are the state's own batch axes.
+    """
+    x, idx, val = np.asarray(x), np.asarray(idx), np.asarray(val)
+    n = x.shape[-1]
+    nl = idx.ndim - 2
+    lead = np.broadcast_shapes(x.shape[:nl], idx.shape[:nl])
+    rest = x.shape[nl:-1]
+    xb = np.broadcast_to(x, (*lead, *rest, n)).reshape(-1, math.prod(rest), n)
+    ib = np.broadcast_to(idx, (*lead, *idx.shape[-2:])).reshape(-1, *idx.shape[-2:])
+    vb = np.broadcast_to(val, (*lead, *val.shape[-2:])).reshape(-1, *val.shape[-2:])
+    out = np.empty(xb.shape, np.float32)
+    for g in range(xb.shape[0]):
+        m = _HOST_CSR.get(_fingerprint(ib[g], vb[g]))
+        if m is None:
+            raise InvalidConfigError("host matvec: this ELL matrix is not registered; call "
+                                     "esl_mjx.reservoir.register_host(ell) or set_matvec_backend('gather')")
+        out[g] = (m @ xb[g].T).T
+    return out.reshape(*lead, *rest, n)
+
+
+def _host_matvec(x, idx, val):
+    fp_i, fp_v = idx[..., :_FP_ROWS, :], val[..., :_FP_ROWS, :]
+    return jax.pure_callback(_host_csr_product, jax.ShapeDtypeStruct(x.shape, jnp.float32), x, fp_i, fp_v,
+                             vmap_method="expand_dims")
+
+
+def _matvec(x, idx, val):
+    if matvec_backend() == "host" and x.dtype == jnp.float32:
+        return _host_matvec(x, idx, val)
+    return _gather_matvec(x, idx, val)
+
+
 @jax.custom_vjp
 def ell_matvec(x: jax.Array, w: Ell) -> jax.Array:
-    """``W x`` for x (..., N); the VJP w.r.t. ``x`` is ``W^T g``, also a gather.
+    """``W x`` for x (..., N); the VJP w.r.t. ``x`` is ``W^T g`` by the same kernel.
 
-    ``w`` is fixed: its cotangent is zero by design.
+    ``w`` is fixed: its cotangent is zero by design. The kernel (JAX gather or SciPy on
+    the host) is chosen at trace time, see :func:`set_matvec_backend`.
     """
-    return _gather_matvec(x, w.indices, w.values)
+    return _matvec(x, w.indices, w.values)
 
 
 def _matvec_fwd(x, w):
-    return _gather_matvec(x, w.indices, w.values), w
+    return _matvec(x, w.indices, w.values), w
 
 
 def _matvec_bwd(w, g):
     zero_w = jax.tree.map(lambda a: np.zeros(a.shape, jax.dtypes.float0) if jnp.issubdtype(a.dtype, jnp.integer)
                           else jnp.zeros_like(a), w)
-    return _gather_matvec(g, w.t_indices, w.t_values), zero_w
+    return _matvec(g, w.t_indices, w.t_values), zero_w
 
 
 ell_matvec.defvjp(_matvec_fwd, _matvec_bwd)

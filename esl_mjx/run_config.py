@@ -35,7 +35,7 @@ class RunConfig:
     spectral_radius: float = 0.2
     leak: float = 0.25
     input_scale: float = 0.1
-    topology: str = "fixed"  # k permutations (no ELL padding); "bernoulli" is the paper's sampling
+    topology: str = "bernoulli"  # the paper's Bernoulli(p) adjacency; "fixed": k permutations
     # Learnable layers (ESL, FF): hidden 48 puts the ESL at the ESN's parameter count (~0.48 M).
     hidden: int = 48
     # Optimiser (App. C): AdamW, clip 1.0, warmup-cosine 1e-7 -> 1e-3 -> 1e-5.
@@ -49,7 +49,13 @@ class RunConfig:
     decay_steps: int = 2000
     # Training tricks (not in the paper; see docs/results.md).
     feedback: str = "teacher"  # "teacher": demo inputs (Alg. 1); "closed": own last predicted point
-    input_noise: float = 0.0  # std (model units) of Gaussian noise on every training input
+    input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
+    noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
+    # Training windows: the paper's are non-overlapping (stride 49, 20 per demo). stride 48 makes a
+    # window's last target the next window's input (what the closed loop feeds back); n_windows
+    # pads the demos with their final point to that many windows (21 = the closed loop's queries).
+    window_stride: int = 49
+    n_windows: int = 0  # 0: as many as fit
     # ESN readout.
     ridge: float = 1e-6
     washout: int = 0
@@ -80,8 +86,19 @@ class RunConfig:
             bad("ens_period", "must be in [1, 48]")
         if self.input_noise < 0 or self.ridge < 0 or self.washout < 0:
             bad("input_noise" if self.input_noise < 0 else "ridge" if self.ridge < 0 else "washout", "must be >= 0")
+        if not 1 <= self.window_stride <= 49:
+            bad("window_stride", "must be in [1, 49]")
+        if self.n_windows < 0 or self.noise_from_window < 0:
+            bad("n_windows" if self.n_windows < 0 else "noise_from_window", "must be >= 0")
+        if self.topology not in ("bernoulli", "fixed"):
+            bad("topology", "must be 'bernoulli' or 'fixed'")
         if self.checkpoint_every < 1:
             bad("checkpoint_every", "must be >= 1")
+
+    def windows(self, pos):
+        """The training windows of normalised demos ``pos`` (D, T, 2) under this config."""
+        from esl_mjx.windows import WINDOW, make_windows
+        return make_windows(pos, WINDOW, stride=self.window_stride, n_windows=self.n_windows or None)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -93,4 +110,5 @@ class RunConfig:
         if unknown:
             raise InvalidConfigError(f"unknown config keys {sorted(unknown)}")
         d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        d.setdefault("topology", "fixed")  # run directories written before "bernoulli" became the default
         return cls(**d)

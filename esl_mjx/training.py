@@ -21,9 +21,12 @@ import jax.numpy as jnp
 import optax
 from flax import nnx
 
+from esl_mjx.esl import EchoStateLayer
+from esl_mjx.feedforward import FeedForward
+from esl_mjx.reservoir import leaky_step
 from esl_mjx.run_config import RunConfig
 
-__all__ = ["TrainState", "make_schedule", "make_optimizer", "loss_fn", "make_train_step", "init_train_state"]
+__all__ = ["TrainState", "make_schedule", "make_optimizer", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
 
 class TrainState(NamedTuple):
@@ -45,25 +48,53 @@ def make_optimizer(cfg: RunConfig) -> optax.GradientTransformation:
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,
-            targets: jax.Array, key: jax.Array, closed: bool, noise: float) -> jax.Array:
+            targets: jax.Array, key: jax.Array, closed: bool, noise: float, noise_from: int = 0) -> jax.Array:
     """Mean squared error over all windows of all demos (Alg. 1), model units.
 
     inputs (D, W, d) and targets (D, W, chunk, d) are normalised windows; the state starts at 0.
     """
     model = nnx.merge(graphdef, trainable, fixed)
+    if not closed:  # every input is known: embed and read out all windows at once, scan the reservoir only
+        mask = (jnp.arange(inputs.shape[1]) >= noise_from)[None, :, None]
+        u = inputs + mask * noise * jax.random.normal(key, inputs.shape, inputs.dtype)
+        return jnp.mean((teacher_forced_outputs(model, u) - targets) ** 2)
     keys = jax.random.split(key, inputs.shape[1])
 
     def step(c, xs):
         carry, prev_last, first = c
-        u_demo, k = xs
+        u_demo, k, i = xs
         u = jnp.where(first | (not closed), u_demo, jax.lax.stop_gradient(prev_last))
-        u = u + noise * jax.random.normal(k, u.shape, u.dtype)
+        u = u + (i >= noise_from) * noise * jax.random.normal(k, u.shape, u.dtype)
         carry, y = model(carry, u)  # y (D, chunk, d)
         return (carry, y[:, -1], jnp.zeros((), bool)), y
 
     init = (model.initialize_carry(inputs.shape[:1]), inputs[:, 0], jnp.ones((), bool))
-    _, ys = jax.lax.scan(step, init, (jnp.swapaxes(inputs, 0, 1), keys))  # (W, D, chunk, d)
+    _, ys = jax.lax.scan(step, init, (jnp.swapaxes(inputs, 0, 1), keys, jnp.arange(inputs.shape[1])))  # (W, D, chunk, d)
     return jnp.mean((jnp.swapaxes(ys, 0, 1) - targets) ** 2)
+
+
+def teacher_forced_outputs(model: nnx.Module, u: jax.Array) -> jax.Array:
+    """Chunks (D, W, chunk, d) of a model fed the window inputs ``u`` (D, W, d), state from 0.
+
+    Same numbers as stepping the cell window by window; for an :class:`EchoStateLayer` only
+    the reservoir recursion is in the ``lax.scan`` (f_θ and g_θ run on all windows at once,
+    which is several times faster on CPU), and a :class:`FeedForward` needs no scan at all.
+    """
+    if isinstance(model, FeedForward):
+        return model(model.initialize_carry(u.shape[:-1]), u)[1]
+    if not isinstance(model, EchoStateLayer):  # any other cell: step it
+        def step(carry, u_t):
+            return model(carry, u_t)
+        _, ys = jax.lax.scan(step, model.initialize_carry(u.shape[:1]), jnp.swapaxes(u, 0, 1))
+        return jnp.swapaxes(ys, 0, 1)
+    res = model.reservoir()
+    drive = u @ res.w_in.T + model.embed(u)  # (D, W, N)
+
+    def step(x, d_t):
+        x = leaky_step(res, x, d_t)
+        return x, x
+    _, xs = jax.lax.scan(step, model.initialize_carry(u.shape[:1]), jnp.swapaxes(drive, 0, 1))
+    return model.readout(jnp.swapaxes(xs, 0, 1))  # (D, W, chunk, d)
 
 
 def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
@@ -74,7 +105,7 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
     def train_step(state: TrainState, fixed, inputs, targets):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
-                                                  sub, closed, noise)
+                                                  sub, closed, noise, cfg.noise_from_window)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), loss

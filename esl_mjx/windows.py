@@ -69,15 +69,40 @@ def _check_demos(pos, window: int) -> None:
         raise InvalidCurveError("demos contain NaN or infinite values")
 
 
-def make_windows(pos: jax.Array, window: int = WINDOW) -> Windows:
+def make_windows(pos: jax.Array, window: int = WINDOW, *, stride: int | None = None,
+                 n_windows: int | None = None) -> Windows:
     """Cuts demos (D, T, d) into ``T // window`` windows each (paper, App. B).
 
-    Pure and jit-able (``window`` static); shapes and finiteness are checked on concrete input.
+    ``stride`` (default ``window``, the paper's non-overlapping windows) is the offset between
+    window starts: ``stride = window - 1`` makes each window's last target the next window's
+    input, which is exactly what the closed loop feeds back. ``n_windows`` asks for that many
+    windows, padding the demos at the end with their final point (the goal, held) when they
+    are too short; default: as many as fit. Pure and jit-able (ints static); shapes and
+    finiteness are checked on concrete input.
+
+    >>> import numpy as np
+    >>> w = make_windows(np.arange(10.0).reshape(1, 10, 1), 4, stride=3, n_windows=4)
+    >>> w.inputs[0, :, 0].tolist(), w.targets[0, -1, :, 0].tolist()
+    ([0.0, 3.0, 6.0, 9.0], [9.0, 9.0, 9.0])
     """
     _check_demos(pos, window)
+    stride = window if stride is None else stride
+    if not isinstance(stride, (int, np.integer)) or not 1 <= stride <= window:
+        raise InvalidCurveError(f"window stride must be an integer in [1, {window}], got {stride!r}")
     d, t, dim = pos.shape
-    n = t // window
-    blocks = jnp.asarray(pos)[:, : n * window].reshape(d, n, window, dim)  # (D, N, R, d)
+    pos = jnp.asarray(pos)
+    if stride == window and n_windows is None:
+        n = t // window
+        blocks = pos[:, : n * window].reshape(d, n, window, dim)  # (D, N, R, d)
+        return Windows(inputs=blocks[:, :, 0], targets=blocks[:, :, 1:])
+    n = (t - window) // stride + 1 if n_windows is None else n_windows
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise InvalidCurveError(f"n_windows must be an integer >= 1, got {n!r}")
+    need = (n - 1) * stride + window
+    if need > t:  # hold the final point
+        pos = jnp.concatenate([pos, jnp.repeat(pos[:, -1:], need - t, axis=1)], axis=1)
+    rows = (np.arange(n) * stride)[:, None] + np.arange(window)[None, :]  # (N, R)
+    blocks = pos[:, rows]  # (D, N, R, d)
     return Windows(inputs=blocks[:, :, 0], targets=blocks[:, :, 1:])
 
 

@@ -1,7 +1,8 @@
 """Default config of the esn model (reservoir values: see docs/results.md, grid search)."""
 
 from esl_mjx.run_config import RunConfig
+from train.configs import ESN_RIDGE, RESERVOIR, SCHEDULE, TRAINING_DATA  # noqa: F401
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
-    return RunConfig(model="esn", shape=shape, seed=seed)
+    return RunConfig(model="esn", shape=shape, seed=seed, **TRAINING_DATA, **RESERVOIR, ridge=ESN_RIDGE)
