@@ -21,7 +21,7 @@ from esl_mjx import atomic_write
 from esl_mjx.errors import ArchitectureMismatchError
 from esl_mjx.multitask_config import MultiTaskConfig
 
-__all__ = ["ARCHITECTURE_FIELDS", "check_workdir", "latest_step", "save", "restore"]
+__all__ = ["ARCHITECTURE_FIELDS", "check_workdir", "latest_step", "all_steps", "save", "restore", "restore_latest"]
 
 # What fixes the parameter tree: a checkpoint from a run differing in any of these is refused.
 ARCHITECTURE_FIELDS = ("model", "shapes", "d_model", "heads", "depth", "widths", "image_size", "hidden",
@@ -48,12 +48,27 @@ def check_workdir(cfg: MultiTaskConfig, workdir: pathlib.Path) -> None:
     atomic_write.write_json(path, cfg.to_dict())
 
 
+def all_steps(ckpt_dir: pathlib.Path) -> list[int]:
+    """The finished checkpoint steps under ``ckpt_dir`` (orbax's temporary folders are not digits)."""
+    if not ckpt_dir.is_dir():
+        return []
+    return sorted(int(p.name) for p in ckpt_dir.iterdir() if p.is_dir() and p.name.isdigit())
+
+
 def latest_step(ckpt_dir: pathlib.Path) -> int | None:
     """The newest finished checkpoint step under ``ckpt_dir``, or ``None``."""
-    if not ckpt_dir.is_dir():
-        return None
-    steps = [int(p.name) for p in ckpt_dir.iterdir() if p.is_dir() and p.name.isdigit()]
+    steps = all_steps(ckpt_dir)
     return max(steps) if steps else None
+
+
+def restore_latest(ckpt_dir: pathlib.Path, like: Any, log=None) -> tuple[int | None, Any]:
+    """``(step, state)`` of the newest checkpoint that restores; a damaged one is reported and set
+    aside under ``<ckpt_dir>_corrupt/`` (:mod:`esl_mjx.checkpoint_recovery`). ``(None, None)``: none."""
+    from esl_mjx.checkpoint_recovery import restore_newest_valid
+
+    kw = {} if log is None else {"log": log}
+    return restore_newest_valid(all_steps(ckpt_dir), lambda s: restore(ckpt_dir, s, like),
+                                lambda s: ckpt_dir / str(s), ckpt_dir.with_name(ckpt_dir.name + "_corrupt"), **kw)
 
 
 def _checkpointer():

@@ -45,7 +45,8 @@ def test_end_to_end_run_is_resumable_and_loadable(tmp_path):
     assert m["steps"] == 3 and len(m["loss_history"]) == 3 and m["diverged_arms"] == 0
     assert (wd / "checkpoints" / "3").is_dir() and _events(wd)
     m2 = sim.train_and_evaluate(default_config(steps=5, checkpoint_every=3, **SMALL), wd, writer=env, progress=False)
-    assert m2["steps"] == 5 and len(m2["loss_history"]) == 2  # resumed at 3, not restarted
+    assert m2["steps"] == 5 and len(m2["loss_history"]) == 5  # resumed at 3 (history kept), not restarted
+    assert m2["loss_history"][:3] == m["loss_history"]
     policy, params, cfg = load_policy(wd)
     assert cfg.model == "esl" and cfg.n_nodes == 64
     saved = json.loads((wd / "sim_metrics.json").read_text())
@@ -55,7 +56,7 @@ def test_end_to_end_run_is_resumable_and_loadable(tmp_path):
         for tag, step, value in _scalars(f):
             tags.setdefault(tag, []).append((step, value))
     assert [s for s, _ in sorted(tags["train/loss"])] == [1, 2, 3, 4, 5]
-    np.testing.assert_allclose([v for _, v in sorted(tags["train/loss"])], m["loss_history"] + m2["loss_history"],
+    np.testing.assert_allclose([v for _, v in sorted(tags["train/loss"])], m2["loss_history"],
                                rtol=1e-6)
     assert "train/arm_steps_per_s" in tags and "train/diverged_arms" in tags
 

@@ -44,9 +44,9 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, ckpt_dir: pathlib
         model = mtt.fit_esn(nnx.merge(graphdef, trainable, fixed), data, cfg.ridge)
         return (*nnx.split(model, nnx.Param, ...),)
     state = mtt.init_train_state(cfg.run_config(), trainable)
-    start = ckpt.latest_step(ckpt_dir)
+    start, saved = ckpt.restore_latest(ckpt_dir, state, log)
     if start is not None:
-        state = ckpt.restore(ckpt_dir, start, state)
+        state = saved
         log(f"resumed from step {start}")
     step_fn = jax.jit(mtt.make_train_step(graphdef, cfg, cfg.demos_per_step))
     loss, t0 = jnp.nan, time.time()

@@ -60,7 +60,9 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     from tqdm import tqdm
 
     from esl_mjx import lasa
+    from esl_mjx.atomic_write import write_json
     from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
+    from esl_mjx.checkpoint_recovery import restore_newest_valid
     from esl_mjx.data_parallel import check_batch, make_mesh, replicate, shard_batch
     from esl_mjx.policy import init_policy
     from esl_mjx.sim_loop import sim_queries
@@ -89,9 +91,14 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     setup = _SETUPS.setdefault(skey, SimSetup(policy, writer, tx, queries, config.remat))
     state = init_training_state(params["trainable"], tx, config.seed)
     store = CheckpointStore(wd)
-    if store.latest_step() is not None:
-        saved = store.restore(checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
-                                              params["norm"]))
+    steps = list(store.manager.all_steps())
+    template = checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key), params["norm"])
+    got, saved = restore_newest_valid(steps, lambda s: store.restore(template, s),
+                                      lambda s: store.directory / str(s), wd / "corrupt_checkpoints")
+    if steps and got != max(steps):  # some were set aside: reopen so the manager forgets them
+        store.close()
+        store = CheckpointStore(wd)
+    if saved is not None:
         s, params = saved["state"], {**params, "norm": saved["norm"]}
         state = TrainingState(step=s.step, trainable=s.trainable, opt_state=s.opt_state, key=s.key)
     shared = replicate({"fixed": params["fixed"], "norm": params["norm"]}, mesh)
@@ -102,7 +109,12 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     start, arm_steps = int(state.step), config.batch * queries * policy.stride
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, disable=not progress,
                desc=f"e2e {rcfg.model} {data.name} seed {config.seed}", dynamic_ncols=True)
-    t0, history, diverged = time.perf_counter(), [], 0
+    t0, history, per_step_diverged = time.perf_counter(), [], []
+    hist_path = wd / "train_history.json"  # the steps before ``start`` ran in an earlier process
+    if start and hist_path.is_file():
+        old = json.loads(hist_path.read_text())
+        history, per_step_diverged = old["loss"][:start], old["diverged_arms"][:start]
+    diverged = sum(per_step_diverged)
     for i in bar:
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
         batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
@@ -112,12 +124,14 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         rate = arm_steps / (time.perf_counter() - ts)
         history.append(m["loss"])
         diverged += int(m["diverged_arms"])
+        per_step_diverged.append(int(m["diverged_arms"]))
         bar.set_postfix(loss=f"{m['loss']:.3e}", arm_steps_s=f"{rate:.3g}", diverged=diverged)
         for k, v in {**m, "arm_steps_per_s": rate}.items():
             tb.add_scalar(f"train/{k}", v, i + 1)
         if (i + 1) % config.checkpoint_every == 0 or i + 1 == config.steps:
             store.save(i + 1, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                               params["norm"]))
+            write_json(hist_path, {"step": i + 1, "loss": history, "diverged_arms": per_step_diverged})
     if store.latest_step() is None:
         store.save(0, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                       params["norm"]))

@@ -1,0 +1,164 @@
+"""Fault injection: SIGKILL training and output writers, resume, compare; damaged checkpoints.
+
+The runs are the tiny workers of ``bench/reliability.py`` (64 reservoir nodes, frequent
+checkpoints) started as subprocesses; ``python -m bench.reliability`` runs more kills and
+writes docs/reliability.md.
+"""
+
+import json
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from bench import reliability as rel
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def lasa_ref(tmp_path_factory):
+    """An uninterrupted tiny train.lasa run, in this process (the resumed ones run in others)."""
+    wd = tmp_path_factory.mktemp("lasa") / "ref"
+    return wd, rel._run_worker("lasa", str(wd), progress=False)
+
+
+@pytest.fixture(scope="module")
+def sim_ref(tmp_path_factory):
+    wd = tmp_path_factory.mktemp("sim") / "ref"
+    return wd, rel._run_worker("sim", str(wd), progress=False)
+
+
+def _check_records(kind, out):
+    assert out["records"], "no kill happened"
+    for r in out["records"]:
+        if r["lost"] is not None:
+            assert r["lost"] <= rel.CKPT_EVERY[kind], r
+
+
+def test_lasa_killed_twice_resumes_to_bitwise_same_metrics(lasa_ref, tmp_path):
+    ref_wd, ref = lasa_ref
+    wd = tmp_path / "run"
+    out = rel.kill_and_resume("lasa", wd, [("ckpt", 10), ("delay", 6.0)])
+    _check_records("lasa", out)
+    first = out["records"][0]
+    assert first["killed"] and first["resume_from"] >= 10  # killed mid-training, resumed past step 10
+    same, worst = rel.same_metrics(ref, out["metrics"])
+    assert same and worst == 0.0, worst  # bitwise, CPU
+    assert out["metrics"]["steps"] == rel.STEPS["lasa"]
+    with np.load(ref_wd / "rollouts.npz") as a, np.load(wd / "rollouts.npz") as b:
+        np.testing.assert_array_equal(a["pred"], b["pred"])
+
+
+def test_sim_killed_resumes_to_same_metrics(sim_ref, tmp_path):
+    _, ref = sim_ref
+    out = rel.kill_and_resume("sim", tmp_path / "run", [("ckpt", 4)])
+    _check_records("sim", out)
+    assert out["records"][0]["killed"] and out["records"][0]["resume_from"] >= 4
+    same, worst = rel.same_metrics(ref, out["metrics"], rtol=1e-5)
+    assert same, worst
+    # the loss history spans the whole run (steps before the kill come from train_history.json)
+    assert len(out["metrics"]["loss_history"]) == rel.STEPS["sim"]
+    np.testing.assert_allclose(out["metrics"]["loss_history"], ref["loss_history"], rtol=1e-5)
+
+
+def _damage_and_copy(ref_wd, dst, kind, how):
+    shutil.copytree(ref_wd, dst)
+    for name in ("metrics.json", "sim_metrics.json", "rollouts.npz"):
+        (dst / name).unlink(missing_ok=True)
+    return rel.corrupt(kind, dst, how)
+
+
+@pytest.mark.parametrize("how", ["truncate", "delete"])
+def test_sim_damaged_latest_checkpoint_falls_back_to_previous(sim_ref, tmp_path, capfd, how):
+    ref_wd, ref = sim_ref
+    wd = tmp_path / "dmg"
+    step = _damage_and_copy(ref_wd, wd, "sim", how)
+    m = rel._run_worker("sim", str(wd), progress=False)
+    err = capfd.readouterr().err
+    assert f"checkpoint {step} is unreadable" in err
+    assert (wd / "corrupt_checkpoints" / str(step)).is_dir()
+    assert len(m["loss_history"]) == rel.STEPS["sim"]  # whole history, the last interval redone
+    assert rel.same_metrics(ref, m, rtol=1e-5)[0]
+    assert rel.ckpt_steps("sim", wd)[-1] == rel.STEPS["sim"]
+
+
+def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path):
+    from esl_mjx import multitask_checkpoint as ckpt
+    from esl_mjx.multitask_config import MultiTaskConfig
+    from train import lasa_multi
+
+    tiny = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8, noise_scales=(0.0,),
+                latency_repeats=1, overrides=(("n_nodes", 64), ("connectivity", 0.1)))
+    cfg = MultiTaskConfig(model="ff", shapes=("C", "L"), steps=4, checkpoint_every=2, heldout=False, **tiny)
+    ref = lasa_multi.train_and_evaluate(cfg, tmp_path / "ref", log=lambda *a: None)
+    shutil.copytree(tmp_path / "ref", tmp_path / "dmg")
+    step = rel.corrupt("multi", tmp_path / "dmg", "truncate")
+    logs = []
+    m = lasa_multi.train_and_evaluate(cfg, tmp_path / "dmg", log=logs.append)
+    assert step == 4 and any("checkpoint 4 is unreadable" in s for s in logs)
+    assert "resumed from step 2" in logs
+    assert (tmp_path / "dmg" / "ckpt_corrupt" / "4").is_dir() and ckpt.all_steps(tmp_path / "dmg" / "ckpt") == [2, 4]
+    assert rel.same_metrics(ref, m)[0]
+
+
+@pytest.mark.xfail(strict=True, reason="esl_mjx/experiment.py + checkpoint.py (single-task engineer) restore "
+                   "only the latest checkpoint; a truncated one raises a TensorStore traceback. Fix: restore "
+                   "through esl_mjx.checkpoint_recovery.restore_newest_valid over store.manager.all_steps(), "
+                   "as train/sim.py does")
+def test_lasa_damaged_latest_checkpoint_falls_back(lasa_ref, tmp_path, capfd):
+    ref_wd, ref = lasa_ref
+    wd = tmp_path / "dmg"
+    step = _damage_and_copy(ref_wd, wd, "lasa", "truncate")
+    m = rel._run_worker("lasa", str(wd), progress=False)
+    assert f"checkpoint {step} is unreadable" in capfd.readouterr().err
+    assert rel.same_metrics(ref, m)[0]
+
+
+def test_killed_dataset_writer_leaves_no_partial_file(tmp_path):
+    """eval.dataset killed while writing: files under final names are complete or absent."""
+    from PIL import Image
+
+    out = tmp_path / "ds"
+    p = subprocess.Popen([sys.executable, "-m", "eval.dataset", "--out", str(out)], cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    while not (out / "lasa_summary.json").exists() and p.poll() is None and time.monotonic() - t0 < 60:
+        time.sleep(0.005)
+    p.send_signal(signal.SIGKILL)  # in the PNG's rendering (or after, if it was quicker)
+    p.wait()
+    json.loads((out / "lasa_summary.json").read_text())  # complete
+    png = out / "lasa_shapes.png"
+    if png.exists():
+        Image.open(png).load()
+    assert not any(f.name.startswith("lasa_shapes.png") and f.name != "lasa_shapes.png" for f in out.iterdir()
+                   if not f.name.startswith("."))
+
+
+def test_killed_render_leaves_no_partial_video(tmp_path):
+    """eval.render --qpos killed while encoding: no mp4 under the final name."""
+    import robots
+
+    q = np.asarray(robots.HOME_QPOS, np.float64)[None, :] + 0.05 * np.sin(np.linspace(0, 3, 400))[:, None]
+    npz = tmp_path / "q.npz"
+    np.savez(npz, qpos=q[None, None])
+    out = tmp_path / "v.mp4"
+    p = subprocess.Popen([sys.executable, "-m", "eval.render", "--qpos", str(npz), "--out", str(out), "--width", "64",
+                          "--height", "48", "--every", "1"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, env={**os.environ})
+    t0 = time.monotonic()
+    while p.poll() is None and time.monotonic() - t0 < 120:
+        tmps = [f for f in tmp_path.iterdir() if f.name.startswith(".v.mp4.tmp.")]
+        if tmps and tmps[0].stat().st_size > 0:
+            break
+        time.sleep(0.01)
+    assert p.poll() is None, "render finished before it could be killed"
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert not out.exists()
