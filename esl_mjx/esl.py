@@ -21,7 +21,8 @@ from flax import nnx
 
 from esl_mjx.reservoir import Ell, Reservoir, leaky_step
 
-__all__ = ["Fixed", "Mlp", "InputEmbedding", "ChunkReadout", "EchoStateLayer", "fixed_reservoir"]
+__all__ = ["Fixed", "Mlp", "InputEmbedding", "ChunkReadout", "ResidualChunkReadout", "EchoStateLayer",
+           "fixed_reservoir"]
 
 
 class Fixed(nnx.Variable):
@@ -29,10 +30,18 @@ class Fixed(nnx.Variable):
 
 
 class Mlp(nnx.Module):
-    """Linear layers with ``tanh`` between them: sizes ``(d_0, ..., d_L)``."""
+    """Linear layers with ``tanh`` between them: sizes ``(d_0, ..., d_L)``.
 
-    def __init__(self, sizes: tuple[int, ...], *, rngs: nnx.Rngs):
-        self.layers = nnx.List([nnx.Linear(a, b, rngs=rngs) for a, b in zip(sizes[:-1], sizes[1:])])
+    ``zero_last=True`` zero-initialises the last layer (kernel and bias), so the fresh MLP
+    outputs exactly 0 (a residual branch that starts switched off).
+    """
+
+    def __init__(self, sizes: tuple[int, ...], *, rngs: nnx.Rngs, zero_last: bool = False):
+        zeros = nnx.initializers.zeros
+        n = len(sizes) - 1
+        self.layers = nnx.List([
+            nnx.Linear(a, b, rngs=rngs, **(dict(kernel_init=zeros) if zero_last and i == n - 1 else {}))
+            for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:]))])
 
     def __call__(self, x: jax.Array) -> jax.Array:
         for i, layer in enumerate(self.layers):
@@ -45,8 +54,8 @@ class Mlp(nnx.Module):
 class InputEmbedding(nnx.Module):
     """The single-task ``f_θ(u, T)``: an MLP of the position; ``task`` is ignored."""
 
-    def __init__(self, in_dim: int, hidden: int, n: int, *, rngs: nnx.Rngs):
-        self.mlp = Mlp((in_dim, hidden, n), rngs=rngs)
+    def __init__(self, in_dim: int, hidden: int, n: int, *, rngs: nnx.Rngs, zero_last: bool = False):
+        self.mlp = Mlp((in_dim, hidden, n), rngs=rngs, zero_last=zero_last)
 
     def __call__(self, u: jax.Array, task=None) -> jax.Array:  # (..., d) -> (..., N)
         return self.mlp(u)
@@ -61,6 +70,23 @@ class ChunkReadout(nnx.Module):
 
     def __call__(self, x: jax.Array) -> jax.Array:
         return self.mlp(x).reshape(*x.shape[:-1], self.chunk, self.out_dim)
+
+
+class ResidualChunkReadout(nnx.Module):
+    """``g_θ(x) = W_lin x + b + MLP(x)``: a linear path from the full state plus an MLP branch.
+
+    Both start at exactly 0 (``W_lin``, ``b`` zero; the MLP's last layer zero), so with
+    :func:`esl_mjx.esn.fit_readout` (which fits ``self.linear``) the fresh layer *is* the
+    ESN of its reservoir; BPTT then fine-tunes everything (docs/results.md, warm start).
+    """
+
+    def __init__(self, n: int, hidden: int, chunk: int, out_dim: int, *, rngs: nnx.Rngs):
+        self.linear = nnx.Linear(n, chunk * out_dim, kernel_init=nnx.initializers.zeros, rngs=rngs)
+        self.mlp = Mlp((n, hidden, chunk * out_dim), rngs=rngs, zero_last=True)
+        self.chunk, self.out_dim = chunk, out_dim
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        return (self.linear(x) + self.mlp(x)).reshape(*x.shape[:-1], self.chunk, self.out_dim)
 
 
 def fixed_reservoir(res: Reservoir) -> dict[str, Fixed]:

@@ -33,7 +33,12 @@ _ESN_NOISE_COPIES = 8
 
 
 def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.State:
-    """Ridge readout on teacher-forced states; with ``input_noise``, on noisy copies too."""
+    """Ridge readout on teacher-forced states; with ``input_noise``, on noisy copies too.
+
+    Fits ``readout.linear`` of the model in ``params``: the ESN's readout, or the linear path of
+    an ESL with ``readout="linear+mlp"`` (its f_θ and MLP branch are 0 at init, so the states
+    are the ESN's); returns the whole trainable state.
+    """
     model = nnx.merge(graphdef, params["trainable"], params["fixed"])
     if cfg.input_noise > 0:
         keys = jax.random.split(jax.random.key(cfg.seed), _ESN_NOISE_COPIES)
@@ -62,6 +67,8 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
             state = state._replace(trainable=fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))
             store.save(0, checkpoint_tree(state, norm))
     else:
+        if cfg.warm_start and store.latest_step() is None:  # ESN ridge fit of g_θ's linear path, then BPTT
+            state = init_train_state(cfg, fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
         start = int(state.step)
         bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,

@@ -21,7 +21,7 @@ import jax
 from flax import nnx
 
 from esl_mjx import temporal_ensemble as te
-from esl_mjx.esl import ChunkReadout, EchoStateLayer, Fixed, InputEmbedding
+from esl_mjx.esl import ChunkReadout, EchoStateLayer, Fixed, InputEmbedding, ResidualChunkReadout
 from esl_mjx.esn import build_esn
 from esl_mjx.feedforward import build_feedforward
 from esl_mjx.reservoir import build_reservoir
@@ -52,6 +52,9 @@ def build_model(cfg: RunConfig) -> nnx.Module:
     if cfg.model == "esn":
         return build_esn(res, CHUNK, 2)
     rngs = nnx.Rngs(cfg.seed)
+    if cfg.readout == "linear+mlp":  # the ESN of this reservoir plus zero-initialised residual branches
+        return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, cfg.n_nodes, rngs=rngs, zero_last=True),
+                              ResidualChunkReadout(cfg.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
     return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, cfg.n_nodes, rngs=rngs),
                           ChunkReadout(cfg.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
 

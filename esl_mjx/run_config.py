@@ -56,7 +56,13 @@ class RunConfig:
     # pads the demos with their final point to that many windows (21 = the closed loop's queries).
     window_stride: int = 49
     n_windows: int = 0  # 0: as many as fit
-    # ESN readout.
+    # ESL readout g_θ (not in the paper; docs/results.md): "mlp" is the paper's N -> hidden -> chunk MLP;
+    # "linear+mlp" adds a linear path W_lin x + b from the full state and zero-initialises the last
+    # layers of the MLP and of f_θ, so the fresh ESL computes its reservoir's ESN. warm_start fits
+    # W_lin, b by the ESN's ridge regression (``ridge``, same noisy copies) before BPTT.
+    readout: str = "mlp"
+    warm_start: bool = False
+    # ESN readout (and the ESL's warm start).
     ridge: float = 1e-6
     washout: int = 0
     # FF + temporal ensembling (ACT): weights exp(-m i), query every `period` points.
@@ -90,6 +96,10 @@ class RunConfig:
             bad("window_stride", "must be in [1, 49]")
         if self.n_windows < 0 or self.noise_from_window < 0:
             bad("n_windows" if self.n_windows < 0 else "noise_from_window", "must be >= 0")
+        if self.readout not in ("mlp", "linear+mlp"):
+            bad("readout", "must be 'mlp' or 'linear+mlp'")
+        if self.warm_start and (self.model != "esl" or self.readout != "linear+mlp"):
+            bad("warm_start", "needs model='esl' and readout='linear+mlp'")
         if self.topology not in ("bernoulli", "fixed"):
             bad("topology", "must be 'bernoulli' or 'fixed'")
         if self.checkpoint_every < 1:

@@ -164,3 +164,65 @@ def test_grad_through_policy_in_scan():
     g = jax.grad(loss)(params["trainable"])
     assert all(np.isfinite(np.asarray(a)).all() for a in jax.tree.leaves(g))
     assert any(np.abs(np.asarray(a)).max() > 0 for a in jax.tree.leaves(g))
+
+
+# --- ESL warm start: g_θ = W_lin x + b + MLP(x), fitted as the ESN, then fine-tuned by BPTT ---
+
+WARM = dict(readout="linear+mlp", warm_start=True, ridge=1e-6, input_noise=0.02, noise_from_window=1,
+            window_stride=48, n_windows=21)
+
+
+def _warm_esl_and_esn(noise=0.02):
+    from esl_mjx import lasa
+    from esl_mjx.experiment import fit_esn_readout
+    from esl_mjx.training import teacher_forced_outputs
+    from esl_mjx.windows import fit_normaliser, normalise
+    data = lasa.load("Sshape")
+    norm = fit_normaliser(data.pos)
+    kw = dict(TINY, n_nodes=200, connectivity=0.05, **(WARM | dict(input_noise=noise)))
+    cfg_l = RunConfig(model="esl", **kw)
+    cfg_n = RunConfig(model="esn", **{k: v for k, v in kw.items() if k not in ("readout", "warm_start")})
+    win = cfg_l.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    out = {}
+    for cfg in (cfg_l, cfg_n):
+        pol, params, gd = init_policy(cfg, norm)
+        trainable = fit_esn_readout(cfg, gd, params, win.inputs, win.targets)
+        out[cfg.model] = (pol, {**params, "trainable": trainable}, gd, cfg)
+    return out, win, teacher_forced_outputs
+
+
+def test_warm_started_esl_is_the_fitted_esn():
+    out, win, tf = _warm_esl_and_esn()
+    (pl, ppl, gl, cfg), (pn, ppn, gn, _) = out["esl"], out["esn"]
+    esl_m = nnx.merge(gl, ppl["trainable"], ppl["fixed"])
+    esn_m = nnx.merge(gn, ppn["trainable"], ppn["fixed"])
+    # the residual branches contribute exactly 0 at init
+    assert float(jnp.abs(esl_m.embed(win.inputs)).max()) == 0.0
+    assert float(jnp.abs(esl_m.readout.mlp(jnp.ones((3, 200)))).max()) == 0.0
+    # same reservoir, same ridge fit: teacher-forced chunks and the closed-loop drawing agree
+    np.testing.assert_allclose(tf(esl_m, win.inputs), tf(esn_m, win.inputs), atol=1e-5)
+    start = jnp.asarray([[-30.0, 5.0], [10.0, -40.0]])
+    np.testing.assert_allclose(rollout(pl, ppl, start, 21), rollout(pn, ppn, start, 21), atol=1e-3)
+    # parameter counts at N = 200, hidden 8: ESN 200*96 + 96; ESL adds f_θ 2-8-200 and the MLP 200-8-96
+    assert count_trainable(ppn) == 200 * 96 + 96
+    assert count_trainable(ppl) == 200 * 96 + 96 + (2 * 8 + 8 + 8 * 200 + 200) + (200 * 8 + 8 + 8 * 96 + 96)
+
+
+def test_warm_start_finetune_lowers_training_loss():
+    # noise-free, so the loss is deterministic: the ridge fit is the linear path's least-squares
+    # optimum and BPTT (AdamW, peak 1e-5) still lowers it through f_θ and the MLP branch.
+    # (With input noise, or the paper's peak 1e-3, it does not: docs/results.md.)
+    out, win, _ = _warm_esl_and_esn(noise=0.0)
+    _, params, gd, cfg = out["esl"]
+    cfg = dataclasses.replace(cfg, steps=60, warmup_steps=2, decay_steps=58, lr_peak=1e-5)
+    state = init_train_state(cfg, params["trainable"])
+    step = jax.jit(make_train_step(gd, cfg))
+
+    def loss(tr):
+        return float(loss_fn(tr, params["fixed"], gd, win.inputs, win.targets, jax.random.key(0), False, 0.0, 1))
+    before = loss(state.trainable)
+    for _ in range(cfg.steps):
+        state, _ = step(state, params["fixed"], win.inputs, win.targets)
+    after = loss(state.trainable)
+    assert before == pytest.approx(4.09e-3, rel=0.05)  # reference: this reservoir's ESN fit
+    assert after < 0.97 * before, (before, after)  # measured 3.90e-3
