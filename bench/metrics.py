@@ -10,6 +10,7 @@ and the per-pair speed ratio are printed.
 from __future__ import annotations
 
 import argparse
+import sys
 import importlib.util
 import platform
 import statistics
@@ -52,11 +53,22 @@ def time_oracle(a, b, k: int) -> tuple[float, np.ndarray]:
     return time.perf_counter() - t0, out
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> int:
+    from eval.cli import run_cli
+
+    return run_cli(_main, argv)
+
+
+def _main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m bench.metrics", description=__doc__.splitlines()[0])
     p.add_argument("--oracle-pairs", type=int, default=210)
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args(argv)
+    if args.repeats < 1 or args.oracle_pairs < 0:
+        from esl_mjx.errors import InvalidConfigError
+
+        bad = ("--repeats", args.repeats, ">= 1") if args.repeats < 1 else ("--oracle-pairs", args.oracle_pairs, ">= 0")
+        raise InvalidConfigError(f"{bad[0]} must be {bad[2]}, got {bad[1]}")
     a, b = demo_pairs()
     ours_s, compile_s, ours = time_ours(jnp.asarray(a), jnp.asarray(b), args.repeats)
     per_ours = ours_s / len(a)
@@ -76,4 +88,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -67,6 +67,14 @@ def _table_of(output: str, lines: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from eval.cli import run_cli
+
+    status = []
+    rc = run_cli(lambda a: status.append(_main(a)), argv)
+    return rc if rc else status[0]
+
+
+def _main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="small sizes: minutes, not the full figures")
     p.add_argument("--only", default="", help="comma-separated benchmark names")
@@ -75,6 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tail", type=int, default=14, help="lines of each benchmark's table to print")
     args = p.parse_args(argv)
     only = {n for n in args.only.split(",") if n}
+    unknown = sorted(only - {b.name for b in BENCHMARKS})
+    if unknown or not args.timeout > 0:
+        from esl_mjx.errors import InvalidConfigError
+
+        raise InvalidConfigError(f"--only: unknown benchmark {', '.join(unknown)}; valid: "
+                                 f"{', '.join(b.name for b in BENCHMARKS)}" if unknown
+                                 else f"--timeout must be > 0, got {args.timeout}")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     gpu = _has_gpu()

@@ -48,8 +48,29 @@ def _time(fn, *args, repeats):
     return best
 
 
+def _check(args) -> list[int]:
+    from esl_mjx.errors import InvalidConfigError
+    from eval.cli import parse_floats
+
+    batches = parse_floats(args.batches, "--batches")
+    if any(b < 1 or b != int(b) for b in batches):
+        raise InvalidConfigError(f"--batches needs positive integers, got {args.batches!r}")
+    parse_floats(str(args.noise), "--noise")
+    for flag, v in (("--steps", args.steps), ("--repeats", args.repeats)):
+        if v < 1:
+            raise InvalidConfigError(f"{flag} must be >= 1, got {v}")
+    return [int(b) for b in batches]
+
+
 def main(argv: list[str] | None = None) -> int:
+    from eval.cli import run_cli
+
+    return run_cli(_main, argv)
+
+
+def _main(argv: list[str] | None = None) -> None:
     args = _args(argv)
+    checked = _check(args)  # before any compute
     import esl_mjx  # noqa: F401  (XLA CPU flag before JAX starts)
     import jax
     import jax.numpy as jnp
@@ -58,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from esl_mjx import writer
 
-    batches = [1, 64] if args.quick else [int(b) for b in args.batches.split(",")]
+    batches = [1, 64] if args.quick else checked
     steps = 10 if args.quick else args.steps
     mj_model = mujoco.MjModel.from_xml_path(args.model_xml) if args.model_xml else None
     env = writer.Writer(writer.default_config(), mj_model=mj_model)
@@ -92,7 +113,6 @@ def main(argv: list[str] | None = None) -> int:
         tf = _time(full, params, s, repeats=args.repeats)
         rb, rf = b * steps / tb, b * steps / tf
         print(f"{b:>7} {rb:>18,.0f} {rf:>18,.0f} {rf / rb:>10.2f}", flush=True)
-    return 0
 
 
 if __name__ == "__main__":

@@ -74,6 +74,12 @@ def bench(batch: int, points: int, steps: int, remat: bool, writer, shape: str =
 
 
 def main(argv=None) -> int:
+    from eval.cli import run_cli
+
+    return run_cli(_main, argv)
+
+
+def _main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m bench.sim_grad", description=__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--points", type=int, default=1000)
@@ -82,7 +88,13 @@ def main(argv=None) -> int:
     p.add_argument("--remat", choices=("both", "on", "off"), default="both")
     p.add_argument("--model-xml", default=None)
     args = p.parse_args(argv)
+    from esl_mjx.errors import InvalidConfigError
     from train.sim_configs import build_writer
+
+    for flag, v, lo in (("--batch", args.batch, 1), ("--points", args.points, 2), ("--steps", args.steps, 1),
+                        ("--n-nodes", args.n_nodes, 2)):
+        if v is not None and v < lo:
+            raise InvalidConfigError(f"{flag} must be >= {lo}, got {v}")
 
     writer = build_writer(args.model_xml)
     rows = []
@@ -98,7 +110,6 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"| {'on' if r['remat'] else 'off'} | {r['batch']} | {r['points']} | {r['compile_s']:.1f} | "
               f"{r['step_s']:.3f} | {r['arm_steps_per_s']:.3g} | {r['peak_gb']} | {r['device']} x{r['n_devices']} |")
-    return 0
 
 
 if __name__ == "__main__":

@@ -227,6 +227,10 @@ def main(argv=None) -> int:
         if args.no_arm_eval:
             over["eval_noise"] = ()
         base = dataclasses.replace(base, remat=not args.no_remat, **over)
+        from eval.cli import writable_dir
+
+        for seed in seeds:  # every output folder, before the writer compiles
+            writable_dir(args.workdir.format(seed=seed), "--workdir")
         writer = build_writer(args.model_xml)
         for seed in seeds:
             init = args.init_run.format(seed=seed) if args.init_run else None
