@@ -80,7 +80,11 @@ class MultiTaskConfig:
                 raise InvalidConfigError(f"{name}={getattr(self, name)!r}: must be an integer >= 1")
         if self.d_model % self.heads:
             raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of heads={self.heads}")
-        self.run_config()  # validates seed, steps, feedback, overrides
+        rc = self.run_config()  # validates seed, steps, feedback, overrides
+        if self.model in ("esl", "esn"):  # reservoir values: refused (alpha) or warned (S >= 1) here, as build_reservoir does
+            from esl_mjx.reservoir import check_hyperparameters
+
+            check_hyperparameters(rc.n_nodes, rc.connectivity, rc.leak, rc.spectral_radius, rc.input_scale)
 
     def run_config(self) -> RunConfig:
         """The single-task config carrying this run's shared values (reservoir, optimiser ...)."""

@@ -87,7 +87,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         weight_decay=config.weight_decay, clip_norm=config.clip_norm))
     queries = sim_queries(config.points, policy.stride)
     skey = (rcfg.model, rcfg.n_nodes, rcfg.hidden, rcfg.ens_period, id(writer), queries, config.remat,
-            config.lr_peak, config.steps, config.warmup_steps)
+            config.lr_peak, config.steps, config.warmup_steps, config.lr_end, config.weight_decay, config.clip_norm)
     setup = _SETUPS.setdefault(skey, SimSetup(policy, writer, tx, queries, config.remat))
     state = init_training_state(params["trainable"], tx, config.seed)
     store = CheckpointStore(wd)
@@ -115,6 +115,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         old = json.loads(hist_path.read_text())
         history, per_step_diverged = old["loss"][:start], old["diverged_arms"][:start]
     diverged = sum(per_step_diverged)
+    clipped = int(old.get("clipped_steps", 0)) if start and hist_path.is_file() else 0
     for i in bar:
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
         batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
@@ -125,13 +126,16 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         history.append(m["loss"])
         diverged += int(m["diverged_arms"])
         per_step_diverged.append(int(m["diverged_arms"]))
+        clipped += int(m["grad_norm"] > config.clip_norm)  # optax clips by global norm before AdamW
+        m["clipped"] = float(m["grad_norm"] > config.clip_norm)
         bar.set_postfix(loss=f"{m['loss']:.3e}", arm_steps_s=f"{rate:.3g}", diverged=diverged)
         for k, v in {**m, "arm_steps_per_s": rate}.items():
             tb.add_scalar(f"train/{k}", v, i + 1)
         if (i + 1) % config.checkpoint_every == 0 or i + 1 == config.steps:
             store.save(i + 1, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                               params["norm"]))
-            write_json(hist_path, {"step": i + 1, "loss": history, "diverged_arms": per_step_diverged})
+            write_json(hist_path, {"step": i + 1, "loss": history, "diverged_arms": per_step_diverged,
+                                   "clipped_steps": clipped})
     if store.latest_step() is None:
         store.save(0, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                       params["norm"]))
@@ -139,7 +143,8 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     tb.close()
     params = {**params, "trainable": jax.device_get(state.trainable)}
     return dict(policy=policy, params=params, cfg=rcfg, data=data, loss_history=history,
-                diverged_arms=diverged, train_seconds=time.perf_counter() - t0, steps=int(state.step))
+                diverged_arms=diverged, clipped_steps=clipped, train_seconds=time.perf_counter() - t0,
+                steps=int(state.step))
 
 
 def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: bool = True) -> dict:
@@ -174,7 +179,7 @@ def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: boo
     metrics = dict(model=config.model, mode=config.mode, shape=data.name, seed=config.seed, batch=config.batch,
                    noise=config.noise, points=config.points, steps=out["steps"],
                    train_seconds=out["train_seconds"], loss_history=out["loss_history"],
-                   diverged_arms=out["diverged_arms"], eval=scores,
+                   diverged_arms=out["diverged_arms"], clipped_steps=out.get("clipped_steps", 0), eval=scores,
                    **({"lasa_frechet": out["lasa_frechet"]} if "lasa_frechet" in out else {}))
     write_json(wd / "sim_metrics.json", metrics)
     return metrics
