@@ -48,9 +48,13 @@ def _run_worker(kind: str, workdir: str, progress: bool) -> dict:
 
     if kind == "lasa":
         from esl_mjx.experiment import train_and_evaluate
-        from train.configs import get_config
+        from esl_mjx.run_config import RunConfig
 
-        cfg = dataclasses.replace(get_config("esl", "Sshape", 0), n_nodes=64, steps=STEPS[kind],
+        # every value pinned here (not train.configs, which its owner tunes): reruns must match
+        cfg = RunConfig(model="esl", shape="Sshape", seed=0, spectral_radius=0.5, leak=0.75, input_scale=2.0,
+                        window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1, lr_peak=1e-3,
+                        ridge=1e-8, warmup_steps=10)
+        cfg = dataclasses.replace(cfg, n_nodes=64, steps=STEPS[kind],
                                   checkpoint_every=CKPT_EVERY[kind], decay_steps=STEPS[kind] - 10,
                                   noise_scales=(0.0, 1.0), noise_repeats=1, latency_repeats=1)
         return train_and_evaluate(cfg, workdir, progress=progress)
