@@ -8,6 +8,7 @@ the closed-form ridge readout), then evaluates closed loop and writes, atomicall
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from typing import Any
@@ -68,7 +69,17 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
             store.save(0, checkpoint_tree(state, norm))
     else:
         if cfg.warm_start and store.latest_step() is None:  # ESN ridge fit of g_θ's linear path, then BPTT
-            state = init_train_state(cfg, fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))
+            scores, best = {}, None
+            for lam in cfg.warm_ridges or (cfg.ridge,):  # closed-loop Fréchet of each warm start (the ESN grid's score)
+                tr = fit_esn_readout(dataclasses.replace(cfg, ridge=lam), graphdef, params, win.inputs, win.targets)
+                r0, _ = evaluate(policy, {**params, "trainable": tr}, data.pos, data.dt,
+                                 noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, seed=cfg.seed)
+                scores[str(lam)] = r0["frechet_mean"]
+                if best is None or r0["frechet_mean"] < best[0]:
+                    best = (r0["frechet_mean"], lam, tr)
+            state = init_train_state(cfg, best[2])
+            store.save(0, checkpoint_tree(state, norm))
+            write_json(wd / "warm_start.json", {"frechet_mean": best[0], "ridge": best[1], "by_ridge": scores})
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
         start = int(state.step)
         bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,
@@ -88,6 +99,10 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
                             noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed)
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, **result,
                "train_seconds": train_s, "steps": int(state.step)}
+    if (wd / "warm_start.json").is_file():
+        import json
+        ws = json.loads((wd / "warm_start.json").read_text())
+        metrics["warm_start_frechet"], metrics["warm_start_ridge"] = ws["frechet_mean"], ws.get("ridge", cfg.ridge)
     write_json(wd / "metrics.json", metrics)
     write_npz(wd / "rollouts.npz", pred=pred, demo=data.pos)
     return metrics

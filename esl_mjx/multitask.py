@@ -28,7 +28,7 @@ from flax import nnx
 
 from esl_mjx import temporal_ensemble as te
 from esl_mjx.attention import AttentionStack
-from esl_mjx.esl import ChunkReadout, EchoStateLayer, Mlp
+from esl_mjx.esl import ChunkReadout, EchoStateLayer, Mlp, ResidualChunkReadout
 from esl_mjx.esn import LinearReadout, ZeroEmbedding
 from esl_mjx.feedforward import FeedForward
 from esl_mjx.multitask_config import MultiTaskConfig
@@ -77,6 +77,10 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     rngs = nnx.Rngs(cfg.seed)
     embed = MultiTaskConditioner(run.n_nodes, cfg.d_model, cfg.heads, cfg.depth, cfg.widths, rngs=rngs)
     readout = ChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
+    if cfg.model == "esl" and cfg.readout == "linear+mlp":  # starts as the (task-blind) ESN of its reservoir
+        readout = ResidualChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
+        embed.out.kernel[...] = jnp.zeros_like(embed.out.kernel[...])
+        embed.out.bias[...] = jnp.zeros_like(embed.out.bias[...])
     if cfg.model in ("ff", "ff_ens"):
         return FeedForward(embed, readout)
     res = build_reservoir(cfg.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,

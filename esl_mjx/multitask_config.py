@@ -60,6 +60,14 @@ class MultiTaskConfig:
     input_noise: float = 0.0
     ridge: float = 1e-6
     demos_per_step: int = 1  # demos of every shape per training step (7: the full batch)
+    # Training data and ESL readout as in the single-task RunConfig (docs/results.md): stride 48,
+    # 21 windows, no noise on window 0; readout "linear+mlp" (+ the conditioner's output layer
+    # zero-initialised) and warm_start (ridge fit of the linear path before BPTT).
+    window_stride: int = 49
+    n_windows: int = 0
+    noise_from_window: int = 0
+    readout: str = "mlp"
+    warm_start: bool = False
     # Leave-one-demo-out: also train on demos 0-5 of every shape and draw the 7th.
     heldout: bool = True
     noise_scales: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 4.0)
@@ -91,7 +99,9 @@ class MultiTaskConfig:
         try:
             base = dict(model=self.model, shape=self.shapes[0], seed=self.seed, steps=self.steps,
                         hidden=self.hidden, feedback=self.feedback, input_noise=self.input_noise,
-                        ridge=self.ridge, checkpoint_every=self.checkpoint_every)
+                        ridge=self.ridge, checkpoint_every=self.checkpoint_every,
+                        window_stride=self.window_stride, n_windows=self.n_windows,
+                        noise_from_window=self.noise_from_window, readout=self.readout, warm_start=self.warm_start)
             if self.steps < 2010:  # a shorter run keeps the schedule's shape: decay over what is left
                 base["decay_steps"] = max(1, self.steps - 10)
             return RunConfig(**{**base, **dict(self.overrides)})

@@ -27,7 +27,7 @@ import optax
 from flax import nnx
 
 from esl_mjx import character_image, lasa
-from esl_mjx.esn import fit_readout
+from esl_mjx.esn import fit_readout, ridge
 from esl_mjx.multitask import model_inputs, task_inputs
 from esl_mjx.multitask_config import MultiTaskConfig
 from esl_mjx.reservoir import Reservoir
@@ -35,7 +35,7 @@ from esl_mjx.training import TrainState, init_train_state, make_optimizer
 from esl_mjx.windows import WINDOW, Normaliser, fit_normaliser, make_windows, normalise
 
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "reservoir_scan", "chunks_teacher_forced",
-           "loss_fn", "make_train_step", "init_train_state", "fit_esn"]
+           "loss_fn", "make_train_step", "init_train_state", "fit_esn", "warm_start_esl"]
 
 
 class MultiTaskData(NamedTuple):
@@ -63,7 +63,8 @@ def prepare_data(cfg: MultiTaskConfig, heldout: bool = False) -> MultiTaskData:
     train = np.take_along_axis(demos, ids[:, :, None, None], axis=1)  # (S, D, 1000, 2)
     norm = fit_normaliser(train)
     s, d = train.shape[:2]
-    w = make_windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm), WINDOW)
+    w = make_windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm), WINDOW,
+                     stride=cfg.window_stride, n_windows=cfg.n_windows or None)
     images = character_image.check_images(character_image.character_images(cfg.shapes, cfg.image_size),
                                           cfg.image_size)
     return MultiTaskData(cfg.shapes, demos, ids, w.inputs.reshape(s, d, *w.inputs.shape[1:]),
@@ -98,10 +99,13 @@ def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, image
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name: str, inputs: jax.Array,
-            targets: jax.Array, images: jax.Array, key: jax.Array, noise: float) -> jax.Array:
-    """Mean squared error over all windows of all (shape, demo) sequences, model units."""
+            targets: jax.Array, images: jax.Array, key: jax.Array, noise: float, noise_from: int = 0) -> jax.Array:
+    """Mean squared error over all windows of all (shape, demo) sequences, model units.
+
+    Input noise skips the first ``noise_from`` windows (window axis 2 of inputs (S, D, W, 2))."""
     model = nnx.merge(graphdef, trainable, fixed)
-    inputs = inputs + noise * jax.random.normal(key, inputs.shape, inputs.dtype)
+    mask = (jnp.arange(inputs.shape[2]) >= noise_from)[:, None]
+    inputs = inputs + mask * noise * jax.random.normal(key, inputs.shape, inputs.dtype)
     return jnp.mean((chunks_teacher_forced(model, name, inputs, images) - targets) ** 2)
 
 
@@ -121,7 +125,8 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, demos_per_step
             inputs = jnp.take_along_axis(inputs, pick[:, :, None, None], axis=1)
             targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, cfg.model, inputs,
-                                                  targets, images, k_noise, cfg.input_noise)
+                                                  targets, images, k_noise, cfg.input_noise,
+                                                  cfg.noise_from_window)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), loss
@@ -129,12 +134,42 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, demos_per_step
     return train_step
 
 
-def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float) -> nnx.Module:
+def _noisy_copies(inputs, targets, noise: float, noise_from: int, copies: int, seed: int):
+    """The windows plus ``copies`` copies with input noise (none before window ``noise_from``)."""
+    if noise <= 0 or copies <= 0:
+        return inputs, targets
+    mask = (jnp.arange(inputs.shape[-2]) >= noise_from)[:, None]
+    keys = jax.random.split(jax.random.key(seed), copies)
+    noisy = [inputs + mask * noise * jax.random.normal(k, inputs.shape, inputs.dtype) for k in keys]
+    return jnp.concatenate([inputs, *noisy]), jnp.concatenate([targets] * (copies + 1))
+
+
+def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
+            copies: int = 8, seed: int = 0) -> nnx.Module:
     """Ridge readout of the multi-task ESN on teacher-forced states of every training window.
 
-    The task enters as a one-hot appended to each input: inputs (S·D, W, 2 + S).
+    The task enters as a one-hot appended to each input: inputs (S·D, W, 2 + S). With ``noise``,
+    also on ``copies`` noisy copies of the windows (as the single-task ESN).
     """
     s, d, w = data.inputs.shape[:3]
     onehot = jnp.broadcast_to(jnp.eye(s)[:, None, None, :], (s, d, w, s))
-    u = jnp.concatenate([data.inputs, onehot], axis=-1).reshape(s * d, w, 2 + s)
-    return fit_readout(model, u, data.targets.reshape(s * d, *data.targets.shape[2:]), lam)
+    pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
+                             noise, noise_from, copies, seed)
+    onehot = jnp.concatenate([onehot.reshape(s * d, w, s)] * (pos.shape[0] // (s * d)))
+    return fit_readout(model, jnp.concatenate([pos, onehot], axis=-1), tgt, lam)
+
+
+def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
+                   copies: int = 8, seed: int = 0) -> nnx.Module:
+    """Fits the linear path of an ESL with ``readout="linear+mlp"`` (in place) by ridge regression on its
+    teacher-forced states with the conditioner's contribution zero (its output layer is 0 at init):
+    the ESN of the ESL's own reservoir, driven by ``W_in u`` alone."""
+    s, d, w = data.inputs.shape[:3]
+    pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
+                             noise, noise_from, copies, seed)
+    res = model.reservoir()
+    xs = jnp.moveaxis(reservoir_scan(res, jnp.moveaxis(pos @ res.w_in.T, 1, 0)), 0, 1)  # (B, W, N)
+    wl, b = ridge(xs.reshape(-1, xs.shape[-1]), tgt.reshape(-1, tgt.shape[-2] * tgt.shape[-1]), lam)
+    model.readout.linear.kernel[...] = jnp.asarray(wl, jnp.float32)
+    model.readout.linear.bias[...] = jnp.asarray(b, jnp.float32)
+    return model

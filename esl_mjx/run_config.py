@@ -62,6 +62,7 @@ class RunConfig:
     # W_lin, b by the ESN's ridge regression (``ridge``, same noisy copies) before BPTT.
     readout: str = "mlp"
     warm_start: bool = False
+    warm_ridges: tuple[float, ...] = ()  # non-empty: the warm start's λ is the one of these whose ESN draws best
     # ESN readout (and the ESL's warm start).
     ridge: float = 1e-6
     washout: int = 0
@@ -100,6 +101,8 @@ class RunConfig:
             bad("readout", "must be 'mlp' or 'linear+mlp'")
         if self.warm_start and (self.model != "esl" or self.readout != "linear+mlp"):
             bad("warm_start", "needs model='esl' and readout='linear+mlp'")
+        if any(r < 0 for r in self.warm_ridges):
+            bad("warm_ridges", "must be >= 0")
         if self.topology not in ("bernoulli", "fixed"):
             bad("topology", "must be 'bernoulli' or 'fixed'")
         if self.checkpoint_every < 1:

@@ -90,7 +90,7 @@ def plot(runs, out: pathlib.Path) -> list[pathlib.Path]:
             rs = runs[(model, shape)]
             scales = sorted(float(k) for k in rs[0]["noise_sweep"])
             ax[0].plot(scales, [np.mean([r["noise_sweep"][str(s)] for r in rs]) for s in scales], "o-", label=NAMES[model])
-        ax[0].set(xlabel="noise scale (dataset units)", ylabel="Fréchet", title=f"noise robustness {shape}")
+        ax[0].set(xlabel="noise scale (dataset units)", ylabel="Fréchet", title=f"noise robustness {shape}", yscale="log")
         ax[0].legend(fontsize=7)
         ax[1].boxplot([[r["jerk_mean"] for r in runs[(m, shape)]] for m in models], tick_labels=[NAMES[m] for m in models])
         ax[1].set(yscale="log", title="mean squared jerk")

@@ -117,3 +117,27 @@ def test_config_errors():
         MultiTaskConfig(d_model=10, heads=4)
     assert MultiTaskConfig(steps=100).run_config().decay_steps == 90
     assert dataclasses.replace(MultiTaskConfig(), steps=2010).run_config().decay_steps == 2000
+
+
+def test_warm_started_multitask_esl_is_the_task_blind_esn():
+    from esl_mjx import esn
+    from train.lasa_multi import default_config
+    cfg = default_config("esl", "C,L", 0, heldout=False, **{k: v for k, v in SMALL.items() if k != "overrides"},
+                         overrides=(("n_nodes", 120), ("connectivity", 0.1)))
+    assert (cfg.window_stride, cfg.n_windows, cfg.noise_from_window, cfg.readout) == (48, 21, 1, "linear+mlp")
+    data = mtt.prepare_data(cfg)
+    assert data.inputs.shape == (2, 7, 21, 2)
+    g, tr, fx = mt.init_multitask(cfg)
+    model = nnx.merge(g, tr, fx)
+    task = mt.task_inputs("esl", model, data.images)[:, None]
+    assert float(jnp.abs(model.embed(data.inputs, task)).max()) == 0.0  # conditioner off at init
+    mtt.warm_start_esl(model, data, 1e-4)  # noise-free: one ridge fit on the 2 x 7 x 21 windows
+    got = mtt.chunks_teacher_forced(model, "esl", data.inputs, data.images)
+    # reference: the single-task ESN on the same reservoir, fitted by esn.fit_readout on the same windows
+    ref_layer = esn.build_esn(model.reservoir(), 48, 2)
+    u, y = data.inputs.reshape(14, 21, 2), data.targets.reshape(14, 21, 48, 2)
+    esn.fit_readout(ref_layer, u, y, 1e-4)
+    ref = esn.harvest_states(ref_layer, u)
+    ref = ref_layer.readout(ref).reshape(got.shape)
+    np.testing.assert_allclose(got, ref, atol=1e-4)
+    assert float(jnp.mean((got - data.targets) ** 2)) < 0.05

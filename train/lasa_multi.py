@@ -32,22 +32,40 @@ from eval.cli import run_cli, writable_dir
 __all__ = ["default_config", "train_model", "train_and_evaluate", "main"]
 
 
+# Beyond the paper, as in the single-task runs (docs/results.md, docs/results_multitask.md): stride-48
+# windows, 21 per demo, input noise 0.02 from window 1 (all models); the ESL's g_θ gets a linear path
+# warm-started by ridge regression (λ = WARM_RIDGE, conditioner output zero at init) before BPTT.
+TRAINING_DATA = dict(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1)
+# The fine-tune's peak LR: 1e-3 (App. C) took the warm-started loss from 4e-3 to 3e2 in 3 steps (measured).
+ESL_WARM = dict(readout="linear+mlp", warm_start=True, ridge=1e-3, overrides=(("lr_peak", 1e-6),))
+
+
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, **kw) -> MultiTaskConfig:
-    """The multi-task run of the paper's App. C (full batch: all 7 demos of every shape per step)."""
-    return MultiTaskConfig(model=model, shapes=resolve_shapes(shapes), seed=seed, demos_per_step=7, **kw)
+    """The multi-task run of the paper's App. C (full batch: all 7 demos of every shape per step),
+    with the training-data changes and (ESL) the warm-started readout above."""
+    base = dict(TRAINING_DATA, **(ESL_WARM if model == "esl" else {}))
+    return MultiTaskConfig(model=model, shapes=resolve_shapes(shapes), seed=seed, demos_per_step=7, **(base | kw))
 
 
 def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, ckpt_dir: pathlib.Path, log=print):
     """(graphdef, trainable, fixed) after training (or the ESN ridge fit), resuming from ``ckpt_dir``."""
     graphdef, trainable, fixed = mt.init_multitask(cfg)
     if cfg.model == "esn":
-        model = mtt.fit_esn(nnx.merge(graphdef, trainable, fixed), data, cfg.ridge)
+        model = mtt.fit_esn(nnx.merge(graphdef, trainable, fixed), data, cfg.ridge, cfg.input_noise,
+                            cfg.noise_from_window, seed=cfg.seed)
         return (*nnx.split(model, nnx.Param, ...),)
     state = mtt.init_train_state(cfg.run_config(), trainable)
     start, saved = ckpt.restore_latest(ckpt_dir, state, log)
     if start is not None:
         state = saved
         log(f"resumed from step {start}")
+    elif cfg.warm_start:  # ridge fit of g_θ's linear path (f_θ = 0 at init), then BPTT fine-tunes everything
+        t = time.time()
+        model = mtt.warm_start_esl(nnx.merge(graphdef, trainable, fixed), data, cfg.ridge, cfg.input_noise,
+                                   cfg.noise_from_window, seed=cfg.seed)
+        state = mtt.init_train_state(cfg.run_config(), nnx.split(model, nnx.Param, ...)[1])
+        ckpt.save(ckpt_dir, 0, state)
+        log(f"warm start: ridge fit in {time.time() - t:.0f} s")
     step_fn = jax.jit(mtt.make_train_step(graphdef, cfg, cfg.demos_per_step))
     loss, t0 = jnp.nan, time.time()
     for i in range(int(state.step), cfg.steps):
