@@ -109,13 +109,15 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     start, arm_steps = int(state.step), config.batch * queries * policy.stride
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, disable=not progress,
                desc=f"e2e {rcfg.model} {data.name} seed {config.seed}", dynamic_ncols=True)
-    t0, history, per_step_diverged = time.perf_counter(), [], []
+    t0, history, per_step_diverged, per_step_clipped = time.perf_counter(), [], [], []
     hist_path = wd / "train_history.json"  # the steps before ``start`` ran in an earlier process
     if start and hist_path.is_file():
+        # Per-step lists, cut at the checkpoint resumed from: after a fallback to an older
+        # checkpoint the steps past it are redone, so nothing may be counted twice.
         old = json.loads(hist_path.read_text())
         history, per_step_diverged = old["loss"][:start], old["diverged_arms"][:start]
-    diverged = sum(per_step_diverged)
-    clipped = int(old.get("clipped_steps", 0)) if start and hist_path.is_file() else 0
+        per_step_clipped = old.get("clipped", [])[:start]
+    diverged, clipped = sum(per_step_diverged), sum(per_step_clipped)
     for i in bar:
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
         batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
@@ -126,8 +128,9 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         history.append(m["loss"])
         diverged += int(m["diverged_arms"])
         per_step_diverged.append(int(m["diverged_arms"]))
-        clipped += int(m["grad_norm"] > config.clip_norm)  # optax clips by global norm before AdamW
-        m["clipped"] = float(m["grad_norm"] > config.clip_norm)
+        m["clipped"] = float(m["grad_norm"] > config.clip_norm)  # optax clips by global norm before AdamW
+        per_step_clipped.append(int(m["clipped"]))
+        clipped += per_step_clipped[-1]
         bar.set_postfix(loss=f"{m['loss']:.3e}", arm_steps_s=f"{rate:.3g}", diverged=diverged)
         for k, v in {**m, "arm_steps_per_s": rate}.items():
             tb.add_scalar(f"train/{k}", v, i + 1)
@@ -135,7 +138,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
             store.save(i + 1, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                               params["norm"]))
             write_json(hist_path, {"step": i + 1, "loss": history, "diverged_arms": per_step_diverged,
-                                   "clipped_steps": clipped})
+                                   "clipped": per_step_clipped})
     if store.latest_step() is None:
         store.save(0, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                       params["norm"]))
