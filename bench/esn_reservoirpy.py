@@ -82,9 +82,10 @@ def reservoirpy_esn(backend: str, inputs, targets, drawings: int) -> dict:
         from reservoirpy import mat_gen
         from reservoirpy.nodes import Reservoir, Ridge
 
-    # A (demos, windows, features) array: the JAX backend's Ridge cannot take a list of series.
-    x = np.asarray(inputs, np.float64)
-    y = np.asarray(targets, np.float64).reshape(*targets.shape[:2], -1)
+    x = np.asarray(inputs, np.float64)  # (demos, windows, 2)
+    y = np.asarray(targets, np.float64).reshape(*targets.shape[:2], -1)  # (demos, windows, 96)
+    if backend == "numpy":  # a list of series (an array OOMs at 210 demos); JAX's Ridge needs the array
+        x, y = list(x), list(y)
     t0 = time.perf_counter()
     res = Reservoir(units=UNITS, lr=LEAK, sr=SR, input_scaling=INPUT_SCALE, input_connectivity=1.0,
                     rc_connectivity=P, W=mat_gen.uniform(low=-0.5, high=0.5),
