@@ -68,8 +68,8 @@ class CheckpointStore:
 
     def __init__(self, workdir: str | os.PathLike, max_to_keep: int = 2):
         self.directory = pathlib.Path(workdir).absolute() / "checkpoints"
-        self.manager = ocp.CheckpointManager(self.directory, options=ocp.CheckpointManagerOptions(
-            max_to_keep=max_to_keep, create=True))
+        self._options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
+        self.manager = ocp.CheckpointManager(self.directory, options=self._options)
 
     def latest_step(self) -> int | None:
         return self.manager.latest_step()
@@ -95,6 +95,23 @@ class CheckpointStore:
         abstract = {"leaves": [jax.ShapeDtypeStruct(jnp.shape(x), jnp.asarray(x).dtype) for x in leaves]}
         restored = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         return jax.tree.unflatten(treedef, restored["leaves"])
+
+    def restore_newest_valid(self, template: Any) -> tuple[int | None, Any]:
+        """``(step, tree)`` of the newest checkpoint that restores, ``(None, None)`` if there is none.
+
+        A damaged checkpoint is reported in one line, moved to ``<workdir>/corrupt_checkpoints``
+        and the next older one is tried (:mod:`esl_mjx.checkpoint_recovery`); a checkpoint of
+        another architecture still raises :class:`ArchitectureMismatchError`.
+        """
+        from esl_mjx.checkpoint_recovery import restore_newest_valid
+
+        steps = list(self.manager.all_steps())
+        step, tree = restore_newest_valid(steps, lambda s: self.restore(template, s),
+                                          lambda s: self.directory / str(s), self.directory.parent / "corrupt_checkpoints")
+        if steps and step != max(steps):  # some were set aside: reopen so the manager forgets them
+            self.manager.close()
+            self.manager = ocp.CheckpointManager(self.directory, options=self._options)
+        return step, tree
 
     def close(self) -> None:
         self.manager.close()

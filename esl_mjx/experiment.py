@@ -61,8 +61,9 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
     state = init_train_state(cfg, params["trainable"])
     store = CheckpointStore(wd)
     t0 = time.perf_counter()
-    if store.latest_step() is not None:
-        state = store.restore(checkpoint_tree(state, norm))["state"]
+    _, saved = store.restore_newest_valid(checkpoint_tree(state, norm))  # a damaged newest one: fall back
+    if saved is not None:
+        state = saved["state"]
     if cfg.model == "esn":
         if store.latest_step() is None:
             state = state._replace(trainable=fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))

@@ -108,16 +108,13 @@ def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path):
     assert rel.same_metrics(ref, m)[0]
 
 
-@pytest.mark.xfail(strict=True, reason="esl_mjx/experiment.py + checkpoint.py (single-task engineer) restore "
-                   "only the latest checkpoint; a truncated one raises a TensorStore traceback. Fix: restore "
-                   "through esl_mjx.checkpoint_recovery.restore_newest_valid over store.manager.all_steps(), "
-                   "as train/sim.py does")
 def test_lasa_damaged_latest_checkpoint_falls_back(lasa_ref, tmp_path, capfd):
     ref_wd, ref = lasa_ref
     wd = tmp_path / "dmg"
     step = _damage_and_copy(ref_wd, wd, "lasa", "truncate")
     m = rel._run_worker("lasa", str(wd), progress=False)
     assert f"checkpoint {step} is unreadable" in capfd.readouterr().err
+    assert (wd / "corrupt_checkpoints" / str(step)).is_dir()
     assert rel.same_metrics(ref, m)[0]
 
 

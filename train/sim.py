@@ -62,7 +62,6 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     from esl_mjx import lasa
     from esl_mjx.atomic_write import write_json
     from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
-    from esl_mjx.checkpoint_recovery import restore_newest_valid
     from esl_mjx.data_parallel import check_batch, make_mesh, replicate, shard_batch
     from esl_mjx.policy import init_policy
     from esl_mjx.sim_loop import sim_queries
@@ -91,13 +90,8 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     setup = _SETUPS.setdefault(skey, SimSetup(policy, writer, tx, queries, config.remat))
     state = init_training_state(params["trainable"], tx, config.seed)
     store = CheckpointStore(wd)
-    steps = list(store.manager.all_steps())
     template = checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key), params["norm"])
-    got, saved = restore_newest_valid(steps, lambda s: store.restore(template, s),
-                                      lambda s: store.directory / str(s), wd / "corrupt_checkpoints")
-    if steps and got != max(steps):  # some were set aside: reopen so the manager forgets them
-        store.close()
-        store = CheckpointStore(wd)
+    _, saved = store.restore_newest_valid(template)  # a damaged newest one: reported, set aside, fall back
     if saved is not None:
         s, params = saved["state"], {**params, "norm": saved["norm"]}
         state = TrainingState(step=s.step, trainable=s.trainable, opt_state=s.opt_state, key=s.key)
