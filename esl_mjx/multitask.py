@@ -79,8 +79,9 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     readout = ChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
     if cfg.model == "esl" and cfg.readout == "linear+mlp":  # starts as the (task-blind) ESN of its reservoir
         readout = ResidualChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
-        embed.out.kernel[...] = jnp.zeros_like(embed.out.kernel[...])
-        embed.out.bias[...] = jnp.zeros_like(embed.out.bias[...])
+        if cfg.zero_conditioner:
+            embed.out.kernel[...] = jnp.zeros_like(embed.out.kernel[...])
+            embed.out.bias[...] = jnp.zeros_like(embed.out.bias[...])
     if cfg.model in ("ff", "ff_ens"):
         return FeedForward(embed, readout)
     res = build_reservoir(cfg.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,

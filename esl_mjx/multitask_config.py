@@ -68,6 +68,7 @@ class MultiTaskConfig:
     noise_from_window: int = 0
     readout: str = "mlp"
     warm_start: bool = False
+    zero_conditioner: bool = True  # readout "linear+mlp": zero the conditioner's output layer at init
     # Leave-one-demo-out: also train on demos 0-5 of every shape and draw the 7th.
     heldout: bool = True
     noise_scales: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 4.0)

@@ -162,13 +162,17 @@ def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0
 def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
                    copies: int = 8, seed: int = 0) -> nnx.Module:
     """Fits the linear path of an ESL with ``readout="linear+mlp"`` (in place) by ridge regression on its
-    teacher-forced states with the conditioner's contribution zero (its output layer is 0 at init):
-    the ESN of the ESL's own reservoir, driven by ``W_in u`` alone."""
+    teacher-forced states. With ``zero_conditioner`` (the default) the conditioner's contribution is 0
+    at init: the ESN of the ESL's own reservoir, driven by ``W_in u`` alone (task-blind); otherwise the
+    states carry the randomly initialised conditioner's drive (random features of the image)."""
     s, d, w = data.inputs.shape[:3]
     pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
                              noise, noise_from, copies, seed)
     res = model.reservoir()
-    xs = jnp.moveaxis(reservoir_scan(res, jnp.moveaxis(pos @ res.w_in.T, 1, 0)), 0, 1)  # (B, W, N)
+    pos = pos.reshape(-1, s, d, w, 2)  # (copies + 1, S, D, W, 2)
+    task = task_inputs("esl", model, data.images)[:, None]  # (S, 1, 1, k)
+    drive = (pos @ res.w_in.T + model.embed(pos, task)).reshape(-1, w, res.w_in.shape[0])  # (B, W, N)
+    xs = jnp.moveaxis(reservoir_scan(res, jnp.moveaxis(drive, 1, 0)), 0, 1)  # (B, W, N)
     wl, b = ridge(xs.reshape(-1, xs.shape[-1]), tgt.reshape(-1, tgt.shape[-2] * tgt.shape[-1]), lam)
     model.readout.linear.kernel[...] = jnp.asarray(wl, jnp.float32)
     model.readout.linear.bias[...] = jnp.asarray(b, jnp.float32)

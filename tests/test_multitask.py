@@ -122,9 +122,12 @@ def test_config_errors():
 def test_warm_started_multitask_esl_is_the_task_blind_esn():
     from esl_mjx import esn
     from train.lasa_multi import default_config
-    cfg = default_config("esl", "C,L", 0, heldout=False, **{k: v for k, v in SMALL.items() if k != "overrides"},
+    cfg = default_config("esl", "C,L", 0, heldout=False, zero_conditioner=True,
+                         **{k: v for k, v in SMALL.items() if k != "overrides"},
                          overrides=(("n_nodes", 120), ("connectivity", 0.1)))
     assert (cfg.window_stride, cfg.n_windows, cfg.noise_from_window, cfg.readout) == (48, 21, 1, "linear+mlp")
+    d = default_config("esl")  # the multi-task ESL default: random conditioner kept, warm start, no BPTT steps
+    assert (d.zero_conditioner, d.warm_start, d.steps, d.ridge) == (False, True, 0, 1e-3)
     data = mtt.prepare_data(cfg)
     assert data.inputs.shape == (2, 7, 21, 2)
     g, tr, fx = mt.init_multitask(cfg)

@@ -36,8 +36,13 @@ __all__ = ["default_config", "train_model", "train_and_evaluate", "main"]
 # windows, 21 per demo, input noise 0.02 from window 1 (all models); the ESL's g_θ gets a linear path
 # warm-started by ridge regression (λ = WARM_RIDGE, conditioner output zero at init) before BPTT.
 TRAINING_DATA = dict(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1)
-# The fine-tune's peak LR: 1e-3 (App. C) took the warm-started loss from 4e-3 to 3e2 in 3 steps (measured).
-ESL_WARM = dict(readout="linear+mlp", warm_start=True, ridge=1e-3, overrides=(("lr_peak", 1e-6),))
+# Measured on the paper list, seed 0 (docs/results_multitask.md): with the conditioner's output zeroed the
+# warm start is task-blind (Fréchet 25.2); with its random init kept (zero_conditioner=False) the states carry
+# random image features and the warm start draws 2.78. Every BPTT fine-tune tried diverged (peak 1e-3: loss
+# 4e-3 -> 3e2 in 3 steps; peak 1e-6, 20 steps: 2.78 -> 115; zero conditioner, 50 steps: 25 -> 18,089), so the
+# ESL's default is the warm start with 0 BPTT steps (pass --steps N, and lr via overrides, to fine-tune).
+ESL_WARM = dict(readout="linear+mlp", warm_start=True, zero_conditioner=False, ridge=1e-3, steps=0,
+                overrides=(("lr_peak", 1e-6),))
 
 
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, **kw) -> MultiTaskConfig:
