@@ -92,4 +92,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from eval.cli import run_cli
+
+    raise SystemExit(run_cli(main))  # a user error (e.g. --nodes -5): one line, exit 2

@@ -107,6 +107,10 @@ class RunConfig:
             bad("topology", "must be 'bernoulli' or 'fixed'")
         if self.checkpoint_every < 1:
             bad("checkpoint_every", "must be >= 1")
+        if self.model in ("esl", "esn"):  # the same checks (and S >= 1 warning) as build_reservoir, before any compute
+            from esl_mjx.reservoir import check_hyperparameters
+
+            check_hyperparameters(self.n_nodes, self.connectivity, self.leak, self.spectral_radius, self.input_scale)
 
     def windows(self, pos):
         """The training windows of normalised demos ``pos`` (D, T, 2) under this config."""

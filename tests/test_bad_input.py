@@ -15,7 +15,6 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BAD_DIR = "/proc/esl_mjx_forbidden/run"  # cannot be created, even as root
-ESL_OWNED = "owned by the single-task ESL engineer (train/lasa.py, eval/table.py, bench/latency.py)"
 
 # (id, module, argv, needle in the one stderr line, argparse usage error?)
 CASES = [
@@ -71,8 +70,7 @@ CASES = [
     ("bench-run", "bench.run", ["--only", "bogus"], "bogus", False),
     ("bench-reliability", "bench.reliability", ["--kills", "0"], "0", True),
 ]
-XFAIL = {"bench-latency": ESL_OWNED + ": --nodes -5 reaches build_reservoir and raises InvalidConfigError "
-         "uncaught (traceback); fix: wrap main in eval.cli.run_cli"}
+XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 
 # More cases of the same checks, run with ``-m slow`` (the default suite keeps one or two per CLI).

@@ -34,10 +34,6 @@ def test_multitask_config_refuses_leak_like_build_reservoir(leak):
         MultiTaskConfig(model="esl", shapes=("S",), overrides=(("leak", leak),))
 
 
-@pytest.mark.xfail(strict=True, reason="esl_mjx/run_config.py (single-task engineer) does not check the reservoir: "
-                   "RunConfig(leak=1.5) is accepted and only build_reservoir refuses it, after data loading. Fix: "
-                   "call reservoir.check_hyperparameters(n_nodes, connectivity, leak, spectral_radius, input_scale) "
-                   "in RunConfig.__post_init__ for model in ('esl', 'esn')")
 @pytest.mark.parametrize("leak", [1.5, math.nan])
 def test_run_config_refuses_leak_like_build_reservoir(leak):
     with pytest.raises(InvalidConfigError, match="alpha"):
