@@ -53,3 +53,15 @@ def test_tiny_run_outputs_resume_and_load(tmp_path):
         load_policy(tmp_path / "run", expect_model="esn")
     with pytest.raises(WorkdirError):  # another config in the same workdir
         train_and_evaluate(RunConfig(model="ff", shape="LShape", **TINY), tmp_path / "run", progress=False)
+
+
+def test_warm_start_run_records_the_picked_ridge(tmp_path):
+    cfg = RunConfig(model="esl", shape="LShape", readout="linear+mlp", warm_start=True, warm_ridges=(1e-6, 10.0),
+                    window_stride=48, n_windows=21, **(TINY | dict(steps=2, lr_peak=1e-6)))
+    m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
+    ws = json.loads((tmp_path / "run" / "warm_start.json").read_text())
+    assert set(ws["by_ridge"]) == {"1e-06", "10.0"}
+    assert ws["frechet_mean"] == min(ws["by_ridge"].values()) == ws["by_ridge"][str(ws["ridge"])]
+    assert m["warm_start_frechet"] == ws["frechet_mean"] and m["warm_start_ridge"] == ws["ridge"]
+    with pytest.raises(Exception):  # warm start needs the linear path
+        RunConfig(model="esl", warm_start=True)
