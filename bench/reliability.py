@@ -226,7 +226,7 @@ def _writer_kills(base: pathlib.Path, rng: random.Random, kills: int) -> list[di
         out = base / f"dataset_{i}"
         p = subprocess.Popen([sys.executable, "-m", "eval.dataset", "--out", str(out)], cwd=ROOT,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        delay = rng.uniform(1.0, 8.0)
+        delay = rng.uniform(0.5, 4.0)  # eval.dataset takes ~2-7 s here: kill it mid-write
         try:
             p.wait(timeout=delay)
         except subprocess.TimeoutExpired:
@@ -302,9 +302,9 @@ def report(kills: int, seed: int, base: pathlib.Path) -> str:
                 last = [ln for ln in p.stderr.splitlines() if ln.strip()][-1:]
                 outcome = f"**not handled**: exit {p.returncode}, traceback (`{(last or [''])[0][:90]}`)"
             lines.append(f"| {kind} | {how} the largest file of checkpoint {step} | {outcome} |")
-    lines += ["", "`lasa` (`esl_mjx/checkpoint.py`, `esl_mjx/experiment.py`, owned by the single-task engineer) has "
-              "no fallback yet; `tests/test_fault_injection.py` holds the strict xfail that describes the fix "
-              "(`esl_mjx.checkpoint_recovery.restore_newest_valid`, as `train/sim.py` and `train/lasa_multi.py` use).", ""]
+    lines += ["", "Every run kind restores through `esl_mjx.checkpoint_recovery.restore_newest_valid` (for `lasa` and "
+              "`sim` via `CheckpointStore.restore_newest_valid`): a damaged checkpoint is reported in one line, moved "
+              "to `corrupt_checkpoints/`, and the previous one is used.", ""]
 
     rows = _writer_kills(base, rng, kills)
     lines += ["## SIGKILL of an output writer (`eval.dataset`)", "",
