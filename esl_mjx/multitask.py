@@ -26,13 +26,12 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx import temporal_ensemble as te
 from esl_mjx.attention import AttentionStack
 from esl_mjx.esl import ChunkReadout, EchoStateLayer, Mlp, ResidualChunkReadout
 from esl_mjx.esn import LinearReadout, ZeroEmbedding
 from esl_mjx.feedforward import FeedForward
 from esl_mjx.multitask_config import MultiTaskConfig
-from esl_mjx.policy import Params, Policy, split_model
+from esl_mjx.policy import Params, Policy, split_model, with_temporal_ensembling
 from esl_mjx.reservoir import build_reservoir
 from esl_mjx.resnet import ResNet
 from esl_mjx.windows import CHUNK, denormalise, normalise
@@ -122,19 +121,7 @@ def make_multitask_policy(cfg: MultiTaskConfig, graphdef: nnx.GraphDef) -> Polic
     if name != "ff_ens":
         return Policy(name, cell_init, cell_step, CHUNK)
     run = cfg.run_config()
-    period, m = run.ens_period, run.ens_m
-    history = te.history_length(CHUNK, period)
-
-    def ens_init(params, batch_shape):
-        return cell_init(params, batch_shape), te.init_state(tuple(batch_shape), history, CHUNK, 2)
-
-    def ens_step(params, carry, position):
-        inner, ens = carry
-        inner, chunk = cell_step(params, inner, position)
-        ens, out = te.update(ens, chunk, period, m)
-        return (inner, ens), out
-
-    return Policy("ff_ens", ens_init, ens_step, period)
+    return with_temporal_ensembling(cell_init, cell_step, run.ens_period, run.ens_m)
 
 
 def init_multitask(cfg: MultiTaskConfig) -> tuple[nnx.GraphDef, nnx.State, nnx.State]:

@@ -28,7 +28,7 @@ from esl_mjx.reservoir import build_reservoir
 from esl_mjx.run_config import RunConfig
 from esl_mjx.windows import CHUNK, Normaliser, denormalise, normalise
 
-__all__ = ["Params", "Policy", "build_model", "make_policy", "init_policy", "split_model", "count_trainable"]
+__all__ = ["Params", "Policy", "build_model", "make_policy", "with_temporal_ensembling", "init_policy", "split_model", "count_trainable"]
 
 Params = dict[str, Any]  # {"trainable": nnx.State, "fixed": nnx.State, "norm": Normaliser}
 
@@ -81,8 +81,12 @@ def make_policy(cfg: RunConfig, graphdef: nnx.GraphDef) -> Policy:
 
     if cfg.model != "ff_ens":
         return Policy(cfg.model, cell_init, cell_step, CHUNK)
+    return with_temporal_ensembling(cell_init, cell_step, cfg.ens_period, cfg.ens_m)
 
-    period, m = cfg.ens_period, cfg.ens_m
+
+def with_temporal_ensembling(cell_init: Callable, cell_step: Callable, period: int, m: float) -> Policy:
+    """ACT temporal ensembling over a chunking cell: query every ``period`` points, execute the
+    exp(−m·i)-weighted average of every chunk that covers each step (:mod:`temporal_ensemble`)."""
     history = te.history_length(CHUNK, period)
 
     def ens_init(params, batch_shape):

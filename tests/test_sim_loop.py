@@ -96,4 +96,6 @@ def test_mjx_scan_matches_python_loop_over_writer_step(demos):
     ref = sim_loop.python_closed_loop(policy, env, params, wp, keys[0], starts[0], 1)
     np.testing.assert_allclose(np.asarray(tr.pen[0]), np.asarray(ref), atol=1e-3)
     assert tr.valid.tolist() == [True, False]
-    assert float(jnp.abs(tr.pen[0, 1:] - tr.waypoints[0]).max()) < 3.0  # the arm tracks its waypoints
+    # Tracking accuracy itself is tested on a demo replay (test_writer: Fréchet < 0.5); here the
+    # barely trained policy's first waypoints lie ~25 units from the pen's start, which the servos
+    # (~6 control steps of lag) cannot reach within one 48-step chunk, so no bound on |pen - waypoint|.
