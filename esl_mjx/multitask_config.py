@@ -19,7 +19,7 @@ from typing import Any
 
 from esl_mjx import lasa
 from esl_mjx.errors import InvalidConfigError, UnknownShapeError
-from esl_mjx.run_config import MODELS, RunConfig
+from esl_mjx.run_config import MODELS, RunConfig, config_from_dict
 
 __all__ = ["SHAPE_SETS", "MultiTaskConfig", "resolve_shapes"]
 
@@ -114,9 +114,4 @@ class MultiTaskConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MultiTaskConfig:
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - fields
-        if unknown:
-            raise InvalidConfigError(f"unknown config keys {sorted(unknown)}")
-        d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-        return cls(**d)
+        return config_from_dict(cls, d)

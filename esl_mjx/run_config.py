@@ -16,7 +16,7 @@ from typing import Any
 
 from esl_mjx.errors import InvalidConfigError
 
-__all__ = ["MODELS", "RunConfig"]
+__all__ = ["MODELS", "RunConfig", "config_from_dict"]
 
 MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
 
@@ -122,10 +122,14 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - fields
-        if unknown:
-            raise InvalidConfigError(f"unknown config keys {sorted(unknown)}")
-        d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-        d.setdefault("topology", "fixed")  # run directories written before "bernoulli" became the default
-        return cls(**d)
+        # run directories written before "bernoulli" became the default hold no topology
+        return config_from_dict(cls, {"topology": "fixed", **d})
+
+
+def config_from_dict(cls, d: dict[str, Any]):
+    """``cls(**d)`` of a frozen config dataclass read back from JSON: unknown keys are refused
+    (typed error naming them) and JSON lists become the tuples the dataclass holds."""
+    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise InvalidConfigError(f"unknown config keys {sorted(unknown)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
