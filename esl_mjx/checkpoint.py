@@ -30,7 +30,7 @@ from esl_mjx.run_config import RunConfig
 from esl_mjx.training import TrainState, init_train_state
 from esl_mjx.windows import Normaliser
 
-__all__ = ["prepare_workdir", "read_config", "CheckpointStore", "checkpoint_tree", "load_policy"]
+__all__ = ["prepare_workdir", "read_config", "CheckpointStore", "checkpoint_tree", "load_policy", "BEST_SUBDIR"]
 
 
 def read_config(workdir: str | os.PathLike) -> RunConfig:
@@ -66,8 +66,8 @@ def prepare_workdir(workdir: str | os.PathLike, cfg: RunConfig) -> pathlib.Path:
 class CheckpointStore:
     """Orbax checkpoints of a pytree whose structure is given by a template."""
 
-    def __init__(self, workdir: str | os.PathLike, max_to_keep: int = 2):
-        self.directory = pathlib.Path(workdir).absolute() / "checkpoints"
+    def __init__(self, workdir: str | os.PathLike, max_to_keep: int = 2, subdir: str = "checkpoints"):
+        self.directory = pathlib.Path(workdir).absolute() / subdir
         self._options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
         self.manager = ocp.CheckpointManager(self.directory, options=self._options)
 
@@ -117,15 +117,24 @@ class CheckpointStore:
         self.manager.close()
 
 
+BEST_SUBDIR = "best_checkpoint"  # selected parameters of a run, preferred by load_policy
+
+
 def load_policy(run_dir: str | os.PathLike, expect_model: str | None = None) -> tuple[Policy, Params, RunConfig]:
     """Restores ``(policy, params, config)`` of a trained run from its directory.
 
     ``expect_model`` (e.g. ``"esl"``) is checked against the run's config before any compute.
+    A run that selected its parameters (``train.sim --mode end_to_end`` keeps those of its lowest
+    training loss in ``best_checkpoint/``) is restored from there; otherwise from the newest checkpoint.
     """
     cfg = read_config(run_dir)
     if expect_model is not None and cfg.model != expect_model:
         raise ArchitectureMismatchError(f"{str(run_dir)!r} holds a {cfg.model!r} run, not {expect_model!r}")
-    store = CheckpointStore(run_dir)
+    store = CheckpointStore(run_dir, subdir=BEST_SUBDIR) if (pathlib.Path(run_dir) / BEST_SUBDIR).is_dir() else None
+    if store is None or store.latest_step() is None:
+        if store is not None:
+            store.close()
+        store = CheckpointStore(run_dir)
     if store.latest_step() is None:
         raise CheckpointMissingError(f"no checkpoint under {str(run_dir)!r}: train it first")
     norm0 = Normaliser(jnp.zeros(2, jnp.float32), jnp.ones((), jnp.float32))

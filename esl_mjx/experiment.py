@@ -9,6 +9,7 @@ the closed-form ridge readout), then evaluates closed loop and writes, atomicall
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import time
 from typing import Any
@@ -38,9 +39,11 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
 
     Fits ``readout.linear`` of the model in ``params``: the ESN's readout, or the linear path of
     an ESL with ``readout="linear+mlp"`` (its f_θ and MLP branch are 0 at init, so the states
-    are the ESN's); returns the whole trainable state.
+    are the ESN's); returns the whole trainable state. ``params`` is left untouched: the fit runs
+    on a copy (``nnx.merge`` without ``copy=True`` would share the Variables, so fitting several λ
+    in turn would rewrite the earlier results and ``params["trainable"]`` itself).
     """
-    model = nnx.merge(graphdef, params["trainable"], params["fixed"])
+    model = nnx.merge(graphdef, params["trainable"], params["fixed"], copy=True)
     if cfg.input_noise > 0:
         keys = jax.random.split(jax.random.key(cfg.seed), _ESN_NOISE_COPIES)
         mask = (jnp.arange(inputs.shape[1]) >= cfg.noise_from_window)[None, :, None]
@@ -64,6 +67,7 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
     _, saved = store.restore_newest_valid(checkpoint_tree(state, norm))  # a damaged newest one: fall back
     if saved is not None:
         state = saved["state"]
+    clipped_steps = 0  # gradient steps whose global norm clip_by_global_norm scaled down
     if cfg.model == "esn":
         if store.latest_step() is None:
             state = state._replace(trainable=fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))
@@ -83,25 +87,30 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
             write_json(wd / "warm_start.json", {"frechet_mean": best[0], "ridge": best[1], "by_ridge": scores})
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
         start = int(state.step)
+        counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
+        clipped = json.loads(counts.read_text())["clipped"][:start] if start and counts.is_file() else []
         bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,
                    desc=f"{cfg.model} {cfg.shape} seed {cfg.seed}", dynamic_ncols=True)
         for i in bar:
-            state, loss = step_fn(state, params["fixed"], win.inputs, win.targets)
+            state, m = step_fn(state, params["fixed"], win.inputs, win.targets)
+            clipped.append(m["clipped"])  # a device scalar: read back only at checkpoints
             if (i + 1) % 50 == 0:
-                bar.set_postfix(loss=f"{float(loss):.2e}")
+                bar.set_postfix(loss=f"{float(m['loss']):.2e}")
             if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:
                 store.save(i + 1, checkpoint_tree(state, norm))
+                clipped = [int(c) for c in clipped]
+                write_json(counts, {"step": i + 1, "clipped": clipped})
         if store.latest_step() is None:  # steps == 0: still leave a loadable checkpoint
             store.save(0, checkpoint_tree(state, norm))
+        clipped_steps = sum(int(c) for c in clipped)
     store.close()
     train_s = time.perf_counter() - t0
     params = {**params, "trainable": state.trainable}
     result, pred = evaluate(policy, params, data.pos, data.dt, noise_scales=cfg.noise_scales,
                             noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed)
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, **result,
-               "train_seconds": train_s, "steps": int(state.step)}
+               "train_seconds": train_s, "steps": int(state.step), "clipped_steps": clipped_steps}
     if (wd / "warm_start.json").is_file():
-        import json
         ws = json.loads((wd / "warm_start.json").read_text())
         metrics["warm_start_frechet"], metrics["warm_start_ridge"] = ws["frechet_mean"], ws.get("ridge", cfg.ridge)
     write_json(wd / "metrics.json", metrics)

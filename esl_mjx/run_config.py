@@ -16,9 +16,10 @@ from typing import Any
 
 from esl_mjx.errors import InvalidConfigError
 
-__all__ = ["MODELS", "RunConfig", "config_from_dict"]
+__all__ = ["MODELS", "FEEDBACK", "RunConfig", "config_from_dict"]
 
 MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
+FEEDBACK: tuple[str, ...] = ("teacher", "closed", "rollout")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,7 +49,9 @@ class RunConfig:
     warmup_steps: int = 10
     decay_steps: int = 2000
     # Training tricks (not in the paper; see docs/results.md).
-    feedback: str = "teacher"  # "teacher": demo inputs (Alg. 1); "closed": own last predicted point
+    # "teacher": demo inputs (Alg. 1); "closed": own last predicted point, gradient stopped there;
+    # "rollout": own last predicted point with the gradient through it (BPTT over the whole drawing)
+    feedback: str = "teacher"
     input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
     noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
     # Training windows: the paper's are non-overlapping (stride 49, 20 per demo). stride 48 makes a
@@ -85,8 +88,8 @@ class RunConfig:
             bad("seed", "must be a non-negative integer")
         if not isinstance(self.steps, int) or self.steps < 0:
             bad("steps", "must be a non-negative integer")
-        if self.feedback not in ("teacher", "closed"):
-            bad("feedback", "must be 'teacher' or 'closed'")
+        if self.feedback not in FEEDBACK:
+            bad("feedback", f"must be one of {', '.join(FEEDBACK)}")
         if self.hidden < 1:
             bad("hidden", "must be >= 1")
         if not 1 <= self.ens_period <= 48:

@@ -9,7 +9,9 @@ with the fixed arrays as arguments and can be vmapped over reservoirs in the gri
 Tricks beyond the paper, both off by default (see docs/results.md):
 ``feedback="closed"`` feeds the model its own last predicted point as the next window's
 input (gradient stopped through the feedback), which is exactly what it sees when
-drawing; ``input_noise`` adds Gaussian noise to every input, teaching it to correct drift.
+drawing; ``feedback="rollout"`` does the same with the gradient flowing through the fed-back
+point too, so the loss is that of the closed-loop drawing itself (BPTT over all its queries);
+``input_noise`` adds Gaussian noise to every input, teaching it to correct drift.
 """
 
 from __future__ import annotations
@@ -48,13 +50,15 @@ def make_optimizer(cfg: RunConfig) -> optax.GradientTransformation:
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,
-            targets: jax.Array, key: jax.Array, closed: bool, noise: float, noise_from: int = 0) -> jax.Array:
+            targets: jax.Array, key: jax.Array, feedback: str, noise: float, noise_from: int = 0) -> jax.Array:
     """Mean squared error over all windows of all demos (Alg. 1), model units.
 
     inputs (D, W, d) and targets (D, W, chunk, d) are normalised windows; the state starts at 0.
+    ``feedback``: ``"teacher"``, ``"closed"`` or ``"rollout"`` (module docstring).
     """
     model = nnx.merge(graphdef, trainable, fixed)
-    if not closed:  # every input is known: embed and read out all windows at once, scan the reservoir only
+    through = feedback == "rollout"
+    if feedback == "teacher":  # every input is known: embed and read out all windows at once, scan the reservoir only
         mask = (jnp.arange(inputs.shape[1]) >= noise_from)[None, :, None]
         u = inputs + mask * noise * jax.random.normal(key, inputs.shape, inputs.dtype)
         return jnp.mean((teacher_forced_outputs(model, u) - targets) ** 2)
@@ -63,7 +67,7 @@ def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inpu
     def step(c, xs):
         carry, prev_last, first = c
         u_demo, k, i = xs
-        u = jnp.where(first | (not closed), u_demo, jax.lax.stop_gradient(prev_last))
+        u = jnp.where(first, u_demo, prev_last if through else jax.lax.stop_gradient(prev_last))
         u = u + (i >= noise_from) * noise * jax.random.normal(k, u.shape, u.dtype)
         carry, y = model(carry, u)  # y (D, chunk, d)
         return (carry, y[:, -1], jnp.zeros((), bool)), y
@@ -98,17 +102,23 @@ def teacher_forced_outputs(model: nnx.Module, u: jax.Array) -> jax.Array:
 
 
 def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
-    """Pure ``(TrainState, fixed, inputs, targets) -> (TrainState, loss)``; jit or vmap it outside."""
+    """Pure ``(TrainState, fixed, inputs, targets) -> (TrainState, metrics)``; jit or vmap it outside.
+
+    ``metrics``: ``loss`` (before the update), ``grad_norm`` (global norm before clipping) and
+    ``clipped`` (whether ``clip_by_global_norm`` scaled this step's gradient down).
+    """
     tx = make_optimizer(cfg)
-    closed, noise = cfg.feedback == "closed", cfg.input_noise
+    noise = cfg.input_noise
 
     def train_step(state: TrainState, fixed, inputs, targets):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
-                                                  sub, closed, noise, cfg.noise_from_window)
+                                                  sub, cfg.feedback, noise, cfg.noise_from_window)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
-        return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), loss
+        grad_norm = optax.global_norm(grads)
+        metrics = {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > cfg.clip_norm}
+        return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), metrics
 
     return train_step
 

@@ -22,7 +22,7 @@ import sys
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import EslMjxError, InvalidConfigError
 
-__all__ = ["run_label", "evaluate_policy", "evaluate_runs", "plot_robustness", "main"]
+__all__ = ["run_label", "evaluate_policy", "evaluate_runs", "merge_results", "plot_robustness", "main"]
 
 _NAMES = {"esl": "ESL", "esn": "ESN", "ff": "FF", "ff_ens": "FF + Ens"}
 _LOOPS: dict = {}  # structure key -> (policy, jitted closed loop): one compile per architecture
@@ -34,10 +34,13 @@ def run_label(run_dir) -> tuple[str, str]:
 
     cfg = read_config(run_dir)
     sim = pathlib.Path(run_dir) / "sim_config.json"
-    mode = json.loads(sim.read_text()).get("mode", "kinematic") if sim.is_file() else "kinematic"
+    sim_cfg = json.loads(sim.read_text()) if sim.is_file() else {}
+    mode = sim_cfg.get("mode", "kinematic")
     name = _NAMES[cfg.model]
-    if cfg.model == "esl" or mode == "end_to_end":
-        name += " (end to end)" if mode == "end_to_end" else " (kinematic)"
+    if mode == "end_to_end":  # fine-tunes at different learning rates are different models
+        name += f" (end to end, lr {sim_cfg['lr_peak']:g})" if "lr_peak" in sim_cfg else " (end to end)"
+    elif cfg.model == "esl":
+        name += " (kinematic)"
     return name, mode
 
 
@@ -151,6 +154,22 @@ def plot_robustness(results: dict, path, shape: str) -> None:
     plt.close(fig)
 
 
+def merge_results(paths, shape: str) -> tuple[dict, list[float]]:
+    """The ``results`` of several ``sim_eval.json`` of one shape, noise levels and length, combined."""
+    res, ref = {}, None
+    for path in paths:
+        try:
+            d = json.loads(pathlib.Path(path).read_text())
+        except (OSError, ValueError) as e:
+            raise InvalidConfigError(f"--merge: cannot read {str(path)!r}: {e}") from None
+        key = (d.get("shape"), d.get("noise"), d.get("points"))
+        if d.get("shape") != shape or (ref is not None and key != ref):
+            raise InvalidConfigError(f"--merge: {str(path)!r} has shape/noise/points {key}, expected {ref or shape}")
+        ref = key
+        res.update(d["results"])
+    return res, list(ref[1])
+
+
 def _floats(text: str) -> list[float]:
     try:
         vals = [float(x) for x in text.split(",") if x.strip()]
@@ -163,7 +182,9 @@ def _floats(text: str) -> list[float]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m eval.sim", description=__doc__.splitlines()[0])
-    p.add_argument("--runs", nargs="+", required=True)
+    p.add_argument("--runs", nargs="+", default=None)
+    p.add_argument("--merge", nargs="+", default=None, metavar="SIM_EVAL_JSON",
+                   help="instead of --runs: combine earlier sim_eval.json files (same shape, noise, points)")
     p.add_argument("--shape", required=True)
     p.add_argument("--noise", default="0,0.005,0.01,0.02,0.05")
     p.add_argument("--workdir", required=True)
@@ -178,8 +199,13 @@ def main(argv=None) -> int:
         from train.sim_configs import build_writer
 
         shape, noise = resolve_name(args.shape), _floats(args.noise)
-        writer = build_writer(args.model_xml)
-        res = evaluate_runs(args.runs, shape, noise, args.repeats, args.points, writer, args.seed)
+        if (args.runs is None) == (args.merge is None):
+            raise InvalidConfigError("give exactly one of --runs and --merge")
+        if args.merge:
+            res, noise = merge_results(args.merge, shape)
+        else:
+            writer = build_writer(args.model_xml)
+            res = evaluate_runs(args.runs, shape, noise, args.repeats, args.points, writer, args.seed)
         out = pathlib.Path(args.workdir)
         write_json(out / "sim_eval.json", dict(shape=shape, noise=noise, repeats=args.repeats,
                                                 points=args.points, results=res))

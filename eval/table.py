@@ -1,9 +1,10 @@
 """Table 1 of the paper (S, C, L x models: Fréchet, latency) from run directories, plus plots.
 
-    python -m eval.table --runs runs/* [--out docs/figures]
+    python -m eval.table --runs runs/* [--out docs/figures] [--per-shape]
 
 Groups ``metrics.json`` by (model, shape), prints mean ± std over seeds beside the paper's
-numbers, and writes overlay (demo vs prediction, area between), noise-robustness, jerk and
+numbers (``--per-shape``: one row per shape found, any number of shapes, with a mean row and
+how often each model is the best), and writes overlay (demo vs prediction, area between), noise-robustness, jerk and
 DTW-velocity PNGs into ``--out``.
 """
 
@@ -17,7 +18,7 @@ from collections import defaultdict
 
 import numpy as np
 
-__all__ = ["PAPER", "collect", "format_table", "main"]
+__all__ = ["PAPER", "collect", "format_table", "format_per_shape", "main"]
 
 # Paper, Table 1: (Fréchet, latency ms) per model and shape.
 PAPER = {
@@ -58,6 +59,36 @@ def format_table(runs, shapes=("Sshape", "CShape", "LShape")) -> str:
         lines.append(f"| {NAMES[model]} | " + " | ".join(cells) + f" | {len(seeds)} |")
     devices = sorted({r["device"] for rs in runs.values() for r in rs})
     return "\n".join(lines) + f"\n\nLatency device: {', '.join(devices) or '-'}; paper's hardware unknown."
+
+
+def format_per_shape(runs) -> str:
+    """Rows: every shape with runs; columns: each model's Fréchet (mean ± std over seeds)."""
+    shapes = sorted({s for _, s in runs})
+    models = [m for m in NAMES if any((m, s) in runs for s in shapes)]
+    lines = ["| shape | " + " | ".join(f"{NAMES[m]} Fréchet" for m in models) + " | seeds |",
+             "|" + "---|" * (len(models) + 2)]
+    means = {m: [] for m in models}
+    wins = {m: 0 for m in models}
+    for s in shapes:
+        row, seeds, best = [], set(), None
+        for m in models:
+            rs = runs.get((m, s), [])
+            seeds |= {r["seed"] for r in rs}
+            if not rs:
+                row.append("-")
+                continue
+            v = [r["frechet_mean"] for r in rs]
+            means[m].append(float(np.mean(v)))
+            row.append(_ms(v))
+            if best is None or np.mean(v) < best[1]:
+                best = (m, float(np.mean(v)))
+        if best is not None:
+            wins[best[0]] += 1
+        lines.append(f"| {s} | " + " | ".join(row) + f" | {len(seeds)} |")
+    lines.append("| **mean over shapes** | " + " | ".join(
+        f"{np.mean(means[m]):.2f} ({len(means[m])} shapes)" if means[m] else "-" for m in models) + " | |")
+    lines.append("| **best on (shapes)** | " + " | ".join(str(wins[m]) for m in models) + " | |")
+    return "\n".join(lines)
 
 
 def plot(runs, out: pathlib.Path) -> list[pathlib.Path]:
@@ -112,12 +143,15 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m eval.table")
     p.add_argument("--runs", nargs="+", required=True)
     p.add_argument("--out", default="docs/figures")
+    p.add_argument("--per-shape", action="store_true", help="one row per shape (e.g. all 30) instead of Table 1")
     args = p.parse_args(argv)
     runs = collect(args.runs)
     if not runs:
         print(f"error: no metrics.json under any of {args.runs}", file=sys.stderr)
         return 2
-    print(format_table(runs))
+    print(format_per_shape(runs) if args.per_shape else format_table(runs))
+    if args.per_shape:
+        return 0
     for f in plot(runs, pathlib.Path(args.out)):
         print(f"wrote {f}")
     return 0

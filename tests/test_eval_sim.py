@@ -14,6 +14,7 @@ from point_writer import PointWriter
 from train import sim
 from train.sim_configs import default_config
 
+E2E = "ESL (end to end, lr 0.0001)"  # the label carries the fine-tune's peak learning rate
 SMALL = dict(n_nodes=64, points=49, batch=4, eval_noise=(0.0,), eval_points=49, noise=0.1)
 
 
@@ -32,7 +33,7 @@ def runs(tmp_path_factory):
 def test_labels(runs):
     _, kin, e2e, ff = runs
     assert eval_sim.run_label(kin) == ("ESL (kinematic)", "kinematic")
-    assert eval_sim.run_label(e2e) == ("ESL (end to end)", "end_to_end")
+    assert eval_sim.run_label(e2e) == (E2E, "end_to_end")
     assert eval_sim.run_label(ff) == ("FF", "kinematic")
 
 
@@ -40,7 +41,7 @@ def test_scores_match_metrics_on_the_same_traces(runs, tmp_path):
     env, kin, e2e, ff = runs
     noise, points, repeats = [0.0, 0.3], 49, 2
     res = eval_sim.evaluate_runs([kin, e2e, ff], "S", noise, repeats, points, env, seed=5)
-    assert set(res) == {"ESL (kinematic)", "ESL (end to end)", "FF"}
+    assert set(res) == {"ESL (kinematic)", E2E, "FF"}
     data = lasa.load("S")
     policy, params, _ = load_policy(kin)
     demos = data.pos.astype(np.float32)[:, :points]
@@ -65,6 +66,38 @@ def test_cli_writes_json_and_png(runs, tmp_path, monkeypatch):
                         str(tmp_path), "--repeats", "1", "--points", "49"])
     assert rc == 0
     out = json.loads((tmp_path / "sim_eval.json").read_text())
-    assert out["noise"] == [0.0, 0.2] and set(out["results"]["ESL (end to end)"]) >= {"0", "0.2", "runs"}
+    assert out["noise"] == [0.0, 0.2] and set(out["results"][E2E]) >= {"0", "0.2", "runs"}
     assert (tmp_path / "sim_robustness.png").is_file()
+    # --merge: results of separate evaluations combined into one file and one plot
+    rc = eval_sim.main(["--runs", str(runs[3]), "--shape", "S", "--noise", "0,0.2", "--workdir", str(tmp_path / "ff"),
+                        "--repeats", "1", "--points", "49"])
+    assert rc == 0
+    rc = eval_sim.main(["--merge", str(tmp_path / "sim_eval.json"), str(tmp_path / "ff" / "sim_eval.json"), "--shape",
+                        "S", "--noise", "0,0.2", "--workdir", str(tmp_path / "merged")])
+    merged = json.loads((tmp_path / "merged" / "sim_eval.json").read_text())
+    assert rc == 0 and set(merged["results"]) == {"ESL (kinematic)", E2E, "FF"}
+    assert merged["results"]["FF"] == json.loads((tmp_path / "ff" / "sim_eval.json").read_text())["results"]["FF"]
+    assert eval_sim.main(["--merge", str(tmp_path / "sim_eval.json"), "--shape", "C", "--workdir",
+                          str(tmp_path / "m2")]) == 2  # another shape: refused
     assert eval_sim.main(["--runs", str(kin), "--shape", "S", "--noise", "0,-1", "--workdir", str(tmp_path)]) == 2
+
+
+def test_end_to_end_run_keeps_its_lowest_loss_parameters(runs):
+    # train.sim --mode end_to_end keeps the parameters of its lowest training-batch loss in
+    # best_checkpoint/ (step 0 = the kinematic policy) and load_policy restores those.
+    from esl_mjx.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree
+    from esl_mjx.training import init_train_state
+    _, kin, e2e, _ = runs
+    m = json.loads((e2e / "sim_metrics.json").read_text())
+    hist = m["loss_history"]
+    assert m["selected"]["step"] == int(np.argmin(hist)) and m["selected"]["loss"] == pytest.approx(min(hist))
+    policy, params, cfg = load_policy(e2e)
+    store = CheckpointStore(e2e, subdir=BEST_SUBDIR)
+    best = store.restore(checkpoint_tree(init_train_state(cfg, params["trainable"]), params["norm"]))
+    store.close()
+    for a, b in zip(jax.tree.leaves(params["trainable"]), jax.tree.leaves(best["state"].trainable)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    if m["selected"]["step"] == 0:  # selected the start: the kinematic policy's parameters
+        _, kin_params, _ = load_policy(kin)
+        for a, b in zip(jax.tree.leaves(params["trainable"]), jax.tree.leaves(kin_params["trainable"])):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -67,7 +67,7 @@ def test_fast_teacher_forced_loss_equals_cell_by_cell(model):
         ys.append(y)
     np.testing.assert_allclose(fast, jnp.stack(ys, 1), atol=1e-5)
     tgt = jnp.zeros((3, 5, 48, 2))
-    a = loss_fn(params["trainable"], params["fixed"], gd, u, tgt, jax.random.key(0), False, 0.0)
+    a = loss_fn(params["trainable"], params["fixed"], gd, u, tgt, jax.random.key(0), "teacher", 0.0)
     assert float(a) == pytest.approx(float(jnp.mean(fast ** 2)), rel=1e-5)
 
 

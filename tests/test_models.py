@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compile_log import compile_log
 from flax import nnx
 
 from esl_mjx import esn, temporal_ensemble as te
@@ -47,7 +48,7 @@ def test_fixed_parts_are_not_params_and_never_change():
     step = jax.jit(make_train_step(gd, cfg))
     x = jax.random.normal(jax.random.key(0), (3, 4, 2)) * 0.5
     before = jax.tree.map(np.asarray, params["fixed"])
-    state2, loss = step(state, params["fixed"], x, jnp.zeros((3, 4, 48, 2)))
+    state2, _ = step(state, params["fixed"], x, jnp.zeros((3, 4, 48, 2)))
     jax.tree.map(np.testing.assert_array_equal, before, jax.tree.map(np.asarray, params["fixed"]))
     assert not np.allclose(jax.tree.leaves(state2.trainable)[0], jax.tree.leaves(state.trainable)[0])
 
@@ -60,7 +61,7 @@ def test_bptt_gradient_matches_finite_differences():
                               (params["trainable"], params["fixed"]))
         x = jax.random.normal(jax.random.key(1), (2, 5, 2), jnp.float64) * 0.5
         t = jax.random.normal(jax.random.key(2), (2, 5, 48, 2), jnp.float64) * 0.1
-        f = lambda tr: loss_fn(tr, fx, gd, x, t, jax.random.key(0), False, 0.0)
+        f = lambda tr: loss_fn(tr, fx, gd, x, t, jax.random.key(0), "teacher", 0.0)
         g = jax.grad(f)(tr)
         leaves, treedef = jax.tree.flatten(tr)
         gl = jax.tree.leaves(g)
@@ -140,18 +141,30 @@ def test_jitted_drawing_does_not_recompile():
     start = jnp.zeros((1, 2))
     draw(params, start, jax.random.key(0), 0.0)
     start2, key2 = jax.block_until_ready((start + 1.0, jax.random.key(1)))
-    with jax.log_compiles():
-        import logging
-        records = []
-        handler = logging.Handler()
-        handler.emit = records.append
-        logging.getLogger("jax").addHandler(handler)
-        try:
-            draw(params, start2, key2, 0.5)
-        finally:
-            logging.getLogger("jax").removeHandler(handler)
-    assert not [r for r in records if "Compiling" in r.getMessage()]
+    new_params = {**params, "trainable": jax.tree.map(lambda a: a * 1.5, params["trainable"])}
+    with compile_log() as compiles:
+        draw(new_params, start2, key2, 0.5)  # new values of every argument, same shapes
+    assert compiles == []
     assert draw._cache_size() == 1
+
+
+def test_train_step_does_not_recompile():
+    from esl_mjx import lasa
+    from esl_mjx.windows import fit_normaliser, normalise
+    data = lasa.load("Sshape")
+    norm = fit_normaliser(data.pos)
+    cfg = RunConfig(model="esl", **dict(TINY, window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1))
+    win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    _, params, gd = init_policy(cfg, norm)
+    step = jax.jit(make_train_step(gd, cfg), donate_argnums=0)
+    state, m0 = step(init_train_state(cfg, params["trainable"]), params["fixed"], win.inputs, win.targets)
+    shifted = jax.block_until_ready(win.inputs + 0.01)
+    with compile_log() as compiles:
+        for _ in range(3):  # the schedule's step counter, the PRNG key and the data all change
+            state, m = step(state, params["fixed"], shifted, win.targets)
+        jax.block_until_ready(m)
+    assert compiles == [] and step._cache_size() == 1
+    assert int(state.step) == 4 and float(m["loss"]) != float(m0["loss"])
 
 
 def test_grad_through_policy_in_scan():
@@ -219,10 +232,64 @@ def test_warm_start_finetune_lowers_training_loss():
     step = jax.jit(make_train_step(gd, cfg))
 
     def loss(tr):
-        return float(loss_fn(tr, params["fixed"], gd, win.inputs, win.targets, jax.random.key(0), False, 0.0, 1))
+        return float(loss_fn(tr, params["fixed"], gd, win.inputs, win.targets, jax.random.key(0), "teacher", 0.0, 1))
     before = loss(state.trainable)
     for _ in range(cfg.steps):
         state, _ = step(state, params["fixed"], win.inputs, win.targets)
     after = loss(state.trainable)
     assert before == pytest.approx(4.09e-3, rel=0.05)  # reference: this reservoir's ESN fit
     assert after < 0.97 * before, (before, after)  # measured 3.90e-3
+
+
+def test_fit_esn_readout_leaves_params_and_earlier_fits_untouched():
+    # Regression (session 2): nnx.merge without copy=True shares Variables, so fitting λ = 1e-2
+    # after λ = 1e-4 rewrote the first result (the λ search then fine-tuned the wrong readout).
+    from esl_mjx import lasa
+    from esl_mjx.experiment import fit_esn_readout
+    from esl_mjx.windows import fit_normaliser, normalise
+    data = lasa.load("Sshape")
+    norm = fit_normaliser(data.pos)
+    cfg = RunConfig(model="esl", **dict(TINY, n_nodes=200, connectivity=0.05, **WARM))
+    win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    _, params, gd = init_policy(cfg, norm)
+    before = [np.array(a) for a in jax.tree.leaves(params["trainable"])]
+    first = fit_esn_readout(dataclasses.replace(cfg, ridge=1e-4), gd, params, win.inputs, win.targets)
+    w_first = np.array(nnx.merge(gd, first, params["fixed"]).readout.linear.kernel[...])
+    second = fit_esn_readout(dataclasses.replace(cfg, ridge=1e-2), gd, params, win.inputs, win.targets)
+    w_second = np.array(nnx.merge(gd, second, params["fixed"]).readout.linear.kernel[...])
+    assert np.abs(w_first - w_second).max() > 1e-3  # different λ, different readouts
+    np.testing.assert_array_equal(np.array(nnx.merge(gd, first, params["fixed"]).readout.linear.kernel[...]), w_first)
+    for a, b in zip(before, jax.tree.leaves(params["trainable"])):
+        np.testing.assert_array_equal(a, np.asarray(b))
+
+
+def test_rollout_loss_gradient_matches_finite_differences():
+    # feedback="rollout": BPTT through the fed-back points; a central difference along a random
+    # direction of the trainable parameters agrees with jax.grad (float64 would be tighter;
+    # float32 central differences at eps 1e-3 agree to ~1e-2 relative).
+    from esl_mjx import lasa
+    from esl_mjx.windows import fit_normaliser, normalise
+    data = lasa.load("Sshape")
+    norm = fit_normaliser(data.pos)
+    cfg = RunConfig(model="esl", **dict(TINY, n_nodes=100, connectivity=0.1, window_stride=48, n_windows=6))
+    win = cfg.windows(normalise(jnp.asarray(data.pos[:2], jnp.float32), norm))
+    _, params, gd = init_policy(cfg, norm)
+    tr, fx = params["trainable"], params["fixed"]
+
+    def f(t, fb):
+        return loss_fn(t, fx, gd, win.inputs, win.targets, jax.random.key(0), fb, 0.0)
+    leaves, tdef = jax.tree.flatten(tr)
+    keys = jax.random.split(jax.random.key(1), len(leaves))
+    v = jax.tree.unflatten(tdef, [jax.random.normal(k, a.shape) for k, a in zip(keys, leaves)])
+    for fb in ("rollout", "closed"):
+        g = jax.grad(f)(tr, fb)
+        directional = sum(float(jnp.vdot(a, b)) for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(v)))
+        eps = 1e-3
+        plus = jax.tree.map(lambda a, b: a + eps * b, tr, v)
+        minus = jax.tree.map(lambda a, b: a - eps * b, tr, v)
+        fd = (float(f(plus, fb)) - float(f(minus, fb))) / (2 * eps)
+        if fb == "rollout":
+            assert directional == pytest.approx(fd, rel=2e-2, abs=1e-4), (directional, fd)
+            g_rollout = directional
+        else:  # the gradient stopped at the feedback is a different (truncated) gradient
+            assert abs(directional - g_rollout) > 1e-3 * abs(g_rollout), (directional, g_rollout)

@@ -74,11 +74,7 @@ def test_sim_training_counts_clipped_steps_and_keeps_clip_norm_apart(tmp_path):
     assert tight["loss_history"][-1] != pytest.approx(loose["loss_history"][-1], rel=1e-7)  # other updates
 
 
-@pytest.mark.xfail(strict=True, reason="esl_mjx/training.py (single-task engineer): make_train_step returns only "
-                   "the loss, so clipping is not counted. Fix: return (state, {'loss', 'grad_norm': "
-                   "optax.global_norm(grads), 'clipped': grad_norm > cfg.clip_norm}) and sum 'clipped' in "
-                   "experiment.train_and_evaluate into metrics['clipped_steps']")
-def test_lasa_training_counts_clipped_steps():
+def test_lasa_training_counts_clipped_steps(tmp_path):
     import jax.numpy as jnp
 
     from esl_mjx.policy import init_policy
@@ -90,6 +86,20 @@ def test_lasa_training_counts_clipped_steps():
     out = make_train_step(graphdef, cfg)(init_train_state(cfg, params["trainable"]), params["fixed"],
                                          jnp.ones((1, 2, 2)), jnp.ones((1, 2, 48, 2)))
     assert isinstance(out[1], dict) and bool(out[1]["clipped"])
+    assert float(out[1]["grad_norm"]) > 1e-9
+    # and train_and_evaluate sums them into metrics.json, across a resume
+    import dataclasses
+
+    from esl_mjx.experiment import train_and_evaluate
+    small = dict(model="ff", shape="Sshape", n_nodes=16, hidden=4, steps=4, checkpoint_every=2, noise_scales=(0.0,),
+                 noise_repeats=1, latency_repeats=1)
+    tight = train_and_evaluate(RunConfig(**small, clip_norm=1e-9), tmp_path / "tight", progress=False)
+    loose = train_and_evaluate(RunConfig(**small, clip_norm=1e9), tmp_path / "loose", progress=False)
+    assert tight["clipped_steps"] == 4 and loose["clipped_steps"] == 0
+    (tmp_path / "tight" / "metrics.json").unlink()
+    resumed = train_and_evaluate(dataclasses.replace(RunConfig(**small, clip_norm=1e-9), steps=6), tmp_path / "tight",
+                                 progress=False)
+    assert resumed["clipped_steps"] == 6
 
 
 _FINGERPRINT = r"""

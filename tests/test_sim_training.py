@@ -113,3 +113,22 @@ def test_mjx_grad_matches_finite_differences():
     fd, ad = float(lp - lm) / (2 * eps), float(_flat(g) @ _flat(v))
     assert abs(ad) > 1e-3 and np.all(np.isfinite(np.asarray(_flat(g))))
     np.testing.assert_allclose(ad, fd, rtol=5e-2)
+
+
+def test_sim_train_step_does_not_recompile(setup):
+    # jit(train_step) over the point writer: new batches (keys, starts, demos) and a new state
+    # each step must reuse the first compile (SimSetup is a hashable static argument).
+    from compile_log import compile_log
+    s, p = setup, setup["params"]
+    state = sim_training.init_training_state(p["trainable"], s["setup"].tx, 0)
+    step = jax.jit(sim_training.train_step, static_argnames="setup")
+    shared = {"fixed": p["fixed"], "norm": p["norm"]}
+    state, _ = step(state, shared, s["wp"], sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(0)),
+                    setup=s["setup"])
+    with compile_log() as compiles:
+        for i in range(1, 3):
+            batch = sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(i))
+            state, m = step(state, shared, s["wp"], batch, setup=s["setup"])
+        jax.block_until_ready(m["loss"])
+    assert compiles == [] and step._cache_size() == 1
+    assert int(state.step) == 3

@@ -55,13 +55,14 @@ def _run_config(config: SimConfig):
 
 def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> dict:
     import jax
+    import jax.numpy as jnp
     import numpy as np
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
 
     from esl_mjx import lasa
     from esl_mjx.atomic_write import write_json
-    from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
+    from esl_mjx.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
     from esl_mjx.data_parallel import check_batch, make_mesh, replicate, shard_batch
     from esl_mjx.policy import init_policy
     from esl_mjx.sim_loop import sim_queries
@@ -112,12 +113,33 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         history, per_step_diverged = old["loss"][:start], old["diverged_arms"][:start]
         per_step_clipped = old.get("clipped", [])[:start]
     diverged, clipped = sum(per_step_diverged), sum(per_step_clipped)
+    # Selection: the loss of step i is that of the parameters *before* its update (a fresh batch of
+    # noise every step), so the parameters of the lowest loss seen are kept in best_checkpoint/,
+    # which load_policy (hence eval.sim) prefers; step 0 is the kinematic policy itself.
+    best_store = CheckpointStore(wd, max_to_keep=1, subdir=BEST_SUBDIR) if config.select_best else None
+    best = json.loads(hist_path.read_text()).get("best") if start and hist_path.is_file() else None
+    t_loop = time.perf_counter()  # reset after the first step (below)
     for i in bar:
+        if i == start + 1:
+            t_loop = time.perf_counter()  # the budget counts from after the first (compiling) step
+        over_budget = config.time_budget and i > start + 1 and time.perf_counter() - t_loop > config.time_budget
+        if over_budget or (config.deadline and i > start and time.time() > config.deadline):
+            print(f"time budget/deadline reached after {i} steps: stopping (resumable)", flush=True)
+            store.save(i, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
+                                          params["norm"]))
+            write_json(hist_path, {"step": i, "loss": history, "diverged_arms": per_step_diverged,
+                                   "clipped": per_step_clipped, "best": best})
+            break
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
         batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
+        before = jax.tree.map(jnp.copy, state.trainable) if best_store is not None else None  # state is donated
         ts = time.perf_counter()
         state, m = step_fn(state, shared, wparams, batch, setup=setup)
         m = {k: float(v) for k, v in m.items()}
+        if best_store is not None and m["valid_arms"] > 0 and (best is None or m["loss"] < best["loss"]):
+            best = {"step": i, "loss": m["loss"]}
+            best_store.save(i, checkpoint_tree(TrainState(jnp.asarray(i, jnp.int32), before, state.opt_state,
+                                                          state.key), params["norm"]))
         rate = arm_steps / (time.perf_counter() - ts)
         history.append(m["loss"])
         diverged += int(m["diverged_arms"])
@@ -132,16 +154,21 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
             store.save(i + 1, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                               params["norm"]))
             write_json(hist_path, {"step": i + 1, "loss": history, "diverged_arms": per_step_diverged,
-                                   "clipped": per_step_clipped})
+                                   "clipped": per_step_clipped, "best": best})
     if store.latest_step() is None:
         store.save(0, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                       params["norm"]))
     store.close()
     tb.close()
-    params = {**params, "trainable": jax.device_get(state.trainable)}
+    if best_store is not None:
+        best_store.close()
+        if best is not None:
+            _, params, _ = load_policy(wd)  # the selected parameters
+    if best is None or best_store is None:
+        params = {**params, "trainable": jax.device_get(state.trainable)}
     return dict(policy=policy, params=params, cfg=rcfg, data=data, loss_history=history,
                 diverged_arms=diverged, clipped_steps=clipped, train_seconds=time.perf_counter() - t0,
-                steps=int(state.step))
+                steps=int(state.step), best=best)
 
 
 def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: bool = True) -> dict:
@@ -177,6 +204,7 @@ def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: boo
                    noise=config.noise, points=config.points, steps=out["steps"],
                    train_seconds=out["train_seconds"], loss_history=out["loss_history"],
                    diverged_arms=out["diverged_arms"], clipped_steps=out.get("clipped_steps", 0), eval=scores,
+                   selected=out.get("best"),
                    **({"lasa_frechet": out["lasa_frechet"]} if "lasa_frechet" in out else {}))
     write_json(wd / "sim_metrics.json", metrics)
     return metrics
@@ -204,6 +232,11 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=None, help="end-to-end steps (kinematic: LASA steps)")
     p.add_argument("--points", type=int, default=None, help="pen points per drawing (1000: whole demo)")
     p.add_argument("--init-run", default=None)
+    p.add_argument("--lr-peak", type=float, default=None, help="end-to-end peak learning rate")
+    p.add_argument("--time-budget", type=float, default=None,
+                   help="end-to-end: stop (checkpointed, resumable) after this many seconds of steps")
+    p.add_argument("--deadline", type=float, default=None,
+                   help="end-to-end: stop (checkpointed, resumable) once the clock passes this Unix time")
     p.add_argument("--model-xml", default=None)
     p.add_argument("--gpu", action="store_true", help="start from gpu_config() instead of the CPU default")
     p.add_argument("--no-remat", action="store_true")
@@ -223,7 +256,8 @@ def main(argv=None) -> int:
             raise InvalidConfigError("several --seed values need '{seed}' in --workdir (and --init-run)")
         base = (gpu_config if args.gpu else default_config)(model=args.model, shape=resolve_name(args.shape),
                                                             mode=args.mode, model_xml=args.model_xml)
-        over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points).items() if v is not None}
+        over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points, lr_peak=args.lr_peak,
+                                      time_budget=args.time_budget, deadline=args.deadline).items() if v is not None}
         if args.steps is not None:
             over["steps" if args.mode == "end_to_end" else "lasa_steps"] = args.steps
         if args.no_arm_eval:

@@ -41,6 +41,9 @@ class SimConfig:
     weight_decay: float = 1e-4
     clip_norm: float = 1.0
     remat: bool = True  # jax.checkpoint per policy query
+    time_budget: float | None = None  # end_to_end: seconds of steps (after the first) before stopping early
+    deadline: float | None = None  # end_to_end: Unix time after which no further step starts
+    select_best: bool = True  # end_to_end: evaluate the parameters of the lowest training loss (step 0 included)
     checkpoint_every: int = 10
     # Evaluation on the arm after training.
     eval_noise: tuple[float, ...] = (0.0, 0.01)
@@ -63,6 +66,8 @@ class SimConfig:
             bad("steps" if self.seed >= 0 else "seed", "must be a non-negative integer")
         if not (self.noise >= 0 and self.ctrl_noise >= 0 and all(s >= 0 for s in self.eval_noise)):
             bad("noise", "noise scales must be >= 0")
+        if self.time_budget is not None and not self.time_budget > 0:
+            bad("time_budget", "must be > 0 seconds")
         if not (self.clip_norm > 0 and self.lr_peak > 0):
             bad("clip_norm" if not self.clip_norm > 0 else "lr_peak", "must be > 0")
 

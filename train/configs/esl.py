@@ -2,7 +2,8 @@
 
 Beyond the paper (docs/results.md, "ESL warm start"): g_θ = W_lin x + b + MLP(x) with the
 MLP's and f_θ's last layers zero-initialised, W_lin and b fitted by the ESN's ridge regression
-before BPTT, and a lower peak learning rate for that fine-tune (``FINETUNE_LR``).
+before BPTT (λ picked per run by closed-loop Fréchet), then a BPTT fine-tune of the closed-loop
+drawing's loss at a low peak learning rate (``FINETUNE_LR``; why so low: below).
 """
 
 from esl_mjx.run_config import RunConfig
@@ -12,15 +13,22 @@ from train.configs import ESN_RIDGE, RESERVOIR, SCHEDULE, TRAINING_DATA  # noqa:
 # BPTT fine-tune of that interpolant diverges in closed loop (200 steps, peak 1e-5: 27579); ridge 1e-3 ->
 # 1.72 and ~1000x less noise-sensitive; fine-tune peak 1e-5 -> 2.13, 1e-4 (ridge 1e-2) -> 4.71 (from 2.03).
 WARM_RIDGE = 1e-3
-# Tried after Table 1 (docs/results.md): pick λ per run from (1e-4, 1e-3, 1e-2) by the warm start's closed-loop
-# Fréchet. It picks 1e-4 everywhere (warm start 0.80-1.53) but the fine-tune then loses more (C: 0.80 -> 2.06):
-# worse than the fixed 1e-3 after BPTT, so it is off (RunConfig.warm_ridges; () = use `ridge`).
+# λ per run from a list by the warm start's clean closed-loop Fréchet (RunConfig.warm_ridges) is off: it picks
+# 1e-4 (L seed 0: 1.49 clean, but 17.4 at feedback noise 1.0 vs 3.05 for 1e-3; S seed 0: 1.29 and 302):
+# smaller λ draws the clean demo closer and breaks under noise (docs/results.md, "ridge vs robustness").
 WARM_RIDGES = ()
-FINETUNE_LR = 1e-6  # peak of the warmup-cosine schedule (the paper's 1e-3 is for training from scratch)
+# The fine-tune (session 2, L seed 0, λ 1e-3 warm start 1.874): Adam moves every one of the readout's
+# 480k weights by ~lr per step, and a 5000-wide fan-in adds those up coherently, so at peak 1e-6 the
+# ridge readout moves by tenths of a model unit: teacher-forced loss 2.14, closed loop ("closed",
+# gradient stopped at the feedback) 64.4, rollout loss 2.93; peak 1e-7 rollout 1.909; peak 1e-8
+# rollout 1.863 (teacher 1.882). So: the closed-loop (rollout) loss, BPTT through the fed-back
+# points, at peak 1e-8.
+FEEDBACK = "rollout"
+FINETUNE_LR = dict(lr_init=1e-10, lr_peak=1e-8, lr_end=1e-9)
 FINETUNE = dict(steps=200, warmup_steps=10, decay_steps=190)
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
     return RunConfig(model="esl", shape=shape, seed=seed, **TRAINING_DATA, **RESERVOIR, **FINETUNE,
                      readout="linear+mlp", warm_start=True, ridge=WARM_RIDGE, warm_ridges=WARM_RIDGES,
-                     lr_peak=FINETUNE_LR)
+                     feedback=FEEDBACK, **FINETUNE_LR)
