@@ -69,7 +69,9 @@ def test_kinematic_then_fine_tune_from_it(tmp_path):
     assert m["mode"] == "kinematic" and m["steps"] == 30 and (kin / "metrics.json").is_file()
     _, p_kin, _ = load_policy(kin)
     e2e = tmp_path / "e2e"
-    sim.train_and_evaluate(default_config(steps=2, init_run=str(kin), **SMALL), e2e, writer=env, progress=False)
+    # select_best=False: the final parameters (with selection, step 0 = these very weights may win)
+    sim.train_and_evaluate(default_config(steps=2, init_run=str(kin), select_best=False, **SMALL), e2e, writer=env,
+                           progress=False)
     _, p_e2e, _ = load_policy(e2e)
     a, b = (np.concatenate([np.ravel(x) for x in __import__("jax").tree.leaves(p["trainable"])])
             for p in (p_kin, p_e2e))

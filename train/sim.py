@@ -119,6 +119,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     best_store = CheckpointStore(wd, max_to_keep=1, subdir=BEST_SUBDIR) if config.select_best else None
     best = json.loads(hist_path.read_text()).get("best") if start and hist_path.is_file() else None
     t_loop = time.perf_counter()  # reset after the first step (below)
+    step_seconds = []
     for i in bar:
         if i == start + 1:
             t_loop = time.perf_counter()  # the budget counts from after the first (compiling) step
@@ -140,7 +141,12 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
             best = {"step": i, "loss": m["loss"]}
             best_store.save(i, checkpoint_tree(TrainState(jnp.asarray(i, jnp.int32), before, state.opt_state,
                                                           state.key), params["norm"]))
-        rate = arm_steps / (time.perf_counter() - ts)
+        step_s = time.perf_counter() - ts  # the first one includes compilation
+        step_seconds.append(step_s)
+        rate = arm_steps / step_s
+        if not progress:  # a log line per step (the bar is off in batch jobs)
+            print(f"step {i + 1}: loss {m['loss']:.4e}, {step_s:.2f} s, {int(m['diverged_arms'])} diverged arms",
+                  flush=True)
         history.append(m["loss"])
         diverged += int(m["diverged_arms"])
         per_step_diverged.append(int(m["diverged_arms"]))
@@ -168,7 +174,15 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         params = {**params, "trainable": jax.device_get(state.trainable)}
     return dict(policy=policy, params=params, cfg=rcfg, data=data, loss_history=history,
                 diverged_arms=diverged, clipped_steps=clipped, train_seconds=time.perf_counter() - t0,
-                steps=int(state.step), best=best)
+                steps=int(state.step), best=best, step_seconds=step_seconds, peak_memory_gb=_peak_memory_gb())
+
+
+def _peak_memory_gb() -> float | None:
+    """The device's peak allocation so far (GB), where the backend reports one (GPUs do, the CPU not)."""
+    import jax
+
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats["peak_bytes_in_use"] / 1e9 if "peak_bytes_in_use" in stats else None
 
 
 def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: bool = True) -> dict:
@@ -204,7 +218,8 @@ def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: boo
                    noise=config.noise, points=config.points, steps=out["steps"],
                    train_seconds=out["train_seconds"], loss_history=out["loss_history"],
                    diverged_arms=out["diverged_arms"], clipped_steps=out.get("clipped_steps", 0), eval=scores,
-                   selected=out.get("best"),
+                   selected=out.get("best"), step_seconds=out.get("step_seconds"),
+                   peak_memory_gb=out.get("peak_memory_gb"),
                    **({"lasa_frechet": out["lasa_frechet"]} if "lasa_frechet" in out else {}))
     write_json(wd / "sim_metrics.json", metrics)
     return metrics
