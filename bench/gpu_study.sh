@@ -34,7 +34,7 @@ esl_seed() {
   echo "seed $s evaluated at $((SECONDS - t0)) s"
   cp $W/eval_$s/sim_eval.json "$OUT/sim_eval_$s.json"
 }
-for s in 0 1 2; do esl_seed $s > "$W/esl_$s.log" 2>&1 & done
+for s in ${SEEDS:-0 1 2}; do esl_seed $s > "$W/esl_$s.log" 2>&1 & done
 wait
 echo "all done at $((SECONDS - t0)) s" >> "$OUT/timing.txt"
 grep -hv "absl\|warp" $W/esl_*.log > "$OUT/esl.log"
