@@ -101,6 +101,7 @@ def _main(argv=None) -> None:
     for remat in {"both": (True, False), "on": (True,), "off": (False,)}[args.remat]:
         try:
             rows.append(bench(args.batch, args.points, args.steps, remat, writer, n_nodes=args.n_nodes))
+            print(f"measured: {rows[-1]}", flush=True)  # survives a time limit that cuts the next one
         except Exception as e:  # e.g. RESOURCE_EXHAUSTED without remat: report, keep the table
             rows.append(dict(remat=remat, batch=args.batch, points=args.points, compile_s=float("nan"),
                              step_s=float("nan"), arm_steps_per_s=float("nan"), peak_gb=f"failed: {type(e).__name__}",
