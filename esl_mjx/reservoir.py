@@ -22,7 +22,8 @@ Two implementations of the same product, chosen at trace time by :func:`set_matv
 ``jax.export``-able); ``"host"`` runs SciPy's CSR kernel (padding dropped) through ``jax.pure_callback`` on
 matrices registered by :func:`register_host` (every :func:`ell_from_csr` result is) (jit-able, vmap-able, differentiable through the same custom VJP with
 the transpose). XLA:CPU gathers are slow (~4x slower than SciPy for a batch-7 training step,
-see docs/results.md), so ``"auto"`` (the default) uses ``"host"`` on CPU and ``"gather"`` elsewhere.
+see docs/results.md), so ``"auto"`` (the default) uses ``"host"`` on CPU and ``"gather"`` elsewhere,
+and ``"gather"`` for a single state (batch 1) everywhere, where the callback's per-call cost dominates.
 
 Spectral radius ``S >= 1`` is allowed with an :class:`EchoStatePropertyWarning` (the
 echo-state diagnostic needs such reservoirs); ``S <= 0`` is refused.
@@ -281,7 +282,12 @@ def _host_matvec(x, idx, val):
 
 
 def _matvec(x, idx, val):
-    if matvec_backend() == "host" and x.dtype == jnp.float32:
+    backend = matvec_backend()
+    if _backend == "auto" and math.prod(x.shape[:-1]) == 1:
+        # one state (a batch-1 drawing): the callback's fixed cost per call outweighs SciPy's speed
+        # (CPU, unloaded: ESL drawing 18.5 ms host vs 12.4 ms gather, docs/results.md "Speed")
+        backend = "gather"
+    if backend == "host" and x.dtype == jnp.float32:
         return _host_matvec(x, idx, val)
     return _gather_matvec(x, idx, val)
 

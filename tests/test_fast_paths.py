@@ -54,6 +54,20 @@ def test_host_matvec_unregistered_matrix_errors(gather_then_host):
         R.set_matvec_backend("cuda")
 
 
+def test_auto_backend_uses_gather_for_a_single_state(gather_then_host):
+    # "auto" on the CPU: SciPy through pure_callback for a batch, the JAX gather for one state
+    # (batch 1), where the callback's per-call cost dominates; both compute the same product.
+    res = R.build_reservoir(5, n=200, p=0.05)
+    R.set_matvec_backend("auto")
+    one = jax.make_jaxpr(R.ell_matvec)(jnp.ones((1, 200)), res.w)
+    many = jax.make_jaxpr(R.ell_matvec)(jnp.ones((7, 200)), res.w)
+    assert "pure_callback" not in str(one) and "gather" in str(one)
+    if jax.default_backend() == "cpu":
+        assert "pure_callback" in str(many)
+    x = jax.random.normal(jax.random.key(1), (7, 200))
+    np.testing.assert_allclose(R.ell_matvec(x[:1], res.w), R.ell_matvec(x, res.w)[:1], atol=1e-5)
+
+
 @pytest.mark.parametrize("model", ["esl", "ff", "esn"])
 def test_fast_teacher_forced_loss_equals_cell_by_cell(model):
     cfg = RunConfig(model=model, n_nodes=120, connectivity=0.05, hidden=8)
