@@ -60,3 +60,21 @@ class PointWriter:
         m = dict(unreachable=state.metrics["unreachable"],
                  invalid_waypoint=state.metrics["invalid_waypoint"] | ~jnp.all(jnp.isfinite(waypoint)))
         return PointState(PointData(pen, state.data.start), pen, rng, m)
+
+
+def tiny_sim_setup(queries: int = 2):
+    """The small end-to-end setup the sim-training tests share: (S demos, 64-node ESL params,
+    a PointWriter, a SimSetup with ``queries`` policy queries and remat on)."""
+    import numpy as np
+
+    from esl_mjx import lasa, sim_training
+    from esl_mjx.policy import init_policy
+    from esl_mjx.run_config import RunConfig
+    from esl_mjx.training import make_optimizer
+    from esl_mjx.windows import fit_normaliser
+
+    demos = lasa.load("S").pos.astype(np.float32)
+    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
+    policy, params, _ = init_policy(cfg, fit_normaliser(demos))
+    env = PointWriter()
+    return demos, params, env, sim_training.SimSetup(policy, env, make_optimizer(cfg), queries, True)

@@ -163,7 +163,7 @@ def test_train_step_does_not_recompile():
         for _ in range(3):  # the schedule's step counter, the PRNG key and the data all change
             state, m = step(state, params["fixed"], shifted, win.targets)
         jax.block_until_ready(m)
-    assert compiles == [] and step._cache_size() == 1
+    assert compiles == [] and step._cache_size() == 1  # a fresh closure: its own cache
     assert int(state.step) == 4 and float(m["loss"]) != float(m0["loss"])
 
 

@@ -11,18 +11,14 @@ from esl_mjx.policy import init_policy
 from esl_mjx.run_config import RunConfig
 from esl_mjx.training import make_optimizer
 from esl_mjx.windows import fit_normaliser
-from point_writer import PointWriter
+from point_writer import PointWriter, tiny_sim_setup
 
 POINTS = 97
 
 
 @pytest.fixture(scope="module")
 def setup():
-    demos = lasa.load("S").pos.astype(np.float32)
-    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
-    policy, params, _ = init_policy(cfg, fit_normaliser(demos))
-    env = PointWriter()
-    s = sim_training.SimSetup(policy, env, make_optimizer(cfg), 2, True)
+    demos, params, env, s = tiny_sim_setup()
     lf = jax.jit(sim_training.loss_fn, static_argnames="setup")
     return dict(demos=demos, params=params, env=env, setup=s, lf=lf, wp=env.params(0.1))
 
@@ -125,10 +121,11 @@ def test_sim_train_step_does_not_recompile(setup):
     shared = {"fixed": p["fixed"], "norm": p["norm"]}
     state, _ = step(state, shared, s["wp"], sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(0)),
                     setup=s["setup"])
+    cached = step._cache_size()  # jit caches are shared per function: other tests may have added entries
     with compile_log() as compiles:
         for i in range(1, 3):
             batch = sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(i))
             state, m = step(state, shared, s["wp"], batch, setup=s["setup"])
         jax.block_until_ready(m["loss"])
-    assert compiles == [] and step._cache_size() == 1
+    assert compiles == [] and step._cache_size() == cached
     assert int(state.step) == 3

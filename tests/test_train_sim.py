@@ -83,20 +83,12 @@ def test_kinematic_then_fine_tune_from_it(tmp_path):
 _SHARDED = r"""
 import sys; sys.path.insert(0, sys.argv[1])
 import jax, jax.numpy as jnp, numpy as np
-from point_writer import PointWriter
-from esl_mjx import lasa, sim_training
+from point_writer import tiny_sim_setup
+from esl_mjx import sim_training
 from esl_mjx.data_parallel import make_mesh, replicate, shard_batch, check_batch
 from esl_mjx.errors import BatchShardingError
-from esl_mjx.policy import init_policy
-from esl_mjx.run_config import RunConfig
-from esl_mjx.training import make_optimizer
-from esl_mjx.windows import fit_normaliser
 assert len(jax.devices()) == 4, jax.devices()
-demos = lasa.load("S").pos.astype(np.float32)
-cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
-policy, params, _ = init_policy(cfg, fit_normaliser(demos))
-env = PointWriter()
-st = sim_training.SimSetup(policy, env, make_optimizer(cfg), 2, True)
+demos, params, env, st = tiny_sim_setup()
 f = jax.jit(sim_training.loss_fn, static_argnames="setup")
 batch = sim_training.make_batch(demos, 8, 97, jax.random.key(0))
 out = []
