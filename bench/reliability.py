@@ -32,7 +32,8 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 KINDS = ("lasa", "sim", "multi")
-TIMING_KEYS = {"train_seconds", "total_seconds", "latency_ms", "latency", "device", "arm_steps_per_s"}
+TIMING_KEYS = {"train_seconds", "total_seconds", "latency_ms", "latency", "device", "arm_steps_per_s", "step_seconds",
+               "peak_memory_gb"}
 CKPT_EVERY = {"lasa": 5, "sim": 2, "multi": 5}
 STEPS = {"lasa": 30, "sim": 8, "multi": 20}
 

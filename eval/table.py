@@ -87,6 +87,8 @@ def format_per_shape(runs) -> str:
         lines.append(f"| {s} | " + " | ".join(row) + f" | {len(seeds)} |")
     lines.append("| **mean over shapes** | " + " | ".join(
         f"{np.mean(means[m]):.2f} ({len(means[m])} shapes)" if means[m] else "-" for m in models) + " | |")
+    lines.append("| **median over shapes** | " + " | ".join(
+        f"{np.median(means[m]):.2f}" if means[m] else "-" for m in models) + " | |")
     lines.append("| **best on (shapes)** | " + " | ".join(str(wins[m]) for m in models) + " | |")
     return "\n".join(lines)
 

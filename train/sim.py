@@ -118,6 +118,10 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     # which load_policy (hence eval.sim) prefers; step 0 is the kinematic policy itself.
     best_store = CheckpointStore(wd, max_to_keep=1, subdir=BEST_SUBDIR) if config.select_best else None
     best = json.loads(hist_path.read_text()).get("best") if start and hist_path.is_file() else None
+    if best_store is not None:  # a best saved after the resumed-from checkpoint is redone, not kept
+        for s in list(best_store.manager.all_steps()):
+            if best is None or s != best["step"]:
+                best_store.manager.delete(s)
     t_loop = time.perf_counter()  # reset after the first step (below)
     step_seconds = []
     for i in bar:
