@@ -1,0 +1,41 @@
+"""eval.table: Table 1 and the per-shape layout computed from metrics.json files (synthetic runs)."""
+
+import json
+
+import numpy as np
+
+from eval import table
+
+
+def _runs(tmp_path, rows):
+    dirs = []
+    for i, (model, shape, seed, fr) in enumerate(rows):
+        d = tmp_path / f"r{i}"
+        d.mkdir()
+        (d / "metrics.json").write_text(json.dumps(dict(model=model, shape=shape, seed=seed, frechet_mean=fr,
+                                                        latency_ms=1.0 + i, device="cpu (2 cores)")))
+        dirs.append(d)
+    return table.collect(dirs)
+
+
+def test_per_shape_rows_means_medians_and_wins(tmp_path):
+    runs = _runs(tmp_path, [("esl", "Angle", 0, 1.0), ("esl", "Angle", 1, 3.0), ("esn", "Angle", 0, 0.5),
+                            ("esl", "Worm", 0, 2.0), ("esn", "Worm", 0, 100.0), ("esl", "Line", 0, 4.0)])
+    text = table.format_per_shape(runs)
+    lines = {ln.split(" | ")[0].strip("| *"): ln for ln in text.splitlines()}
+    assert "2.00 ± 1.00" in lines["Angle"] and lines["Angle"].endswith("| 2 |")  # ESL over 2 seeds; seeds column
+    assert "| - |" in lines["Line"]  # no ESN run on Line
+    esl_mean = np.mean([2.0, 2.0, 4.0])  # per-shape means, then over shapes
+    assert f"{esl_mean:.2f} (3 shapes)" in lines["mean over shapes"]
+    assert f"{np.mean([0.5, 100.0]):.2f} (2 shapes)" in lines["mean over shapes"]
+    assert lines["median over shapes"].split(" | ")[1:3] == ["2.00", f"{np.median([0.5, 100.0]):.2f}"]
+    assert lines["best on (shapes)"].split(" | ")[1:3] == ["2", "1"]  # ESL wins Worm and Line, ESN Angle
+
+
+def test_table1_layout_beside_the_paper(tmp_path):
+    runs = _runs(tmp_path, [("esl", "Sshape", 0, 1.5), ("esl", "Sshape", 1, 1.7), ("ff", "LShape", 0, 3.0)])
+    text = table.format_table(runs)
+    esl = next(ln for ln in text.splitlines() if ln.startswith("| Ours (ESL)"))
+    assert "1.60 ± 0.10 (2.385)" in esl and "- (1.69)" in esl
+    ff = next(ln for ln in text.splitlines() if ln.startswith("| FF |"))
+    assert "3.00 (2.68)" in ff
