@@ -2,9 +2,9 @@
 
     python -m train.story --workdir runs/story
 
-1. trains an ESL on LASA ``Sshape`` (a small CPU default: 1000 reservoir nodes, 1500
-   steps; the paper's 5000 / 2010 with ``--nodes 5000 --steps 2010``) through the
-   ESL engineer's ``train_and_evaluate`` (run dir ``WORKDIR/train``);
+1. trains an ESL on LASA ``Sshape`` (a small CPU default: 1000 reservoir nodes; the model's
+   recipe, a ridge warm start and 200 BPTT steps of the closed-loop loss; ``--nodes 5000`` is
+   the paper's size) through ``esl_mjx.experiment.train_and_evaluate`` (run dir ``WORKDIR/train``);
 2. deploys it on the simulated Panda (dm_control suite task ``panda_write``, mink IK,
    closed loop on the observed pen) without and with joint noise;
 3. writes ``WORKDIR/story.json`` (training and deployment metrics, timings),
@@ -26,7 +26,7 @@ from eval.cli import parse_floats, run_cli, writable_dir
 __all__ = ["story_config", "run_story", "main"]
 
 
-def story_config(shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps: int = 1500):
+def story_config(shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps: int = 200):
     """The ESL config of the story: the model's default with a smaller reservoir and budget."""
     from train.configs import get_config
 
@@ -39,7 +39,7 @@ def story_config(shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps:
     )  # fmt: skip
 
 
-def run_story(workdir, *, shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps: int = 1500,
+def run_story(workdir, *, shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps: int = 200,
               noise: float = 0.005, width: int = 320, height: int = 240, every: int = 4,
               progress: bool = True) -> dict:  # fmt: skip
     """Runs the three acts (see the module docstring); returns the story summary."""
@@ -77,7 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--nodes", type=int, default=1000, help="reservoir nodes (paper: 5000)")
-    p.add_argument("--steps", type=int, default=1500, help="gradient steps (paper: 2010)")
+    p.add_argument("--steps", type=int, default=200, help="BPTT fine-tune steps after the warm start")
     p.add_argument("--noise", default="0.005", help="joint noise sigma (rad) of the deployment")
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=240)
