@@ -78,13 +78,15 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
             for lam in cfg.warm_ridges or (cfg.ridge,):  # closed-loop Fréchet of each warm start (the ESN grid's score)
                 tr = fit_esn_readout(dataclasses.replace(cfg, ridge=lam), graphdef, params, win.inputs, win.targets)
                 r0, _ = evaluate(policy, {**params, "trainable": tr}, data.pos, data.dt,
-                                 noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, seed=cfg.seed)
-                scores[str(lam)] = r0["frechet_mean"]
-                if best is None or r0["frechet_mean"] < best[0]:
-                    best = (r0["frechet_mean"], lam, tr)
+                                 noise_scales=cfg.warm_score_noise, noise_repeats=1, latency_repeats=1, seed=cfg.seed)
+                score = sum(r0["noise_sweep"].values()) / len(r0["noise_sweep"])  # mean over the scoring noise
+                scores[str(lam)] = {"score": score, "frechet_mean": r0["frechet_mean"], "noise_sweep": r0["noise_sweep"]}
+                if best is None or score < best[0]:
+                    best = (score, lam, tr, r0["frechet_mean"])
             state = init_train_state(cfg, best[2])
             store.save(0, checkpoint_tree(state, norm))
-            write_json(wd / "warm_start.json", {"frechet_mean": best[0], "ridge": best[1], "by_ridge": scores})
+            write_json(wd / "warm_start.json", {"frechet_mean": best[3], "score": best[0], "ridge": best[1],
+                                                "by_ridge": scores})
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
         start = int(state.step)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)

@@ -66,6 +66,9 @@ class RunConfig:
     readout: str = "mlp"
     warm_start: bool = False
     warm_ridges: tuple[float, ...] = ()  # non-empty: the warm start's λ is the one of these whose ESN draws best
+    # ... "best" = lowest closed-loop Fréchet averaged over these feedback-noise scales (LASA units; one
+    # noisy drawing per demo each): (0.0,) scores the clean drawing only, (0.0, 1.0) also its robustness
+    warm_score_noise: tuple[float, ...] = (0.0,)
     # ESN readout (and the ESL's warm start).
     ridge: float = 1e-6
     washout: int = 0
@@ -106,6 +109,8 @@ class RunConfig:
             bad("warm_start", "needs model='esl' and readout='linear+mlp'")
         if any(r < 0 for r in self.warm_ridges):
             bad("warm_ridges", "must be >= 0")
+        if not self.warm_score_noise or any(not v >= 0 for v in self.warm_score_noise):
+            bad("warm_score_noise", "needs one or more scales >= 0")
         if self.topology not in ("bernoulli", "fixed"):
             bad("topology", "must be 'bernoulli' or 'fixed'")
         if self.checkpoint_every < 1:

@@ -1,4 +1,6 @@
 """CLI error paths (no compute) and a tiny end-to-end run: outputs, resume, load_policy."""
+
+import dataclasses
 import json
 
 import jax.numpy as jnp
@@ -61,7 +63,19 @@ def test_warm_start_run_records_the_picked_ridge(tmp_path):
     m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
     ws = json.loads((tmp_path / "run" / "warm_start.json").read_text())
     assert set(ws["by_ridge"]) == {"1e-06", "10.0"}
-    assert ws["frechet_mean"] == min(ws["by_ridge"].values()) == ws["by_ridge"][str(ws["ridge"])]
+    picked = ws["by_ridge"][str(ws["ridge"])]
+    assert ws["score"] == min(v["score"] for v in ws["by_ridge"].values()) == picked["score"]
+    assert ws["score"] == picked["frechet_mean"] == ws["frechet_mean"]  # default score: the clean drawing
     assert m["warm_start_frechet"] == ws["frechet_mean"] and m["warm_start_ridge"] == ws["ridge"]
+    # scored with feedback noise too: the score is the mean Fréchet over the scales
+    cfg_n = dataclasses.replace(cfg, warm_score_noise=(0.0, 2.0))
+    train_and_evaluate(cfg_n, tmp_path / "run_noise", progress=False)
+    wn = json.loads((tmp_path / "run_noise" / "warm_start.json").read_text())
+    for v in wn["by_ridge"].values():
+        assert v["score"] == pytest.approx((v["noise_sweep"]["0.0"] + v["noise_sweep"]["2.0"]) / 2)
+        assert v["noise_sweep"]["0.0"] == pytest.approx(v["frechet_mean"], rel=1e-5)
+    assert wn["score"] == min(v["score"] for v in wn["by_ridge"].values())
+    with pytest.raises(Exception, match="warm_score_noise"):
+        dataclasses.replace(cfg, warm_score_noise=())
     with pytest.raises(Exception):  # warm start needs the linear path
         RunConfig(model="esl", warm_start=True)
