@@ -2,7 +2,7 @@
 
 Beyond the paper (docs/results.md, "ESL warm start"): g_θ = W_lin x + b + MLP(x) with the
 MLP's and f_θ's last layers zero-initialised, W_lin and b fitted by the ESN's ridge regression
-before BPTT (λ picked per run by closed-loop Fréchet), then a BPTT fine-tune of the closed-loop
+before BPTT (λ 1e-3), then a BPTT fine-tune of the closed-loop
 drawing's loss at a low peak learning rate (``FINETUNE_LR``; why so low: below).
 """
 
@@ -13,14 +13,13 @@ from train.configs import ESN_RIDGE, RESERVOIR, SCHEDULE, TRAINING_DATA  # noqa:
 # BPTT fine-tune of that interpolant diverges in closed loop (200 steps, peak 1e-5: 27579); ridge 1e-3 ->
 # 1.72 and ~1000x less noise-sensitive; fine-tune peak 1e-5 -> 2.13, 1e-4 (ridge 1e-2) -> 4.71 (from 2.03).
 WARM_RIDGE = 1e-3
-# λ per run (session 2, measured on L seeds 0-1, docs/results.md "Ridge λ, input noise and robustness"): the
-# clean closed-loop Fréchet alone picks brittle readouts (λ 1e-4 at input noise 0.02: L 1.49 clean but 17.4 at
-# feedback noise 1.0), so each λ of WARM_RIDGES is scored by its warm start's Fréchet averaged over feedback
-# noise 0 and 1 LASA unit; with the ESL's input noise doubled to 0.04 (its warm-start copies and BPTT inputs),
-# λ 1e-4 stays robust on L (1.64 / 2.47) but not on S (1.57 / 143), and the score tells them apart.
-WARM_RIDGES = (1e-4, 1e-3)
-WARM_SCORE_NOISE = (0.0, 1.0)
-ESL_INPUT_NOISE = 0.04  # model units; the other models keep TRAINING_DATA's 0.02
+# λ per run is off (WARM_RIDGES = ()): tried in session 2 (docs/results.md, "Ridge λ, input noise and
+# robustness"). Scored by clean Fréchet it picks brittle readouts (λ 1e-4, L seed 0: 1.49 clean, 17.4 at
+# feedback noise 1.0); scored by Fréchet averaged over feedback noise 0 and 1 (RunConfig.warm_score_noise)
+# with the ESL's input noise at 0.04, it reached L 1.649 / 1.916 and C 1.268 / 1.361 (seeds 0 / 1) but lost
+# S (1.875 / 1.891 vs 1.699 / 1.663 here): not better overall, so the table keeps λ 1e-3 at input noise 0.02.
+WARM_RIDGES = ()
+WARM_SCORE_NOISE = (0.0,)
 # The fine-tune (session 2, L seed 0, λ 1e-3 warm start 1.874): Adam moves every one of the readout's
 # 480k weights by ~lr per step, and a 5000-wide fan-in adds those up coherently, so at peak 1e-6 the
 # ridge readout moves by tenths of a model unit: teacher-forced loss 2.14, closed loop ("closed",
@@ -33,7 +32,6 @@ FINETUNE = dict(steps=200, warmup_steps=10, decay_steps=190)
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
-    data = {**TRAINING_DATA, "input_noise": ESL_INPUT_NOISE}
-    return RunConfig(model="esl", shape=shape, seed=seed, **data, **RESERVOIR, **FINETUNE,
+    return RunConfig(model="esl", shape=shape, seed=seed, **TRAINING_DATA, **RESERVOIR, **FINETUNE,
                      readout="linear+mlp", warm_start=True, ridge=WARM_RIDGE, warm_ridges=WARM_RIDGES,
                      warm_score_noise=WARM_SCORE_NOISE, feedback=FEEDBACK, **FINETUNE_LR)
