@@ -126,3 +126,23 @@ def test_batch_not_divisible_is_refused_before_compute(tmp_path):
     r = subprocess.run([sys.executable, "-m", "train.sim", "--shape", "S", "--mode", "end_to_end", "--seed", "0,1",
                         "--workdir", str(tmp_path / "x")], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 2 and "{seed}" in r.stderr
+
+
+def test_deadline_stops_after_a_checkpoint_and_the_rerun_finishes(tmp_path):
+    # --deadline in the past: one step (the compiling one) runs, then a checkpoint at step 1 -- which
+    # the schedule (checkpoint_every=1) already wrote, so it must not be written twice -- and the
+    # rerun without a deadline resumes there and reaches the configured steps with the same history.
+    import time
+
+    env = PointWriter()
+    small = dict(SMALL, eval_noise=(0.0,), checkpoint_every=1)
+    ref = sim.train_and_evaluate(default_config(steps=3, **small), tmp_path / "ref", writer=env, progress=False)
+    wd = tmp_path / "cut"
+    cut = sim.train_and_evaluate(default_config(steps=3, deadline=time.time() - 1.0, **small), wd, writer=env,
+                                 progress=False)
+    assert cut["steps"] == 1 and len(cut["loss_history"]) == 1
+    done = sim.train_and_evaluate(default_config(steps=3, **small), wd, writer=env, progress=False)
+    assert done["steps"] == 3
+    np.testing.assert_allclose(done["loss_history"], ref["loss_history"], rtol=1e-6)
+    with pytest.raises(InvalidConfigError, match="time_budget"):
+        default_config(time_budget=0.0)

@@ -130,8 +130,9 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         over_budget = config.time_budget and i > start + 1 and time.perf_counter() - t_loop > config.time_budget
         if over_budget or (config.deadline and i > start and time.time() > config.deadline):
             print(f"time budget/deadline reached after {i} steps: stopping (resumable)", flush=True)
-            store.save(i, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
-                                          params["norm"]))
+            if store.latest_step() != i:  # step i may have just been checkpointed on schedule
+                store.save(i, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
+                                              params["norm"]))
             write_json(hist_path, {"step": i, "loss": history, "diverged_arms": per_step_diverged,
                                    "clipped": per_step_clipped, "best": best})
             break
@@ -140,12 +141,12 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         before = jax.tree.map(jnp.copy, state.trainable) if best_store is not None else None  # state is donated
         ts = time.perf_counter()
         state, m = step_fn(state, shared, wparams, batch, setup=setup)
-        m = {k: float(v) for k, v in m.items()}
+        m = {k: float(v) for k, v in m.items()}  # waits for the step
+        step_s = time.perf_counter() - ts  # the first one includes compilation
         if best_store is not None and m["valid_arms"] > 0 and (best is None or m["loss"] < best["loss"]):
             best = {"step": i, "loss": m["loss"]}
             best_store.save(i, checkpoint_tree(TrainState(jnp.asarray(i, jnp.int32), before, state.opt_state,
                                                           state.key), params["norm"]))
-        step_s = time.perf_counter() - ts  # the first one includes compilation
         step_seconds.append(step_s)
         rate = arm_steps / step_s
         if not progress:  # a log line per step (the bar is off in batch jobs)
