@@ -98,10 +98,10 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
             clipped.append(m["clipped"])  # a device scalar: read back only at checkpoints
             if (i + 1) % 50 == 0:
                 bar.set_postfix(loss=f"{float(m['loss']):.2e}")
-            if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:
+            if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:  # counts first: a kill between
+                clipped = [int(c) for c in clipped]                          # the two resumes from the older
+                write_json(counts, {"step": i + 1, "clipped": clipped})    # checkpoint and cuts the list there
                 store.save(i + 1, checkpoint_tree(state, norm))
-                clipped = [int(c) for c in clipped]
-                write_json(counts, {"step": i + 1, "clipped": clipped})
         if store.latest_step() is None:  # steps == 0: still leave a loadable checkpoint
             store.save(0, checkpoint_tree(state, norm))
         clipped_steps = sum(int(c) for c in clipped)

@@ -116,12 +116,28 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     # Selection: the loss of step i is that of the parameters *before* its update (a fresh batch of
     # noise every step), so the parameters of the lowest loss seen are kept in best_checkpoint/,
     # which load_policy (hence eval.sim) prefers; step 0 is the kinematic policy itself.
-    best_store = CheckpointStore(wd, max_to_keep=1, subdir=BEST_SUBDIR) if config.select_best else None
+    # The best parameters are written only together with a training checkpoint (and kept on the device
+    # in between), the history JSON before the checkpoint, and two best steps are kept: a kill at any
+    # point then resumes to the same selection as an uninterrupted run.
+    best_store = CheckpointStore(wd, max_to_keep=2, subdir=BEST_SUBDIR) if config.select_best else None
+    best_params, best_unsaved = None, False
     best = json.loads(hist_path.read_text()).get("best") if start and hist_path.is_file() else None
     if best_store is not None:  # a best saved after the resumed-from checkpoint is redone, not kept
         for s in list(best_store.manager.all_steps()):
             if best is None or s != best["step"]:
                 best_store.manager.delete(s)
+
+    def save_all(step: int) -> None:  # best parameters, then the history, then the training checkpoint
+        nonlocal best_unsaved
+        if best_unsaved:
+            best_store.save(best["step"], checkpoint_tree(TrainState(jnp.asarray(best["step"], jnp.int32), best_params,
+                                                                     state.opt_state, state.key), params["norm"]))
+            best_unsaved = False
+        write_json(hist_path, {"step": step, "loss": history, "diverged_arms": per_step_diverged,
+                               "clipped": per_step_clipped, "best": best})
+        store.save(step, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
+                                         params["norm"]))
+
     t_loop = time.perf_counter()  # reset after the first step (below)
     step_seconds = []
     for i in bar:
@@ -131,10 +147,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         if over_budget or (config.deadline and i > start and time.time() > config.deadline):
             print(f"time budget/deadline reached after {i} steps: stopping (resumable)", flush=True)
             if store.latest_step() != i:  # step i may have just been checkpointed on schedule
-                store.save(i, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
-                                              params["norm"]))
-            write_json(hist_path, {"step": i, "loss": history, "diverged_arms": per_step_diverged,
-                                   "clipped": per_step_clipped, "best": best})
+                save_all(i)
             break
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
         batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
@@ -144,9 +157,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         m = {k: float(v) for k, v in m.items()}  # waits for the step
         step_s = time.perf_counter() - ts  # the first one includes compilation
         if best_store is not None and m["valid_arms"] > 0 and (best is None or m["loss"] < best["loss"]):
-            best = {"step": i, "loss": m["loss"]}
-            best_store.save(i, checkpoint_tree(TrainState(jnp.asarray(i, jnp.int32), before, state.opt_state,
-                                                          state.key), params["norm"]))
+            best, best_params, best_unsaved = {"step": i, "loss": m["loss"]}, before, True
         step_seconds.append(step_s)
         rate = arm_steps / step_s
         if not progress:  # a log line per step (the bar is off in batch jobs)
@@ -162,10 +173,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         for k, v in {**m, "arm_steps_per_s": rate}.items():
             tb.add_scalar(f"train/{k}", v, i + 1)
         if (i + 1) % config.checkpoint_every == 0 or i + 1 == config.steps:
-            store.save(i + 1, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
-                                              params["norm"]))
-            write_json(hist_path, {"step": i + 1, "loss": history, "diverged_arms": per_step_diverged,
-                                   "clipped": per_step_clipped, "best": best})
+            save_all(i + 1)
     if store.latest_step() is None:
         store.save(0, checkpoint_tree(TrainState(state.step, state.trainable, state.opt_state, state.key),
                                       params["norm"]))
