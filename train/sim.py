@@ -179,12 +179,12 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
                                       params["norm"]))
     store.close()
     tb.close()
+    trainable = state.trainable
     if best_store is not None:
+        if best is not None:  # the selected parameters (possibly found by an earlier process)
+            trainable = best_store.restore(template)["state"].trainable
         best_store.close()
-        if best is not None:
-            _, params, _ = load_policy(wd)  # the selected parameters
-    if best is None or best_store is None:
-        params = {**params, "trainable": jax.device_get(state.trainable)}
+    params = {**params, "trainable": jax.device_get(trainable)}
     return dict(policy=policy, params=params, cfg=rcfg, data=data, loss_history=history,
                 diverged_arms=diverged, clipped_steps=clipped, train_seconds=time.perf_counter() - t0,
                 steps=int(state.step), best=best, step_seconds=step_seconds, peak_memory_gb=_peak_memory_gb())
