@@ -9,7 +9,7 @@ y in [-0.3, 0.3] m), so the default scale is 3 mm per LASA unit.
 
 >>> import numpy as np
 >>> bm = BoardMapping()
->>> np.asarray(bm.to_board(np.array([0.0, 0.0]))).round(3).tolist()
+>>> np.asarray(bm.to_board(np.array([0.0, 0.0])), float).round(3).tolist()
 [0.45, 0.0, 0.25]
 >>> float(bm.scale)
 0.003

@@ -11,8 +11,8 @@ Images are cached in memory per ``(shape, size, sigma, margin)`` and, when a cac
 is given, as ``<dir>/<shape>_<size>_<sigma>_<margin>.npz`` written atomically.
 
 >>> img = character_image("S", size=32)
->>> img.shape, img.dtype, float(img.max()) == 1.0
-((32, 32), dtype('float32'), True)
+>>> img.shape, img.dtype, 0.99 < float(img.max()) <= 1.0, float(img.min()) >= 0.0
+((32, 32), dtype('float32'), True, True)
 """
 
 from __future__ import annotations

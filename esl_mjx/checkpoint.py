@@ -27,7 +27,7 @@ from esl_mjx.atomic_write import write_json
 from esl_mjx.errors import ArchitectureMismatchError, CheckpointMissingError, WorkdirError
 from esl_mjx.policy import Params, Policy, init_policy
 from esl_mjx.run_config import RunConfig
-from esl_mjx.training import TrainState, init_train_state
+from esl_mjx.training import TrainState
 from esl_mjx.windows import Normaliser
 
 __all__ = ["prepare_workdir", "read_config", "CheckpointStore", "checkpoint_tree", "load_policy", "BEST_SUBDIR"]
@@ -79,19 +79,30 @@ class CheckpointStore:
         self.manager.save(step, args=ocp.args.StandardSave({"leaves": leaves}))
         self.manager.wait_until_finished()
 
-    def restore(self, template: Any, step: int | None = None) -> Any:
-        """The checkpoint at ``step`` (default latest) in the structure of ``template``."""
+    def restore(self, template: Any, step: int | None = None, prefix: bool = False) -> Any:
+        """The checkpoint at ``step`` (default latest) in the structure of ``template``.
+
+        ``prefix=True``: ``template`` describes only the first leaves of what was saved (the
+        normaliser, step and parameters of :func:`checkpoint_tree`, whatever optimiser state follows).
+        """
         step = self.latest_step() if step is None else step
         if step is None:
             raise CheckpointMissingError(f"no checkpoint under {str(self.directory)!r}")
         leaves, treedef = jax.tree.flatten(template)
         meta = self.manager.item_metadata(step)
         stored = meta["leaves"] if meta is not None and "leaves" in meta else None
-        if stored is not None and (len(stored) != len(leaves) or any(
+        if stored is not None and ((len(stored) < len(leaves) if prefix else len(stored) != len(leaves)) or any(
                 tuple(m.shape) != tuple(jnp.shape(x)) for m, x in zip(stored, leaves))):
             raise ArchitectureMismatchError(
                 f"checkpoint {step} under {str(self.directory)!r} has {len(stored)} arrays, "
                 f"this model expects {len(leaves)} of other shapes: written by another architecture")
+        if prefix:  # everything as saved, then the template's leading leaves, checked against it
+            got = self.manager.restore(step, args=ocp.args.StandardRestore())["leaves"]
+            if len(got) < len(leaves) or any(jnp.shape(g) != jnp.shape(x) for g, x in zip(got, leaves)):
+                raise ArchitectureMismatchError(
+                    f"checkpoint {step} under {str(self.directory)!r} does not start with this model's "
+                    f"{len(leaves)} arrays: written by another architecture")
+            return jax.tree.unflatten(treedef, [jnp.asarray(g, jnp.asarray(x).dtype) for g, x in zip(got, leaves)])
         abstract = {"leaves": [jax.ShapeDtypeStruct(jnp.shape(x), jnp.asarray(x).dtype) for x in leaves]}
         restored = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         return jax.tree.unflatten(treedef, restored["leaves"])
@@ -139,7 +150,10 @@ def load_policy(run_dir: str | os.PathLike, expect_model: str | None = None) -> 
         raise CheckpointMissingError(f"no checkpoint under {str(run_dir)!r}: train it first")
     norm0 = Normaliser(jnp.zeros(2, jnp.float32), jnp.ones((), jnp.float32))
     policy, params, _ = init_policy(cfg, norm0)
-    saved = store.restore(checkpoint_tree(init_train_state(cfg, params["trainable"]), norm0))
+    # Only the normaliser and the parameters are needed: the optimiser state that follows them differs
+    # between training modes (train.sim --train fine-tunes some modules under optax.multi_transform).
+    params_only = TrainState(jnp.zeros((), jnp.int32), params["trainable"], (), None)
+    saved = store.restore(checkpoint_tree(params_only, norm0), prefix=True)
     store.close()
     return policy, {"trainable": saved["state"].trainable, "fixed": params["fixed"], "norm": saved["norm"]}, cfg
 

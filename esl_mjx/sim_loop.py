@@ -34,7 +34,7 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.policy import Params, Policy
 from esl_mjx.writer import Writer, WriterParams
 
-__all__ = ["SimTrace", "sim_queries", "closed_loop", "make_closed_loop", "python_closed_loop"]
+__all__ = ["SimTrace", "sim_queries", "burn_in", "closed_loop", "make_closed_loop", "python_closed_loop"]
 
 
 @jax.tree_util.register_dataclass
@@ -61,8 +61,25 @@ def sim_queries(points: int, stride: int) -> int:
     return math.ceil((points - 1) / stride)
 
 
+def burn_in(policy: Policy, params: Params, inputs: jax.Array, n: jax.Array):
+    """The policy's carry after its first ``n`` queries, fed ``inputs[:n]`` (Q, 2) (the demo, no arm).
+
+    ``n`` may be traced (0 <= n <= Q; queries past it leave the carry alone), so segments of a
+    drawing that start at different queries share one compiled program. Used to start a training
+    segment mid-drawing with the reservoir in the state the demo's beginning leads to.
+    """
+    def body(c, x):
+        carry, i = c
+        new, _ = policy.policy_step(params, carry, x)
+        carry = jax.tree.map(lambda a, b: jnp.where(i < n, a, b), new, carry)
+        return (carry, i + 1), None
+
+    (carry, _), _ = jax.lax.scan(body, (policy.init_carry(params, ()), jnp.zeros((), jnp.int32)), inputs)
+    return carry
+
+
 def closed_loop(policy: Policy, writer: Writer, params: Params, wparams: WriterParams, rng: jax.Array,
-                start: jax.Array, queries: int, remat: bool = True) -> SimTrace:
+                start: jax.Array, queries: int, remat: bool = True, carry=None) -> SimTrace:
     """Draws one trajectory on the arm from LASA point ``start`` (2,); see the module docstring.
 
     Args:
@@ -73,6 +90,7 @@ def closed_loop(policy: Policy, writer: Writer, params: Params, wparams: WriterP
       start: (2,) LASA start point (the demo's first point).
       queries: number of policy queries (static); the trace has ``1 + queries * stride`` points.
       remat: ``jax.checkpoint`` each policy query (bounded reverse-mode memory).
+      carry: the policy's carry to start from (default its initial one; see :func:`burn_in`).
     """
     state = writer.reset(wparams, rng, start)
     stride = policy.stride
@@ -90,7 +108,8 @@ def closed_loop(policy: Policy, writer: Writer, params: Params, wparams: WriterP
         return (s, carry), (pens, wps, jnp.all(ok))
 
     body = jax.checkpoint(query) if remat else query
-    (final, _), (pens, wps, ok) = jax.lax.scan(body, (state, policy.init_carry(params, ())), None, length=queries)
+    carry = policy.init_carry(params, ()) if carry is None else carry
+    (final, _), (pens, wps, ok) = jax.lax.scan(body, (state, carry), None, length=queries)
     pen = jnp.concatenate([state.pen[None], pens.reshape(queries * stride, 2)])  # (1 + Q stride, 2)
     finite = jnp.all(ok) & jnp.all(jnp.isfinite(state.pen))
     return SimTrace(pen=pen, waypoints=wps.reshape(queries * stride, 2), finite=finite,

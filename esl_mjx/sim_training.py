@@ -35,7 +35,7 @@ from flax import struct
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.policy import Policy
-from esl_mjx.sim_loop import closed_loop
+from esl_mjx.sim_loop import burn_in, closed_loop
 from esl_mjx.windows import Normaliser
 
 __all__ = ["SimBatch", "SimSetup", "TrainingState", "make_batch", "trace_loss", "arm_loss", "loss_fn",
@@ -47,8 +47,10 @@ class SimBatch:
     """A flat batch of arms (shard it along axis 0)."""
 
     key: jax.Array  # (B, 2) uint32 PRNG key data, one per arm (joint noise)
-    start: jax.Array  # (B, 2) LASA start point of each arm's demo
-    demo: jax.Array  # (B, P, 2) the demo each arm is scored against (first P points)
+    start: jax.Array  # (B, 2) LASA start point of each arm's segment
+    demo: jax.Array  # (B, P, 2) the demo segment each arm is scored against (from its start point)
+    burn_in: jax.Array  # (B, Qb, 2) demo points fed to the policy before the segment (Qb may be 0)
+    n_burn: jax.Array  # (B,) int32 queries of burn_in used (the segment starts at demo point n_burn * stride)
 
 
 class SimSetup(NamedTuple):
@@ -71,16 +73,34 @@ class TrainingState:
     key: jax.Array  # (2,) uint32 PRNG key data (batch noise keys derive from it)
 
 
-def make_batch(demos: np.ndarray, batch: int, points: int, key: jax.Array) -> SimBatch:
-    """Arm ``i`` draws demo ``i % D`` with its own noise key; demos (D, T, 2) -> a :class:`SimBatch`."""
+def make_batch(demos: np.ndarray, batch: int, points: int, key: jax.Array, segment_stride: int | None = None) -> SimBatch:
+    """Arm ``i`` draws demo ``i % D`` with its own noise key; demos (D, T, 2) -> a :class:`SimBatch`.
+
+    ``segment_stride=None``: every arm draws the first ``points`` points of its demo. An integer
+    (the policy's stride): each arm draws a random ``points``-long segment starting at a multiple of
+    it (``k * stride``, uniform over those that fit), and the policy is first fed the demo's points
+    ``0, stride, ..., (k - 1) * stride`` (:func:`esl_mjx.sim_loop.burn_in`), so its reservoir enters
+    the segment as the demo's beginning leaves it: truncated BPTT over the whole drawing.
+    """
     demos = np.asarray(demos, np.float32)
     if demos.ndim != 3 or demos.shape[-1] != 2 or not 2 <= points <= demos.shape[1]:
         raise InvalidConfigError(f"need demos (D, T, 2) with 2 <= points <= T, got {demos.shape}, points={points!r}")
     if batch < 1:
         raise InvalidConfigError(f"batch must be >= 1, got {batch!r}")
+    if segment_stride is not None and (not isinstance(segment_stride, int) or segment_stride < 1):
+        raise InvalidConfigError(f"segment_stride must be a positive integer or None, got {segment_stride!r}")
     idx = np.arange(batch) % demos.shape[0]
     keys = jax.random.key_data(jax.random.split(key, batch))
-    return SimBatch(key=keys, start=jnp.asarray(demos[idx, 0]), demo=jnp.asarray(demos[idx, :points]))
+    if segment_stride is None:
+        return SimBatch(key=keys, start=jnp.asarray(demos[idx, 0]), demo=jnp.asarray(demos[idx, :points]),
+                        burn_in=jnp.zeros((batch, 0, 2), jnp.float32), n_burn=jnp.zeros(batch, jnp.int32))
+    last = (demos.shape[1] - points) // segment_stride  # the latest segment start, in queries
+    n = np.asarray(jax.random.randint(jax.random.fold_in(key, 1), (batch,), 0, last + 1))  # (B,)
+    off = n * segment_stride
+    seg = np.stack([demos[i, o:o + points] for i, o in zip(idx, off)])  # (B, P, 2)
+    burn = demos[idx][:, : last * segment_stride : segment_stride]  # (B, last, 2)
+    return SimBatch(key=keys, start=jnp.asarray(seg[:, 0]), demo=jnp.asarray(seg), burn_in=jnp.asarray(burn),
+                    n_burn=jnp.asarray(n, jnp.int32))
 
 
 def trace_loss(pen: jax.Array, demo: jax.Array, norm: Normaliser) -> jax.Array:
@@ -89,11 +109,15 @@ def trace_loss(pen: jax.Array, demo: jax.Array, norm: Normaliser) -> jax.Array:
     return jnp.mean(jnp.sum(err**2, axis=-1))
 
 
-def arm_loss(trainable, params, wparams, key, start, demo, setup: SimSetup):
-    """Loss of one arm and its validity: ``(loss (), valid () bool)``."""
+def arm_loss(trainable, params, wparams, key, start, demo, setup: SimSetup, burn=None, n_burn=None):
+    """Loss of one arm and its validity: ``(loss (), valid () bool)``.
+
+    ``burn`` (Qb, 2) and ``n_burn`` (): the policy's burn-in before the segment (none if Qb = 0).
+    """
     p = {**params, "trainable": trainable}
+    carry = burn_in(setup.policy, p, burn, n_burn) if burn is not None and burn.shape[0] else None
     tr = closed_loop(setup.policy, setup.writer, p, wparams, jax.random.wrap_key_data(key), start,
-                     setup.queries, setup.remat)
+                     setup.queries, setup.remat, carry)
     loss = trace_loss(tr.pen, demo, params["norm"])
     return loss, tr.valid & jnp.isfinite(loss)
 
@@ -103,8 +127,9 @@ def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
 
     ``params`` holds ``"fixed"`` and ``"norm"`` (its ``"trainable"`` entry is ignored).
     """
-    per_arm = jax.vmap(jax.value_and_grad(arm_loss, has_aux=True), in_axes=(None, None, None, 0, 0, 0, None))
-    (losses, valid), grads = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo, setup)
+    per_arm = jax.vmap(jax.value_and_grad(arm_loss, has_aux=True), in_axes=(None, None, None, 0, 0, 0, None, 0, 0))
+    (losses, valid), grads = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo, setup,
+                                     batch.burn_in, batch.n_burn)
     n_valid = jnp.sum(valid)
     denom = jnp.maximum(n_valid, 1).astype(losses.dtype)
     loss = jnp.sum(jnp.where(valid, losses, 0.0)) / denom

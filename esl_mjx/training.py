@@ -23,12 +23,13 @@ import jax.numpy as jnp
 import optax
 from flax import nnx
 
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.esl import EchoStateLayer
 from esl_mjx.feedforward import FeedForward
 from esl_mjx.reservoir import leaky_step
 from esl_mjx.run_config import RunConfig
 
-__all__ = ["TrainState", "make_schedule", "make_optimizer", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
+__all__ = ["TrainState", "make_schedule", "make_optimizer", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
 
 class TrainState(NamedTuple):
@@ -47,6 +48,43 @@ def make_schedule(cfg: RunConfig) -> optax.Schedule:
 def make_optimizer(cfg: RunConfig) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(cfg.clip_norm),
                        optax.adamw(make_schedule(cfg), weight_decay=cfg.weight_decay))
+
+
+def train_only(tx: optax.GradientTransformation, trainable, modules) -> optax.GradientTransformation:
+    """``tx`` on the top-level ``modules`` of ``trainable`` only; every other leaf gets a zero update.
+
+    The frozen leaves see neither the update nor weight decay, and ``tx``'s global-norm
+    clipping is over the trained leaves alone. ``modules`` empty: ``tx`` itself (all trained).
+    Unknown names raise :class:`InvalidConfigError` naming them and the valid ones.
+
+    >>> import jax.numpy as jnp, optax
+    >>> params = {"embed": jnp.ones(2), "readout": jnp.ones(3)}
+    >>> tx = train_only(optax.sgd(1.0), params, ("embed",))
+    >>> u, _ = tx.update({"embed": jnp.ones(2), "readout": jnp.ones(3)}, tx.init(params), params)
+    >>> float(u["embed"].sum()), float(u["readout"].sum())
+    (-2.0, 0.0)
+    """
+    modules = tuple(modules)
+    if not modules:
+        return tx
+    names = sorted(_top_level(trainable))
+    bad = [m for m in modules if m not in names]
+    if bad:
+        raise InvalidConfigError(f"train_only: no trainable module {bad[0]!r}; valid: {', '.join(names)}")
+
+    def labels(tree):
+        return jax.tree_util.tree_map_with_path(
+            lambda path, _: "train" if _key_name(path[0]) in modules else "frozen", tree)
+
+    return optax.multi_transform({"train": tx, "frozen": optax.set_to_zero()}, labels)
+
+
+def _key_name(entry) -> str:
+    return str(getattr(entry, "key", getattr(entry, "name", entry)))
+
+
+def _top_level(tree) -> set[str]:
+    return {_key_name(path[0]) for path, _ in jax.tree_util.tree_leaves_with_path(tree)}
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,

@@ -38,7 +38,9 @@ def run_label(run_dir) -> tuple[str, str]:
     mode = sim_cfg.get("mode", "kinematic")
     name = _NAMES[cfg.model]
     if mode == "end_to_end":  # fine-tunes at different learning rates are different models
-        name += f" (end to end, lr {sim_cfg['lr_peak']:g})" if "lr_peak" in sim_cfg else " (end to end)"
+        mods = "+".join(sim_cfg.get("train_modules") or ())
+        what = ", ".join(x for x in (mods, f"lr {sim_cfg['lr_peak']:g}" if "lr_peak" in sim_cfg else "") if x)
+        name += f" (end to end, {what})" if what else " (end to end)"
     elif cfg.model == "esl":
         name += " (kinematic)"
     return name, mode
@@ -88,12 +90,26 @@ def evaluate_policy(policy, params, cfg, writer, demos, dt: float, noise, repeat
         valid = np.asarray(tr.valid)
         pen = jnp.where(jnp.asarray(valid)[:, None, None], tr.pen, refs[:, :1])  # diverged arms: not scored
         fr, jerk, dtwv = (np.asarray(a) for a in metric(pen, refs, float(dt)))
-        ok = valid if valid.any() else np.ones_like(valid)
+        # Scores are over the arms that stayed valid; when none did there is no score (None), not
+        # the Fréchet of a placeholder trace.
         out[f"{float(sigma):g}"] = dict(
-            sigma=float(sigma), frechet=fr[ok].tolist(), frechet_mean=float(fr[ok].mean()),
-            frechet_std=float(fr[ok].std()), jerk=float(jerk[ok].mean()), dtw_velocity=float(dtwv[ok].mean()),
+            sigma=float(sigma), frechet=fr[valid].tolist(), frechet_mean=_mean(fr[valid]),
+            frechet_std=_mean(fr[valid], np.std), jerk=_mean(jerk[valid]), dtw_velocity=_mean(dtwv[valid]),
             arms=int(len(idx)), diverged_arms=int((~valid).sum()))
     return out
+
+
+def _mean(x, fn=None):
+    """``fn(x)`` (default the mean) as a float, or ``None`` for an empty array."""
+    import numpy as np
+
+    return float((fn or np.mean)(x)) if len(x) else None
+
+
+def _fmt(v: dict) -> str:
+    if v["frechet_mean"] is None:
+        return "all diverged"
+    return f"{v['frechet_mean']:.3f}±{v['frechet_std']:.3f}" + (f" ({v['diverged_arms']} div.)" if v.get("diverged_arms") else "")
 
 
 def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, seed: int = 0) -> dict:
@@ -116,12 +132,14 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
     for label, items in per_label.items():
         entry = {"runs": [r for r, _, _ in items], "seeds": [s for _, s, _ in items]}
         for key in items[0][2]:
-            fr = np.concatenate([np.asarray(res[key]["frechet"]) for _, _, res in items])
-            entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet_mean=float(fr.mean()),
-                              frechet_std=float(fr.std()),
+            fr = np.concatenate([np.asarray(res[key]["frechet"], np.float64) for _, _, res in items])
+            scored = [res[key] for _, _, res in items if res[key]["frechet_mean"] is not None]
+            entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet_mean=_mean(fr),
+                              frechet_std=_mean(fr, np.std),
                               frechet_seed_means=[res[key]["frechet_mean"] for _, _, res in items],
-                              jerk=float(np.mean([res[key]["jerk"] for _, _, res in items])),
-                              dtw_velocity=float(np.mean([res[key]["dtw_velocity"] for _, _, res in items])),
+                              jerk=_mean([r["jerk"] for r in scored]),
+                              dtw_velocity=_mean([r["dtw_velocity"] for r in scored]),
+                              arms=int(sum(res[key]["arms"] for _, _, res in items)),
                               diverged_arms=int(sum(res[key]["diverged_arms"] for _, _, res in items)))
         out[label] = entry
     return out
@@ -138,7 +156,7 @@ def plot_robustness(results: dict, path, shape: str) -> None:
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
     for label, entry in results.items():
-        levels = [v for k, v in entry.items() if isinstance(v, dict)]
+        levels = [v for k, v in entry.items() if isinstance(v, dict) and v["frechet_mean"] is not None]
         s = [v["sigma"] for v in levels]
         m = [v["frechet_mean"] for v in levels]
         e = [v["frechet_std"] for v in levels]
@@ -214,8 +232,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for label, entry in res.items():
-        print(f"{label:20s} " + "  ".join(f"σ={k}: {v['frechet_mean']:.3f}±{v['frechet_std']:.3f}"
-                                         for k, v in entry.items() if isinstance(v, dict)))
+        print(f"{label:20s} " + "  ".join(f"σ={k}: {_fmt(v)}" for k, v in entry.items() if isinstance(v, dict)))
     return 0
 
 

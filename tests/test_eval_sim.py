@@ -101,3 +101,21 @@ def test_end_to_end_run_keeps_its_lowest_loss_parameters(runs):
         _, kin_params, _ = load_policy(kin)
         for a, b in zip(jax.tree.leaves(params["trainable"]), jax.tree.leaves(kin_params["trainable"])):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_diverged_arms_are_not_scored(runs):
+    """A diverged arm is counted, not scored; when every arm diverges there is no score at all
+    (session 2's ESN row was the Fréchet of placeholder traces, identical at every sigma)."""
+    env, kin, _, _ = runs
+    policy, params, cfg = load_policy(kin)
+    data = lasa.load("S")
+    demos = data.pos.astype(np.float32)[:, :49].copy()
+    ok = eval_sim.evaluate_policy(policy, params, cfg, env, demos, data.dt, [0.0], points=49)["0"]
+    demos[3] += np.array([5000.0, 0.0], np.float32)  # the point writer blows up from there
+    part = eval_sim.evaluate_policy(policy, params, cfg, env, demos, data.dt, [0.0], points=49)["0"]
+    assert part["diverged_arms"] == 1 and len(part["frechet"]) == 6
+    np.testing.assert_allclose(part["frechet"], np.delete(ok["frechet"], 3), rtol=1e-5)
+    gone = eval_sim.evaluate_policy(policy, params, cfg, env, demos + 5000.0, data.dt, [0.0], points=49)["0"]
+    assert gone["diverged_arms"] == gone["arms"] == 7
+    assert gone["frechet"] == [] and gone["frechet_mean"] is None and gone["jerk"] is None
+    assert eval_sim._fmt(gone) == "all diverged"

@@ -7,6 +7,7 @@ import optax
 import pytest
 
 from esl_mjx import lasa, sim_training
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.policy import init_policy
 from esl_mjx.run_config import RunConfig
 from esl_mjx.training import make_optimizer
@@ -129,3 +130,77 @@ def test_sim_train_step_does_not_recompile(setup):
         jax.block_until_ready(m["loss"])
     assert compiles == [] and step._cache_size() == cached
     assert int(state.step) == 3
+
+
+def test_train_only_moves_the_named_module_and_freezes_the_rest(setup):
+    from esl_mjx.errors import InvalidConfigError
+    from esl_mjx.training import train_only
+
+    s, p = setup, setup["params"]
+    base = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(3e-3, weight_decay=1e-4))
+    tx = train_only(base, p["trainable"], ("embed",))
+    st = s["setup"]._replace(tx=tx)
+    state = sim_training.init_training_state(p["trainable"], tx, 0)
+    batch = sim_training.make_batch(s["demos"], 4, POINTS, jax.random.key(3))
+    step = jax.jit(sim_training.train_step, static_argnames="setup")
+    for _ in range(3):
+        state, _ = step(state, p, s["wp"], batch, setup=st)
+    moved = jax.tree.map(lambda a, b: float(jnp.max(jnp.abs(a - b))), state.trainable, p["trainable"])
+    assert max(jax.tree.leaves(moved["embed"])) > 1e-4
+    assert max(jax.tree.leaves(moved["readout"])) == 0.0  # no update, no weight decay
+    # The trained half follows the unmasked optimiser on its own leaves exactly (clipping over them alone).
+    grads = sim_training.loss_fn(p["trainable"], p, s["wp"], batch, s["setup"])[1]
+    u_masked, _ = tx.update(grads, tx.init(p["trainable"]), p["trainable"])
+    u_embed, _ = base.update(grads["embed"], base.init(p["trainable"]["embed"]), p["trainable"]["embed"])
+    np.testing.assert_allclose(np.asarray(_flat(u_masked["embed"])), np.asarray(_flat(u_embed)), rtol=1e-6)
+    with pytest.raises(InvalidConfigError, match="'embedding'.*valid: embed, readout"):
+        train_only(base, p["trainable"], ("embedding",))
+
+
+def test_burn_in_is_the_policy_fed_the_demo_for_n_queries(setup):
+    from esl_mjx.sim_loop import burn_in
+
+    s, p = setup, setup["params"]
+    policy = s["setup"].policy
+    inputs = jnp.asarray(s["demos"][0, : 5 * policy.stride : policy.stride])  # (5, 2)
+    fn = jax.jit(lambda n: burn_in(policy, p, inputs, n))
+    carry = policy.init_carry(p, ())
+    for n in range(6):  # the Python loop of n policy steps, vs one compiled scan with n traced
+        got = fn(jnp.asarray(n, jnp.int32))
+        for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(carry)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+        if n < 5:
+            carry, _ = policy.policy_step(p, carry, inputs[n])
+    assert float(jnp.abs(jax.tree.leaves(carry)[0]).sum()) > 0
+
+
+def test_segment_batches_cover_the_drawing_and_their_gradient_matches_fd(setup):
+    s, p = setup, setup["params"]
+    stride = s["setup"].policy.stride
+    batch = sim_training.make_batch(s["demos"], 14, POINTS, jax.random.key(4), segment_stride=stride)
+    n = np.asarray(batch.n_burn)
+    last = (s["demos"].shape[1] - POINTS) // stride
+    assert batch.burn_in.shape == (14, last, 2) and n.min() >= 0 and n.max() <= last and len(set(n)) > 3
+    for i in range(14):
+        o = n[i] * stride
+        np.testing.assert_array_equal(np.asarray(batch.demo[i]), s["demos"][i % 7, o:o + POINTS])
+        np.testing.assert_array_equal(np.asarray(batch.start[i]), s["demos"][i % 7, o])
+        np.testing.assert_array_equal(np.asarray(batch.burn_in[i, : n[i]]), s["demos"][i % 7, :o:stride])
+    # Same noise keys as the unsegmented batch: only where the arms start differs.
+    plain = sim_training.make_batch(s["demos"], 14, POINTS, jax.random.key(4))
+    np.testing.assert_array_equal(np.asarray(plain.key), np.asarray(batch.key))
+    assert plain.burn_in.shape == (14, 0, 2)
+    # BPTT through the segment and the burn-in: jax.grad vs central differences.
+    small = jax.tree.map(lambda x: x[:3], batch)
+    _, g, _ = s["lf"](p["trainable"], p, s["wp"], small, setup=s["setup"])
+    leaves, treedef = jax.tree.flatten(p["trainable"])
+    ks = jax.random.split(jax.random.key(8), len(leaves))
+    v = jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
+    eps = 1e-3
+    lp, lm = (s["lf"](jax.tree.map(lambda a, b: a + sgn * eps * b, p["trainable"], v), p, s["wp"], small,
+                      setup=s["setup"])[0] for sgn in (1.0, -1.0))
+    fd, ad = float(lp - lm) / (2 * eps), float(_flat(g) @ _flat(v))
+    assert abs(ad) > 1e-2
+    np.testing.assert_allclose(ad, fd, rtol=2e-2)
+    with pytest.raises(InvalidConfigError, match="segment_stride"):
+        sim_training.make_batch(s["demos"], 2, POINTS, jax.random.key(0), segment_stride=0)

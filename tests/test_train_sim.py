@@ -1,5 +1,6 @@
 """train.sim: resumable end-to-end run, kinematic run, sharded == single-device, typed batch error."""
 
+import dataclasses
 import json
 import os
 import pathlib
@@ -76,6 +77,21 @@ def test_kinematic_then_fine_tune_from_it(tmp_path):
     a, b = (np.concatenate([np.ravel(x) for x in __import__("jax").tree.leaves(p["trainable"])])
             for p in (p_kin, p_e2e))
     assert 0 < np.abs(a - b).max() < 0.05  # fine-tuned from the kinematic weights, by small steps
+    # --train embed: f_θ moves, g_θ is the kinematic readout bit for bit, and the run (whose optimiser
+    # state is multi_transform's, not the LASA one's) still loads and resumes.
+    emb = tmp_path / "e2e_embed"
+    cfg = default_config(steps=2, init_run=str(kin), select_best=False, train_modules=("embed",), **SMALL)
+    sim.train_and_evaluate(cfg, emb, writer=env, progress=False)
+    _, p_emb, _ = load_policy(emb)
+    for name, moved in (("embed", True), ("readout", False)):
+        d = max(float(np.abs(np.asarray(x) - np.asarray(y)).max()) for x, y in
+                zip(__import__("jax").tree.leaves(p_emb["trainable"][name]),
+                    __import__("jax").tree.leaves(p_kin["trainable"][name])))
+        assert (d > 0) == moved, (name, d)
+    m3 = sim.train_and_evaluate(dataclasses.replace(cfg, steps=3), emb, writer=env, progress=False)
+    assert m3["steps"] == 3 and len(m3["loss_history"]) == 3
+    with pytest.raises(InvalidConfigError, match="train_modules.*'bogus'"):
+        dataclasses.replace(cfg, train_modules=("bogus",))
     with pytest.raises(InvalidConfigError, match="mode"):
         default_config(mode="bogus")
 

@@ -39,8 +39,8 @@ def _prepare(config: SimConfig, wd: pathlib.Path) -> None:
     path = wd / "sim_config.json"
     if path.is_file():
         old = json.loads(path.read_text())
-        for k in ("model", "shape", "seed", "mode", "batch", "points"):
-            if old.get(k) != getattr(config, k):
+        for k in ("model", "shape", "seed", "mode", "batch", "points", "segments"):
+            if old.get(k, False if k == "segments" else None) != getattr(config, k):
                 raise WorkdirError(f"{str(wd)!r} holds a sim run with {k}={old.get(k)!r}, not {getattr(config, k)!r}")
     write_json(path, config.to_dict())
 
@@ -67,7 +67,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     from esl_mjx.policy import init_policy
     from esl_mjx.sim_loop import sim_queries
     from esl_mjx.sim_training import SimSetup, TrainingState, init_training_state, make_batch, train_step
-    from esl_mjx.training import TrainState, make_optimizer
+    from esl_mjx.training import TrainState, make_optimizer, train_only
     from esl_mjx.windows import fit_normaliser
 
     mesh = make_mesh()
@@ -81,13 +81,14 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         rcfg = _run_config(config)
         policy, params, _ = init_policy(rcfg, fit_normaliser(data.pos))
     prepare_workdir(wd, rcfg)
-    tx = make_optimizer(dataclasses.replace(
+    tx = train_only(make_optimizer(dataclasses.replace(
         rcfg, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak, lr_end=config.lr_end,
         warmup_steps=config.warmup_steps, decay_steps=max(config.steps - config.warmup_steps, 1),
-        weight_decay=config.weight_decay, clip_norm=config.clip_norm))
+        weight_decay=config.weight_decay, clip_norm=config.clip_norm)), params["trainable"], config.train_modules)
     queries = sim_queries(config.points, policy.stride)
     skey = (rcfg.model, rcfg.n_nodes, rcfg.hidden, rcfg.ens_period, id(writer), queries, config.remat,
-            config.lr_peak, config.steps, config.warmup_steps, config.lr_end, config.weight_decay, config.clip_norm)
+            config.lr_peak, config.steps, config.warmup_steps, config.lr_end, config.weight_decay, config.clip_norm,
+            config.train_modules)
     setup = _SETUPS.setdefault(skey, SimSetup(policy, writer, tx, queries, config.remat))
     state = init_training_state(params["trainable"], tx, config.seed)
     store = CheckpointStore(wd)
@@ -150,7 +151,8 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
                 save_all(i)
             break
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
-        batch = shard_batch(make_batch(data.pos, config.batch, config.points, key), mesh)
+        batch = shard_batch(make_batch(data.pos, config.batch, config.points, key,
+                                       policy.stride if config.segments else None), mesh)
         before = jax.tree.map(jnp.copy, state.trainable) if best_store is not None else None  # state is donated
         ts = time.perf_counter()
         state, m = step_fn(state, shared, wparams, batch, setup=setup)
@@ -259,8 +261,13 @@ def main(argv=None) -> int:
     p.add_argument("--workdir", required=True)
     p.add_argument("--steps", type=int, default=None, help="end-to-end steps (kinematic: LASA steps)")
     p.add_argument("--points", type=int, default=None, help="pen points per drawing (1000: whole demo)")
+    p.add_argument("--segments", action="store_true",
+                   help="end-to-end: random --points-long segments of the demos (reservoir burned in on the demo)")
     p.add_argument("--init-run", default=None)
     p.add_argument("--lr-peak", type=float, default=None, help="end-to-end peak learning rate")
+    p.add_argument("--train", default=None, metavar="MODULES",
+                   help="end-to-end: comma-separated top-level modules to fine-tune (embed = f_θ, readout = g_θ); "
+                        "default all")
     p.add_argument("--time-budget", type=float, default=None,
                    help="end-to-end: stop (checkpointed, resumable) after this many seconds of steps")
     p.add_argument("--deadline", type=float, default=None,
@@ -286,12 +293,15 @@ def main(argv=None) -> int:
                                                             mode=args.mode, model_xml=args.model_xml)
         over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points, lr_peak=args.lr_peak,
                                       time_budget=args.time_budget, deadline=args.deadline).items() if v is not None}
+        if args.train is not None:
+            over["train_modules"] = tuple(m.strip() for m in args.train.split(",") if m.strip())
         if args.steps is not None:
             over["steps" if args.mode == "end_to_end" else "lasa_steps"] = args.steps
         if args.no_arm_eval:
             over["eval_noise"] = ()
-        base = dataclasses.replace(base, remat=not args.no_remat, **over)
+        base = dataclasses.replace(base, remat=not args.no_remat, segments=args.segments, **over)
         from eval.cli import writable_dir
+        from eval.sim import _fmt
 
         for seed in seeds:  # every output folder, before the writer compiles
             writable_dir(args.workdir.format(seed=seed), "--workdir")
@@ -300,7 +310,7 @@ def main(argv=None) -> int:
             init = args.init_run.format(seed=seed) if args.init_run else None
             cfg = dataclasses.replace(base, seed=seed, init_run=init)
             m = train_and_evaluate(cfg, args.workdir.format(seed=seed), writer=writer, progress=not args.no_progress)
-            fr = "  ".join(f"σ={k}: {v['frechet_mean']:.3f}" for k, v in m["eval"].items())
+            fr = "  ".join(f"σ={k}: {_fmt(v)}" for k, v in m["eval"].items())
             print(f"{m['model']} {m['mode']} {m['shape']} seed {seed}: arm Fréchet {fr} "
                   f"({m['steps']} steps, {m['train_seconds']:.0f} s, {m['diverged_arms']} diverged arms)")
     except EslMjxError as e:

@@ -14,9 +14,10 @@ from typing import Any
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run_config import MODELS
 
-__all__ = ["MODES", "SimConfig", "default_config", "gpu_config", "build_writer"]
+__all__ = ["MODES", "TRAIN_MODULES", "SimConfig", "default_config", "gpu_config", "build_writer"]
 
 MODES = ("kinematic", "end_to_end")
+TRAIN_MODULES = ("embed", "readout")  # f_θ (input network) and g_θ (readout) of every learnable model
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +32,10 @@ class SimConfig:
     noise: float = 0.01  # rad, joint-position noise during training
     ctrl_noise: float = 0.0  # rad, actuator-target noise
     points: int = 97  # pen points compared per drawing (1000: the whole demo)
+    # end_to_end: each arm draws a random ``points``-long segment of its demo (starting at a policy query,
+    # the reservoir burned in on the demo before it) instead of the first ``points``: truncated BPTT
+    # that covers the whole drawing at the cost of ``points``.
+    segments: bool = False
     steps: int = 3  # end-to-end gradient steps
     lasa_steps: int | None = None  # kinematic training steps (None: train.configs default, 2010)
     n_nodes: int | None = None  # reservoir size override for from-scratch smoke runs
@@ -40,6 +45,9 @@ class SimConfig:
     warmup_steps: int = 2
     weight_decay: float = 1e-4
     clip_norm: float = 1.0
+    # end_to_end: the top-level modules fine-tuned (() = all). ("embed",) trains the input network f_θ
+    # only: its fan-in is 48, so it tolerates a learning rate ~1000x higher than the 5000-wide readout.
+    train_modules: tuple[str, ...] = ()
     remat: bool = True  # jax.checkpoint per policy query
     time_budget: float | None = None  # end_to_end: seconds of steps (after the first) before stopping early
     deadline: float | None = None  # end_to_end: Unix time after which no further step starts
@@ -66,6 +74,9 @@ class SimConfig:
             bad("steps" if self.seed >= 0 else "seed", "must be a non-negative integer")
         if not (self.noise >= 0 and self.ctrl_noise >= 0 and all(s >= 0 for s in self.eval_noise)):
             bad("noise", "noise scales must be >= 0")
+        bad_modules = [m for m in self.train_modules if m not in TRAIN_MODULES]
+        if bad_modules:
+            bad("train_modules", f"{bad_modules[0]!r} is not one of {', '.join(TRAIN_MODULES)}")
         if self.time_budget is not None and not self.time_budget > 0:
             bad("time_budget", "must be > 0 seconds")
         if not (self.clip_norm > 0 and self.lr_peak > 0):
