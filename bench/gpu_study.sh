@@ -1,61 +1,57 @@
 #!/usr/bin/env bash
 # The end-to-end study of issue 6 in one GPU call (device run: bash bench/gpu_study.sh; carry .whl .gpu).
 #
-# Process 1 (ESL, seeds $SEEDS in one process, so the seeds share one compile of each program):
+# One process per ESL seed ($SEEDS, in parallel: each compiles its own programs, since every seed's
+# reservoir has its own ELL width, and the host has cores to spare):
 #   kinematic ESL on S (LASA only) -> end-to-end fine-tune through MJX + IK + reservoir at joint noise
-#   $E2E_NOISE, $E2E_BATCH arms per step on the first $E2E_POINTS pen points, modules $E2E_TRAIN at peak
-#   lr $E2E_LR, $E2E_STEPS steps (each seed stops after $E2E_BUDGET s of steps) -> kinematic and end-to-end
-#   policies of every seed on the arm, whole 1000-point drawings, the same noise keys for all (paired).
-# Process 2 (beside it; mostly host-side compiles): FF, FF + Ens and ESN trained kinematically (seed 0)
-#   and evaluated on the arm with the same keys.
-# Then both are merged into one sim_eval.json + robustness plot.
-# Outputs (flat, into $OUT, at most 8 files: the device returns 8): sim_eval.json, sim_robustness.png,
-#   e2e_<seed>.json (sim_metrics of each end-to-end run), esl.log, base.log, timing.txt.
+#   $E2E_NOISE, $E2E_BATCH arms per step on random $E2E_POINTS-point segments (--segments), modules
+#   $E2E_TRAIN at peak lr $E2E_LR, until $E2E_UNTIL s after the start -> the kinematic and the end-to-end
+#   policy of the seed on the arm (whole 1000-point drawings, $REPEATS noise draws per demo and sigma,
+#   the same noise keys for both: a paired comparison).
+# Everything is written into $OUT as it happens (the device returns what is there even after a
+# timeout), at most 8 files: eval_<seed>.json, e2e_<seed>.json, log.txt, timing.txt.
+# FF / FF + Ens / ESN on the arm: BASELINES=1 adds them (one more process, into eval_base.json).
 set -u
 cd "$(dirname "$0")/.."
+T_START=$(date +%s)
 source bench/gpu_setup.sh || { echo "wheel install failed"; exit 1; }
 OUT="${OUT:-runs/gpu}"; mkdir -p "$OUT"; W=runs/sim_gpu; mkdir -p "$W"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 X="--model-xml $ESL_MJX_WRITER_XML --compilation-cache runs/jaxcache --no-progress"
-SEEDS=${SEEDS:-0 1 2}; SEEDS_CSV=$(echo $SEEDS | tr ' ' ',')
-NOISE_EVAL=${NOISE_EVAL:-0,0.0025,0.005,0.01,0.02}; REPEATS=${REPEATS:-2}
-E2E_NOISE=${E2E_NOISE:-0.005}; E2E_LR=${E2E_LR:-1e-5}; E2E_STEPS=${E2E_STEPS:-30}; E2E_BATCH=${E2E_BATCH:-128}
-E2E_POINTS=${E2E_POINTS:-241}; E2E_TRAIN=${E2E_TRAIN:-embed}; E2E_BUDGET=${E2E_BUDGET:-90}
-BASELINES=${BASELINES:-ff ff_ens esn}
+SEEDS=${SEEDS:-0 1 2}
+NOISE_EVAL=${NOISE_EVAL:-0,0.005,0.01}; REPEATS=${REPEATS:-8}
+E2E_NOISE=${E2E_NOISE:-0.005}; E2E_LR=${E2E_LR:-1e-5}; E2E_STEPS=${E2E_STEPS:-40}; E2E_BATCH=${E2E_BATCH:-128}
+E2E_POINTS=${E2E_POINTS:-241}; E2E_TRAIN=${E2E_TRAIN:-embed}
+DEADLINE=$((T_START + ${E2E_UNTIL:-330}))  # no end-to-end step starts after this; then the evaluation
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   python3 -c "import jax, mujoco, flax, optax; print('jax', jax.__version__, 'mujoco', mujoco.__version__, 'flax', flax.__version__, 'optax', optax.__version__)"
-  echo "E2E: noise $E2E_NOISE lr $E2E_LR steps $E2E_STEPS batch $E2E_BATCH points $E2E_POINTS train $E2E_TRAIN budget $E2E_BUDGET s; eval $NOISE_EVAL x $REPEATS"
+  echo "e2e: noise $E2E_NOISE lr $E2E_LR steps <= $E2E_STEPS batch $E2E_BATCH segments of $E2E_POINTS train $E2E_TRAIN until +$((DEADLINE - T_START)) s; eval sigma $NOISE_EVAL x $REPEATS per demo"
 } > "$OUT/timing.txt"
-t0=$SECONDS
-runs() { local out=""; for s in $SEEDS; do out="$out $W/$1_$s"; done; echo $out; }
-esl() {
-  python3 -m train.sim --gpu --shape S --mode kinematic --seed $SEEDS_CSV --workdir "$W/esl_kin_{seed}" --no-arm-eval $X
-  echo "kinematic done at $((SECONDS - t0)) s"
-  python3 -m train.sim --gpu --shape S --mode end_to_end --seed $SEEDS_CSV --init-run "$W/esl_kin_{seed}" \
-    --workdir "$W/esl_e2e_{seed}" --batch $E2E_BATCH --noise $E2E_NOISE --points $E2E_POINTS --train $E2E_TRAIN \
-    --lr-peak $E2E_LR --steps $E2E_STEPS --time-budget $E2E_BUDGET --no-arm-eval $X
-  echo "end to end done at $((SECONDS - t0)) s"
-  python3 -m eval.sim --runs $(runs esl_kin) $(runs esl_e2e) --shape S --noise $NOISE_EVAL --repeats $REPEATS \
-    --points 1000 --workdir $W/eval_esl --model-xml "$ESL_MJX_WRITER_XML"
-  echo "esl evaluated at $((SECONDS - t0)) s"
+log() { grep --line-buffered -v "absl\|warp\|Very slow compile\|cuda_timer" | sed -u "s/^/[$1] /" >> "$OUT/log.txt"; }
+esl_seed() {
+  local s=$1
+  python3 -m train.sim --gpu --shape S --mode kinematic --seed $s --workdir $W/esl_kin_$s --no-arm-eval $X
+  echo "kinematic done at $(( $(date +%s) - T_START )) s"
+  python3 -m train.sim --gpu --shape S --mode end_to_end --seed $s --init-run $W/esl_kin_$s --workdir $W/esl_e2e_$s \
+    --batch $E2E_BATCH --noise $E2E_NOISE --points $E2E_POINTS --segments --train $E2E_TRAIN --lr-peak $E2E_LR \
+    --steps $E2E_STEPS --deadline $DEADLINE --no-arm-eval $X
+  echo "end to end done at $(( $(date +%s) - T_START )) s"
+  cp $W/esl_e2e_$s/sim_metrics.json "$OUT/e2e_$s.json"
+  python3 -m eval.sim --runs $W/esl_kin_$s $W/esl_e2e_$s --shape S --noise $NOISE_EVAL --repeats $REPEATS \
+    --points 1000 --workdir $W/eval_$s --model-xml "$ESL_MJX_WRITER_XML"
+  cp $W/eval_$s/sim_eval.json "$OUT/eval_$s.json"
+  echo "evaluated at $(( $(date +%s) - T_START )) s"
 }
 base() {
-  for m in $BASELINES; do
+  for m in ff ff_ens esn; do
     python3 -m train.sim --gpu --shape S --mode kinematic --model $m --seed 0 --workdir $W/${m}_kin_0 --no-arm-eval $X
   done
-  echo "baselines trained at $((SECONDS - t0)) s"
-  python3 -m eval.sim --runs $(for m in $BASELINES; do echo $W/${m}_kin_0; done) --shape S --noise $NOISE_EVAL \
+  python3 -m eval.sim --runs $W/ff_kin_0 $W/ff_ens_kin_0 $W/esn_kin_0 --shape S --noise $NOISE_EVAL \
     --repeats $REPEATS --points 1000 --workdir $W/eval_base --model-xml "$ESL_MJX_WRITER_XML"
-  echo "baselines evaluated at $((SECONDS - t0)) s"
+  cp $W/eval_base/sim_eval.json "$OUT/eval_base.json"
 }
-esl > "$W/esl.log" 2>&1 &
-[ -n "$BASELINES" ] && base > "$W/base.log" 2>&1 &
+for s in $SEEDS; do esl_seed $s 2>&1 | log "s$s" & done
+[ "${BASELINES:-0}" = 1 ] && { base 2>&1 | log base & }
 wait
-echo "all done at $((SECONDS - t0)) s" >> "$OUT/timing.txt"
-python3 -m eval.sim --merge $W/eval_esl/sim_eval.json $( [ -n "$BASELINES" ] && echo $W/eval_base/sim_eval.json ) \
-  --shape S --noise $NOISE_EVAL --workdir "$OUT" >> "$OUT/timing.txt" 2>&1
-for s in $SEEDS; do cp $W/esl_e2e_$s/sim_metrics.json "$OUT/e2e_$s.json" 2>/dev/null; done
-grep -hv "absl\|warp\|Very slow compile" $W/esl.log > "$OUT/esl.log"
-grep -hv "absl\|warp\|Very slow compile" $W/base.log > "$OUT/base.log" 2>/dev/null
-grep -h "done at\|evaluated at\|trained at\|step [0-9]*:\|budget\|rror\|σ=" "$OUT/esl.log" "$OUT/base.log" | tail -n 80
-cat "$OUT/timing.txt"
+echo "all done at $(( $(date +%s) - T_START )) s" >> "$OUT/timing.txt"
+grep -h "done at\|evaluated at\|step [0-9]*:\|deadline\|rror\|σ=" "$OUT/log.txt" | tail -n 80

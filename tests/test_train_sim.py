@@ -94,6 +94,11 @@ def test_kinematic_then_fine_tune_from_it(tmp_path):
         dataclasses.replace(cfg, train_modules=("bogus",))
     with pytest.raises(InvalidConfigError, match="mode"):
         default_config(mode="bogus")
+    # The cosine decays to a tenth of the peak unless told otherwise, and never upwards.
+    assert default_config(lr_peak=3e-6).lr_floor == pytest.approx(3e-7)
+    assert default_config(lr_peak=3e-6, lr_end=1e-6).lr_floor == 1e-6
+    with pytest.raises(InvalidConfigError, match="lr_end"):
+        default_config(lr_peak=3e-6, lr_end=1e-5)
 
 
 _SHARDED = r"""

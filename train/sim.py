@@ -82,12 +82,12 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         policy, params, _ = init_policy(rcfg, fit_normaliser(data.pos))
     prepare_workdir(wd, rcfg)
     tx = train_only(make_optimizer(dataclasses.replace(
-        rcfg, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak, lr_end=config.lr_end,
+        rcfg, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak, lr_end=config.lr_floor,
         warmup_steps=config.warmup_steps, decay_steps=max(config.steps - config.warmup_steps, 1),
         weight_decay=config.weight_decay, clip_norm=config.clip_norm)), params["trainable"], config.train_modules)
     queries = sim_queries(config.points, policy.stride)
     skey = (rcfg.model, rcfg.n_nodes, rcfg.hidden, rcfg.ens_period, id(writer), queries, config.remat,
-            config.lr_peak, config.steps, config.warmup_steps, config.lr_end, config.weight_decay, config.clip_norm,
+            config.lr_peak, config.steps, config.warmup_steps, config.lr_floor, config.weight_decay, config.clip_norm,
             config.train_modules)
     setup = _SETUPS.setdefault(skey, SimSetup(policy, writer, tx, queries, config.remat))
     state = init_training_state(params["trainable"], tx, config.seed)
@@ -115,7 +115,8 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         per_step_clipped = old.get("clipped", [])[:start]
     diverged, clipped = sum(per_step_diverged), sum(per_step_clipped)
     # Selection: the loss of step i is that of the parameters *before* its update (a fresh batch of
-    # noise every step), so the parameters of the lowest loss seen are kept in best_checkpoint/,
+    # noise every step), so the parameters of the best score seen (loss + diverged_penalty x the
+    # fraction of diverged arms) are kept in best_checkpoint/,
     # which load_policy (hence eval.sim) prefers; step 0 is the kinematic policy itself.
     # The best parameters are written only together with a training checkpoint (and kept on the device
     # in between), the history JSON before the checkpoint, and two best steps are kept: a kill at any
@@ -158,8 +159,9 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         state, m = step_fn(state, shared, wparams, batch, setup=setup)
         m = {k: float(v) for k, v in m.items()}  # waits for the step
         step_s = time.perf_counter() - ts  # the first one includes compilation
-        if best_store is not None and m["valid_arms"] > 0 and (best is None or m["loss"] < best["loss"]):
-            best, best_params, best_unsaved = {"step": i, "loss": m["loss"]}, before, True
+        score = m["loss"] + config.diverged_penalty * m["diverged_arms"] / config.batch
+        if best_store is not None and m["valid_arms"] > 0 and (best is None or score < best.get("score", best["loss"])):
+            best, best_params, best_unsaved = {"step": i, "loss": m["loss"], "score": score}, before, True
         step_seconds.append(step_s)
         rate = arm_steps / step_s
         if not progress:  # a log line per step (the bar is off in batch jobs)

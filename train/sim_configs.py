@@ -41,7 +41,7 @@ class SimConfig:
     n_nodes: int | None = None  # reservoir size override for from-scratch smoke runs
     # Optimiser: the paper's recipe (AdamW, clip 1.0), warmup-cosine at a fine-tuning peak.
     lr_peak: float = 1e-4
-    lr_end: float = 1e-5
+    lr_end: float | None = None  # None: lr_peak / 10 (a fixed floor above a low peak would decay upwards)
     warmup_steps: int = 2
     weight_decay: float = 1e-4
     clip_norm: float = 1.0
@@ -51,7 +51,10 @@ class SimConfig:
     remat: bool = True  # jax.checkpoint per policy query
     time_budget: float | None = None  # end_to_end: seconds of steps (after the first) before stopping early
     deadline: float | None = None  # end_to_end: Unix time after which no further step starts
-    select_best: bool = True  # end_to_end: evaluate the parameters of the lowest training loss (step 0 included)
+    select_best: bool = True  # end_to_end: evaluate the parameters of the best training score (step 0 included)
+    # Selection score of a step: its masked loss + diverged_penalty x the fraction of arms that diverged
+    # (the masked loss alone would prefer parameters whose hard arms diverge and drop out of it).
+    diverged_penalty: float = 1.0
     checkpoint_every: int = 10
     # Evaluation on the arm after training.
     eval_noise: tuple[float, ...] = (0.0, 0.01)
@@ -79,8 +82,15 @@ class SimConfig:
             bad("train_modules", f"{bad_modules[0]!r} is not one of {', '.join(TRAIN_MODULES)}")
         if self.time_budget is not None and not self.time_budget > 0:
             bad("time_budget", "must be > 0 seconds")
+        if self.lr_end is not None and not 0 < self.lr_end <= self.lr_peak:
+            bad("lr_end", f"must be in (0, lr_peak={self.lr_peak!r}]")
         if not (self.clip_norm > 0 and self.lr_peak > 0):
             bad("clip_norm" if not self.clip_norm > 0 else "lr_peak", "must be > 0")
+
+    @property
+    def lr_floor(self) -> float:
+        """The learning rate the cosine decays to."""
+        return self.lr_peak / 10 if self.lr_end is None else self.lr_end
 
     @property
     def eval_len(self) -> int:
