@@ -1,4 +1,4 @@
-"""Default config of the esl model (reservoir values: see docs/results.md, grid search).
+"""Default config of the esl model (its own reservoir values, ``ESL_RESERVOIR``: docs/results.md, Table 1).
 
 Beyond the paper (docs/results.md, "ESL warm start"): g_θ = W_lin x + b + MLP(x) with the
 MLP's and f_θ's last layers zero-initialised, W_lin and b fitted by the ESN's ridge regression
@@ -7,9 +7,9 @@ drawing's loss at a low peak learning rate (``FINETUNE_LR``; why so low: below).
 """
 
 from esl_mjx.run_config import RunConfig
-from train.configs import ESN_RIDGE, RESERVOIR, SCHEDULE, TRAINING_DATA  # noqa: F401
+from train.configs import ESN_RIDGE, SCHEDULE, TRAINING_DATA  # noqa: F401
 
-# Measured on S, seed 0 (docs/results.md): warm start at the ESN's ridge 1e-8 -> Fréchet 0.139, but any
+# Measured on S, seed 0, with the shared reservoir (spectral radius 0.5; docs/results.md): warm start at the ESN's ridge 1e-8 -> Fréchet 0.139, but any
 # BPTT fine-tune of that interpolant diverges in closed loop (200 steps, peak 1e-5: 27579); ridge 1e-3 ->
 # 1.72 and ~1000x less noise-sensitive; fine-tune peak 1e-5 -> 2.13, 1e-4 (ridge 1e-2) -> 4.71 (from 2.03).
 WARM_RIDGE = 1e-3
@@ -31,7 +31,16 @@ FINETUNE_LR = dict(lr_init=1e-10, lr_peak=1e-8, lr_end=1e-9)
 FINETUNE = dict(steps=200, warmup_steps=10, decay_steps=190)
 
 
+# The ESL's own reservoir values (session 3): the same per-shape grid (`python -m train.grid --shape X`,
+# docs/grid/esn_{S,C,L}.json) scored at the ridge penalty of the ESL's warm start (λ 1e-3) instead of
+# the ESN's 1e-8. At 1e-3 the shared RESERVOIR (spectral radius 0.5) warm-starts at S / C / L 1.72 /
+# 1.35 / 1.87; spectral radius 0.95 is the best value on all three shapes (leak 1.0: 1.16 / 0.50 /
+# 1.14, but feedback noise 0.5 sends S to 30.2; leak 0.75: 1.23 / 0.49 / 1.24, and at noise 0.5 / 1.0
+# S 2.54 / 5.33 vs 3.79 / 7.37 with the shared values — worse only at noise >= 2: 50.5 vs 17.2).
+ESL_RESERVOIR = dict(spectral_radius=0.95, leak=0.75, input_scale=2.0)
+
+
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
-    return RunConfig(model="esl", shape=shape, seed=seed, **TRAINING_DATA, **RESERVOIR, **FINETUNE,
+    return RunConfig(model="esl", shape=shape, seed=seed, **TRAINING_DATA, **ESL_RESERVOIR, **FINETUNE,
                      readout="linear+mlp", warm_start=True, ridge=WARM_RIDGE, warm_ridges=WARM_RIDGES,
                      warm_score_noise=WARM_SCORE_NOISE, feedback=FEEDBACK, **FINETUNE_LR)
