@@ -49,12 +49,17 @@ def time_ours(a, b, repeats: int, metric: str = "frechet") -> tuple[float, float
     return statistics.median(times), compile_s, out
 
 
+def _distance(r) -> float:
+    """similaritymeasures' distance: ``frechet_dist`` returns it, ``dtw`` returns ``(distance, path)``."""
+    return float(r[0] if isinstance(r, tuple) else r)
+
+
 def time_oracle(a, b, k: int, metric: str = "frechet") -> tuple[float, np.ndarray]:
     import similaritymeasures
 
     fn = getattr(similaritymeasures, ORACLES[metric])
     t0 = time.perf_counter()
-    out = np.array([np.ravel(fn(a[i], b[i]))[0] if metric == "frechet" else fn(a[i], b[i])[0] for i in range(k)])
+    out = np.array([_distance(fn(a[i], b[i])) for i in range(k)])
     return time.perf_counter() - t0, out
 
 

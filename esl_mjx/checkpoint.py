@@ -89,13 +89,6 @@ class CheckpointStore:
         if step is None:
             raise CheckpointMissingError(f"no checkpoint under {str(self.directory)!r}")
         leaves, treedef = jax.tree.flatten(template)
-        meta = self.manager.item_metadata(step)
-        stored = meta["leaves"] if meta is not None and "leaves" in meta else None
-        if stored is not None and ((len(stored) < len(leaves) if prefix else len(stored) != len(leaves)) or any(
-                tuple(m.shape) != tuple(jnp.shape(x)) for m, x in zip(stored, leaves))):
-            raise ArchitectureMismatchError(
-                f"checkpoint {step} under {str(self.directory)!r} has {len(stored)} arrays, "
-                f"this model expects {len(leaves)} of other shapes: written by another architecture")
         if prefix:  # everything as saved, then the template's leading leaves, checked against it
             got = self.manager.restore(step, args=ocp.args.StandardRestore())["leaves"]
             if len(got) < len(leaves) or any(jnp.shape(g) != jnp.shape(x) for g, x in zip(got, leaves)):
@@ -103,6 +96,13 @@ class CheckpointStore:
                     f"checkpoint {step} under {str(self.directory)!r} does not start with this model's "
                     f"{len(leaves)} arrays: written by another architecture")
             return jax.tree.unflatten(treedef, [jnp.asarray(g, jnp.asarray(x).dtype) for g, x in zip(got, leaves)])
+        meta = self.manager.item_metadata(step)
+        stored = meta["leaves"] if meta is not None and "leaves" in meta else None
+        if stored is not None and (len(stored) != len(leaves) or any(
+                tuple(m.shape) != tuple(jnp.shape(x)) for m, x in zip(stored, leaves))):
+            raise ArchitectureMismatchError(
+                f"checkpoint {step} under {str(self.directory)!r} has {len(stored)} arrays, "
+                f"this model expects {len(leaves)} of other shapes: written by another architecture")
         abstract = {"leaves": [jax.ShapeDtypeStruct(jnp.shape(x), jnp.asarray(x).dtype) for x in leaves]}
         restored = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         return jax.tree.unflatten(treedef, restored["leaves"])

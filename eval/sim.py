@@ -22,7 +22,7 @@ import sys
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import EslMjxError, InvalidConfigError
 
-__all__ = ["run_label", "evaluate_policy", "evaluate_runs", "merge_results", "plot_robustness", "main"]
+__all__ = ["run_label", "evaluate_policy", "format_level", "evaluate_runs", "merge_results", "plot_robustness", "main"]
 
 _NAMES = {"esl": "ESL", "esn": "ESN", "ff": "FF", "ff_ens": "FF + Ens"}
 _LOOPS: dict = {}  # structure key -> (policy, jitted closed loop): one compile per architecture
@@ -93,20 +93,21 @@ def evaluate_policy(policy, params, cfg, writer, demos, dt: float, noise, repeat
         # Scores are over the arms that stayed valid; when none did there is no score (None), not
         # the Fréchet of a placeholder trace.
         out[f"{float(sigma):g}"] = dict(
-            sigma=float(sigma), frechet=fr[valid].tolist(), frechet_mean=_mean(fr[valid]),
-            frechet_std=_mean(fr[valid], np.std), jerk=_mean(jerk[valid]), dtw_velocity=_mean(dtwv[valid]),
+            sigma=float(sigma), frechet=fr[valid].tolist(), frechet_mean=_stat(fr[valid]),
+            frechet_std=_stat(fr[valid], np.std), jerk=_stat(jerk[valid]), dtw_velocity=_stat(dtwv[valid]),
             arms=int(len(idx)), diverged_arms=int((~valid).sum()))
     return out
 
 
-def _mean(x, fn=None):
-    """``fn(x)`` (default the mean) as a float, or ``None`` for an empty array."""
+def _stat(x, fn=None):
+    """``fn(x)`` (default the mean) as a float, or ``None`` for an empty array (no arm to score)."""
     import numpy as np
 
     return float((fn or np.mean)(x)) if len(x) else None
 
 
-def _fmt(v: dict) -> str:
+def format_level(v: dict) -> str:
+    """One noise level's scores in a line: ``mean±std (N div.)``, or ``all diverged``."""
     if v["frechet_mean"] is None:
         return "all diverged"
     return f"{v['frechet_mean']:.3f}±{v['frechet_std']:.3f}" + (f" ({v['diverged_arms']} div.)" if v.get("diverged_arms") else "")
@@ -134,11 +135,11 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
         for key in items[0][2]:
             fr = np.concatenate([np.asarray(res[key]["frechet"], np.float64) for _, _, res in items])
             scored = [res[key] for _, _, res in items if res[key]["frechet_mean"] is not None]
-            entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet_mean=_mean(fr),
-                              frechet_std=_mean(fr, np.std),
+            entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet_mean=_stat(fr),
+                              frechet_std=_stat(fr, np.std),
                               frechet_seed_means=[res[key]["frechet_mean"] for _, _, res in items],
-                              jerk=_mean([r["jerk"] for r in scored]),
-                              dtw_velocity=_mean([r["dtw_velocity"] for r in scored]),
+                              jerk=_stat([r["jerk"] for r in scored]),
+                              dtw_velocity=_stat([r["dtw_velocity"] for r in scored]),
                               arms=int(sum(res[key]["arms"] for _, _, res in items)),
                               diverged_arms=int(sum(res[key]["diverged_arms"] for _, _, res in items)))
         out[label] = entry
@@ -232,7 +233,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for label, entry in res.items():
-        print(f"{label:20s} " + "  ".join(f"σ={k}: {_fmt(v)}" for k, v in entry.items() if isinstance(v, dict)))
+        print(f"{label:20s} " + "  ".join(f"σ={k}: {format_level(v)}" for k, v in entry.items() if isinstance(v, dict)))
     return 0
 
 

@@ -118,4 +118,4 @@ def test_diverged_arms_are_not_scored(runs):
     gone = eval_sim.evaluate_policy(policy, params, cfg, env, demos + 5000.0, data.dt, [0.0], points=49)["0"]
     assert gone["diverged_arms"] == gone["arms"] == 7
     assert gone["frechet"] == [] and gone["frechet_mean"] is None and gone["jerk"] is None
-    assert eval_sim._fmt(gone) == "all diverged"
+    assert eval_sim.format_level(gone) == "all diverged"

@@ -92,6 +92,8 @@ def test_kinematic_then_fine_tune_from_it(tmp_path):
     assert m3["steps"] == 3 and len(m3["loss_history"]) == 3
     with pytest.raises(InvalidConfigError, match="train_modules.*'bogus'"):
         dataclasses.replace(cfg, train_modules=("bogus",))
+    with pytest.raises(InvalidConfigError, match="train_modules.*'embed'.*model 'esn'"):
+        default_config(model="esn", train_modules=("embed",))
     with pytest.raises(InvalidConfigError, match="mode"):
         default_config(mode="bogus")
     # The cosine decays to a tenth of the peak unless told otherwise, and never upwards.

@@ -39,8 +39,9 @@ def _prepare(config: SimConfig, wd: pathlib.Path) -> None:
     path = wd / "sim_config.json"
     if path.is_file():
         old = json.loads(path.read_text())
+        defaults = SimConfig()  # a key an older sim_config.json lacks had the field's default
         for k in ("model", "shape", "seed", "mode", "batch", "points", "segments"):
-            if old.get(k, False if k == "segments" else None) != getattr(config, k):
+            if old.get(k, getattr(defaults, k)) != getattr(config, k):
                 raise WorkdirError(f"{str(wd)!r} holds a sim run with {k}={old.get(k)!r}, not {getattr(config, k)!r}")
     write_json(path, config.to_dict())
 
@@ -303,7 +304,7 @@ def main(argv=None) -> int:
             over["eval_noise"] = ()
         base = dataclasses.replace(base, remat=not args.no_remat, segments=args.segments, **over)
         from eval.cli import writable_dir
-        from eval.sim import _fmt
+        from eval.sim import format_level
 
         for seed in seeds:  # every output folder, before the writer compiles
             writable_dir(args.workdir.format(seed=seed), "--workdir")
@@ -312,7 +313,7 @@ def main(argv=None) -> int:
             init = args.init_run.format(seed=seed) if args.init_run else None
             cfg = dataclasses.replace(base, seed=seed, init_run=init)
             m = train_and_evaluate(cfg, args.workdir.format(seed=seed), writer=writer, progress=not args.no_progress)
-            fr = "  ".join(f"σ={k}: {_fmt(v)}" for k, v in m["eval"].items())
+            fr = "  ".join(f"σ={k}: {format_level(v)}" for k, v in m["eval"].items())
             print(f"{m['model']} {m['mode']} {m['shape']} seed {seed}: arm Fréchet {fr} "
                   f"({m['steps']} steps, {m['train_seconds']:.0f} s, {m['diverged_arms']} diverged arms)")
     except EslMjxError as e:

@@ -77,9 +77,10 @@ class SimConfig:
             bad("steps" if self.seed >= 0 else "seed", "must be a non-negative integer")
         if not (self.noise >= 0 and self.ctrl_noise >= 0 and all(s >= 0 for s in self.eval_noise)):
             bad("noise", "noise scales must be >= 0")
-        bad_modules = [m for m in self.train_modules if m not in TRAIN_MODULES]
-        if bad_modules:
-            bad("train_modules", f"{bad_modules[0]!r} is not one of {', '.join(TRAIN_MODULES)}")
+        valid_modules = ("readout",) if self.model == "esn" else TRAIN_MODULES  # the ESN has no f_θ
+        bad_modules = [m for m in self.train_modules if m not in valid_modules]
+        if bad_modules:  # here, before any run directory is written
+            bad("train_modules", f"{bad_modules[0]!r} is not one of {', '.join(valid_modules)} for model {self.model!r}")
         if self.time_budget is not None and not self.time_budget > 0:
             bad("time_budget", "must be > 0 seconds")
         if self.lr_end is not None and not 0 < self.lr_end <= self.lr_peak:
