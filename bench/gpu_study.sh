@@ -9,7 +9,8 @@
 #   policy of the seed on the arm (whole 1000-point drawings, $REPEATS noise draws per demo and sigma,
 #   the same noise keys for both: a paired comparison).
 # Everything is written into $OUT as it happens (the device returns what is there even after a
-# timeout), at most 8 files: eval_<seed>.json, e2e_<seed>.json, log.txt, timing.txt.
+# timeout), at most 8 files: eval_<seed>.json, runs_<seed>.tgz (the
+# end-to-end sim_metrics.json is inside), log.txt, timing.txt.
 # FF / FF + Ens / ESN on the arm: BASELINES=1 adds them (one more process, into eval_base.json).
 set -u
 cd "$(dirname "$0")/.."
@@ -22,7 +23,7 @@ SEEDS=${SEEDS:-0 1 2}
 NOISE_EVAL=${NOISE_EVAL:-0,0.005,0.01}; REPEATS=${REPEATS:-8}
 E2E_NOISE=${E2E_NOISE:-0.005}; E2E_LR=${E2E_LR:-1e-5}; E2E_STEPS=${E2E_STEPS:-40}; E2E_BATCH=${E2E_BATCH:-128}
 E2E_POINTS=${E2E_POINTS:-241}; E2E_TRAIN=${E2E_TRAIN:-embed}
-DEADLINE=$((T_START + ${E2E_UNTIL:-330}))  # no end-to-end step starts after this; then the evaluation
+DEADLINE=$((T_START + ${E2E_UNTIL:-380}))  # no end-to-end step starts after this; then the evaluation
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   python3 -c "import jax, mujoco, flax, optax; print('jax', jax.__version__, 'mujoco', mujoco.__version__, 'flax', flax.__version__, 'optax', optax.__version__)"
   echo "e2e: noise $E2E_NOISE lr $E2E_LR steps <= $E2E_STEPS batch $E2E_BATCH segments of $E2E_POINTS train $E2E_TRAIN until +$((DEADLINE - T_START)) s; eval sigma $NOISE_EVAL x $REPEATS per demo"
@@ -36,7 +37,11 @@ esl_seed() {
     --batch $E2E_BATCH --noise $E2E_NOISE --points $E2E_POINTS --segments --train $E2E_TRAIN --lr-peak $E2E_LR \
     --steps $E2E_STEPS --deadline $DEADLINE --no-arm-eval $X
   echo "end to end done at $(( $(date +%s) - T_START )) s"
-  cp $W/esl_e2e_$s/sim_metrics.json "$OUT/e2e_$s.json"
+  # Both policies of the seed come back before the evaluation starts, so a call cut off during the
+  # evaluation can still be evaluated elsewhere (eval.sim on the CPU): newest kinematic checkpoint,
+  # end-to-end best_checkpoint + configs (~10 MB).
+  tar czf "$OUT/runs_$s.tgz" -C $W --exclude="esl_kin_$s/checkpoints/0" --exclude="esl_e2e_$s/checkpoints" \
+    --exclude="esl_e2e_$s/tb" esl_kin_$s esl_e2e_$s
   python3 -m eval.sim --runs $W/esl_kin_$s $W/esl_e2e_$s --shape S --noise $NOISE_EVAL --repeats $REPEATS \
     --points 1000 --workdir $W/eval_$s --model-xml "$ESL_MJX_WRITER_XML"
   cp $W/eval_$s/sim_eval.json "$OUT/eval_$s.json"

@@ -53,6 +53,16 @@ class SimTrace:
         """() bool: the arm stayed finite, reachable and received finite waypoints."""
         return self.finite & ~self.unreachable & ~self.invalid_waypoint
 
+    @property
+    def drawn(self) -> jax.Array:
+        """() bool: a finite pen trace from finite waypoints, which can be scored and trained on.
+
+        Unlike :attr:`valid` it keeps arms whose policy steered off the board or out of the IK's
+        reach: their traces are real (the arm went where it could) and are the drawings a policy
+        must learn to keep on the board, so dropping them would reward a policy for losing arms.
+        """
+        return self.finite & ~self.invalid_waypoint
+
 
 def sim_queries(points: int, stride: int) -> int:
     """Policy queries for a trace of at least ``points`` pen points (start included)."""

@@ -18,9 +18,12 @@ constraints are disabled, so the constraint solver has no rows and no ``while_lo
 ``implicitfast``; substeps and IK iterations are ``lax.scan`` of fixed length.
 
 NaN safety: gradients are taken *per arm* (``vmap(value_and_grad)``), and an arm that
-diverged (non-finite pen/qpos/loss, or the writer's unreachable / invalid-waypoint
-flags) is dropped with ``jnp.where`` before the batch reduction, so its loss and
-gradient are exactly zero and NaNs never reach the sum. The count is reported.
+diverged (non-finite pen/qpos/loss/gradient, or a non-finite waypoint) is dropped with
+``jnp.where`` before the batch reduction, so its loss and gradient are exactly zero and
+NaNs never reach the sum. The count is reported. An arm that only left the board or the
+IK's reach (the writer's ``unreachable`` flag) has a finite trace and stays in the loss
+(counted as ``unreachable_arms``): masking it made the loss fall by shedding hard arms
+(session 3: up to 83 of 128 masked mid-run) instead of by drawing better.
 """
 
 from __future__ import annotations
@@ -110,7 +113,7 @@ def trace_loss(pen: jax.Array, demo: jax.Array, norm: Normaliser) -> jax.Array:
 
 
 def arm_loss(trainable, params, wparams, key, start, demo, setup: SimSetup, burn=None, n_burn=None):
-    """Loss of one arm and its validity: ``(loss (), valid () bool)``.
+    """Loss of one arm and ``(drawn, unreachable)`` (() bools; see :class:`SimTrace`).
 
     ``burn`` (Qb, 2) and ``n_burn`` (): the policy's burn-in before the segment (none if Qb = 0).
     """
@@ -119,7 +122,7 @@ def arm_loss(trainable, params, wparams, key, start, demo, setup: SimSetup, burn
     tr = closed_loop(setup.policy, setup.writer, p, wparams, jax.random.wrap_key_data(key), start,
                      setup.queries, setup.remat, carry)
     loss = trace_loss(tr.pen, demo, params["norm"])
-    return loss, tr.valid & jnp.isfinite(loss)
+    return loss, (tr.drawn & jnp.isfinite(loss), tr.unreachable)
 
 
 def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
@@ -128,8 +131,11 @@ def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
     ``params`` holds ``"fixed"`` and ``"norm"`` (its ``"trainable"`` entry is ignored).
     """
     per_arm = jax.vmap(jax.value_and_grad(arm_loss, has_aux=True), in_axes=(None, None, None, 0, 0, 0, None, 0, 0))
-    (losses, valid), grads = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo, setup,
-                                     batch.burn_in, batch.n_burn)
+    (losses, (drawn, unreachable)), grads = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo,
+                                                    setup, batch.burn_in, batch.n_burn)
+    grad_finite = jnp.stack([jnp.all(jnp.isfinite(g.reshape(g.shape[0], -1)), axis=1)
+                             for g in jax.tree.leaves(grads)]).all(0)  # (B,)
+    valid = drawn & grad_finite
     n_valid = jnp.sum(valid)
     denom = jnp.maximum(n_valid, 1).astype(losses.dtype)
     loss = jnp.sum(jnp.where(valid, losses, 0.0)) / denom
@@ -140,6 +146,7 @@ def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
 
     grads = jax.tree.map(reduce, grads)
     metrics = dict(loss=loss, valid_arms=n_valid, diverged_arms=valid.shape[0] - n_valid,
+                   unreachable_arms=jnp.sum(valid & unreachable),
                    grad_norm=optax.global_norm(grads))
     return loss, grads, metrics
 

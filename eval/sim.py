@@ -87,15 +87,19 @@ def evaluate_policy(policy, params, cfg, writer, demos, dt: float, noise, repeat
         wp = writer.params(qpos_noise=float(sigma))
         keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), len(idx))
         tr = fn(params, wp, keys, starts)
-        valid = np.asarray(tr.valid)
-        pen = jnp.where(jnp.asarray(valid)[:, None, None], tr.pen, refs[:, :1])  # diverged arms: not scored
+        drawn, off = np.asarray(tr.drawn), np.asarray(tr.unreachable)
+        pen = jnp.where(jnp.asarray(drawn)[:, None, None], tr.pen, refs[:, :1])  # diverged arms: not scored
         fr, jerk, dtwv = (np.asarray(a) for a in metric(pen, refs, float(dt)))
-        # Scores are over the arms that stayed valid; when none did there is no score (None), not
-        # the Fréchet of a placeholder trace.
+        # Scores are over every arm with a finite trace, those that left the board included (that
+        # is their drawing); when none has one there is no score (None), not the Fréchet of a
+        # placeholder trace. frechet_on_board_mean: the arms that never left it (the mean that
+        # sessions 1-3 reported).
+        on = drawn & ~off
         out[f"{float(sigma):g}"] = dict(
-            sigma=float(sigma), frechet=fr[valid].tolist(), frechet_mean=_stat(fr[valid]),
-            frechet_std=_stat(fr[valid], np.std), jerk=_stat(jerk[valid]), dtw_velocity=_stat(dtwv[valid]),
-            arms=int(len(idx)), diverged_arms=int((~valid).sum()))
+            sigma=float(sigma), frechet=fr[drawn].tolist(), on_board=on[drawn].tolist(), frechet_mean=_stat(fr[drawn]),
+            frechet_std=_stat(fr[drawn], np.std), jerk=_stat(jerk[drawn]), dtw_velocity=_stat(dtwv[drawn]),
+            frechet_on_board_mean=_stat(fr[on]), arms=int(len(idx)), diverged_arms=int((~drawn).sum()),
+            unreachable_arms=int((drawn & off).sum()))
     return out
 
 
@@ -107,10 +111,15 @@ def _stat(x, fn=None):
 
 
 def format_level(v: dict) -> str:
-    """One noise level's scores in a line: ``mean±std (N div.)``, or ``all diverged``."""
+    """One noise level's scores in a line: ``mean±std (N div., M off board)``, or ``all diverged``.
+
+    >>> format_level(dict(frechet_mean=2.5, frechet_std=0.25, diverged_arms=0, unreachable_arms=3))
+    '2.500±0.250 (3 off board)'
+    """
     if v["frechet_mean"] is None:
         return "all diverged"
-    return f"{v['frechet_mean']:.3f}±{v['frechet_std']:.3f}" + (f" ({v['diverged_arms']} div.)" if v.get("diverged_arms") else "")
+    notes = [f"{v[k]} {what}" for k, what in (("diverged_arms", "div."), ("unreachable_arms", "off board")) if v.get(k)]
+    return f"{v['frechet_mean']:.3f}±{v['frechet_std']:.3f}" + (f" ({', '.join(notes)})" if notes else "")
 
 
 def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, seed: int = 0) -> dict:
@@ -134,14 +143,17 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
         entry = {"runs": [r for r, _, _ in items], "seeds": [s for _, s, _ in items]}
         for key in items[0][2]:
             fr = np.concatenate([np.asarray(res[key]["frechet"], np.float64) for _, _, res in items])
+            on = np.concatenate([np.asarray(res[key].get("on_board", []), bool) for _, _, res in items])
             scored = [res[key] for _, _, res in items if res[key]["frechet_mean"] is not None]
             entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet_mean=_stat(fr),
                               frechet_std=_stat(fr, np.std),
                               frechet_seed_means=[res[key]["frechet_mean"] for _, _, res in items],
                               jerk=_stat([r["jerk"] for r in scored]),
                               dtw_velocity=_stat([r["dtw_velocity"] for r in scored]),
+                              frechet_on_board_mean=_stat(fr[on]) if len(on) == len(fr) else None,
                               arms=int(sum(res[key]["arms"] for _, _, res in items)),
-                              diverged_arms=int(sum(res[key]["diverged_arms"] for _, _, res in items)))
+                              diverged_arms=int(sum(res[key]["diverged_arms"] for _, _, res in items)),
+                              unreachable_arms=int(sum(res[key].get("unreachable_arms", 0) for _, _, res in items)))
         out[label] = entry
     return out
 

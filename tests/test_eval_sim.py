@@ -119,3 +119,21 @@ def test_diverged_arms_are_not_scored(runs):
     assert gone["diverged_arms"] == gone["arms"] == 7
     assert gone["frechet"] == [] and gone["frechet_mean"] is None and gone["jerk"] is None
     assert eval_sim.format_level(gone) == "all diverged"
+
+
+def test_off_board_arms_are_scored_and_counted(runs):
+    """An arm that left the board has a real trace: it is scored (its Fréchet is its drawing) and
+    counted; frechet_on_board_mean is the mean without it."""
+    env, kin, _, _ = runs
+    policy, params, cfg = load_policy(kin)
+    data = lasa.load("S")
+    demos = data.pos.astype(np.float32)[:, :49].copy()
+    demos[3] += np.array([0.0, 5000.0], np.float32)  # the point writer flags this start unreachable
+    got = eval_sim.evaluate_policy(policy, params, cfg, env, demos, data.dt, [0.0], points=49)["0"]
+    assert got["diverged_arms"] == 0 and got["unreachable_arms"] == 1 and len(got["frechet"]) == 7
+    assert got["on_board"] == [True] * 3 + [False] + [True] * 3
+    fr = np.asarray(got["frechet"])
+    np.testing.assert_allclose(got["frechet_mean"], fr.mean(), rtol=1e-6)
+    np.testing.assert_allclose(got["frechet_on_board_mean"], np.delete(fr, 3).mean(), rtol=1e-6)
+    assert fr[3] > 10 * np.delete(fr, 3).max()
+    assert eval_sim.format_level(got).endswith("(1 off board)")

@@ -63,6 +63,22 @@ def test_diverged_arm_is_masked_exactly(setup):
     assert not bool(jnp.all(jnp.isfinite(_flat(jax.tree.map(lambda x: x[3], raw)))))
 
 
+def test_off_board_arm_is_trained_on_and_counted(setup):
+    """An arm flagged unreachable keeps its finite trace in the loss (masking it rewarded losing arms)."""
+    s, p = setup, setup["params"]
+    demos = s["demos"].copy()
+    demos[3] += np.array([0.0, 5000.0], np.float32)  # the point writer flags this start unreachable, stays finite
+    batch = sim_training.make_batch(demos, 4, POINTS, jax.random.key(1))
+    loss, g, m = s["lf"](p["trainable"], p, s["wp"], batch, setup=s["setup"])
+    assert int(m["unreachable_arms"]) == 1 and int(m["diverged_arms"]) == 0 and int(m["valid_arms"]) == 4
+    per_arm = jax.vmap(lambda k, st, d: sim_training.arm_loss(p["trainable"], p, s["wp"], k, st, d, s["setup"]),
+                       in_axes=(0, 0, 0))
+    losses, (drawn, off) = per_arm(batch.key, batch.start, batch.demo)
+    assert drawn.tolist() == [True] * 4 and off.tolist() == [False, False, False, True]
+    np.testing.assert_allclose(float(loss), float(jnp.mean(losses)), rtol=1e-6)
+    assert float(losses[3]) > 10 * float(jnp.max(losses[:3]))  # and it is the arm that dominates the loss
+
+
 def test_remat_gives_the_same_gradient(setup):
     s, p = setup, setup["params"]
     batch = sim_training.make_batch(s["demos"], 2, POINTS, jax.random.key(2))

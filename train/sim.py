@@ -166,8 +166,8 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         step_seconds.append(step_s)
         rate = arm_steps / step_s
         if not progress:  # a log line per step (the bar is off in batch jobs)
-            print(f"step {i + 1}: loss {m['loss']:.4e}, {step_s:.2f} s, {int(m['diverged_arms'])} diverged arms",
-                  flush=True)
+            print(f"step {i + 1}: loss {m['loss']:.4e}, {step_s:.2f} s, {int(m['diverged_arms'])} diverged arms, "
+                  f"{int(m['unreachable_arms'])} off board (trained on)", flush=True)
         history.append(m["loss"])
         diverged += int(m["diverged_arms"])
         per_step_diverged.append(int(m["diverged_arms"]))
