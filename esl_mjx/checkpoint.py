@@ -15,6 +15,7 @@ config's seed, which is deterministic (tested).
 from __future__ import annotations
 
 import json
+import logging
 import os
 import pathlib
 from typing import Any
@@ -89,23 +90,35 @@ class CheckpointStore:
         if step is None:
             raise CheckpointMissingError(f"no checkpoint under {str(self.directory)!r}")
         leaves, treedef = jax.tree.flatten(template)
-        if prefix:  # everything as saved, then the template's leading leaves, checked against it
-            got = self.manager.restore(step, args=ocp.args.StandardRestore())["leaves"]
-            if len(got) < len(leaves) or any(jnp.shape(g) != jnp.shape(x) for g, x in zip(got, leaves)):
-                raise ArchitectureMismatchError(
-                    f"checkpoint {step} under {str(self.directory)!r} does not start with this model's "
-                    f"{len(leaves)} arrays: written by another architecture")
-            return jax.tree.unflatten(treedef, [jnp.asarray(g, jnp.asarray(x).dtype) for g, x in zip(got, leaves)])
-        meta = self.manager.item_metadata(step)
-        stored = meta["leaves"] if meta is not None and "leaves" in meta else None
-        if stored is not None and (len(stored) != len(leaves) or any(
-                tuple(m.shape) != tuple(jnp.shape(x)) for m, x in zip(stored, leaves))):
+        stored = self._stored_leaves(step)  # [(shape, dtype)] as saved, or None where unreadable
+        if stored is None:  # no metadata: the template must be the whole tree
+            stored = [(tuple(jnp.shape(x)), jnp.asarray(x).dtype) for x in leaves]
+        n = len(leaves)
+        if len(stored) < n or (not prefix and len(stored) != n) or any(
+                tuple(shape) != tuple(jnp.shape(x)) for (shape, _), x in zip(stored, leaves)):
+            what = "does not start with" if prefix else "does not match"
             raise ArchitectureMismatchError(
-                f"checkpoint {step} under {str(self.directory)!r} has {len(stored)} arrays, "
-                f"this model expects {len(leaves)} of other shapes: written by another architecture")
-        abstract = {"leaves": [jax.ShapeDtypeStruct(jnp.shape(x), jnp.asarray(x).dtype) for x in leaves]}
-        restored = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
-        return jax.tree.unflatten(treedef, restored["leaves"])
+                f"checkpoint {step} under {str(self.directory)!r} ({len(stored)} arrays) {what} this model's "
+                f"{n} arrays: written by another architecture")
+        # Restored onto this process's first device whatever device wrote it: a run trained on a
+        # GPU is evaluated on a CPU-only machine (the saved sharding names cuda:0).
+        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+        abstract = {"leaves": [jax.ShapeDtypeStruct(tuple(shape), dtype, sharding=device) for shape, dtype in stored]}
+        got = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))["leaves"]
+        return jax.tree.unflatten(treedef, [jnp.asarray(g, jnp.asarray(x).dtype) for g, x in zip(got, leaves)])
+
+    def _stored_leaves(self, step: int) -> list[tuple[tuple[int, ...], Any]] | None:
+        """Shapes and dtypes of the arrays saved at ``step``, read from orbax's array metadata."""
+        absl = logging.getLogger("absl")
+        level = absl.level
+        absl.setLevel(logging.ERROR)  # orbax warns that the item folder has no step metadata of its own
+        try:
+            meta = ocp.StandardCheckpointer().metadata(self.directory / str(step) / "default")
+            return [(tuple(m.shape), m.dtype) for m in meta.item_metadata["leaves"]]
+        except (OSError, KeyError, TypeError, ValueError, AttributeError):
+            return None
+        finally:
+            absl.setLevel(level)
 
     def restore_newest_valid(self, template: Any) -> tuple[int | None, Any]:
         """``(step, tree)`` of the newest checkpoint that restores, ``(None, None)`` if there is none.

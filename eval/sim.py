@@ -145,7 +145,9 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
             fr = np.concatenate([np.asarray(res[key]["frechet"], np.float64) for _, _, res in items])
             on = np.concatenate([np.asarray(res[key].get("on_board", []), bool) for _, _, res in items])
             scored = [res[key] for _, _, res in items if res[key]["frechet_mean"] is not None]
-            entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet_mean=_stat(fr),
+            # Per-arm scores in run order (arm i of every run met the same noise keys): paired comparisons.
+            entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet=fr.tolist(), on_board=on.tolist(),
+                              frechet_mean=_stat(fr),
                               frechet_std=_stat(fr, np.std),
                               frechet_seed_means=[res[key]["frechet_mean"] for _, _, res in items],
                               jerk=_stat([r["jerk"] for r in scored]),

@@ -109,3 +109,42 @@ def test_load_run_restores_a_saved_checkpoint(tmp_path):
     _, want = policy.policy_step(params, policy.init_carry(params, ()), start)
     _, got = loaded.policy.policy_step(loaded.params, loaded.policy.init_carry(loaded.params, ()), start)
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+
+
+_SAVE_ON_ANOTHER_DEVICE = """
+import sys, jax, jax.numpy as jnp
+from esl_mjx.checkpoint import CheckpointStore
+dev = jax.devices()[3]  # a device the restoring process does not have
+tree = {"a": jax.device_put(jnp.arange(6.0).reshape(2, 3), dev), "b": jax.device_put(jnp.ones(4, jnp.int32), dev)}
+store = CheckpointStore(sys.argv[1]); store.save(7, tree); store.close()
+"""
+
+
+def test_checkpoint_from_another_device_restores_here(tmp_path):
+    """Saved on cpu:3 of a 4-device process (as a GPU run saves on cuda:0), restored in this
+    1-device process: orbax's saved sharding names a device that is not here."""
+    import os
+    import subprocess
+    import sys
+
+    import jax
+
+    from esl_mjx.checkpoint import CheckpointStore
+    from esl_mjx.errors import ArchitectureMismatchError
+
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    subprocess.run([sys.executable, "-c", _SAVE_ON_ANOTHER_DEVICE, str(tmp_path)], env=env, check=True,
+                   cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert len(jax.devices()) < 4
+    store = CheckpointStore(tmp_path)
+    template = {"a": jnp.zeros((2, 3)), "b": jnp.zeros(4, jnp.int32)}
+    got = store.restore(template)
+    np.testing.assert_array_equal(np.asarray(got["a"]), np.arange(6.0).reshape(2, 3))
+    np.testing.assert_array_equal(np.asarray(got["b"]), np.ones(4, np.int32))
+    head = store.restore({"a": jnp.zeros((2, 3))}, prefix=True)  # the leading leaf only
+    np.testing.assert_array_equal(np.asarray(head["a"]), np.arange(6.0).reshape(2, 3))
+    with pytest.raises(ArchitectureMismatchError, match=r"\(2 arrays\) does not match"):
+        store.restore({"a": jnp.zeros((3, 2)), "b": jnp.zeros(4, jnp.int32)})
+    with pytest.raises(ArchitectureMismatchError, match="does not match this model's 1 arrays"):
+        store.restore({"a": jnp.zeros((2, 3))})
+    store.close()
