@@ -14,7 +14,7 @@ W=${W:-runs/sim_cpu}; mkdir -p "$W"
 SEEDS=${SEEDS:-0 1 2}
 NOISE_EVAL=${NOISE_EVAL:-0,0.005,0.01}; REPEATS=${REPEATS:-8}
 E2E_NOISE=${E2E_NOISE:-0.01}; E2E_LR=${E2E_LR:-1e-5}; E2E_STEPS=${E2E_STEPS:-64}; E2E_BATCH=${E2E_BATCH:-8}
-E2E_POINTS=${E2E_POINTS:-193}; E2E_TRAIN=${E2E_TRAIN:-embed}
+E2E_POINTS=${E2E_POINTS:-193}; E2E_TRAIN=${E2E_TRAIN:-embed}; E2E_SELECT=${E2E_SELECT:-0}
 T0=$(date +%s)
 echo "e2e: noise $E2E_NOISE lr $E2E_LR steps $E2E_STEPS batch $E2E_BATCH segments of $E2E_POINTS train $E2E_TRAIN; eval sigma $NOISE_EVAL x $REPEATS per demo" | tee "$W/timing.txt"
 KIN=(); E2E=()
@@ -22,7 +22,7 @@ for s in $SEEDS; do
   $PY -m train.sim --shape S --mode kinematic --seed $s --workdir $W/esl_kin_$s --no-arm-eval --no-progress
   $PY -m train.sim --shape S --mode end_to_end --seed $s --init-run $W/esl_kin_$s --workdir $W/esl_e2e_$s \
     --batch $E2E_BATCH --noise $E2E_NOISE --points $E2E_POINTS --segments --train $E2E_TRAIN --lr-peak $E2E_LR \
-    --steps $E2E_STEPS --no-arm-eval --no-progress
+    --steps $E2E_STEPS --select-batch $E2E_SELECT --no-arm-eval --no-progress
   echo "seed $s trained at $(( $(date +%s) - T0 )) s" | tee -a "$W/timing.txt"
   KIN+=("$W/esl_kin_$s"); E2E+=("$W/esl_e2e_$s")
 done

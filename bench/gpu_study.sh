@@ -5,7 +5,8 @@
 # reservoir has its own ELL width, and the host has cores to spare):
 #   kinematic ESL on S (LASA only) -> end-to-end fine-tune through MJX + IK + reservoir at joint noise
 #   $E2E_NOISE, $E2E_BATCH arms per step on random $E2E_POINTS-point segments (--segments), modules
-#   $E2E_TRAIN at peak lr $E2E_LR, until $E2E_UNTIL s after the start -> the kinematic and the end-to-end
+#   $E2E_TRAIN at peak lr $E2E_LR, parameters kept by their loss on one fixed batch of $E2E_SELECT arms
+#   (0: on each step's training batch), until $E2E_UNTIL s after the start -> the kinematic and the end-to-end
 #   policy of the seed on the arm (whole 1000-point drawings, $REPEATS noise draws per demo and sigma,
 #   the same noise keys for both: a paired comparison).
 # Everything is written into $OUT as it happens (the device returns what is there even after a
@@ -21,8 +22,8 @@ export XLA_PYTHON_CLIENT_PREALLOCATE=false
 X="--model-xml $ESL_MJX_WRITER_XML --compilation-cache runs/jaxcache --no-progress"
 SEEDS=${SEEDS:-0 1 2}
 NOISE_EVAL=${NOISE_EVAL:-0,0.005,0.01}; REPEATS=${REPEATS:-8}
-E2E_NOISE=${E2E_NOISE:-0.005}; E2E_LR=${E2E_LR:-1e-5}; E2E_STEPS=${E2E_STEPS:-40}; E2E_BATCH=${E2E_BATCH:-128}
-E2E_POINTS=${E2E_POINTS:-241}; E2E_TRAIN=${E2E_TRAIN:-embed}
+E2E_NOISE=${E2E_NOISE:-0.01}; E2E_LR=${E2E_LR:-1e-5}; E2E_STEPS=${E2E_STEPS:-40}; E2E_BATCH=${E2E_BATCH:-128}
+E2E_POINTS=${E2E_POINTS:-241}; E2E_TRAIN=${E2E_TRAIN:-embed}; E2E_SELECT=${E2E_SELECT:-128}
 DEADLINE=$((T_START + ${E2E_UNTIL:-380}))  # no end-to-end step starts after this; then the evaluation
 { nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
   python3 -c "import jax, mujoco, flax, optax; print('jax', jax.__version__, 'mujoco', mujoco.__version__, 'flax', flax.__version__, 'optax', optax.__version__)"
@@ -35,12 +36,13 @@ esl_seed() {
   echo "kinematic done at $(( $(date +%s) - T_START )) s"
   python3 -m train.sim --gpu --shape S --mode end_to_end --seed $s --init-run $W/esl_kin_$s --workdir $W/esl_e2e_$s \
     --batch $E2E_BATCH --noise $E2E_NOISE --points $E2E_POINTS --segments --train $E2E_TRAIN --lr-peak $E2E_LR \
-    --steps $E2E_STEPS --deadline $DEADLINE --no-arm-eval $X
+    --steps $E2E_STEPS --select-batch $E2E_SELECT --deadline $DEADLINE --no-arm-eval $X
   echo "end to end done at $(( $(date +%s) - T_START )) s"
   # Both policies of the seed come back before the evaluation starts, so a call cut off during the
   # evaluation can still be evaluated elsewhere (eval.sim on the CPU): newest kinematic checkpoint,
-  # end-to-end best_checkpoint + configs (~10 MB).
-  tar czf "$OUT/runs_$s.tgz" -C $W --exclude="esl_kin_$s/checkpoints/0" --exclude="esl_e2e_$s/checkpoints" \
+  # end-to-end best_checkpoint + configs (16.2 MB of the 16 MiB a returned file may have: the kinematic
+  # checkpoint holds the LASA optimiser state, 10.6 MB).
+  tar czf "$OUT/runs_$s.tgz" -C $W --exclude="esl_kin_$s/checkpoints/0" --exclude="*.npz" --exclude="esl_e2e_$s/checkpoints" \
     --exclude="esl_e2e_$s/tb" esl_kin_$s esl_e2e_$s
   python3 -m eval.sim --runs $W/esl_kin_$s $W/esl_e2e_$s --shape S --noise $NOISE_EVAL --repeats $REPEATS \
     --points 1000 --workdir $W/eval_$s --model-xml "$ESL_MJX_WRITER_XML"

@@ -41,7 +41,7 @@ from esl_mjx.policy import Policy
 from esl_mjx.sim_loop import burn_in, closed_loop
 from esl_mjx.windows import Normaliser
 
-__all__ = ["SimBatch", "SimSetup", "TrainingState", "make_batch", "trace_loss", "arm_loss", "loss_fn",
+__all__ = ["SimBatch", "SimSetup", "TrainingState", "make_batch", "trace_loss", "arm_loss", "loss_fn", "batch_loss",
            "train_step", "init_training_state"]
 
 
@@ -149,6 +149,18 @@ def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
                    unreachable_arms=jnp.sum(valid & unreachable),
                    grad_norm=optax.global_norm(grads))
     return loss, grads, metrics
+
+
+def batch_loss(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
+    """Masked batch loss without gradients: ``(loss, metrics)``, the forward half of :func:`loss_fn`
+    (what a fixed validation batch is scored with)."""
+    per_arm = jax.vmap(arm_loss, in_axes=(None, None, None, 0, 0, 0, None, 0, 0))
+    losses, (valid, unreachable) = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo, setup,
+                                           batch.burn_in, batch.n_burn)
+    n_valid = jnp.sum(valid)
+    loss = jnp.sum(jnp.where(valid, losses, 0.0)) / jnp.maximum(n_valid, 1).astype(losses.dtype)
+    return loss, dict(loss=loss, valid_arms=n_valid, diverged_arms=valid.shape[0] - n_valid,
+                      unreachable_arms=jnp.sum(valid & unreachable))
 
 
 def train_step(state: TrainingState, params, wparams, batch: SimBatch, setup: SimSetup):

@@ -169,3 +169,28 @@ def test_deadline_stops_after_a_checkpoint_and_the_rerun_finishes(tmp_path):
     np.testing.assert_allclose(done["loss_history"], ref["loss_history"], rtol=1e-6)
     with pytest.raises(InvalidConfigError, match="time_budget"):
         default_config(time_budget=0.0)
+
+
+def test_selection_on_a_fixed_validation_batch(tmp_path):
+    """select_batch: candidates every select_every steps, each scored on the same fixed batch; the
+    kept parameters reproduce the recorded validation loss when rescored independently."""
+    import jax
+
+    from esl_mjx import lasa, sim_training
+    from esl_mjx.sim_loop import sim_queries
+    from esl_mjx.training import make_optimizer
+
+    env = PointWriter()
+    wd = tmp_path / "sel"
+    cfg = default_config(steps=6, checkpoint_every=3, select_batch=5, select_every=2, lr_peak=3e-3, **SMALL)
+    m = sim.train_and_evaluate(cfg, wd, writer=env, progress=False)
+    assert m["selected"]["step"] in (0, 2, 4)
+    policy, params, rcfg = load_policy(wd)  # the kept (best_checkpoint) parameters
+    data = lasa.load("S")
+    batch = sim_training.make_batch(data.pos, 5, cfg.points, jax.random.fold_in(jax.random.key(cfg.seed), 99))
+    setup = sim_training.SimSetup(policy, env, make_optimizer(rcfg), sim_queries(cfg.points, policy.stride), True)
+    loss, vm = sim_training.batch_loss(params["trainable"], params, env.params(qpos_noise=cfg.noise), batch, setup)
+    np.testing.assert_allclose(float(loss), m["selected"]["loss"], rtol=1e-5)
+    assert int(vm["valid_arms"]) == 5
+    with pytest.raises(InvalidConfigError, match="select_batch=-1"):
+        default_config(select_batch=-1)

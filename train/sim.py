@@ -67,7 +67,7 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     from esl_mjx.data_parallel import check_batch, make_mesh, replicate, shard_batch
     from esl_mjx.policy import init_policy
     from esl_mjx.sim_loop import sim_queries
-    from esl_mjx.sim_training import SimSetup, TrainingState, init_training_state, make_batch, train_step
+    from esl_mjx.sim_training import SimSetup, TrainingState, batch_loss, init_training_state, make_batch, train_step
     from esl_mjx.training import TrainState, make_optimizer, train_only
     from esl_mjx.windows import fit_normaliser
 
@@ -102,6 +102,11 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     wparams = replicate(writer.params(qpos_noise=config.noise, ctrl_noise=config.ctrl_noise), mesh)
     state = replicate(state, mesh)
     step_fn = jax.jit(train_step, static_argnames="setup", donate_argnums=0)
+    stride = policy.stride if config.segments else None
+    if config.select_batch:  # one fixed batch (its key is the seed's, not the step's) scores every candidate
+        val_key = jax.random.fold_in(jax.random.key(config.seed), 99)
+        val_batch = shard_batch(make_batch(data.pos, config.select_batch, config.points, val_key, stride), mesh)
+        val_fn = jax.jit(batch_loss, static_argnames="setup")
     tb = SummaryWriter(str(wd / "tb"))
     start, arm_steps = int(state.step), config.batch * queries * policy.stride
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, disable=not progress,
@@ -118,7 +123,8 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     # Selection: the loss of step i is that of the parameters *before* its update (a fresh batch of
     # noise every step), so the parameters of the best score seen (loss + diverged_penalty x the
     # fraction of diverged arms) are kept in best_checkpoint/,
-    # which load_policy (hence eval.sim) prefers; step 0 is the kinematic policy itself.
+    # which load_policy (hence eval.sim) prefers; step 0 is the kinematic policy itself. With
+    # select_batch, only every select_every-th step is a candidate, scored on the fixed validation batch.
     # The best parameters are written only together with a training checkpoint (and kept on the device
     # in between), the history JSON before the checkpoint, and two best steps are kept: a kill at any
     # point then resumes to the same selection as an uninterrupted run.
@@ -153,16 +159,27 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
                 save_all(i)
             break
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
-        batch = shard_batch(make_batch(data.pos, config.batch, config.points, key,
-                                       policy.stride if config.segments else None), mesh)
+        batch = shard_batch(make_batch(data.pos, config.batch, config.points, key, stride), mesh)
         before = jax.tree.map(jnp.copy, state.trainable) if best_store is not None else None  # state is donated
+        candidate = None  # (loss, score) of the parameters before this step's update
+        if best_store is not None and config.select_batch and i % config.select_every == 0:
+            _, vm = val_fn(state.trainable, shared, wparams, val_batch, setup=setup)
+            vm = {k: float(v) for k, v in vm.items()}
+            candidate = (vm["loss"], vm["loss"] + config.diverged_penalty * vm["diverged_arms"] / config.select_batch,
+                         vm["valid_arms"])
+            tb.add_scalar("select/loss", vm["loss"], i)
+            if not progress:
+                print(f"select at step {i}: validation loss {vm['loss']:.4e}, {int(vm['diverged_arms'])} diverged, "
+                      f"{int(vm['unreachable_arms'])} off board", flush=True)
         ts = time.perf_counter()
         state, m = step_fn(state, shared, wparams, batch, setup=setup)
         m = {k: float(v) for k, v in m.items()}  # waits for the step
         step_s = time.perf_counter() - ts  # the first one includes compilation
-        score = m["loss"] + config.diverged_penalty * m["diverged_arms"] / config.batch
-        if best_store is not None and m["valid_arms"] > 0 and (best is None or score < best.get("score", best["loss"])):
-            best, best_params, best_unsaved = {"step": i, "loss": m["loss"], "score": score}, before, True
+        if best_store is not None and not config.select_batch:
+            candidate = (m["loss"], m["loss"] + config.diverged_penalty * m["diverged_arms"] / config.batch,
+                         m["valid_arms"])
+        if candidate is not None and candidate[2] > 0 and (best is None or candidate[1] < best.get("score", best["loss"])):
+            best, best_params, best_unsaved = {"step": i, "loss": candidate[0], "score": candidate[1]}, before, True
         step_seconds.append(step_s)
         rate = arm_steps / step_s
         if not progress:  # a log line per step (the bar is off in batch jobs)
@@ -271,6 +288,8 @@ def main(argv=None) -> int:
     p.add_argument("--train", default=None, metavar="MODULES",
                    help="end-to-end: comma-separated top-level modules to fine-tune (embed = f_θ, readout = g_θ); "
                         "default all")
+    p.add_argument("--select-batch", type=int, default=None, metavar="N",
+                   help="end-to-end: choose the kept parameters on one fixed batch of N arms (every 5 steps)")
     p.add_argument("--time-budget", type=float, default=None,
                    help="end-to-end: stop (checkpointed, resumable) after this many seconds of steps")
     p.add_argument("--deadline", type=float, default=None,
@@ -295,7 +314,8 @@ def main(argv=None) -> int:
         base = (gpu_config if args.gpu else default_config)(model=args.model, shape=resolve_name(args.shape),
                                                             mode=args.mode, model_xml=args.model_xml)
         over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points, lr_peak=args.lr_peak,
-                                      time_budget=args.time_budget, deadline=args.deadline).items() if v is not None}
+                                      time_budget=args.time_budget, deadline=args.deadline,
+                                      select_batch=args.select_batch).items() if v is not None}
         if args.train is not None:
             over["train_modules"] = tuple(m.strip() for m in args.train.split(",") if m.strip())
         if args.steps is not None:

@@ -55,6 +55,12 @@ class SimConfig:
     # Selection score of a step: its masked loss + diverged_penalty x the fraction of arms that diverged
     # (the masked loss alone would prefer parameters whose hard arms diverge and drop out of it).
     diverged_penalty: float = 1.0
+    # select_batch > 0: score candidates on one fixed batch of that many arms (its own noise keys and
+    # segments, the same at every candidate) every select_every steps, instead of on each step's own
+    # training batch, whose loss varies more between batches (0.09-0.23 on the H100, session 4) than
+    # between parameters: that selection mostly picked an easy batch.
+    select_batch: int = 0
+    select_every: int = 5
     checkpoint_every: int = 10
     # Evaluation on the arm after training.
     eval_noise: tuple[float, ...] = (0.0, 0.01)
@@ -70,7 +76,9 @@ class SimConfig:
             bad("model", f"valid: {', '.join(MODELS)}")
         if self.mode not in MODES:
             bad("mode", f"valid: {', '.join(MODES)}")
-        for name in ("batch", "points", "checkpoint_every", "eval_repeats"):
+        if not isinstance(self.select_batch, int) or self.select_batch < 0:
+            bad("select_batch", "must be a non-negative integer (0: select on the training batches)")
+        for name in ("batch", "points", "checkpoint_every", "eval_repeats", "select_every"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < (2 if name == "points" else 1):
                 bad(name, "must be a positive integer (points >= 2)")
         if not isinstance(self.steps, int) or self.steps < 0 or self.seed < 0:
