@@ -125,42 +125,46 @@ def arm_loss(trainable, params, wparams, key, start, demo, setup: SimSetup, burn
     return loss, (tr.drawn & jnp.isfinite(loss), tr.unreachable)
 
 
+_ARM_AXES = (None, None, None, 0, 0, 0, None, 0, 0)  # arm_loss's arguments: batched over arms or shared
+
+
+def _masked_mean(losses, valid, unreachable):
+    """Batch loss over the valid arms and its counts: ``(loss, denom, metrics)``."""
+    n_valid = jnp.sum(valid)
+    denom = jnp.maximum(n_valid, 1).astype(losses.dtype)
+    loss = jnp.sum(jnp.where(valid, losses, 0.0)) / denom
+    return loss, denom, dict(loss=loss, valid_arms=n_valid, diverged_arms=valid.shape[0] - n_valid,
+                             unreachable_arms=jnp.sum(valid & unreachable))
+
+
 def loss_fn(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
     """Masked batch loss and gradient: ``(loss, grads, metrics)``; diverged arms contribute exactly 0.
 
     ``params`` holds ``"fixed"`` and ``"norm"`` (its ``"trainable"`` entry is ignored).
     """
-    per_arm = jax.vmap(jax.value_and_grad(arm_loss, has_aux=True), in_axes=(None, None, None, 0, 0, 0, None, 0, 0))
+    per_arm = jax.vmap(jax.value_and_grad(arm_loss, has_aux=True), in_axes=_ARM_AXES)
     (losses, (drawn, unreachable)), grads = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo,
                                                     setup, batch.burn_in, batch.n_burn)
     grad_finite = jnp.stack([jnp.all(jnp.isfinite(g.reshape(g.shape[0], -1)), axis=1)
                              for g in jax.tree.leaves(grads)]).all(0)  # (B,)
     valid = drawn & grad_finite
-    n_valid = jnp.sum(valid)
-    denom = jnp.maximum(n_valid, 1).astype(losses.dtype)
-    loss = jnp.sum(jnp.where(valid, losses, 0.0)) / denom
+    loss, denom, metrics = _masked_mean(losses, valid, unreachable)
 
     def reduce(g):  # (B, ...) -> (...), masked before the sum
         mask = valid.reshape(valid.shape + (1,) * (g.ndim - 1))
         return jnp.sum(jnp.where(mask, g, 0.0), axis=0) / denom.astype(g.dtype)
 
     grads = jax.tree.map(reduce, grads)
-    metrics = dict(loss=loss, valid_arms=n_valid, diverged_arms=valid.shape[0] - n_valid,
-                   unreachable_arms=jnp.sum(valid & unreachable),
-                   grad_norm=optax.global_norm(grads))
-    return loss, grads, metrics
+    return loss, grads, {**metrics, "grad_norm": optax.global_norm(grads)}
 
 
 def batch_loss(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
     """Masked batch loss without gradients: ``(loss, metrics)``, the forward half of :func:`loss_fn`
     (what a fixed validation batch is scored with)."""
-    per_arm = jax.vmap(arm_loss, in_axes=(None, None, None, 0, 0, 0, None, 0, 0))
-    losses, (valid, unreachable) = per_arm(trainable, params, wparams, batch.key, batch.start, batch.demo, setup,
-                                           batch.burn_in, batch.n_burn)
-    n_valid = jnp.sum(valid)
-    loss = jnp.sum(jnp.where(valid, losses, 0.0)) / jnp.maximum(n_valid, 1).astype(losses.dtype)
-    return loss, dict(loss=loss, valid_arms=n_valid, diverged_arms=valid.shape[0] - n_valid,
-                      unreachable_arms=jnp.sum(valid & unreachable))
+    losses, (drawn, unreachable) = jax.vmap(arm_loss, in_axes=_ARM_AXES)(
+        trainable, params, wparams, batch.key, batch.start, batch.demo, setup, batch.burn_in, batch.n_burn)
+    loss, _, metrics = _masked_mean(losses, drawn, unreachable)
+    return loss, metrics
 
 
 def train_step(state: TrainingState, params, wparams, batch: SimBatch, setup: SimSetup):

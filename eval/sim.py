@@ -143,7 +143,7 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
         entry = {"runs": [r for r, _, _ in items], "seeds": [s for _, s, _ in items]}
         for key in items[0][2]:
             fr = np.concatenate([np.asarray(res[key]["frechet"], np.float64) for _, _, res in items])
-            on = np.concatenate([np.asarray(res[key].get("on_board", []), bool) for _, _, res in items])
+            on = np.concatenate([np.asarray(res[key]["on_board"], bool) for _, _, res in items])
             scored = [res[key] for _, _, res in items if res[key]["frechet_mean"] is not None]
             # Per-arm scores in run order (arm i of every run met the same noise keys): paired comparisons.
             entry[key] = dict(sigma=items[0][2][key]["sigma"], frechet=fr.tolist(), on_board=on.tolist(),
@@ -152,10 +152,10 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
                               frechet_seed_means=[res[key]["frechet_mean"] for _, _, res in items],
                               jerk=_stat([r["jerk"] for r in scored]),
                               dtw_velocity=_stat([r["dtw_velocity"] for r in scored]),
-                              frechet_on_board_mean=_stat(fr[on]) if len(on) == len(fr) else None,
+                              frechet_on_board_mean=_stat(fr[on]),
                               arms=int(sum(res[key]["arms"] for _, _, res in items)),
                               diverged_arms=int(sum(res[key]["diverged_arms"] for _, _, res in items)),
-                              unreachable_arms=int(sum(res[key].get("unreachable_arms", 0) for _, _, res in items)))
+                              unreachable_arms=int(sum(res[key]["unreachable_arms"] for _, _, res in items)))
         out[label] = entry
     return out
 

@@ -160,13 +160,14 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
             break
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
         batch = shard_batch(make_batch(data.pos, config.batch, config.points, key, stride), mesh)
-        before = jax.tree.map(jnp.copy, state.trainable) if best_store is not None else None  # state is donated
-        candidate = None  # (loss, score) of the parameters before this step's update
-        if best_store is not None and config.select_batch and i % config.select_every == 0:
+        # The parameters before this step's update are a selection candidate (every step, or every
+        # select_every-th on the validation batch); copied, since the step donates the state.
+        is_candidate = best_store is not None and (not config.select_batch or i % config.select_every == 0)
+        before = jax.tree.map(jnp.copy, state.trainable) if is_candidate else None
+        scored = None  # metrics that score the candidate
+        if is_candidate and config.select_batch:
             _, vm = val_fn(state.trainable, shared, wparams, val_batch, setup=setup)
-            vm = {k: float(v) for k, v in vm.items()}
-            candidate = (vm["loss"], vm["loss"] + config.diverged_penalty * vm["diverged_arms"] / config.select_batch,
-                         vm["valid_arms"])
+            scored = vm = {k: float(v) for k, v in vm.items()}
             tb.add_scalar("select/loss", vm["loss"], i)
             if not progress:
                 print(f"select at step {i}: validation loss {vm['loss']:.4e}, {int(vm['diverged_arms'])} diverged, "
@@ -175,11 +176,13 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
         state, m = step_fn(state, shared, wparams, batch, setup=setup)
         m = {k: float(v) for k, v in m.items()}  # waits for the step
         step_s = time.perf_counter() - ts  # the first one includes compilation
-        if best_store is not None and not config.select_batch:
-            candidate = (m["loss"], m["loss"] + config.diverged_penalty * m["diverged_arms"] / config.batch,
-                         m["valid_arms"])
-        if candidate is not None and candidate[2] > 0 and (best is None or candidate[1] < best.get("score", best["loss"])):
-            best, best_params, best_unsaved = {"step": i, "loss": candidate[0], "score": candidate[1]}, before, True
+        if is_candidate and not config.select_batch:
+            scored = m
+        if scored is not None and scored["valid_arms"] > 0:
+            arms = scored["valid_arms"] + scored["diverged_arms"]
+            score = scored["loss"] + config.diverged_penalty * scored["diverged_arms"] / arms
+            if best is None or score < best.get("score", best["loss"]):
+                best, best_params, best_unsaved = {"step": i, "loss": scored["loss"], "score": score}, before, True
         step_seconds.append(step_s)
         rate = arm_steps / step_s
         if not progress:  # a log line per step (the bar is off in batch jobs)
