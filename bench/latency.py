@@ -1,12 +1,13 @@
 """Whole-drawing latency of every model: one compiled ``lax.scan`` per drawing (21 queries; 42 for FF+Ens).
 
-    python -m bench.latency [--batch 1 1024] [--repeats 50] [--nodes 5000] [--dense] [--quick]
+    python -m bench.latency [--batch 1 1024] [--repeats 50] [--nodes 5000] [--dense] [--unroll 1 all] [--quick]
 
 Prints a table: model x reservoir (Bernoulli / fixed-fan-in ELL, through the SciPy host
-kernel and the pure-JAX gather; ``--dense``: a dense (N, N) matmul reservoir) x batch,
+kernel, the pure-JAX gather and, on the CPU, the native FFI kernel; ``--dense``: a dense (N, N) matmul reservoir) x batch,
 median ms. Untrained weights: latency does not depend on the values. Runs on CPU or GPU
 (JAX 0.10-0.11; the host kernel only where the default device is the CPU).
-``--quick``: batch 1 only, 10 repeats, Bernoulli only, no dense (well under 2 minutes).
+``--unroll``: the drawing's ``lax.scan`` unroll factors to time (``all``: straight-line code, no
+loop; a GPU can then launch the whole drawing as one CUDA graph). ``--quick``: batch 1 only, 10 repeats, Bernoulli only, no dense (well under 2 minutes).
 """
 
 from __future__ import annotations
@@ -54,21 +55,33 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=None)
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--dense", action="store_true", help="also time a dense matmul reservoir (slow on CPU)")
+    p.add_argument("--unroll", nargs="+", default=["1"], help="scan unroll factors to time (ints or 'all')")
     p.add_argument("--quick", action="store_true", help="batch 1, 10 repeats, Bernoulli only")
     args = p.parse_args(argv)
+    try:
+        unrolls = [True if u == "all" else int(u) for u in args.unroll]
+    except ValueError:
+        p.error(f"--unroll takes positive integers or 'all', got {args.unroll}")
+    if any(u is not True and u < 1 for u in unrolls):
+        p.error(f"--unroll takes positive integers or 'all', got {args.unroll}")
     batches = args.batch or ([1] if args.quick else [1, 1024])
     repeats = args.repeats or (10 if args.quick else 50)
     topologies = ["bernoulli"] if args.quick else ["bernoulli", "fixed"]
-    kernels = [reservoir.matvec_backend()] if args.quick else sorted({reservoir.matvec_backend(), "gather"})
+    on_cpu = jax.default_backend() == "cpu"  # the native and SciPy kernels run only there
+    kernels = [reservoir.matvec_backend()] if args.quick else (
+        ["native", "gather", "host"] if on_cpu and reservoir.matvec_backend() == "native"
+        else sorted({reservoir.matvec_backend(), "gather"}))
     norm = Normaliser(jnp.zeros(2), jnp.ones(()))
     rows = []
 
     def time_it(model, label, pol, prm):
-        draw = make_rollout(pol, n_queries(1000, pol.stride), noisy=False)
-        for b in batches:
-            ms = median_ms(draw, prm, jnp.zeros((b, 2)), repeats=repeats)
-            rows.append((model, label, b, n_queries(1000, pol.stride), ms))
-            print(f"{model:7s} {label:22s} batch {b:5d}: {ms:8.2f} ms", flush=True)
+        for unroll in unrolls:
+            draw = make_rollout(pol, n_queries(1000, pol.stride), noisy=False, unroll=unroll)
+            u = "all" if unroll is True else str(unroll)
+            for b in batches:
+                ms = median_ms(draw, prm, jnp.zeros((b, 2)), repeats=repeats)
+                rows.append((model, label, u, b, n_queries(1000, pol.stride), ms))
+                print(f"{model:7s} {label:22s} unroll {u:>3s} batch {b:5d}: {ms:8.2f} ms", flush=True)
 
     for model in ("esl", "esn", "ff", "ff_ens"):
         for topo in (topologies if model in ("esl", "esn") else ["-"]):
@@ -85,9 +98,10 @@ def main(argv=None) -> int:
                     reservoir.set_matvec_backend(old)
             if args.dense and topo == "bernoulli":
                 time_it(model, "dense matmul", *dense_policy(pol, params, graphdef))
-    print(f"\n| model | reservoir (kernel) | batch | queries | ms per drawing ({device_name()}) |\n|---|---|---|---|---|")
+    print(f"\n| model | reservoir (kernel) | unroll | batch | queries | ms per drawing ({device_name()}) |\n"
+          "|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]:.2f} |")
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.2f} |")
     return 0
 
 

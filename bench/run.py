@@ -34,6 +34,7 @@ class Benchmark(NamedTuple):
 BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("metrics", ("--oracle-pairs", "5"), (), ("similaritymeasures",)),
     Benchmark("latency", ("--quick",), ()),
+    Benchmark("train_step", ("--quick",), ()),
     Benchmark("latency_multi", ("--quick",), ()),
     Benchmark("esn_reservoirpy", ("--quick",), (), ("reservoirpy",)),
     Benchmark("sim", ("--quick",), ()),

@@ -1,12 +1,14 @@
 """Benchmark: one end-to-end gradient step (MJX + IK + 5000-node ESL) over a whole drawing.
 
     python -m bench.sim_grad [--batch 64] [--points 1000] [--steps 3] [--model-xml PATH] [--remat both|on|off]
+                             [--unroll]
 
 Times ``jit(train_step)`` of :mod:`esl_mjx.sim_training` (compile reported apart) with
 and without ``jax.checkpoint`` per policy query, and reports peak device memory from
 ``jax.devices()[0].memory_stats()`` (``n/a`` on CPU, which has none). The peak is the
 process high-water mark, so the ``on`` (smaller) configuration runs first. Goal on one
-H100: <= 2 s per step and <= 40 GB at batch 64, 1000 points. Prints a Markdown table.
+H100: <= 2 s per step and <= 40 GB at batch 64, 1000 points. ``--unroll``: the writer's IK iterations
+and physics substeps as straight-line code (``WriterConfig.unroll``). Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ def _main(argv=None) -> None:
     p.add_argument("--n-nodes", type=int, default=None, help="reservoir size (default: the paper's 5000)")
     p.add_argument("--remat", choices=("both", "on", "off"), default="both")
     p.add_argument("--model-xml", default=None)
+    p.add_argument("--unroll", action="store_true", help="unroll the IK iterations and substeps of a control step")
     args = p.parse_args(argv)
     from esl_mjx.errors import InvalidConfigError
     from train.sim_configs import build_writer
@@ -96,7 +99,7 @@ def _main(argv=None) -> None:
         if v is not None and v < lo:
             raise InvalidConfigError(f"{flag} must be >= {lo}, got {v}")
 
-    writer = build_writer(args.model_xml)
+    writer = build_writer(args.model_xml, unroll=args.unroll)
     rows = []
     for remat in {"both": (True, False), "on": (True,), "off": (False,)}[args.remat]:
         try:
@@ -106,6 +109,9 @@ def _main(argv=None) -> None:
             rows.append(dict(remat=remat, batch=args.batch, points=args.points, compile_s=float("nan"),
                              step_s=float("nan"), arm_steps_per_s=float("nan"), peak_gb=f"failed: {type(e).__name__}",
                              loss=float("nan"), device="?", n_devices=0))
+    import os
+    flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "command_buffer" in f) or "default"
+    print(f"unroll {args.unroll}; XLA command buffers: {flags}")
     print("| jax.checkpoint | batch | points | compile s | s / step | arm-steps/s | peak GB | device |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:

@@ -23,6 +23,7 @@ __all__ = [
     "CheckpointMissingError",
     "WorkdirError",
     "BatchShardingError",
+    "NativeKernelUnavailableError",
 ]
 
 
@@ -93,3 +94,7 @@ class WorkdirError(EslMjxError, OSError):
 
 class BatchShardingError(EslMjxError, ValueError):
     """A batch that cannot be split evenly over the devices of a data-parallel mesh."""
+
+
+class NativeKernelUnavailableError(EslMjxError, RuntimeError):
+    """The native CPU matvec (``ESL_MATVEC=native``) could not be compiled or loaded here."""

@@ -168,9 +168,9 @@ def ik_step(
 
 def solve(
     m: mjx.Model, d: mjx.Data, q0: jax.Array, target: jax.Array, problem: IKProblem,
-    config: IKConfig, iterations: int,
+    config: IKConfig, iterations: int, unroll: bool = False,
 ) -> tuple[jax.Array, jax.Array]:
-    """``iterations`` IK steps from ``q0`` (``lax.scan``: reverse-differentiable).
+    """``iterations`` IK steps from ``q0`` (``lax.scan``: reverse-differentiable; ``unroll``: no loop).
 
     Returns the final joint positions (nv,) and the pen-tip error norm there (scalar).
     """
@@ -179,6 +179,6 @@ def solve(
         q, _err = ik_step(m, d, q, target, problem, config)
         return q, None
 
-    q, _ = jax.lax.scan(body, q0, None, length=iterations)
+    q, _ = jax.lax.scan(body, q0, None, length=iterations, unroll=unroll)
     pos, _, _ = site_pose(m, d, q, problem)
     return q, jnp.linalg.norm(target - pos)

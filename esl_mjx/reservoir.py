@@ -17,13 +17,16 @@ union of ``k = round(p N)`` random permutation matrices, so every row and every 
 holds ``k`` entries (minus the rare repeats) - the same density with no padding in either
 layout, about 1.6x less work per step forward and backward.
 
-Two implementations of the same product, chosen at trace time by :func:`set_matvec_backend`
-(or ``ESL_MATVEC=gather|host|auto``): ``"gather"`` is the pure-JAX gather above (any device,
-``jax.export``-able); ``"host"`` runs SciPy's CSR kernel (padding dropped) through ``jax.pure_callback`` on
-matrices registered by :func:`register_host` (every :func:`ell_from_csr` result is) (jit-able, vmap-able, differentiable through the same custom VJP with
-the transpose). XLA:CPU gathers are slow (~4x slower than SciPy for a batch-7 training step,
-see docs/results.md), so ``"auto"`` (the default) uses ``"host"`` on CPU and ``"gather"`` elsewhere,
-and ``"gather"`` for a single state (batch 1) everywhere, where the callback's per-call cost dominates.
+Three implementations of the same product, chosen at trace time by :func:`set_matvec_backend`
+(or ``ESL_MATVEC=auto|gather|native|host``): ``"gather"`` is the pure-JAX gather above (any
+device, ``jax.export``-able); ``"native"`` is a C++ kernel behind an XLA FFI custom call
+(:mod:`esl_mjx.ell_kernel`, CPU only, compiled on first use); ``"host"`` runs SciPy's CSR
+kernel (padding dropped) through ``jax.pure_callback`` on matrices registered by
+:func:`register_host` (every :func:`ell_from_csr` result is). All are jit-able, vmap-able and
+differentiable through the same custom VJP with the transpose. XLA:CPU's gather sums each row
+as one chain of dependent adds and SciPy pays a Python callback per step, so ``"auto"`` (the
+default) uses ``"native"`` on the CPU (10-14x the gather for batches, docs/benchmarks.md),
+``"host"`` (``"gather"`` for one state) where no C++ compiler works, and ``"gather"`` elsewhere.
 
 Spectral radius ``S >= 1`` is allowed with an :class:`EchoStatePropertyWarning` (the
 echo-state diagnostic needs such reservoirs); ``S <= 0`` is refused.
@@ -43,6 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from esl_mjx import ell_kernel
 from esl_mjx.errors import InvalidConfigError
 
 __all__ = [
@@ -62,14 +66,14 @@ __all__ = [
     "matvec_backend",
 ]
 
-_BACKENDS = ("auto", "gather", "host")
+_BACKENDS = ("auto", "gather", "native", "host")
 _backend = os.environ.get("ESL_MATVEC", "auto")
 if _backend not in _BACKENDS:
     raise InvalidConfigError(f"ESL_MATVEC={_backend!r}: must be one of {', '.join(_BACKENDS)}")
 
 
 def set_matvec_backend(name: str) -> str:
-    """Selects ``"auto"``, ``"gather"`` or ``"host"`` for later traces; returns the previous one."""
+    """Selects ``"auto"``, ``"gather"``, ``"native"`` or ``"host"`` for later traces; returns the previous one."""
     global _backend
     if name not in _BACKENDS:
         raise InvalidConfigError(f"matvec backend must be one of {', '.join(_BACKENDS)}, got {name!r}")
@@ -78,10 +82,12 @@ def set_matvec_backend(name: str) -> str:
 
 
 def matvec_backend() -> str:
-    """The implementation a trace made now would use: ``"gather"`` or ``"host"``."""
+    """The implementation a trace made now would use: ``"gather"``, ``"native"`` or ``"host"``."""
     if _backend != "auto":
         return _backend
-    return "host" if jax.default_backend() == "cpu" else "gather"
+    if jax.default_backend() != "cpu":
+        return "gather"
+    return "native" if ell_kernel.available() else "host"
 
 
 class EchoStatePropertyWarning(UserWarning):
@@ -283,11 +289,15 @@ def _host_matvec(x, idx, val):
 
 def _matvec(x, idx, val):
     backend = matvec_backend()
-    if _backend == "auto" and math.prod(x.shape[:-1]) == 1:
+    if x.dtype != jnp.float32:  # the kernels are float32 (x64 mode: the gather)
+        return _gather_matvec(x, idx, val)
+    if backend == "native":
+        return ell_kernel.ell_matvec_native(x, idx, val)
+    if backend == "host" and _backend == "auto" and math.prod(x.shape[:-1]) == 1:
         # one state (a batch-1 drawing): the callback's fixed cost per call outweighs SciPy's speed
         # (CPU, unloaded: ESL drawing 18.5 ms host vs 12.4 ms gather, docs/results.md "Speed")
         backend = "gather"
-    if backend == "host" and x.dtype == jnp.float32:
+    if backend == "host":
         return _host_matvec(x, idx, val)
     return _gather_matvec(x, idx, val)
 
@@ -296,7 +306,7 @@ def _matvec(x, idx, val):
 def ell_matvec(x: jax.Array, w: Ell) -> jax.Array:
     """``W x`` for x (..., N); the VJP w.r.t. ``x`` is ``W^T g`` by the same kernel.
 
-    ``w`` is fixed: its cotangent is zero by design. The kernel (JAX gather or SciPy on
+    ``w`` is fixed: its cotangent is zero by design. The kernel (JAX gather, native, or SciPy on
     the host) is chosen at trace time, see :func:`set_matvec_backend`.
     """
     return _matvec(x, w.indices, w.values)

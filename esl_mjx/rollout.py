@@ -30,8 +30,12 @@ def n_queries(demo_len: int, stride: int) -> int:
 
 
 def rollout(policy: Policy, params: Params, start: jax.Array, queries: int,
-            key: jax.Array | None = None, noise_scale: jax.Array | float = 0.0) -> jax.Array:
-    """Draws from ``start`` (..., 2): returns (..., 1 + queries * stride, 2) in dataset units."""
+            key: jax.Array | None = None, noise_scale: jax.Array | float = 0.0, unroll: int | bool = 1) -> jax.Array:
+    """Draws from ``start`` (..., 2): returns (..., 1 + queries * stride, 2) in dataset units.
+
+    ``unroll`` is ``lax.scan``'s: ``True`` compiles the queries as straight-line code (no loop),
+    which a GPU can launch as one CUDA graph (docs/benchmarks.md, latency).
+    """
     batch = start.shape[:-1]
     keys = jax.random.split(key, queries) if key is not None else None  # None: no noise at all
 
@@ -42,13 +46,15 @@ def rollout(policy: Policy, params: Params, start: jax.Array, queries: int,
         drawn = chunk[..., : policy.stride, :]  # (..., stride, 2)
         return (carry, drawn[..., -1, :]), drawn
 
-    _, drawn = jax.lax.scan(step, (policy.init_carry(params, batch), start), keys, length=queries)  # (Q, ..., stride, 2)
+    _, drawn = jax.lax.scan(step, (policy.init_carry(params, batch), start), keys, length=queries,
+                               unroll=unroll)  # (Q, ..., stride, 2)
     drawn = jnp.moveaxis(drawn, 0, -3).reshape(*batch, queries * policy.stride, start.shape[-1])
     return jnp.concatenate([start[..., None, :], drawn], axis=-2)
 
 
-def make_rollout(policy: Policy, queries: int, noisy: bool = True) -> Callable:
+def make_rollout(policy: Policy, queries: int, noisy: bool = True, unroll: int | bool = 1) -> Callable:
     """Jitted ``(params, start, key, noise_scale) -> drawing`` (``noisy=False``: ``(params, start)``)."""
     if not noisy:
-        return jax.jit(lambda params, start: rollout(policy, params, start, queries))
-    return jax.jit(lambda params, start, key, noise_scale: rollout(policy, params, start, queries, key, noise_scale))
+        return jax.jit(lambda params, start: rollout(policy, params, start, queries, unroll=unroll))
+    return jax.jit(lambda params, start, key, noise_scale: rollout(policy, params, start, queries, key, noise_scale,
+                                                                   unroll))

@@ -51,6 +51,9 @@ class WriterConfig:
     ctrl_noise: float = 0.0  # rad
     contacts: bool = False  # pen/board contact (off: differentiable configuration)
     unreachable_tol: float = 0.005  # m, IK residual that flags a target unreachable
+    # Unroll the IK iterations and physics substeps of a control step into straight-line code:
+    # the same numbers, no inner loops (a GPU launches fewer, longer runs of kernels).
+    unroll: bool = False
 
     @property
     def substeps(self) -> int:
@@ -172,11 +175,11 @@ class Writer:
         safe_wp = jnp.where(finite, waypoint, 0.0)
         target = jnp.where(finite, c.mapping.to_board(safe_wp), state.target)  # (3,)
         on_board = c.mapping.contains(safe_wp) | ~finite
-        q_ref, err = ik.solve(m, state.data, state.q_ref, target, params.problem, c.ik, c.ik_iterations)
+        q_ref, err = ik.solve(m, state.data, state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
         rng, key = jax.random.split(state.rng)
         qpos, ctrl = perturb(params.noise, key, state.data.qpos, q_ref)
         d = state.data.replace(qpos=qpos, ctrl=ctrl)
-        d, _ = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), d, None, length=c.substeps)
+        d, _ = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
         d = mjx.kinematics(m, d)  # site positions of the final qpos
         pen, height = self._pen(d)
         unreachable = (err > c.unreachable_tol) | ~on_board

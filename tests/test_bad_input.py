@@ -66,6 +66,8 @@ CASES = [
     ("bench-sim", "bench.sim", ["--batches", "0,x"], "0,x", False),
     ("bench-sim-noise", "bench.sim", ["--noise", "nan", "--quick"], "nan", False),
     ("bench-sim-grad", "bench.sim_grad", ["--batch", "0"], "batch", False),
+    ("bench-train-step", "bench.train_step", ["--steps", "0"], "0", False),
+    ("bench-latency-unroll", "bench.latency", ["--unroll", "0"], "0", True),
     ("bench-metrics", "bench.metrics", ["--repeats", "-1"], "-1", False),
     ("bench-run", "bench.run", ["--only", "bogus"], "bogus", False),
     ("bench-reliability", "bench.reliability", ["--kills", "0"], "0", True),
@@ -76,7 +78,7 @@ XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its che
 # More cases of the same checks, run with ``-m slow`` (the default suite keeps one or two per CLI).
 SLOW = {"lasa-steps", "multi-steps", "sim-model", "sim-shape", "sim-batch", "story-shape", "story-nodes",
         "evalsim-noise", "replay-noise-on", "replay-demo", "render-width", "policy-noise", "bench-sim-noise",
-        "bench-metrics", "lasa-other-run"}
+        "bench-metrics", "lasa-other-run", "bench-latency-unroll"}
 
 
 def _selected(config) -> list:

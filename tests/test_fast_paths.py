@@ -1,4 +1,4 @@
-"""Host (SciPy) matvec vs the JAX gather, the teacher-forced fast loss, windows options, ridge path, grid."""
+"""Native (C++ FFI) and host (SciPy) matvecs vs the JAX gather, the teacher-forced fast loss, windows options, ridge path, grid."""
 import dataclasses
 
 import jax
@@ -8,9 +8,10 @@ import pytest
 from flax import nnx
 
 from esl_mjx import reservoir as R
-from esl_mjx.errors import InvalidConfigError, InvalidCurveError
+from esl_mjx.errors import InvalidConfigError, InvalidCurveError, NativeKernelUnavailableError
 from esl_mjx.esn import ridge
 from esl_mjx.policy import init_policy
+from esl_mjx.reservoir import Ell
 from esl_mjx.run_config import RunConfig
 from esl_mjx.training import loss_fn, teacher_forced_outputs
 from esl_mjx.windows import Normaliser, make_windows
@@ -23,21 +24,27 @@ def gather_then_host():
     R.set_matvec_backend(old)
 
 
+@pytest.mark.parametrize("kernel", ["host", "native"])
 @pytest.mark.parametrize("topology", ["bernoulli", "fixed"])
-def test_host_matvec_equals_gather_with_grad_and_vmap(topology, gather_then_host):
+def test_cpu_matvecs_equal_gather_with_grad_and_vmap(topology, kernel, gather_then_host):
     res = R.build_reservoir(3, n=300, p=0.05, topology=topology)
     x = jax.random.normal(jax.random.key(0), (4, 3, 300))
-    w2 = jax.tree.map(lambda a: jnp.stack([a, a]), res.w)
+    other = R.build_reservoir(4, n=300, p=0.05, topology=topology).w
+    pad = lambda a, k: jnp.pad(a, ((0, 0), (0, k - a.shape[1])))  # same width to stack: two matrices under vmap
+    w2 = jax.tree.map(lambda a, b: jnp.stack([pad(a, max(a.shape[1], b.shape[1])), pad(b, max(a.shape[1], b.shape[1]))]),
+                      res.w, other)
+    R.register_host(Ell(*(a[1] for a in w2)))
     f = lambda x, w: jnp.sum(jnp.sin(R.ell_matvec(x, w)))
     outs = {}
-    for b in ("gather", "host"):
+    for b in ("gather", kernel):
         R.set_matvec_backend(b)
         outs[b] = (jax.jit(R.ell_matvec)(x, res.w), jax.jit(jax.grad(f))(x, res.w),
                    jax.vmap(R.ell_matvec, in_axes=(0, None))(x, res.w),
                    jax.vmap(R.ell_matvec, in_axes=(None, 0))(x, w2), jax.vmap(R.ell_matvec)(x[:2], w2))
     dense = np.asarray(R.ell_to_dense(res.w))
-    np.testing.assert_allclose(outs["host"][0], np.asarray(x) @ dense.T, atol=1e-5)
-    for a, b in zip(outs["gather"], outs["host"]):
+    np.testing.assert_allclose(outs[kernel][0], np.asarray(x) @ dense.T, atol=1e-5)
+    np.testing.assert_allclose(outs[kernel][1], np.cos(np.asarray(x) @ dense.T) @ dense, atol=1e-5)  # W^T g
+    for a, b in zip(outs["gather"], outs[kernel]):
         assert a.shape == b.shape
         np.testing.assert_allclose(a, b, atol=1e-5)
 
@@ -54,18 +61,49 @@ def test_host_matvec_unregistered_matrix_errors(gather_then_host):
         R.set_matvec_backend("cuda")
 
 
-def test_auto_backend_uses_gather_for_a_single_state(gather_then_host):
-    # "auto" on the CPU: SciPy through pure_callback for a batch, the JAX gather for one state
-    # (batch 1), where the callback's per-call cost dominates; both compute the same product.
+def test_auto_backend_is_native_on_the_cpu(gather_then_host):
     res = R.build_reservoir(5, n=200, p=0.05)
     R.set_matvec_backend("auto")
-    one = jax.make_jaxpr(R.ell_matvec)(jnp.ones((1, 200)), res.w)
-    many = jax.make_jaxpr(R.ell_matvec)(jnp.ones((7, 200)), res.w)
-    assert "pure_callback" not in str(one) and "gather" in str(one)
-    if jax.default_backend() == "cpu":
-        assert "pure_callback" in str(many)
+    for batch in (1, 7):
+        jaxpr = str(jax.make_jaxpr(R.ell_matvec)(jnp.ones((batch, 200)), res.w))
+        if jax.default_backend() == "cpu":
+            assert "ffi_call" in jaxpr and "gather" not in jaxpr
+        else:
+            assert "gather" in jaxpr
     x = jax.random.normal(jax.random.key(1), (7, 200))
     np.testing.assert_allclose(R.ell_matvec(x[:1], res.w), R.ell_matvec(x, res.w)[:1], atol=1e-5)
+
+
+def test_native_kernel_batches_of_any_size_match_dense(gather_then_host):
+    # One state, a partial block of 16, several blocks split over the threads; k not a multiple of 4.
+    res = R.build_reservoir(6, n=257, p=0.03)
+    assert res.w.indices.shape[1] % 4 != 0 or res.w.t_indices.shape[1] % 4 != 0
+    dense = np.asarray(R.ell_to_dense(res.w))
+    R.set_matvec_backend("native")
+    for shape in ((257,), (1, 257), (5, 257), (16, 257), (2, 37, 257), (100, 257)):
+        x = jax.random.normal(jax.random.key(shape[0]), shape)
+        np.testing.assert_allclose(R.ell_matvec(x, res.w), np.asarray(x) @ dense.T, atol=1e-5)
+
+
+def test_auto_backend_without_a_compiler_falls_back_to_scipy(tmp_path, monkeypatch, gather_then_host):
+    # No C++ compiler and no cached library: one warning, then SciPy for a batch and the gather
+    # for one state; asking for "native" by name is a typed error naming the compiler's failure.
+    from esl_mjx import ell_kernel
+    monkeypatch.setattr(ell_kernel, "_state", {})
+    monkeypatch.setenv("ESL_MJX_CACHE", str(tmp_path))
+    monkeypatch.setenv("CXX", "/bin/false")
+    res = R.build_reservoir(5, n=203, p=0.05)  # shapes no earlier test traced (JAX caches traces)
+    R.set_matvec_backend("auto")
+    with pytest.warns(ell_kernel.NativeKernelWarning, match="/bin/false"):
+        assert not ell_kernel.available()
+    if jax.default_backend() == "cpu":
+        assert R.matvec_backend() == "host"
+        assert "pure_callback" in str(jax.make_jaxpr(R.ell_matvec)(jnp.ones((7, 203)), res.w))
+    assert "gather" in str(jax.make_jaxpr(R.ell_matvec)(jnp.ones((1, 203)), res.w))
+    R.set_matvec_backend("native")
+    with pytest.raises(NativeKernelUnavailableError, match="/bin/false"):
+        R.ell_matvec(jnp.ones(203), res.w)
+    assert list(tmp_path.iterdir()) == []  # nothing half-written in the cache
 
 
 @pytest.mark.parametrize("model", ["esl", "ff", "esn"])

@@ -133,6 +133,8 @@ def test_rollout_scan_matches_python_loop(model):
         pos = chunk[:, pol.stride - 1]
     np.testing.assert_allclose(out, jnp.concatenate(ref, 1), atol=1e-5)
     assert out.shape == (2, 1 + 4 * pol.stride, 2)
+    flat = rollout(pol, params, start, 4, unroll=True)  # straight-line code: the same drawing
+    np.testing.assert_allclose(flat, out, atol=1e-5)
 
 
 def test_jitted_drawing_does_not_recompile():

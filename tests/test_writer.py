@@ -115,6 +115,22 @@ def test_ctrl_noise_perturbs_independently(env, demos):
         env.params(qpos_noise=-0.1)
 
 
+def test_unrolled_control_step_equals_the_looped_one(env, demos):
+    # WriterConfig.unroll writes the IK iterations and substeps as straight-line code: same numbers.
+    flat = writer.get_writer(writer.default_config(unroll=True))
+    wps = jnp.asarray(demos[:1, :30])
+    keys = jax.random.split(jax.random.key(2), 1)
+    looped, unrolled = (w.replay(w.params(qpos_noise=0.01), keys, wps) for w in (env, flat))
+    def loops(w):  # while loops in one lowered control step
+        s0 = w.reset(w.params(), keys[0], wps[0, 0])
+        return jax.jit(w.step).lower(w.params(), s0, wps[0, 1]).as_text().count("stablehlo.while")
+
+    assert loops(flat) < loops(env), (loops(flat), loops(env))
+    np.testing.assert_allclose(unrolled.qpos, looped.qpos, atol=1e-6)
+    np.testing.assert_allclose(unrolled.pen, looped.pen, rtol=1e-5)  # float32 rounding of ~40-unit values
+    assert np.abs(np.asarray(looped.pen[0, -1] - looped.pen[0, 0])).max() > 1.0  # it drew something
+
+
 def test_invalid_config():
     with pytest.raises(InvalidConfigError, match="multiple"):
         writer.default_config(ctrl_dt=0.003)

@@ -1,0 +1,99 @@
+"""One ESL training step on LASA (BPTT, AdamW), per reservoir matvec kernel, side by side.
+
+    python -m bench.train_step [--shape Sshape] [--feedback teacher rollout] [--steps 10] [--quick]
+
+The step of ``train.lasa`` (:func:`esl_mjx.training.make_train_step`, jitted): all 7 demos of
+the shape, 21 windows each, the paper's 5000-node reservoir; the forward product ``W x`` and
+the backward ``W^T g`` both go through the kernel named in the row (``native``: the C++ FFI
+kernel, ``host``: SciPy through ``pure_callback``, ``gather``: pure JAX). ``teacher`` is the
+paper's teacher forcing; ``rollout`` feeds the model its own predictions (the gradient through
+the whole drawing). Compile timed apart; median of ``--steps`` steps. Prints a table with each
+kernel's ratio to the first one (native).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import time
+
+import esl_mjx  # noqa: F401  (XLA CPU flag)
+import jax
+import jax.numpy as jnp
+
+from esl_mjx import lasa, reservoir
+from esl_mjx.evaluation import device_name
+from esl_mjx.policy import init_policy
+from esl_mjx.training import init_train_state, make_train_step
+from esl_mjx.windows import fit_normaliser, normalise
+from train.configs import get_config
+
+__all__ = ["time_step", "main"]
+
+
+def time_step(cfg, kernel: str, steps: int) -> dict:
+    """Compile seconds and median seconds per step of ``cfg``'s train step with ``kernel``."""
+    old = reservoir.set_matvec_backend(kernel)
+    try:
+        data = lasa.load(cfg.shape)
+        norm = fit_normaliser(data.pos)
+        win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+        _, params, graphdef = init_policy(cfg, norm)
+        state = init_train_state(cfg, params["trainable"])
+        step = jax.jit(make_train_step(graphdef, cfg))
+        t0 = time.perf_counter()
+        compiled = step.lower(state, params["fixed"], win.inputs, win.targets).compile()
+        compile_s = time.perf_counter() - t0
+        times = []
+        for _ in range(steps + 1):  # the first call allocates: not timed
+            t0 = time.perf_counter()
+            state, m = compiled(state, params["fixed"], win.inputs, win.targets)
+            jax.block_until_ready(m["loss"])
+            times.append(time.perf_counter() - t0)
+        return dict(compile_s=compile_s, step_s=statistics.median(times[1:]), loss=float(m["loss"]),
+                    batch=tuple(win.inputs.shape[:2]))
+    finally:
+        reservoir.set_matvec_backend(old)
+
+
+def main(argv=None) -> int:
+    from eval.cli import run_cli
+
+    return run_cli(_main, argv)
+
+
+def _main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m bench.train_step", description=__doc__.splitlines()[0])
+    p.add_argument("--shape", default="Sshape")
+    p.add_argument("--feedback", nargs="+", default=["teacher", "rollout"], choices=("teacher", "closed", "rollout"))
+    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--kernels", nargs="+", default=None, help="default: native host gather on CPU, gather elsewhere")
+    p.add_argument("--quick", action="store_true", help="teacher forcing only, 3 steps")
+    args = p.parse_args(argv)
+    from esl_mjx.errors import InvalidConfigError
+
+    if args.steps < 1:
+        raise InvalidConfigError(f"--steps must be >= 1, got {args.steps}")
+    on_cpu = jax.default_backend() == "cpu"
+    kernels = args.kernels or (["native", "host", "gather"] if on_cpu else ["gather"])
+    feedbacks = ["teacher"] if args.quick else args.feedback
+    steps = 3 if args.quick else args.steps
+    rows = []
+    for fb in feedbacks:
+        base = dataclasses.replace(get_config("esl", lasa.load(args.shape).name, 0), feedback=fb,
+                                   window_stride=48, n_windows=21)
+        for kernel in kernels:
+            r = time_step(base, kernel, steps)
+            rows.append((fb, kernel, r))
+            print(f"{fb:8s} {kernel:7s} compile {r['compile_s']:6.1f} s  step {1e3 * r['step_s']:9.1f} ms", flush=True)
+    print(f"\n| feedback | kernel | demos x windows | compile s | ms / step ({device_name()}) | x {kernels[0]} |\n"
+          "|---|---|---|---|---|---|")
+    for fb, kernel, r in rows:
+        ref = next((q for f, k, q in rows if f == fb and k == kernels[0]), r)
+        print(f"| {fb} | {kernel} | {r['batch'][0]} x {r['batch'][1]} | {r['compile_s']:.1f} | "
+              f"{1e3 * r['step_s']:.1f} | {r['step_s'] / ref['step_s']:.2f} |")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

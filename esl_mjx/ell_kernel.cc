@@ -1,0 +1,127 @@
+// The reservoir's ELL matvec as an XLA FFI custom call for the CPU (built by ell_kernel.py).
+//
+//   out[g, m, i] = sum_j val[g, i, j] * x[g, m, idx[g, i, j]]
+//
+// x (*G, *M, N) float32, idx/val (*G, N, k): the matrix's leading group axes G come from
+// vmap (size 1 where unbatched), M are the state's own batch axes. XLA:CPU's gather costs
+// ~0.7 ns per element with its per-element index arithmetic; here one state is a plain
+// SIMD-gathered loop, and a batch gathers 16 states at once from a transposed (N, 16) block,
+// so every stored entry is one contiguous 64-byte load and one FMA per 16 states.
+
+#include <algorithm>
+#include <cstdint>
+#include <thread>
+#include <vector>
+
+#include "xla/ffi/api/ffi.h"
+
+namespace ffi = xla::ffi;
+
+namespace {
+
+constexpr int64_t kBlock = 16;  // states per transposed block (one AVX-512 register of floats)
+
+// Sixteen floats: one AVX-512 register, or two AVX / four SSE registers where that is the CPU.
+typedef float Float16 __attribute__((vector_size(64)));
+
+// One state: out (N) = W x. The row sum is a SIMD reduction (vector gathers, several partial
+// sums): summed in order it is one chain of dependent adds, ~4 cycles per stored entry.
+void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, int64_t k, float* out) {
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t* ri = idx + i * k;
+    const float* rv = val + i * k;
+    float s = 0.f;
+#pragma omp simd reduction(+ : s)
+    for (int64_t j = 0; j < k; ++j) s += rv[j] * x[ri[j]];
+    out[i] = s;
+  }
+}
+
+// States [b0, b1) of x (M, N) -> out (M, N), kBlock at a time: the block is transposed to
+// (N, kBlock), so a stored entry (i, c) adds val * xt[c] (one load, one FMA for all states);
+// four partial sums per row hide the FMA latency.
+void MatvecRows(const float* x, const int32_t* idx, const float* val, int64_t n, int64_t k, int64_t b0,
+                int64_t b1, float* out) {
+  std::vector<Float16> xt(static_cast<size_t>(n));
+  const int64_t k4 = k - k % 4;
+  for (int64_t b = b0; b < b1; b += kBlock) {
+    const int64_t w = std::min(kBlock, b1 - b);
+    for (int64_t c = 0; c < n; ++c) {
+      Float16 col = {};
+      for (int64_t r = 0; r < w; ++r) col[r] = x[(b + r) * n + c];
+      xt[c] = col;
+    }
+    for (int64_t i = 0; i < n; ++i) {
+      const int32_t* ri = idx + i * k;
+      const float* rv = val + i * k;
+      Float16 a0 = {}, a1 = {}, a2 = {}, a3 = {};
+      for (int64_t j = 0; j < k4; j += 4) {
+        a0 += rv[j] * xt[ri[j]];
+        a1 += rv[j + 1] * xt[ri[j + 1]];
+        a2 += rv[j + 2] * xt[ri[j + 2]];
+        a3 += rv[j + 3] * xt[ri[j + 3]];
+      }
+      for (int64_t j = k4; j < k; ++j) a0 += rv[j] * xt[ri[j]];
+      const Float16 acc = (a0 + a1) + (a2 + a3);
+      for (int64_t r = 0; r < w; ++r) out[(b + r) * n + i] = acc[r];
+    }
+  }
+}
+
+// x (M, N) -> out (M, N) for one matrix; large batches split over the cores.
+void Matvec(const float* x, const int32_t* idx, const float* val, int64_t m, int64_t n, int64_t k,
+            float* out) {
+  if (m == 1) return MatvecOne(x, idx, val, n, k, out);
+  const int64_t blocks = (m + kBlock - 1) / kBlock;
+  const int64_t threads = std::min<int64_t>(blocks / 2, std::max(1u, std::thread::hardware_concurrency()));
+  if (threads <= 1) return MatvecRows(x, idx, val, n, k, 0, m, out);
+  std::vector<std::thread> pool;
+  for (int64_t t = 0; t < threads; ++t) {
+    const int64_t b0 = std::min(m, (blocks * t / threads) * kBlock);
+    const int64_t b1 = std::min(m, (blocks * (t + 1) / threads) * kBlock);
+    pool.emplace_back(MatvecRows, x, idx, val, n, k, b0, b1, out);
+  }
+  for (auto& th : pool) th.join();
+}
+
+int64_t Prod(ffi::Span<const int64_t> d, size_t from, size_t to) {
+  int64_t p = 1;
+  for (size_t a = from; a < to; ++a) p *= d[a];
+  return p;
+}
+
+ffi::Error EllMatvecImpl(ffi::Buffer<ffi::F32> x, ffi::Buffer<ffi::S32> idx, ffi::Buffer<ffi::F32> val,
+                         ffi::ResultBuffer<ffi::F32> out) {
+  const auto xd = x.dimensions(), id = idx.dimensions(), od = out->dimensions();
+  if (id.size() < 2 || id.size() != val.dimensions().size() || xd.size() != od.size() ||
+      xd.size() < id.size() - 1) {
+    return ffi::Error::InvalidArgument("ell_matvec: x (*G, *M, N), idx/val (*G, N, k) expected");
+  }
+  const size_t groups = id.size() - 2;
+  const int64_t n = id[groups], k = id[groups + 1];
+  if (xd.back() != n || od.back() != n) {
+    return ffi::Error::InvalidArgument("ell_matvec: state size differs from the matrix's N");
+  }
+  for (size_t a = 0; a < id.size(); ++a) {
+    if (val.dimensions()[a] != id[a]) return ffi::Error::InvalidArgument("ell_matvec: idx and val shapes differ");
+  }
+  const int64_t go = Prod(od, 0, groups), gx = Prod(xd, 0, groups), gi = Prod(id, 0, groups);
+  const int64_t m = Prod(od, groups, od.size() - 1);
+  if ((gx != 1 && gx != go) || (gi != 1 && gi != go) || Prod(xd, groups, xd.size() - 1) != m) {
+    return ffi::Error::InvalidArgument("ell_matvec: group axes of x, idx and out do not broadcast");
+  }
+  for (int64_t g = 0; g < go; ++g) {
+    Matvec(x.typed_data() + (gx == 1 ? 0 : g * m * n), idx.typed_data() + (gi == 1 ? 0 : g * n * k),
+           val.typed_data() + (gi == 1 ? 0 : g * n * k), m, n, k, out->typed_data() + g * m * n);
+  }
+  return ffi::Error::Success();
+}
+
+}  // namespace
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(EslEllMatvec, EllMatvecImpl,
+                              ffi::Ffi::Bind()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::S32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Ret<ffi::Buffer<ffi::F32>>());
