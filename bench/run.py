@@ -33,6 +33,7 @@ class Benchmark(NamedTuple):
 
 BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("metrics", ("--oracle-pairs", "5"), (), ("similaritymeasures",)),
+    Benchmark("matvec", ("--quick",), ()),
     Benchmark("latency", ("--quick",), ()),
     Benchmark("train_step", ("--quick",), ()),
     Benchmark("latency_multi", ("--quick",), ()),
