@@ -36,7 +36,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("matvec", ("--quick",), ()),
     Benchmark("latency", ("--quick",), ()),
     Benchmark("train_step", ("--quick",), ()),
-    Benchmark("latency_multi", ("--quick",), ()),
+    Benchmark("latency_multi", ("--repeats", "5"), ()),
     Benchmark("esn_reservoirpy", ("--quick",), (), ("reservoirpy",)),
     Benchmark("sim", ("--quick",), ()),
     Benchmark("sim_grad", ("--quick",), ()),

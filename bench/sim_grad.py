@@ -1,14 +1,16 @@
 """Benchmark: one end-to-end gradient step (MJX + IK + 5000-node ESL) over a whole drawing.
 
     python -m bench.sim_grad [--batch 64] [--points 1000] [--steps 3] [--model-xml PATH] [--remat both|on|off]
-                             [--unroll]
+                             [--unroll] [--quick]
 
 Times ``jit(train_step)`` of :mod:`esl_mjx.sim_training` (compile reported apart) with
 and without ``jax.checkpoint`` per policy query, and reports peak device memory from
 ``jax.devices()[0].memory_stats()`` (``n/a`` on CPU, which has none). The peak is the
 process high-water mark, so the ``on`` (smaller) configuration runs first. Goal on one
-H100: <= 2 s per step and <= 40 GB at batch 64, 1000 points. ``--unroll``: the writer's IK iterations
-and physics substeps as straight-line code (``WriterConfig.unroll``). Prints a Markdown table.
+H100: <= 2 s per step and <= 40 GB at batch 64, 1000 points. ``--unroll``: the writer's IK
+iterations and physics substeps as straight-line code (``WriterConfig.unroll``). ``--quick``:
+CPU-sized (batch 2, 97 points, 1 step, remat on; the compile alone takes minutes on 2 cores).
+Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -90,7 +92,10 @@ def _main(argv=None) -> None:
     p.add_argument("--remat", choices=("both", "on", "off"), default="both")
     p.add_argument("--model-xml", default=None)
     p.add_argument("--unroll", action="store_true", help="unroll the IK iterations and substeps of a control step")
+    p.add_argument("--quick", action="store_true", help="batch 2, 97 points, 1 step, remat on")
     args = p.parse_args(argv)
+    if args.quick:
+        args.batch, args.points, args.steps, args.remat = 2, 97, 1, "on"
     from esl_mjx.errors import InvalidConfigError
     from train.sim_configs import build_writer
 
