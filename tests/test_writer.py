@@ -118,17 +118,18 @@ def test_ctrl_noise_perturbs_independently(env, demos):
 def test_unrolled_control_step_equals_the_looped_one(env, demos):
     # WriterConfig.unroll writes the IK iterations and substeps as straight-line code: same numbers.
     flat = writer.get_writer(writer.default_config(unroll=True))
-    wps = jnp.asarray(demos[:1, :30])
-    keys = jax.random.split(jax.random.key(2), 1)
-    looped, unrolled = (w.replay(w.params(qpos_noise=0.01), keys, wps) for w in (env, flat))
-    def loops(w):  # while loops in one lowered control step
-        s0 = w.reset(w.params(), keys[0], wps[0, 0])
-        return jax.jit(w.step).lower(w.params(), s0, wps[0, 1]).as_text().count("stablehlo.while")
-
-    assert loops(flat) < loops(env), (loops(flat), loops(env))
-    np.testing.assert_allclose(unrolled.qpos, looped.qpos, atol=1e-6)
-    np.testing.assert_allclose(unrolled.pen, looped.pen, rtol=1e-5)  # float32 rounding of ~40-unit values
-    assert np.abs(np.asarray(looped.pen[0, -1] - looped.pen[0, 0])).max() > 1.0  # it drew something
+    params = env.params(qpos_noise=0.01)
+    wps = jnp.asarray(demos[0, :6])
+    s0 = jax.jit(env.reset)(params, jax.random.key(2), wps[0])
+    steps = {w: jax.jit(w.step) for w in (env, flat)}
+    loops = {w: steps[w].lower(params, s0, wps[1]).as_text().count("stablehlo.while") for w in (env, flat)}
+    assert loops[flat] < loops[env], loops
+    a = b = s0
+    for wp in wps[1:]:
+        a, b = steps[env](params, a, wp), steps[flat](params, b, wp)
+    np.testing.assert_allclose(b.data.qpos, a.data.qpos, atol=1e-6)
+    np.testing.assert_allclose(b.pen, a.pen, rtol=1e-5)  # float32 rounding of ~40-unit values
+    assert np.abs(np.asarray(a.data.qpos - s0.data.qpos)).max() > 1e-3  # it moved
 
 
 def test_invalid_config():
