@@ -25,7 +25,7 @@ kernel (padding dropped) through ``jax.pure_callback`` on matrices registered by
 :func:`register_host` (every :func:`ell_from_csr` result is). All are jit-able, vmap-able and
 differentiable through the same custom VJP with the transpose. XLA:CPU's gather sums each row
 as one chain of dependent adds and SciPy pays a Python callback per step, so ``"auto"`` (the
-default) uses ``"native"`` on the CPU (10-14x the gather for batches, docs/benchmarks.md),
+default) uses ``"native"`` on the CPU (10-15x the gather for batches, docs/benchmarks.md),
 ``"host"`` (``"gather"`` for one state) where no C++ compiler works, and ``"gather"`` elsewhere.
 
 Spectral radius ``S >= 1`` is allowed with an :class:`EchoStatePropertyWarning` (the
@@ -289,7 +289,7 @@ def _host_matvec(x, idx, val):
 
 def _matvec(x, idx, val):
     backend = matvec_backend()
-    if x.dtype != jnp.float32:  # the kernels are float32 (x64 mode: the gather)
+    if x.dtype != jnp.float32 or val.dtype != jnp.float32:  # the kernels are float32 (x64 mode: the gather)
         return _gather_matvec(x, idx, val)
     if backend == "native":
         return ell_kernel.ell_matvec_native(x, idx, val)
