@@ -22,11 +22,15 @@ section() {  # name, time cap (s), command...
   echo "=== $name: rc=$rc in $((SECONDS - t0)) s"
 }
 CB_FLAGS="${CB_FLAGS:---xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL}"
-section latency ${CAP_LATENCY:-100} python3 -m bench.latency --batch 1 1024 --repeats ${LATENCY_REPEATS:-50} --unroll 1 all ${LATENCY_DENSE---dense}
-section latency_cb ${CAP_LATENCY:-100} env XLA_FLAGS="${XLA_FLAGS:-} $CB_FLAGS" python3 -m bench.latency --batch 1 1024 --repeats ${LATENCY_REPEATS:-50} --unroll 1 all
+with_cb=(env XLA_FLAGS="${XLA_FLAGS:-} $CB_FLAGS")
+latency=(python3 -m bench.latency --batch 1 1024 --repeats ${LATENCY_REPEATS:-50} --unroll 1 all)
+grad=(python3 -m bench.sim_grad --batch 64 --points 1000 --steps ${GRAD_STEPS:-3} --remat ${GRAD_REMAT:-both}
+      --model-xml "$ESL_MJX_WRITER_XML")
+section latency ${CAP_LATENCY:-100} "${latency[@]}" ${LATENCY_DENSE---dense}
+section latency_cb ${CAP_LATENCY:-100} "${with_cb[@]}" "${latency[@]}"
 section sim ${CAP_SIM:-120} python3 -m bench.sim --batches ${SIM_BATCHES:-1,1024,4096,16384} --steps 10
 section multi 50 python3 -m bench.latency_multi
-section grad ${CAP_GRAD:-200} python3 -m bench.sim_grad --batch 64 --points 1000 --steps ${GRAD_STEPS:-3} --remat ${GRAD_REMAT:-both} --model-xml "$ESL_MJX_WRITER_XML"
-section grad_cb ${CAP_GRAD:-200} env XLA_FLAGS="${XLA_FLAGS:-} $CB_FLAGS" python3 -m bench.sim_grad --batch 64 --points 1000 --steps ${GRAD_STEPS:-3} --remat ${GRAD_REMAT:-both} --unroll --model-xml "$ESL_MJX_WRITER_XML"
+section grad ${CAP_GRAD:-200} "${grad[@]}"
+section grad_cb ${CAP_GRAD:-200} "${with_cb[@]}" "${grad[@]}" --unroll
 section e2e 420 bash bench/gpu_e2e.sh "$OUT"
 exit 0

@@ -49,28 +49,30 @@ def dense_policy(policy: Policy, params, graphdef):
     return Policy(policy.name + "-dense", init, step, policy.stride), {**params, "dense": w}
 
 
+def _unroll_factor(text: str) -> int | bool:
+    """``lax.scan``'s unroll from the command line: a positive integer, or ``all`` (``True``)."""
+    if text == "all":
+        return True
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"takes positive integers or 'all', got {text!r}")
+    return int(text)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.latency")
     p.add_argument("--batch", type=int, nargs="+", default=None)
     p.add_argument("--repeats", type=int, default=None)
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--dense", action="store_true", help="also time a dense matmul reservoir (slow on CPU)")
-    p.add_argument("--unroll", nargs="+", default=["1"], help="scan unroll factors to time (ints or 'all')")
+    p.add_argument("--unroll", nargs="+", type=_unroll_factor, default=[1],
+                   help="scan unroll factors to time (ints or 'all')")
     p.add_argument("--quick", action="store_true", help="batch 1, 10 repeats, Bernoulli only")
     args = p.parse_args(argv)
-    try:
-        unrolls = [True if u == "all" else int(u) for u in args.unroll]
-    except ValueError:
-        p.error(f"--unroll takes positive integers or 'all', got {args.unroll}")
-    if any(u is not True and u < 1 for u in unrolls):
-        p.error(f"--unroll takes positive integers or 'all', got {args.unroll}")
+    unrolls = args.unroll
     batches = args.batch or ([1] if args.quick else [1, 1024])
     repeats = args.repeats or (10 if args.quick else 50)
     topologies = ["bernoulli"] if args.quick else ["bernoulli", "fixed"]
-    on_cpu = jax.default_backend() == "cpu"  # the native and SciPy kernels run only there
-    kernels = [reservoir.matvec_backend()] if args.quick else (
-        ["native", "gather", "host"] if on_cpu and reservoir.matvec_backend() == "native"
-        else sorted({reservoir.matvec_backend(), "gather"}))
+    kernels = [reservoir.matvec_backend()] if args.quick else reservoir.runnable_backends()
     norm = Normaliser(jnp.zeros(2), jnp.ones(()))
     rows = []
 

@@ -25,7 +25,9 @@ __all__ = ["main"]
 STEPS = 21
 
 
-def _scan(w):
+def _fresh_scan():
+    """A new jit of the 21-step scan, so that it is traced with the kernel set now."""
+
     @jax.jit
     def run(x, w):
         return jax.lax.scan(lambda x, _: (jnp.tanh(reservoir.ell_matvec(x, w) + 1.0), None), x, None, length=STEPS)[0]
@@ -55,8 +57,7 @@ def _main(argv=None) -> None:
     batches = [1, 64] if args.quick else args.batch
     topologies = ["bernoulli"] if args.quick else args.topology
     repeats = 5 if args.quick else args.repeats
-    on_cpu = jax.default_backend() == "cpu"
-    kernels = (["native", "host", "gather"] if on_cpu else ["gather"])
+    kernels = reservoir.runnable_backends()
     rows = []
     for topo in topologies:
         res = reservoir.build_reservoir(0, n=args.nodes, topology=topo)
@@ -65,7 +66,7 @@ def _main(argv=None) -> None:
             for kernel in kernels:
                 old = reservoir.set_matvec_backend(kernel)
                 try:
-                    ms = median_ms(_scan(res.w), x, res.w, repeats=max(2, repeats // (1 + b // 256)))
+                    ms = median_ms(_fresh_scan(), x, res.w, repeats=max(2, repeats // (1 + b // 256)))
                 finally:
                     reservoir.set_matvec_backend(old)
                 rows.append((topo, res.w.indices.shape[1], b, kernel, ms))

@@ -16,6 +16,7 @@ Prints a Markdown table.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -114,7 +115,6 @@ def _main(argv=None) -> None:
             rows.append(dict(remat=remat, batch=args.batch, points=args.points, compile_s=float("nan"),
                              step_s=float("nan"), arm_steps_per_s=float("nan"), peak_gb=f"failed: {type(e).__name__}",
                              loss=float("nan"), device="?", n_devices=0))
-    import os
     flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "command_buffer" in f) or "default"
     print(f"unroll {args.unroll}; XLA command buffers: {flags}")
     print("| jax.checkpoint | batch | points | compile s | s / step | arm-steps/s | peak GB | device |")

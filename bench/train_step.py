@@ -32,29 +32,35 @@ from train.configs import get_config
 __all__ = ["time_step", "main"]
 
 
-def time_step(cfg, kernel: str, steps: int) -> dict:
-    """Compile seconds and median seconds per step of ``cfg``'s train step with ``kernel``."""
-    old = reservoir.set_matvec_backend(kernel)
-    try:
-        data = lasa.load(cfg.shape)
-        norm = fit_normaliser(data.pos)
-        win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
-        _, params, graphdef = init_policy(cfg, norm)
-        state = init_train_state(cfg, params["trainable"])
-        step = jax.jit(make_train_step(graphdef, cfg))
-        t0 = time.perf_counter()
-        compiled = step.lower(state, params["fixed"], win.inputs, win.targets).compile()
-        compile_s = time.perf_counter() - t0
+def time_step(cfg, kernels: list[str], steps: int) -> list[dict]:
+    """Compile seconds and median seconds per step of ``cfg``'s train step, one dict per kernel.
+
+    The model, data and windows are built once; each kernel gets its own trace and compile.
+    """
+    data = lasa.load(cfg.shape)
+    norm = fit_normaliser(data.pos)
+    win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    _, params, graphdef = init_policy(cfg, norm)
+    out = []
+    for kernel in kernels:
+        old = reservoir.set_matvec_backend(kernel)
+        try:
+            state = init_train_state(cfg, params["trainable"])
+            step = jax.jit(make_train_step(graphdef, cfg))  # a fresh jit: traced with this kernel
+            t0 = time.perf_counter()
+            compiled = step.lower(state, params["fixed"], win.inputs, win.targets).compile()
+            compile_s = time.perf_counter() - t0
+        finally:
+            reservoir.set_matvec_backend(old)
         times = []
         for _ in range(steps + 1):  # the first call allocates: not timed
             t0 = time.perf_counter()
             state, m = compiled(state, params["fixed"], win.inputs, win.targets)
             jax.block_until_ready(m["loss"])
             times.append(time.perf_counter() - t0)
-        return dict(compile_s=compile_s, step_s=statistics.median(times[1:]), loss=float(m["loss"]),
-                    batch=tuple(win.inputs.shape[:2]))
-    finally:
-        reservoir.set_matvec_backend(old)
+        out.append(dict(kernel=kernel, compile_s=compile_s, step_s=statistics.median(times[1:]),
+                        loss=float(m["loss"]), batch=tuple(win.inputs.shape[:2])))
+    return out
 
 
 def main(argv=None) -> int:
@@ -68,25 +74,25 @@ def _main(argv=None) -> None:
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--feedback", nargs="+", default=["teacher", "rollout"], choices=("teacher", "closed", "rollout"))
     p.add_argument("--steps", type=int, default=10)
-    p.add_argument("--kernels", nargs="+", default=None, help="default: native host gather on CPU, gather elsewhere")
+    p.add_argument("--kernels", nargs="+", default=None,
+                   help="default: every kernel that runs here (reservoir.runnable_backends)")
     p.add_argument("--quick", action="store_true", help="teacher forcing only, 3 steps")
     args = p.parse_args(argv)
     from esl_mjx.errors import InvalidConfigError
 
     if args.steps < 1:
         raise InvalidConfigError(f"--steps must be >= 1, got {args.steps}")
-    on_cpu = jax.default_backend() == "cpu"
-    kernels = args.kernels or (["native", "host", "gather"] if on_cpu else ["gather"])
+    kernels = args.kernels or reservoir.runnable_backends()
     feedbacks = ["teacher"] if args.quick else args.feedback
     steps = 3 if args.quick else args.steps
     rows = []
     for fb in feedbacks:
         base = dataclasses.replace(get_config("esl", lasa.load(args.shape).name, 0), feedback=fb,
                                    window_stride=48, n_windows=21)
-        for kernel in kernels:
-            r = time_step(base, kernel, steps)
-            rows.append((fb, kernel, r))
-            print(f"{fb:8s} {kernel:7s} compile {r['compile_s']:6.1f} s  step {1e3 * r['step_s']:9.1f} ms", flush=True)
+        for r in time_step(base, kernels, steps):
+            rows.append((fb, r["kernel"], r))
+            print(f"{fb:8s} {r['kernel']:7s} compile {r['compile_s']:6.1f} s  step {1e3 * r['step_s']:9.1f} ms",
+                  flush=True)
     print(f"\n| feedback | kernel | demos x windows | compile s | ms / step ({device_name()}) | x {kernels[0]} |\n"
           "|---|---|---|---|---|---|")
     for fb, kernel, r in rows:

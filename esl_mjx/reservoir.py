@@ -64,6 +64,7 @@ __all__ = [
     "set_matvec_backend",
     "register_host",
     "matvec_backend",
+    "runnable_backends",
 ]
 
 _BACKENDS = ("auto", "gather", "native", "host")
@@ -88,6 +89,16 @@ def matvec_backend() -> str:
     if jax.default_backend() != "cpu":
         return "gather"
     return "native" if ell_kernel.available() else "host"
+
+
+def runnable_backends() -> list[str]:
+    """The kernels a trace made now can run here, :func:`matvec_backend`'s ``"auto"`` choice first.
+
+    On the CPU: ``"native"`` (where it builds), ``"host"``, ``"gather"``; elsewhere ``"gather"``.
+    """
+    if jax.default_backend() != "cpu":
+        return ["gather"]
+    return (["native"] if ell_kernel.available() else []) + ["host", "gather"]
 
 
 class EchoStatePropertyWarning(UserWarning):

@@ -70,6 +70,8 @@ def test_auto_backend_is_native_on_the_cpu(gather_then_host):
             assert "ffi_call" in jaxpr and "gather" not in jaxpr
         else:
             assert "gather" in jaxpr
+    expected = ["native", "host", "gather"] if jax.default_backend() == "cpu" else ["gather"]
+    assert R.runnable_backends() == expected and R.matvec_backend() == expected[0]
     x = jax.random.normal(jax.random.key(1), (7, 200))
     np.testing.assert_allclose(R.ell_matvec(x[:1], res.w), R.ell_matvec(x, res.w)[:1], atol=1e-5)
 
@@ -97,7 +99,7 @@ def test_auto_backend_without_a_compiler_falls_back_to_scipy(tmp_path, monkeypat
     with pytest.warns(ell_kernel.NativeKernelWarning, match="/bin/false"):
         assert not ell_kernel.available()
     if jax.default_backend() == "cpu":
-        assert R.matvec_backend() == "host"
+        assert R.matvec_backend() == "host" and R.runnable_backends() == ["host", "gather"]
         assert "pure_callback" in str(jax.make_jaxpr(R.ell_matvec)(jnp.ones((7, 203)), res.w))
     assert "gather" in str(jax.make_jaxpr(R.ell_matvec)(jnp.ones((1, 203)), res.w))
     R.set_matvec_backend("native")
