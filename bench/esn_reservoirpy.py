@@ -27,9 +27,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from esl_mjx import lasa
-from esl_mjx.evaluation import device_name
-from esl_mjx.windows import fit_normaliser, make_windows, normalise
+from esl_mjx.data import lasa
+from esl_mjx.learn.evaluation import device_name
+from esl_mjx.data.windows import fit_normaliser, make_windows, normalise
 
 UNITS, P, SR, LEAK, INPUT_SCALE, RIDGE, QUERIES = 5000, 0.01, 0.2, 0.25, 0.1, 1e-6, 21
 
@@ -44,10 +44,10 @@ def demo_windows(n_shapes: int):
 def ours(norm, inputs, targets, repeats: int) -> dict:
     import dataclasses
 
-    from esl_mjx.experiment import fit_esn_readout
-    from esl_mjx.policy import init_policy
-    from esl_mjx.rollout import make_rollout
-    from esl_mjx.run_config import RunConfig
+    from esl_mjx.learn.pipeline import fit_esn_readout
+    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.rollout import make_rollout
+    from esl_mjx.learn.config import RunConfig
 
     cfg = RunConfig(model="esn", n_nodes=UNITS, connectivity=P, spectral_radius=SR, leak=LEAK,
                     input_scale=INPUT_SCALE, ridge=RIDGE, input_noise=0.0, topology="bernoulli")

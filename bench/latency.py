@@ -19,13 +19,13 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx import reservoir
-from esl_mjx.evaluation import device_name, median_ms
-from esl_mjx.policy import Policy, init_policy
-from esl_mjx.reservoir import Ell
-from esl_mjx.rollout import make_rollout, n_queries
-from esl_mjx.run_config import RunConfig
-from esl_mjx.windows import Normaliser, denormalise, normalise
+from esl_mjx.models import reservoir
+from esl_mjx.learn.evaluation import device_name, median_ms
+from esl_mjx.models.policy import Policy, init_policy
+from esl_mjx.models.reservoir import Ell
+from esl_mjx.learn.rollout import make_rollout, n_queries
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.data.windows import Normaliser, denormalise, normalise
 
 __all__ = ["dense_policy", "main"]
 
@@ -108,6 +108,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     raise SystemExit(run_cli(main))  # a user error (e.g. --nodes -5): one line, exit 2

@@ -14,13 +14,13 @@ import argparse
 import jax
 import jax.numpy as jnp
 
-from esl_mjx import character_image, lasa
-from esl_mjx import multitask as mt
-from esl_mjx.multitask_config import MultiTaskConfig
-from esl_mjx.multitask_eval import drawing_latency_ms
-from esl_mjx.run_config import MODELS
-from esl_mjx.windows import fit_normaliser
-from eval.cli import run_cli
+from esl_mjx.data import character_image, lasa
+from esl_mjx.multitask import model as mt
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.multitask.evaluation import drawing_latency_ms
+from esl_mjx.learn.config import MODELS
+from esl_mjx.data.windows import fit_normaliser
+from esl_mjx.run.cli import run_cli
 from eval.table_multi import MODEL_NAMES, PAPER_TABLE2
 
 __all__ = ["measure", "main"]

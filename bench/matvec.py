@@ -17,8 +17,8 @@ import esl_mjx  # noqa: F401  (XLA CPU flag)
 import jax
 import jax.numpy as jnp
 
-from esl_mjx import reservoir
-from esl_mjx.evaluation import device_name, median_ms
+from esl_mjx.models import reservoir
+from esl_mjx.learn.evaluation import device_name, median_ms
 
 __all__ = ["main"]
 
@@ -36,7 +36,7 @@ def _fresh_scan():
 
 
 def main(argv=None) -> int:
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     return run_cli(_main, argv)
 

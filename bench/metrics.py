@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from esl_mjx import lasa, metrics
+from esl_mjx.data import lasa, metrics
 
 
 def demo_pairs() -> tuple[np.ndarray, np.ndarray]:
@@ -33,7 +33,7 @@ def demo_pairs() -> tuple[np.ndarray, np.ndarray]:
     return demos.astype(np.float32), refs.astype(np.float32)
 
 
-ORACLES = {"frechet": "frechet_dist", "dtw": "dtw"}  # ours (esl_mjx.metrics) -> similaritymeasures
+ORACLES = {"frechet": "frechet_dist", "dtw": "dtw"}  # ours (esl_mjx.data.metrics) -> similaritymeasures
 
 
 def time_ours(a, b, repeats: int, metric: str = "frechet") -> tuple[float, float, np.ndarray]:
@@ -64,7 +64,7 @@ def time_oracle(a, b, k: int, metric: str = "frechet") -> tuple[float, np.ndarra
 
 
 def main(argv=None) -> int:
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     return run_cli(_main, argv)
 

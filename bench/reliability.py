@@ -4,7 +4,7 @@
     python -m bench.reliability worker {lasa,sim,multi} --workdir DIR [--progress]   # what gets killed
 
 Each ``worker`` is one tiny training run (64 reservoir nodes, checkpoints every few steps)
-through the real code path: :func:`esl_mjx.experiment.train_and_evaluate` (``train.lasa``),
+through the real code path: :func:`esl_mjx.learn.pipeline.train_and_evaluate` (``train.lasa``),
 :func:`train.sim.train_and_evaluate` (end to end, with the fast point writer of the tests
 instead of MJX) and :func:`train.lasa_multi.train_and_evaluate`. The report kills each
 ``--kills`` times (after a checkpoint appears, or at a random moment), reruns the same
@@ -48,8 +48,8 @@ def _run_worker(kind: str, workdir: str, progress: bool) -> dict:
     import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 
     if kind == "lasa":
-        from esl_mjx.experiment import train_and_evaluate
-        from esl_mjx.run_config import RunConfig
+        from esl_mjx.learn.pipeline import train_and_evaluate
+        from esl_mjx.learn.config import RunConfig
 
         # every value pinned here (not train.configs, which its owner tunes): reruns must match
         cfg = RunConfig(model="esl", shape="Sshape", seed=0, spectral_radius=0.5, leak=0.75, input_scale=2.0,
@@ -69,7 +69,7 @@ def _run_worker(kind: str, workdir: str, progress: bool) -> dict:
                              eval_noise=(0.0, 0.5), eval_points=49, noise=0.1)
         return sim.train_and_evaluate(cfg, workdir, writer=PointWriter(), progress=progress)
     if kind == "multi":
-        from esl_mjx.multitask_config import MultiTaskConfig
+        from esl_mjx.multitask.config import MultiTaskConfig
         from train import lasa_multi
 
         cfg = MultiTaskConfig(model="esl", shapes=("C", "L"), steps=STEPS[kind], checkpoint_every=CKPT_EVERY[kind],
@@ -303,7 +303,7 @@ def report(kills: int, seed: int, base: pathlib.Path) -> str:
                 last = [ln for ln in p.stderr.splitlines() if ln.strip()][-1:]
                 outcome = f"**not handled**: exit {p.returncode}, traceback (`{(last or [''])[0][:90]}`)"
             lines.append(f"| {kind} | {how} the largest file of checkpoint {step} | {outcome} |")
-    lines += ["", "Every run kind restores through `esl_mjx.checkpoint_recovery.restore_newest_valid` (for `lasa` and "
+    lines += ["", "Every run kind restores through `esl_mjx.run.checkpoint_recovery.restore_newest_valid` (for `lasa` and "
               "`sim` via `CheckpointStore.restore_newest_valid`): a damaged checkpoint is reported in one line, moved "
               "to `corrupt_checkpoints/`, and the previous one is used.", ""]
 
@@ -312,7 +312,7 @@ def report(kills: int, seed: int, base: pathlib.Path) -> str:
               "| killed after (s) | exit | files under final names | partial files |", "|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['delay']} | {r['rc']} | {', '.join(r['files']) or '-'} | {', '.join(r['partial']) or 'none'} |")
-    lines += ["", "Every output goes through `esl_mjx.atomic_write.atomic_path` (temporary name, fsync, rename), so a "
+    lines += ["", "Every output goes through `esl_mjx.run.atomic_write.atomic_path` (temporary name, fsync, rename), so a "
               "killed writer leaves either the complete file or none; it can leave a hidden `.NAME.tmp.*` file, "
               "which no reader opens.", ""]
     return "\n".join(lines)
@@ -334,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.kills < 1:
         p.error(f"--kills must be >= 1, got {args.kills}")
-    from esl_mjx.atomic_write import write_text
+    from esl_mjx.run.atomic_write import write_text
 
     with tempfile.TemporaryDirectory(prefix="reliability_") as base:
         text = report(args.kills, args.seed, pathlib.Path(base))

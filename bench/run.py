@@ -69,7 +69,7 @@ def _table_of(output: str, lines: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     status = []
     rc = run_cli(lambda a: status.append(_main(a)), argv)

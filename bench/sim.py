@@ -50,7 +50,7 @@ def _time(fn, *args, repeats):
 
 def _check(args) -> list[int]:
     from esl_mjx.errors import InvalidConfigError
-    from eval.cli import parse_floats
+    from esl_mjx.run.cli import parse_floats
 
     batches = parse_floats(args.batches, "--batches")
     if any(b < 1 or b != int(b) for b in batches):
@@ -63,7 +63,7 @@ def _check(args) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     return run_cli(_main, argv)
 
@@ -77,7 +77,7 @@ def _main(argv: list[str] | None = None) -> None:
     import mujoco
     from mujoco import mjx
 
-    from esl_mjx import writer
+    from esl_mjx.sim import writer
 
     batches = [1, 64] if args.quick else checked
     steps = 10 if args.quick else args.steps

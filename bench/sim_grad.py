@@ -3,7 +3,7 @@
     python -m bench.sim_grad [--batch 64] [--points 1000] [--steps 3] [--model-xml PATH] [--remat both|on|off]
                              [--unroll] [--quick]
 
-Times ``jit(train_step)`` of :mod:`esl_mjx.sim_training` (compile reported apart) with
+Times ``jit(train_step)`` of :mod:`esl_mjx.sim.training` (compile reported apart) with
 and without ``jax.checkpoint`` per policy query, and reports peak device memory from
 ``jax.devices()[0].memory_stats()`` (``n/a`` on CPU, which has none). The peak is the
 process high-water mark, so the ``on`` (smaller) configuration runs first. Goal on one
@@ -40,13 +40,13 @@ def bench(batch: int, points: int, steps: int, remat: bool, writer, shape: str =
 
     import jax
 
-    from esl_mjx import lasa
-    from esl_mjx.data_parallel import make_mesh, replicate, shard_batch
-    from esl_mjx.policy import init_policy
-    from esl_mjx.sim_loop import sim_queries
-    from esl_mjx.sim_training import SimSetup, init_training_state, make_batch, train_step
-    from esl_mjx.training import make_optimizer
-    from esl_mjx.windows import fit_normaliser
+    from esl_mjx.data import lasa
+    from esl_mjx.sim.data_parallel import make_mesh, replicate, shard_batch
+    from esl_mjx.models.policy import init_policy
+    from esl_mjx.sim.closed_loop import sim_queries
+    from esl_mjx.sim.training import SimSetup, init_training_state, make_batch, train_step
+    from esl_mjx.learn.training import make_optimizer
+    from esl_mjx.data.windows import fit_normaliser
     from train.configs import get_config
 
     data = lasa.load(shape)
@@ -79,7 +79,7 @@ def bench(batch: int, points: int, steps: int, remat: bool, writer, shape: str =
 
 
 def main(argv=None) -> int:
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     return run_cli(_main, argv)
 

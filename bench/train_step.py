@@ -2,7 +2,7 @@
 
     python -m bench.train_step [--shape Sshape] [--feedback teacher rollout] [--steps 10] [--quick]
 
-The step of ``train.lasa`` (:func:`esl_mjx.training.make_train_step`, jitted): all 7 demos of
+The step of ``train.lasa`` (:func:`esl_mjx.learn.training.make_train_step`, jitted): all 7 demos of
 the shape, 21 windows each, the paper's 5000-node reservoir; the forward product ``W x`` and
 the backward ``W^T g`` both go through the kernel named in the row (``native``: the C++ FFI
 kernel, ``host``: SciPy through ``pure_callback``, ``gather``: pure JAX). ``teacher`` is the
@@ -22,11 +22,12 @@ import esl_mjx  # noqa: F401  (XLA CPU flag)
 import jax
 import jax.numpy as jnp
 
-from esl_mjx import lasa, reservoir
-from esl_mjx.evaluation import device_name
-from esl_mjx.policy import init_policy
-from esl_mjx.training import init_train_state, make_train_step
-from esl_mjx.windows import fit_normaliser, normalise
+from esl_mjx.data import lasa
+from esl_mjx.models import reservoir
+from esl_mjx.learn.evaluation import device_name
+from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.training import init_train_state, make_train_step
+from esl_mjx.data.windows import fit_normaliser, normalise
 from train.configs import get_config
 
 __all__ = ["time_step", "main"]
@@ -64,7 +65,7 @@ def time_step(cfg, kernels: list[str], steps: int) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     return run_cli(_main, argv)
 

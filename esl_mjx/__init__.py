@@ -6,7 +6,7 @@ of a name imports its module. Every concept lives in the module named after it:
 
 >>> import esl_mjx
 >>> esl_mjx.frechet.__module__, esl_mjx.EchoStateLayer.__module__
-('esl_mjx.metrics', 'esl_mjx.esl')
+('esl_mjx.data.metrics', 'esl_mjx.models.esl')
 """
 
 from __future__ import annotations
@@ -20,30 +20,30 @@ from esl_mjx.errors import __all__ as _error_names
 # public name -> module that defines it
 _EXPORTS: dict[str, str] = {
     # data
-    "SHAPES": "lasa", "PAPER_SHAPES": "lasa", "LasaShape": "lasa", "load_shape": "lasa:load",
-    "Windows": "windows", "Normaliser": "windows", "make_windows": "windows", "fit_normaliser": "windows",
-    "normalise": "windows", "denormalise": "windows",
+    "SHAPES": "data.lasa", "PAPER_SHAPES": "data.lasa", "LasaShape": "data.lasa", "load_shape": "data.lasa:load",
+    "Windows": "data.windows", "Normaliser": "data.windows", "make_windows": "data.windows", "fit_normaliser": "data.windows",
+    "normalise": "data.windows", "denormalise": "data.windows",
     # metrics
-    "frechet": "metrics", "dtw": "metrics", "dtw_velocity": "metrics", "mean_squared_jerk": "metrics",
+    "frechet": "data.metrics", "dtw": "data.metrics", "dtw_velocity": "data.metrics", "mean_squared_jerk": "data.metrics",
     # the layer and its reservoir
-    "Reservoir": "reservoir", "build_reservoir": "reservoir", "spectral_radius": "reservoir",
-    "EchoStateLayer": "esl", "Fixed": "esl", "contraction": "echo_state",
+    "Reservoir": "models.reservoir", "build_reservoir": "models.reservoir", "spectral_radius": "models.reservoir",
+    "EchoStateLayer": "models.esl", "Fixed": "models.esl", "contraction": "models.echo_state",
     # models under one interface
-    "RunConfig": "run_config", "Policy": "policy", "init_policy": "policy", "load_policy": "checkpoint",
-    "build_esn": "esn", "fit_readout": "esn", "build_feedforward": "feedforward",
-    "make_rollout": "rollout", "train_and_evaluate": "experiment",
+    "RunConfig": "learn.config", "Policy": "models.policy", "init_policy": "models.policy", "load_policy": "learn.checkpoint",
+    "build_esn": "models.esn", "fit_readout": "models.esn", "build_feedforward": "models.feedforward",
+    "make_rollout": "learn.rollout", "train_and_evaluate": "learn.pipeline",
     # multi-task
-    "MultiTaskConfig": "multitask_config", "character_images": "character_image",
+    "MultiTaskConfig": "multitask.config", "character_images": "data.character_image",
     # the simulated writer
-    "BoardMapping": "board", "Writer": "writer", "WriterConfig": "writer", "MinkIK": "mink_ik",
-    "closed_loop": "sim_loop",
+    "BoardMapping": "sim.board", "Writer": "sim.writer", "WriterConfig": "sim.writer", "MinkIK": "sim.mink_ik",
+    "closed_loop": "sim.closed_loop",
 }  # fmt: skip
 
 __all__ = sorted([*_error_names, *_EXPORTS])
 
 
-# A name equal to a submodule's would shadow it (``from esl_mjx import rollout``): never export one.
-assert not set(_EXPORTS) & {m.split(":")[0] for m in _EXPORTS.values()}
+# A name equal to a subpackage's would shadow it (``from esl_mjx import sim``): never export one.
+assert not set(_EXPORTS) & {m.split(".")[0] for m in _EXPORTS.values()}
 
 
 def __getattr__(name: str):

@@ -22,6 +22,7 @@ __all__ = [
     "InvalidActionError",
     "CheckpointMissingError",
     "WorkdirError",
+    "RunFileError",
     "BatchShardingError",
     "NativeKernelUnavailableError",
 ]
@@ -90,6 +91,11 @@ class CheckpointMissingError(EslMjxError, FileNotFoundError):
 
 class WorkdirError(EslMjxError, OSError):
     """A run directory that cannot be written, or that holds a run of another configuration."""
+
+
+class RunFileError(EslMjxError, ValueError):
+    """A run directory's file (``config.json``, ``metrics.json``, ``rollouts.npz`` ...) that is
+    missing where it is required, truncated or not what its name says."""
 
 
 class BatchShardingError(EslMjxError, ValueError):

@@ -12,9 +12,10 @@ import sys
 
 import numpy as np
 
-from esl_mjx import atomic_write, lasa
+from esl_mjx.run import atomic_write
+from esl_mjx.data import lasa
 from esl_mjx.errors import EslMjxError
-from eval.cli import run_cli, writable_dir
+from esl_mjx.run.cli import run_cli, writable_dir
 
 __all__ = ["summarise", "plot_shapes", "main"]
 

@@ -20,7 +20,7 @@ import pathlib
 import numpy as np
 
 from esl_mjx.errors import InvalidConfigError
-from eval.cli import parse_floats, run_cli
+from esl_mjx.run.cli import parse_floats, run_cli
 
 __all__ = ["paired_difference", "load_pairs", "main"]
 

@@ -21,9 +21,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 import tasks
-from esl_mjx.atomic_write import write_json
+from esl_mjx.run.atomic_write import write_json
 from esl_mjx.errors import CheckpointMissingError, InvalidConfigError
-from eval.cli import run_cli
+from esl_mjx.run.cli import run_cli
 
 __all__ = ["Episode", "LoadedPolicy", "load_run", "episode_steps", "drive", "score", "evaluate", "main"]
 
@@ -33,7 +33,7 @@ DEMO_POINTS = 1000  # every LASA demonstration
 class LoadedPolicy(NamedTuple):
     """A policy and its parameters, as the ESL engineer's loader returns them."""
 
-    policy: Any  # esl_mjx.policy.Policy
+    policy: Any  # esl_mjx.models.policy.Policy
     params: Any  # its parameter pytree
     name: str  # model name ("esl", "esn", "ff", "ff_ens")
 
@@ -58,7 +58,7 @@ def load_run(run_dir: str | pathlib.Path) -> LoadedPolicy:
     path = pathlib.Path(run_dir)
     if not path.is_dir():
         raise CheckpointMissingError(f"run directory {str(path)!r} does not exist")
-    from esl_mjx.checkpoint import load_policy  # the ESL engineer's loader: typed errors of its own
+    from esl_mjx.learn.checkpoint import load_policy  # the ESL engineer's loader: typed errors of its own
 
     policy, params, cfg = load_policy(path)
     return LoadedPolicy(policy, params, cfg.model)
@@ -102,7 +102,7 @@ def drive(env, policy, params) -> Episode:
 
 def score(episode: Episode) -> dict[str, float]:
     """Fréchet and DTW (LASA units) of the pen trace against the demo, and the mean reward."""
-    from esl_mjx import metrics
+    from esl_mjx.data import metrics
 
     return {
         "frechet": float(metrics.frechet(episode.pen, episode.reference)),

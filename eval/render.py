@@ -23,10 +23,10 @@ import numpy as np
 from tqdm import tqdm
 
 import tasks
-from esl_mjx import lasa
-from esl_mjx.board import BoardMapping
+from esl_mjx.data import lasa
+from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError
-from eval.cli import run_cli
+from esl_mjx.run.cli import run_cli
 from tasks.board_affine import BoardAffine
 from tasks.physics import CAMERAS
 from tasks.rendering import InkRenderer, pen_tips, tile

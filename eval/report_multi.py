@@ -16,8 +16,8 @@ Produced by one command (training, then this report):
     python -m train.lasa_multi_sweep --runs runs/multi && \\
         python -m eval.table_multi --runs runs/multi --out docs/results_multitask.md
 
-**Setting.** The paper's Fig. 1 architecture (`esl_mjx/multitask.py`): pen position → MLP token;
-64 × 64 Gaussian-splatted image of the character (`esl_mjx/character_image.py`) → ResNet token
+**Setting.** The paper's Fig. 1 architecture (`esl_mjx/multitask/model.py`): pen position → MLP token;
+64 × 64 Gaussian-splatted image of the character (`esl_mjx/data/character_image.py`) → ResNet token
 (3 pre-activation residual stages 16/32/64, GroupNorm, global mean pool); the two tokens (+ a
 learnt token-type embedding) → 2 pre-LN self-attention blocks (4 heads, d = 64) → concatenated →
 Linear → added to `W_in u` → Echo State Layer (App. C multi-task table: 5000 nodes, p 0.01,

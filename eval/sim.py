@@ -6,8 +6,8 @@
 Each run directory (``train.lasa`` or ``train.sim``) is labelled by its model and mode
 (``ESL (kinematic)``, ``ESL (end to end)``, ``FF``, ``FF + Ens``, ``ESN``); runs with the
 same label (seeds) are pooled. Every demo is drawn ``repeats`` times per noise level in
-the closed loop through the arm (:mod:`esl_mjx.sim_loop`), and the pen trace is scored
-against its demo with :mod:`esl_mjx.metrics` (Fréchet; mean squared jerk and velocity
+the closed loop through the arm (:mod:`esl_mjx.sim.closed_loop`), and the pen trace is scored
+against its demo with :mod:`esl_mjx.data.metrics` (Fréchet; mean squared jerk and velocity
 DTW at the dataset's dt). Writes ``OUT/sim_eval.json`` (label -> sigma -> stats) and
 ``OUT/sim_robustness.png`` (Fréchet vs sigma, one curve per label), both atomically.
 """
@@ -30,7 +30,7 @@ _LOOPS: dict = {}  # structure key -> (policy, jitted closed loop): one compile 
 
 def run_label(run_dir) -> tuple[str, str]:
     """``(label, mode)`` of a run directory, from ``sim_config.json`` if present (else kinematic)."""
-    from esl_mjx.checkpoint import read_config
+    from esl_mjx.learn.checkpoint import read_config
 
     cfg = read_config(run_dir)
     sim = pathlib.Path(run_dir) / "sim_config.json"
@@ -49,7 +49,7 @@ def run_label(run_dir) -> tuple[str, str]:
 def _loop(policy, cfg, writer, queries):
     import jax
 
-    from esl_mjx.sim_loop import make_closed_loop
+    from esl_mjx.sim.closed_loop import make_closed_loop
 
     key = (cfg.model, cfg.n_nodes, cfg.hidden, cfg.ens_period, cfg.ens_m, id(writer), queries)
     if key not in _LOOPS:
@@ -60,7 +60,7 @@ def _loop(policy, cfg, writer, queries):
 
 
 def _scores(pen, demo, dt):
-    from esl_mjx import metrics
+    from esl_mjx.data import metrics
 
     return metrics.frechet(pen, demo), metrics.mean_squared_jerk(pen, dt), metrics.dtw_velocity(pen, demo, dt)
 
@@ -75,7 +75,7 @@ def evaluate_policy(policy, params, cfg, writer, demos, dt: float, noise, repeat
     import jax.numpy as jnp
     import numpy as np
 
-    from esl_mjx.sim_loop import sim_queries
+    from esl_mjx.sim.closed_loop import sim_queries
 
     demos = np.asarray(demos, np.float32)[:, :points]
     queries = sim_queries(points, policy.stride)
@@ -126,8 +126,8 @@ def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, writer, se
     """``{label: {sigma: pooled stats, "runs": [...]}}`` over the run directories."""
     import numpy as np
 
-    from esl_mjx import lasa
-    from esl_mjx.checkpoint import load_policy
+    from esl_mjx.data import lasa
+    from esl_mjx.learn.checkpoint import load_policy
 
     data = lasa.load(shape)
     per_label: dict = {}
@@ -167,7 +167,7 @@ def plot_robustness(results: dict, path, shape: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from esl_mjx.atomic_write import atomic_path
+    from esl_mjx.run.atomic_write import atomic_path
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
     for label, entry in results.items():
@@ -227,8 +227,8 @@ def main(argv=None) -> int:
     p.add_argument("--model-xml", default=None)
     args = p.parse_args(argv)
     try:
-        from esl_mjx.atomic_write import write_json
-        from esl_mjx.lasa import resolve_name
+        from esl_mjx.run.atomic_write import write_json
+        from esl_mjx.data.lasa import resolve_name
         from train.sim_configs import build_writer
 
         shape, noise = resolve_name(args.shape), _floats(args.noise)

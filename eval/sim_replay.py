@@ -22,7 +22,7 @@ import sys
 import time
 
 from esl_mjx.errors import InvalidConfigError
-from eval.cli import parse_floats, run_cli, writable_dir
+from esl_mjx.run.cli import parse_floats, run_cli, writable_dir
 
 __all__ = ["replay", "main"]
 
@@ -55,8 +55,9 @@ def replay(shape: str, noise: list[float], batch: int, *, demo: int = 0, seed: i
     import jax.numpy as jnp
     import numpy as np
 
-    from esl_mjx import lasa, writer
-    from esl_mjx.metrics import frechet
+    from esl_mjx.data import lasa
+    from esl_mjx.sim import writer
+    from esl_mjx.data.metrics import frechet
 
     data = lasa.load(shape)
     waypoints = data.pos[demo].astype(np.float32)  # (T, 2)
@@ -90,8 +91,8 @@ def replay(shape: str, noise: list[float], batch: int, *, demo: int = 0, seed: i
 
 def _run(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
-    from esl_mjx import lasa
-    from esl_mjx.atomic_write import write_json, write_npz
+    from esl_mjx.data import lasa
+    from esl_mjx.run.atomic_write import write_json, write_npz
 
     shape = lasa.resolve_name(args.shape)
     noise = parse_floats(args.noise, "--noise")

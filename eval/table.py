@@ -98,7 +98,7 @@ def plot(runs, out: pathlib.Path) -> list[pathlib.Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from esl_mjx.atomic_write import atomic_path
+    from esl_mjx.run.atomic_write import atomic_path
 
     out.mkdir(parents=True, exist_ok=True)
     written = []

@@ -16,9 +16,9 @@ import pathlib
 
 import numpy as np
 
-from esl_mjx import atomic_write
+from esl_mjx.run import atomic_write
 from esl_mjx.errors import InvalidConfigError
-from eval.cli import run_cli
+from esl_mjx.run.cli import run_cli
 
 __all__ = ["PAPER_TABLE2", "MODEL_NAMES", "load_runs", "summarise", "table2_rows", "format_table2",
            "print_table2", "overlay_grid", "write_report", "main"]

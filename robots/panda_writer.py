@@ -29,7 +29,7 @@ import pathlib
 import mujoco
 import numpy as np
 
-from esl_mjx.atomic_write import write_text
+from esl_mjx.run.atomic_write import write_text
 from esl_mjx.errors import MenagerieModelMissingError
 
 __all__ = [

@@ -10,7 +10,7 @@ source scripts/env.sh
 SHAPES=("$@"); [ ${#SHAPES[@]} -eq 0 ] && SHAPES=(S C L)
 TABLE=(); RUNS=${RUNS:-runs/table1}
 if [ "${SHAPES[*]}" = all ]; then
-  mapfile -t SHAPES < <(.venv/bin/python -c "from esl_mjx.lasa import SHAPES; print('\n'.join(SHAPES))")
+  mapfile -t SHAPES < <(.venv/bin/python -c "from esl_mjx.data.lasa import SHAPES; print('\n'.join(SHAPES))")
   RUNS=${RUNS/%table1/table30}; TABLE=(--per-shape)
 fi
 mkdir -p "$RUNS"; export RUNS

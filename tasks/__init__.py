@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dm_control.rl import control
 
-from esl_mjx import lasa
+from esl_mjx.data import lasa
 from esl_mjx.errors import UnknownDomainError, UnknownShapeError, UnknownTaskError
 from tasks import panda_write
 

@@ -1,11 +1,11 @@
-"""A float64 NumPy twin of :class:`esl_mjx.board.BoardMapping` for host-side control loops.
+"""A float64 NumPy twin of :class:`esl_mjx.sim.board.BoardMapping` for host-side control loops.
 
 ``BoardMapping`` is a similarity written in ``jax.numpy`` (for jitted MJX code); a CPU
 control loop calling it once per step would pay JAX dispatch every 10 ms and import JAX
 at all. The map is affine, so three evaluations of the mapping determine it exactly:
 ``board = A @ lasa + b``; the inverse uses the board-plane part of ``A``.
 
->>> from esl_mjx.board import BoardMapping
+>>> from esl_mjx.sim.board import BoardMapping
 >>> aff = BoardAffine.from_mapping(BoardMapping())
 >>> aff.to_board([0.0, 0.0]).round(3).tolist()
 [0.45, 0.0, 0.25]
@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from esl_mjx.board import BoardMapping
+from esl_mjx.sim.board import BoardMapping
 
 __all__ = ["BoardAffine"]
 

@@ -35,8 +35,8 @@ from dm_control.utils import containers, rewards
 from dm_env import specs
 
 import robots
-from esl_mjx import lasa
-from esl_mjx.board import BoardMapping
+from esl_mjx.data import lasa
+from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidActionError, InvalidConfigError
 from tasks.board_affine import BoardAffine
 from tasks.physics import WriterPhysics
@@ -45,7 +45,7 @@ __all__ = ["SUITE", "PandaWrite", "Physics", "CONTROL_TIMESTEP", "ACTION_SPACES"
 
 SUITE = containers.TaggedTasks()
 Physics = WriterPhysics
-CONTROL_TIMESTEP = 0.01  # s per LASA point (as esl_mjx.writer)
+CONTROL_TIMESTEP = 0.01  # s per LASA point (as esl_mjx.sim.writer)
 ACTION_SPACES = ("joint", "pen")
 TASK_KWARGS = (
     "action_space", "demo", "time_limit", "joint_noise", "lookahead", "ik_iterations",
@@ -102,7 +102,7 @@ class PandaWrite(base.Task):
 
     def _mink(self, physics: WriterPhysics):
         if self._ik is None or self._ik.model is not physics.model.ptr:
-            from esl_mjx.mink_ik import MinkIK  # deferred: mink imports in ~0.3 s
+            from esl_mjx.sim.mink_ik import MinkIK  # deferred: mink imports in ~0.3 s
 
             self._ik = MinkIK(physics.model.ptr)
         return self._ik

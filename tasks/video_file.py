@@ -2,7 +2,7 @@
 
 Videos are H.264 mp4 through ``mediapy`` with the ``ffmpeg`` that ``imageio-ffmpeg``
 (pinned 0.6.0) ships, so no system ffmpeg is needed. A crash or Ctrl-C mid-video leaves
-no partial file under the final name (``esl_mjx.atomic_write.atomic_path``).
+no partial file under the final name (``esl_mjx.run.atomic_write.atomic_path``).
 
 >>> import numpy as np, pathlib, tempfile
 >>> out = pathlib.Path(tempfile.mkdtemp()) / "v.mp4"
@@ -21,7 +21,7 @@ import pathlib
 
 import numpy as np
 
-from esl_mjx.atomic_write import atomic_path
+from esl_mjx.run.atomic_write import atomic_path
 from esl_mjx.errors import InvalidConfigError
 
 __all__ = ["VideoFile", "write_png"]

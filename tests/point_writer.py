@@ -1,6 +1,6 @@
 """A trivial fast stand-in for the MJX writer (brax keeps one to keep training tests quick).
 
-Same pure interface as :class:`esl_mjx.writer.Writer`: ``reset(params, rng, start)`` and
+Same pure interface as :class:`esl_mjx.sim.writer.Writer`: ``reset(params, rng, start)`` and
 ``step(params, state, waypoint)`` with ``state.pen``, ``state.data.qpos`` and the sticky
 ``state.metrics`` flags. The pen is a first-order lag towards each waypoint plus seeded
 Gaussian noise; an arm whose start has ``x > diverge_above`` blows up to inf/NaN within
@@ -67,11 +67,12 @@ def tiny_sim_setup(queries: int = 2):
     a PointWriter, a SimSetup with ``queries`` policy queries and remat on)."""
     import numpy as np
 
-    from esl_mjx import lasa, sim_training
-    from esl_mjx.policy import init_policy
-    from esl_mjx.run_config import RunConfig
-    from esl_mjx.training import make_optimizer
-    from esl_mjx.windows import fit_normaliser
+    from esl_mjx.data import lasa
+    from esl_mjx.sim import training as sim_training
+    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.training import make_optimizer
+    from esl_mjx.data.windows import fit_normaliser
 
     demos = lasa.load("S").pos.astype(np.float32)
     cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)

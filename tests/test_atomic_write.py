@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from esl_mjx import atomic_write
+from esl_mjx.run import atomic_write
 
 
 def test_json_and_npz_round_trip(tmp_path):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from esl_mjx import lasa
-from esl_mjx.board import BoardMapping
+from esl_mjx.data import lasa
+from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError, UnreachableTargetError
 
 

@@ -6,8 +6,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from esl_mjx import character_image as ci
-from esl_mjx import lasa
+from esl_mjx.data import character_image as ci
+from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError, InvalidImageError, UnknownShapeError
 
 

@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from esl_mjx.echo_state import contraction, converges
-from esl_mjx.reservoir import build_reservoir, ell_to_dense
+from esl_mjx.models.echo_state import contraction, converges
+from esl_mjx.models.reservoir import build_reservoir, ell_to_dense
 
 
 def _inputs(t=300):

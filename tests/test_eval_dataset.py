@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from esl_mjx import lasa
+from esl_mjx.data import lasa
 from eval import dataset
 
 

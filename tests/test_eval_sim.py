@@ -1,4 +1,4 @@
-"""eval.sim: labels by model + mode, scores against esl_mjx.metrics on the same traces, JSON + PNG."""
+"""eval.sim: labels by model + mode, scores against esl_mjx.data.metrics on the same traces, JSON + PNG."""
 
 import json
 
@@ -7,8 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx import lasa, metrics, sim_loop
-from esl_mjx.checkpoint import load_policy
+from esl_mjx.data import lasa, metrics
+from esl_mjx.sim import closed_loop as sim_loop
+from esl_mjx.learn.checkpoint import load_policy
 from eval import sim as eval_sim
 from point_writer import PointWriter
 from train import sim
@@ -85,8 +86,8 @@ def test_cli_writes_json_and_png(runs, tmp_path, monkeypatch):
 def test_end_to_end_run_keeps_its_lowest_loss_parameters(runs):
     # train.sim --mode end_to_end keeps the parameters of its lowest training-batch loss in
     # best_checkpoint/ (step 0 = the kinematic policy) and load_policy restores those.
-    from esl_mjx.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree
-    from esl_mjx.training import init_train_state
+    from esl_mjx.learn.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree
+    from esl_mjx.learn.training import init_train_state
     _, kin, e2e, _ = runs
     m = json.loads((e2e / "sim_metrics.json").read_text())
     hist = m["loss_history"]

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from esl_mjx import reservoir as R
+from esl_mjx.models import reservoir as R
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError, NativeKernelUnavailableError
-from esl_mjx.esn import ridge
-from esl_mjx.policy import init_policy
-from esl_mjx.reservoir import Ell
-from esl_mjx.run_config import RunConfig
-from esl_mjx.training import loss_fn, teacher_forced_outputs
-from esl_mjx.windows import Normaliser, make_windows
+from esl_mjx.models.esn import ridge
+from esl_mjx.models.policy import init_policy
+from esl_mjx.models.reservoir import Ell
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.training import loss_fn, teacher_forced_outputs
+from esl_mjx.data.windows import Normaliser, make_windows
 
 
 @pytest.fixture
@@ -90,7 +90,7 @@ def test_native_kernel_batches_of_any_size_match_dense(gather_then_host):
 def test_auto_backend_without_a_compiler_falls_back_to_scipy(tmp_path, monkeypatch, gather_then_host):
     # No C++ compiler and no cached library: one warning, then SciPy for a batch and the gather
     # for one state; asking for "native" by name is a typed error naming the compiler's failure.
-    from esl_mjx import ell_kernel
+    from esl_mjx.models import ell_kernel
     monkeypatch.setattr(ell_kernel, "_state", {})
     monkeypatch.setenv("ESL_MJX_CACHE", str(tmp_path))
     monkeypatch.setenv("CXX", "/bin/false")

@@ -90,8 +90,8 @@ def test_sim_damaged_latest_checkpoint_falls_back_to_previous(sim_ref, tmp_path,
 
 
 def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path):
-    from esl_mjx import multitask_checkpoint as ckpt
-    from esl_mjx.multitask_config import MultiTaskConfig
+    from esl_mjx.multitask import checkpoint as ckpt
+    from esl_mjx.multitask.config import MultiTaskConfig
     from train import lasa_multi
 
     tiny = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8, noise_scales=(0.0,),

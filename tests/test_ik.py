@@ -7,10 +7,10 @@ import pytest
 from mujoco import mjx
 
 import robots
-from esl_mjx import ik
-from esl_mjx.board import BoardMapping
+from esl_mjx.sim import ik
+from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.mink_ik import MinkIK
+from esl_mjx.sim.mink_ik import MinkIK
 
 CFG = ik.IKConfig()
 

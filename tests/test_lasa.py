@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.io import loadmat
 
-from esl_mjx import lasa
+from esl_mjx.data import lasa
 from esl_mjx.errors import DataPackageMissingError, UnknownShapeError
 
 
@@ -56,7 +56,7 @@ def test_arrays_are_read_only():
 
 def test_import_prints_nothing():
     out = subprocess.run(
-        [sys.executable, "-c", "from esl_mjx import lasa; lasa.load('S')"], capture_output=True, text=True, check=True
+        [sys.executable, "-c", "from esl_mjx.data import lasa; lasa.load('S')"], capture_output=True, text=True, check=True
     )
     assert out.stdout == "" and out.stderr == ""
 

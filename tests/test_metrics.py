@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import similaritymeasures
 
-from esl_mjx import metrics
+from esl_mjx.data import metrics
 from esl_mjx.errors import InvalidCurveError
 
 RTOL = 1e-5

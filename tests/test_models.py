@@ -8,14 +8,14 @@ import pytest
 from compile_log import compile_log
 from flax import nnx
 
-from esl_mjx import esn, temporal_ensemble as te
-from esl_mjx.esl import Fixed
-from esl_mjx.policy import count_trainable, init_policy
-from esl_mjx.reservoir import ell_to_dense
-from esl_mjx.rollout import make_rollout, rollout
-from esl_mjx.run_config import RunConfig
-from esl_mjx.training import init_train_state, loss_fn, make_train_step
-from esl_mjx.windows import Normaliser
+from esl_mjx.models import esn, temporal_ensemble as te
+from esl_mjx.models.esl import Fixed
+from esl_mjx.models.policy import count_trainable, init_policy
+from esl_mjx.models.reservoir import ell_to_dense
+from esl_mjx.learn.rollout import make_rollout, rollout
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.training import init_train_state, loss_fn, make_train_step
+from esl_mjx.data.windows import Normaliser
 
 TINY = dict(n_nodes=64, connectivity=0.1, hidden=8)
 NORM = Normaliser(jnp.array([1.0, -2.0]), jnp.asarray(10.0))
@@ -151,8 +151,8 @@ def test_jitted_drawing_does_not_recompile():
 
 
 def test_train_step_does_not_recompile():
-    from esl_mjx import lasa
-    from esl_mjx.windows import fit_normaliser, normalise
+    from esl_mjx.data import lasa
+    from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
     cfg = RunConfig(model="esl", **dict(TINY, window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1))
@@ -188,10 +188,10 @@ WARM = dict(readout="linear+mlp", warm_start=True, ridge=1e-6, input_noise=0.02,
 
 
 def _warm_esl_and_esn(noise=0.02):
-    from esl_mjx import lasa
-    from esl_mjx.experiment import fit_esn_readout
-    from esl_mjx.training import teacher_forced_outputs
-    from esl_mjx.windows import fit_normaliser, normalise
+    from esl_mjx.data import lasa
+    from esl_mjx.learn.pipeline import fit_esn_readout
+    from esl_mjx.learn.training import teacher_forced_outputs
+    from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
     kw = dict(TINY, n_nodes=200, connectivity=0.05, **(WARM | dict(input_noise=noise)))
@@ -246,9 +246,9 @@ def test_warm_start_finetune_lowers_training_loss():
 def test_fit_esn_readout_leaves_params_and_earlier_fits_untouched():
     # Regression (session 2): nnx.merge without copy=True shares Variables, so fitting λ = 1e-2
     # after λ = 1e-4 rewrote the first result (the λ search then fine-tuned the wrong readout).
-    from esl_mjx import lasa
-    from esl_mjx.experiment import fit_esn_readout
-    from esl_mjx.windows import fit_normaliser, normalise
+    from esl_mjx.data import lasa
+    from esl_mjx.learn.pipeline import fit_esn_readout
+    from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
     cfg = RunConfig(model="esl", **dict(TINY, n_nodes=200, connectivity=0.05, **WARM))
@@ -269,8 +269,8 @@ def test_rollout_loss_gradient_matches_finite_differences():
     # feedback="rollout": BPTT through the fed-back points; a central difference along a random
     # direction of the trainable parameters agrees with jax.grad (float64 would be tighter;
     # float32 central differences at eps 1e-3 agree to ~1e-2 relative).
-    from esl_mjx import lasa
-    from esl_mjx.windows import fit_normaliser, normalise
+    from esl_mjx.data import lasa
+    from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
     cfg = RunConfig(model="esl", **dict(TINY, n_nodes=100, connectivity=0.1, window_stride=48, n_windows=6))

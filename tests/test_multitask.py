@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from esl_mjx import multitask as mt
-from esl_mjx import multitask_training as mtt
-from esl_mjx.attention import AttentionBlock
+from esl_mjx.multitask import model as mt
+from esl_mjx.multitask import training as mtt
+from esl_mjx.multitask.attention import AttentionBlock
 from esl_mjx.errors import InvalidConfigError, UnknownShapeError
-from esl_mjx.esl import EchoStateLayer
-from esl_mjx.esn import ZeroEmbedding
-from esl_mjx.multitask_config import MultiTaskConfig
-from esl_mjx.reservoir import build_reservoir, ell_to_dense, leaky_step
-from esl_mjx.resnet import ResNet
+from esl_mjx.models.esl import EchoStateLayer
+from esl_mjx.models.esn import ZeroEmbedding
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.models.reservoir import build_reservoir, ell_to_dense, leaky_step
+from esl_mjx.multitask.resnet import ResNet
 
 SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8,
              overrides=(("n_nodes", 64), ("connectivity", 0.1)))
@@ -97,8 +97,8 @@ def test_policy_draws_all_shapes_at_once(model):
     g, tr, fx = mt.init_multitask(cfg)
     policy = mt.make_multitask_policy(cfg, g)
     imgs = jax.random.uniform(jax.random.key(0), (3, 16, 16, 1))
-    from esl_mjx.multitask_eval import make_params
-    from esl_mjx.windows import Normaliser
+    from esl_mjx.multitask.evaluation import make_params
+    from esl_mjx.data.windows import Normaliser
     params = make_params(model, g, tr, fx, Normaliser(jnp.zeros(2), jnp.ones(())), imgs)
     carry = policy.init_carry(params, (3, 7))
     carry, chunk = policy.policy_step(params, carry, jnp.zeros((3, 7, 2)))
@@ -120,7 +120,7 @@ def test_config_errors():
 
 
 def test_warm_started_multitask_esl_is_the_task_blind_esn():
-    from esl_mjx import esn
+    from esl_mjx.models import esn
     from train.lasa_multi import default_config
     cfg = default_config("esl", "C,L", 0, heldout=False, zero_conditioner=True,
                          **{k: v for k, v in SMALL.items() if k != "overrides"},

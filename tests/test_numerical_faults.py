@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.multitask_config import MultiTaskConfig
-from esl_mjx.reservoir import EchoStatePropertyWarning, build_reservoir
-from esl_mjx.run_config import RunConfig
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.models.reservoir import EchoStatePropertyWarning, build_reservoir
+from esl_mjx.learn.config import RunConfig
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BAD_LEAK = [0.0, -0.1, 1.5, math.nan]
@@ -41,8 +41,8 @@ def test_run_config_refuses_leak_like_build_reservoir(leak):
 
 
 def test_spectral_radius_above_one_warns_at_every_entry_point():
-    from esl_mjx.policy import init_policy
-    from esl_mjx.windows import Normaliser
+    from esl_mjx.models.policy import init_policy
+    from esl_mjx.data.windows import Normaliser
 
     for make in (lambda: build_reservoir(0, 32, 0.2, spectral_radius_=1.2),
                  lambda: MultiTaskConfig(model="esl", shapes=("S",), overrides=(("spectral_radius", 1.2),)),
@@ -77,9 +77,9 @@ def test_sim_training_counts_clipped_steps_and_keeps_clip_norm_apart(tmp_path):
 def test_lasa_training_counts_clipped_steps(tmp_path):
     import jax.numpy as jnp
 
-    from esl_mjx.policy import init_policy
-    from esl_mjx.training import init_train_state, make_train_step
-    from esl_mjx.windows import Normaliser
+    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.training import init_train_state, make_train_step
+    from esl_mjx.data.windows import Normaliser
 
     cfg = RunConfig(model="ff", n_nodes=8, hidden=4, clip_norm=1e-9)
     _, params, graphdef = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
@@ -90,7 +90,7 @@ def test_lasa_training_counts_clipped_steps(tmp_path):
     # and train_and_evaluate sums them into metrics.json, across a resume
     import dataclasses
 
-    from esl_mjx.experiment import train_and_evaluate
+    from esl_mjx.learn.pipeline import train_and_evaluate
     small = dict(model="ff", shape="Sshape", n_nodes=16, hidden=4, steps=4, checkpoint_every=2, noise_scales=(0.0,),
                  noise_repeats=1, latency_repeats=1)
     tight = train_and_evaluate(RunConfig(**small, clip_norm=1e-9), tmp_path / "tight", progress=False)
@@ -105,10 +105,10 @@ def test_lasa_training_counts_clipped_steps(tmp_path):
 _FINGERPRINT = r"""
 import hashlib, json, sys
 import numpy as np, jax
-from esl_mjx.reservoir import build_reservoir
-from esl_mjx.run_config import RunConfig
-from esl_mjx.policy import init_policy
-from esl_mjx.windows import Normaliser
+from esl_mjx.models.reservoir import build_reservoir
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.models.policy import init_policy
+from esl_mjx.data.windows import Normaliser
 out = {}
 for seed in map(int, sys.argv[1:]):
     r = build_reservoir(seed, 200, 0.05, spectral_radius_=0.5, leak=0.75, input_scale=2.0)

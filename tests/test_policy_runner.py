@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 import tasks
-from esl_mjx import lasa
+from esl_mjx.data import lasa
 from esl_mjx.errors import CheckpointMissingError, EslMjxError
-from esl_mjx.policy import Policy, init_policy
-from esl_mjx.run_config import RunConfig
-from esl_mjx.windows import fit_normaliser
+from esl_mjx.models.policy import Policy, init_policy
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.data.windows import fit_normaliser
 from eval import policy as runner
-from eval.cli import run_cli
+from esl_mjx.run.cli import run_cli
 
 DEMO = np.asarray(lasa.load("S").pos[0], np.float32)  # (1000, 2)
 
@@ -93,8 +93,8 @@ def test_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
 
 
 def test_load_run_restores_a_saved_checkpoint(tmp_path):
-    from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
-    from esl_mjx.training import init_train_state
+    from esl_mjx.learn.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
+    from esl_mjx.learn.training import init_train_state
 
     cfg = RunConfig(model="esl", n_nodes=100, hidden=8, seed=3)
     norm = fit_normaliser(lasa.load("S").pos)
@@ -113,7 +113,7 @@ def test_load_run_restores_a_saved_checkpoint(tmp_path):
 
 _SAVE_ON_ANOTHER_DEVICE = """
 import sys, jax, jax.numpy as jnp
-from esl_mjx.checkpoint import CheckpointStore
+from esl_mjx.learn.checkpoint import CheckpointStore
 dev = jax.devices()[3]  # a device the restoring process does not have
 tree = {"a": jax.device_put(jnp.arange(6.0).reshape(2, 3), dev), "b": jax.device_put(jnp.ones(4, jnp.int32), dev)}
 store = CheckpointStore(sys.argv[1]); store.save(7, tree); store.close()
@@ -129,7 +129,7 @@ def test_checkpoint_from_another_device_restores_here(tmp_path):
 
     import jax
 
-    from esl_mjx.checkpoint import CheckpointStore
+    from esl_mjx.learn.checkpoint import CheckpointStore
     from esl_mjx.errors import ArchitectureMismatchError
 
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")

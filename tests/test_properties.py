@@ -11,10 +11,10 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from esl_mjx import lasa, metrics
-from esl_mjx.board import BoardMapping
+from esl_mjx.data import lasa, metrics
+from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import UnknownShapeError
-from esl_mjx.windows import denormalise, fit_normaliser, make_windows, normalise
+from esl_mjx.data.windows import denormalise, fit_normaliser, make_windows, normalise
 
 SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 coord = st.floats(-50, 50, allow_nan=False, allow_infinity=False, width=32)

@@ -14,21 +14,24 @@ def test_every_exported_name_imports():
 
 
 def test_every_module_all_names_exist():
-    for info in pkgutil.iter_modules(esl_mjx.__path__):
-        if info.name.startswith("_"):
+    modules = [info for info in pkgutil.walk_packages(esl_mjx.__path__, "esl_mjx.") if not info.ispkg]
+    assert len(modules) >= 30, [m.name for m in modules]
+    for info in modules:
+        if info.name.rsplit(".", 1)[-1].startswith("_"):
             continue
-        mod = importlib.import_module(f"esl_mjx.{info.name}")
-        assert hasattr(mod, "__all__"), f"esl_mjx.{info.name} has no __all__"
+        mod = importlib.import_module(info.name)
+        assert hasattr(mod, "__all__"), f"{info.name} has no __all__"
         missing = [n for n in mod.__all__ if not hasattr(mod, n)]
-        assert not missing, f"esl_mjx.{info.name}.__all__ names missing objects: {missing}"
+        assert not missing, f"{info.name}.__all__ names missing objects: {missing}"
 
 
 def test_no_export_shadows_a_submodule():
     modules = {info.name for info in pkgutil.iter_modules(esl_mjx.__path__)}
     assert not modules & set(esl_mjx.__all__)
-    from esl_mjx import character_image, rollout  # modules, not same-named functions
+    from esl_mjx.data import character_image  # modules, not same-named functions
+    from esl_mjx.learn import rollout
 
-    assert character_image.__name__ == "esl_mjx.character_image" and rollout.__name__ == "esl_mjx.rollout"
+    assert character_image.__name__ == "esl_mjx.data.character_image" and rollout.__name__ == "esl_mjx.learn.rollout"
 
 
 def test_unknown_attribute_is_attribute_error():

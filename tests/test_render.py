@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import robots
-from esl_mjx import lasa
-from esl_mjx.board import BoardMapping
-from esl_mjx.mink_ik import MinkIK
+from esl_mjx.data import lasa
+from esl_mjx.sim.board import BoardMapping
+from esl_mjx.sim.mink_ik import MinkIK
 from eval import render as render_cli
-from eval.cli import run_cli
+from esl_mjx.run.cli import run_cli
 from tasks.board_affine import BoardAffine
 from tasks.physics import compiled_model
 from tasks.rendering import InkRenderer, ink_mask, pen_tips, tile

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx import reservoir as R
+from esl_mjx.models import reservoir as R
 from esl_mjx.errors import InvalidConfigError
 
 

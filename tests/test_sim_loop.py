@@ -5,11 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx import lasa, sim_loop
+from esl_mjx.data import lasa
+from esl_mjx.sim import closed_loop as sim_loop
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.policy import init_policy
-from esl_mjx.run_config import MODELS, RunConfig
-from esl_mjx.windows import fit_normaliser
+from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.config import MODELS, RunConfig
+from esl_mjx.data.windows import fit_normaliser
 from point_writer import PointWriter
 
 POINTS = 97  # 2 queries of 48 (4 of 24 for FF + Ens)
@@ -85,7 +86,7 @@ def test_sim_queries():
 @pytest.mark.slow
 def test_mjx_scan_matches_python_loop_over_writer_step(demos):
     """The real writer (MJX + IK + joint noise): ~3 min of compiles on the 2-core CPU."""
-    from esl_mjx import writer
+    from esl_mjx.sim import writer
 
     env = writer.get_writer(writer.default_config())
     wp = env.params(qpos_noise=0.005)

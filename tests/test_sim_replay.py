@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx import lasa
-from esl_mjx.metrics import frechet
+from esl_mjx.data import lasa
+from esl_mjx.data.metrics import frechet
 from eval import sim_replay
 
 

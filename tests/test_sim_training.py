@@ -6,12 +6,13 @@ import numpy as np
 import optax
 import pytest
 
-from esl_mjx import lasa, sim_training
+from esl_mjx.data import lasa
+from esl_mjx.sim import training as sim_training
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.policy import init_policy
-from esl_mjx.run_config import RunConfig
-from esl_mjx.training import make_optimizer
-from esl_mjx.windows import fit_normaliser
+from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.training import make_optimizer
+from esl_mjx.data.windows import fit_normaliser
 from point_writer import PointWriter, tiny_sim_setup
 
 POINTS = 97
@@ -106,7 +107,7 @@ def test_training_lowers_the_loss_and_leaves_the_reservoir_alone(setup):
 @pytest.mark.slow
 def test_mjx_grad_matches_finite_differences():
     """Through MJX + IK + reservoir (tiny ESL, one query of 48 control steps): ~8 min to compile here."""
-    from esl_mjx import writer
+    from esl_mjx.sim import writer
 
     demos = lasa.load("S").pos.astype(np.float32)
     cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
@@ -150,7 +151,7 @@ def test_sim_train_step_does_not_recompile(setup):
 
 def test_train_only_moves_the_named_module_and_freezes_the_rest(setup):
     from esl_mjx.errors import InvalidConfigError
-    from esl_mjx.training import train_only
+    from esl_mjx.learn.training import train_only
 
     s, p = setup, setup["params"]
     base = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(3e-3, weight_decay=1e-4))
@@ -174,7 +175,7 @@ def test_train_only_moves_the_named_module_and_freezes_the_rest(setup):
 
 
 def test_burn_in_is_the_policy_fed_the_demo_for_n_queries(setup):
-    from esl_mjx.sim_loop import burn_in
+    from esl_mjx.sim.closed_loop import burn_in
 
     s, p = setup, setup["params"]
     policy = s["setup"].policy

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from eval.cli import run_cli
+from esl_mjx.run.cli import run_cli
 from train import story
 
 

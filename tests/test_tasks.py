@@ -7,7 +7,7 @@ import pytest
 from dm_control.utils import rewards
 
 import tasks
-from esl_mjx import lasa
+from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidActionError, InvalidConfigError, UnknownDomainError, UnknownTaskError
 
 STEPS = 5  # control steps per test episode (time_limit = 0.05 s)

@@ -7,11 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx.checkpoint import load_policy
+from esl_mjx.learn.checkpoint import load_policy
 from esl_mjx.errors import ArchitectureMismatchError, WorkdirError
-from esl_mjx.experiment import train_and_evaluate
-from esl_mjx.rollout import rollout
-from esl_mjx.run_config import RunConfig
+from esl_mjx.learn.pipeline import train_and_evaluate
+from esl_mjx.learn.rollout import rollout
+from esl_mjx.learn.config import RunConfig
 from train.lasa import main
 
 TINY = dict(n_nodes=64, connectivity=0.1, hidden=8, steps=4, checkpoint_every=2, noise_scales=(0.0, 1.0),

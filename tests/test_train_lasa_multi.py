@@ -6,10 +6,10 @@ import jax
 import numpy as np
 import pytest
 
-from esl_mjx import multitask as mt
-from esl_mjx import multitask_training as mtt
+from esl_mjx.multitask import model as mt
+from esl_mjx.multitask import training as mtt
 from esl_mjx.errors import ArchitectureMismatchError
-from esl_mjx.multitask_config import MultiTaskConfig
+from esl_mjx.multitask.config import MultiTaskConfig
 from train import lasa_multi
 from train.lasa_multi_sweep import plan
 
@@ -65,7 +65,7 @@ def test_other_architecture_is_refused_before_compute(tmp_path):
     (["--model", "esl", "--shapes", "paper", "--seed", "-1"], "seed=-1"),
 ])
 def test_cli_user_errors_exit_2(tmp_path, capsys, argv, needle):
-    from eval.cli import run_cli
+    from esl_mjx.run.cli import run_cli
 
     assert run_cli(lasa_multi.main, argv + ["--workdir", str(tmp_path / "w")]) == 2
     err = capsys.readouterr().err

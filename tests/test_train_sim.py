@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from esl_mjx.checkpoint import load_policy
+from esl_mjx.learn.checkpoint import load_policy
 from esl_mjx.errors import BatchShardingError, InvalidConfigError
 from point_writer import PointWriter
 from train import sim
@@ -107,8 +107,8 @@ _SHARDED = r"""
 import sys; sys.path.insert(0, sys.argv[1])
 import jax, jax.numpy as jnp, numpy as np
 from point_writer import tiny_sim_setup
-from esl_mjx import sim_training
-from esl_mjx.data_parallel import make_mesh, replicate, shard_batch, check_batch
+from esl_mjx.sim import training as sim_training
+from esl_mjx.sim.data_parallel import make_mesh, replicate, shard_batch, check_batch
 from esl_mjx.errors import BatchShardingError
 assert len(jax.devices()) == 4, jax.devices()
 demos, params, env, st = tiny_sim_setup()
@@ -141,7 +141,7 @@ def test_sharded_loss_equals_single_device_on_4_cpu_devices():
 
 
 def test_batch_not_divisible_is_refused_before_compute(tmp_path):
-    from esl_mjx.data_parallel import check_batch, make_mesh
+    from esl_mjx.sim.data_parallel import check_batch, make_mesh
 
     mesh = make_mesh()
     with pytest.raises(BatchShardingError, match="batch 0"):
@@ -176,9 +176,10 @@ def test_selection_on_a_fixed_validation_batch(tmp_path):
     kept parameters reproduce the recorded validation loss when rescored independently."""
     import jax
 
-    from esl_mjx import lasa, sim_training
-    from esl_mjx.sim_loop import sim_queries
-    from esl_mjx.training import make_optimizer
+    from esl_mjx.data import lasa
+    from esl_mjx.sim import training as sim_training
+    from esl_mjx.sim.closed_loop import sim_queries
+    from esl_mjx.learn.training import make_optimizer
 
     env = PointWriter()
     wd = tmp_path / "sel"

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from esl_mjx.errors import InvalidCurveError
-from esl_mjx.windows import denormalise, fit_normaliser, make_windows, normalise
+from esl_mjx.data.windows import denormalise, fit_normaliser, make_windows, normalise
 
 
 def _loop_windows(pos, r):

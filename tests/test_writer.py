@@ -8,9 +8,10 @@ import pytest
 from mujoco import mjx
 
 import robots
-from esl_mjx import lasa, writer
+from esl_mjx.data import lasa
+from esl_mjx.sim import writer
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.metrics import frechet
+from esl_mjx.data.metrics import frechet
 
 B = 4  # one batch shape for every replay below: one compile
 

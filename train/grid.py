@@ -28,13 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
-from esl_mjx import lasa, metrics
-from esl_mjx.esn import build_esn, harvest_states, ridge
-from esl_mjx.policy import make_policy, split_model
-from esl_mjx.reservoir import Reservoir, build_reservoir
-from esl_mjx.rollout import rollout, n_queries
-from esl_mjx.run_config import RunConfig
-from esl_mjx.windows import fit_normaliser, normalise
+from esl_mjx.data import lasa, metrics
+from esl_mjx.models.esn import build_esn, harvest_states, ridge
+from esl_mjx.models.policy import make_policy, split_model
+from esl_mjx.models.reservoir import Reservoir, build_reservoir
+from esl_mjx.learn.rollout import rollout, n_queries
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.data.windows import fit_normaliser, normalise
 
 __all__ = ["GRID", "ridge_path", "esn_grid_search", "main"]
 
@@ -43,7 +43,7 @@ GRID = dict(spectral_radius=(0.2, 0.5, 0.8, 0.95), leak=(0.25, 0.5, 0.75, 1.0), 
 
 
 def ridge_path(x: np.ndarray, y: np.ndarray, lams) -> list[tuple[np.ndarray, np.ndarray]]:
-    """:func:`esl_mjx.esn.ridge` for every λ of ``lams`` from one Gram matrix and one
+    """:func:`esl_mjx.models.esn.ridge` for every λ of ``lams`` from one Gram matrix and one
     eigendecomposition (dual form, samples < features): the same minimisers, ~len(lams)x cheaper.
     """
     xa = np.concatenate([np.asarray(x, np.float64), np.ones((x.shape[0], 1))], axis=1)
@@ -121,7 +121,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None)
     p.add_argument("--small", action="store_true", help="2 x 2 x 2 x 3 grid (tests)")
     args = p.parse_args(argv)
-    from esl_mjx.lasa import resolve_name
+    from esl_mjx.data.lasa import resolve_name
     from train.configs import get_config
     base = get_config("esn", resolve_name(args.shape), args.seed)
     grid = GRID if not args.small else dict(spectral_radius=(0.2, 0.8), leak=(0.25, 1.0), input_scale=(0.1, 1.0),

@@ -14,8 +14,8 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import EslMjxError
-from esl_mjx.lasa import resolve_name
-from esl_mjx.run_config import MODELS
+from esl_mjx.data.lasa import resolve_name
+from esl_mjx.learn.config import MODELS
 
 __all__ = ["main", "parse_args"]
 
@@ -40,7 +40,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> int:
     args = parse_args(argv)
     try:
-        from esl_mjx.experiment import train_and_evaluate
+        from esl_mjx.learn.pipeline import train_and_evaluate
         from train.configs import get_config
 
         cfg = get_config(args.model, resolve_name(args.shape), args.seed)

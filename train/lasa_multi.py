@@ -20,14 +20,14 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
-from esl_mjx import atomic_write
-from esl_mjx import multitask as mt
-from esl_mjx import multitask_checkpoint as ckpt
-from esl_mjx import multitask_training as mtt
-from esl_mjx.multitask_config import MultiTaskConfig, resolve_shapes
-from esl_mjx.multitask_eval import drawing_latency_ms, evaluate_drawings, make_params
-from esl_mjx.run_config import MODELS
-from eval.cli import run_cli, writable_dir
+from esl_mjx.run import atomic_write
+from esl_mjx.multitask import model as mt
+from esl_mjx.multitask import checkpoint as ckpt
+from esl_mjx.multitask import training as mtt
+from esl_mjx.multitask.config import MultiTaskConfig, resolve_shapes
+from esl_mjx.multitask.evaluation import drawing_latency_ms, evaluate_drawings, make_params
+from esl_mjx.learn.config import MODELS
+from esl_mjx.run.cli import run_cli, writable_dir
 
 __all__ = ["default_config", "train_model", "train_and_evaluate", "main"]
 

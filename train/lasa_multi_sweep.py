@@ -18,7 +18,7 @@ import pathlib
 import shutil
 import traceback
 
-from eval.cli import run_cli, writable_dir
+from esl_mjx.run.cli import run_cli, writable_dir
 from train.lasa_multi import default_config, train_and_evaluate
 
 __all__ = ["plan", "run_plan", "main"]

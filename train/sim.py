@@ -4,11 +4,11 @@
         --workdir DIR [--steps N] [--init-run DIR] [--model esl] [--model-xml PATH] [--gpu]
 
 ``kinematic`` trains on the LASA windows with the ESL engineer's recipe
-(:func:`esl_mjx.experiment.train_and_evaluate`, Alg. 1), then deploys on the arm.
+(:func:`esl_mjx.learn.pipeline.train_and_evaluate`, Alg. 1), then deploys on the arm.
 ``end_to_end`` fine-tunes ``--init-run`` (or trains from scratch) through the closed loop
-on the arm: the loss of :mod:`esl_mjx.sim_training`, BPTT through MJX + IK + reservoir,
-AdamW + clip 1.0, the batch of arms sharded over every device (:mod:`esl_mjx.data_parallel`).
-Either way ``DIR`` is a run directory that :func:`esl_mjx.checkpoint.load_policy` reads
+on the arm: the loss of :mod:`esl_mjx.sim.training`, BPTT through MJX + IK + reservoir,
+AdamW + clip 1.0, the batch of arms sharded over every device (:mod:`esl_mjx.sim.data_parallel`).
+Either way ``DIR`` is a run directory that :func:`esl_mjx.learn.checkpoint.load_policy` reads
 (``config.json`` + orbax ``checkpoints/``), plus ``sim_config.json``, ``sim_metrics.json``
 (scores on the arm) and TensorBoard scalars under ``tb/``. Rerunning resumes.
 ``--seed 0,1,2`` with ``{seed}`` in ``--workdir``/``--init-run`` trains several seeds in
@@ -34,7 +34,7 @@ _SETUPS: dict = {}  # structure key -> SimSetup: seeds of one architecture share
 
 
 def _prepare(config: SimConfig, wd: pathlib.Path) -> None:
-    from esl_mjx.atomic_write import write_json
+    from esl_mjx.run.atomic_write import write_json
 
     path = wd / "sim_config.json"
     if path.is_file():
@@ -61,15 +61,15 @@ def _end_to_end(config: SimConfig, wd: pathlib.Path, writer, progress: bool) -> 
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
 
-    from esl_mjx import lasa
-    from esl_mjx.atomic_write import write_json
-    from esl_mjx.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
-    from esl_mjx.data_parallel import check_batch, make_mesh, replicate, shard_batch
-    from esl_mjx.policy import init_policy
-    from esl_mjx.sim_loop import sim_queries
-    from esl_mjx.sim_training import SimSetup, TrainingState, batch_loss, init_training_state, make_batch, train_step
-    from esl_mjx.training import TrainState, make_optimizer, train_only
-    from esl_mjx.windows import fit_normaliser
+    from esl_mjx.data import lasa
+    from esl_mjx.run.atomic_write import write_json
+    from esl_mjx.learn.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree, load_policy, prepare_workdir
+    from esl_mjx.sim.data_parallel import check_batch, make_mesh, replicate, shard_batch
+    from esl_mjx.models.policy import init_policy
+    from esl_mjx.sim.closed_loop import sim_queries
+    from esl_mjx.sim.training import SimSetup, TrainingState, batch_loss, init_training_state, make_batch, train_step
+    from esl_mjx.learn.training import TrainState, make_optimizer, train_only
+    from esl_mjx.data.windows import fit_normaliser
 
     mesh = make_mesh()
     check_batch(config.batch, mesh)  # before any compute
@@ -228,11 +228,11 @@ def train_and_evaluate(config: SimConfig, workdir, *, writer=None, progress: boo
 
     ``writer`` defaults to :func:`train.sim_configs.build_writer` of ``config.model_xml``.
     """
-    from esl_mjx import lasa
-    from esl_mjx.atomic_write import write_json
-    from esl_mjx.checkpoint import load_policy
-    from esl_mjx.data_parallel import maybe_initialize_distributed
-    from esl_mjx.experiment import train_and_evaluate as train_lasa
+    from esl_mjx.data import lasa
+    from esl_mjx.run.atomic_write import write_json
+    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.sim.data_parallel import maybe_initialize_distributed
+    from esl_mjx.learn.pipeline import train_and_evaluate as train_lasa
     from eval.sim import evaluate_policy
 
     maybe_initialize_distributed()
@@ -305,7 +305,7 @@ def main(argv=None) -> int:
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     try:
-        from esl_mjx.lasa import resolve_name
+        from esl_mjx.data.lasa import resolve_name
 
         if args.compilation_cache:
             import jax
@@ -326,7 +326,7 @@ def main(argv=None) -> int:
         if args.no_arm_eval:
             over["eval_noise"] = ()
         base = dataclasses.replace(base, remat=not args.no_remat, segments=args.segments, **over)
-        from eval.cli import writable_dir
+        from esl_mjx.run.cli import writable_dir
         from eval.sim import format_level
 
         for seed in seeds:  # every output folder, before the writer compiles

@@ -12,7 +12,7 @@ import dataclasses
 from typing import Any
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run_config import MODELS
+from esl_mjx.learn.config import MODELS
 
 __all__ = ["MODES", "TRAIN_MODULES", "SimConfig", "default_config", "gpu_config", "build_writer"]
 
@@ -127,7 +127,7 @@ def gpu_config(**overrides) -> SimConfig:
 
 def build_writer(model_xml: str | None = None, **writer_overrides):
     """The writer: from a stripped standalone XML if given, else Menagerie (cached)."""
-    from esl_mjx import writer
+    from esl_mjx.sim import writer
 
     wcfg = writer.default_config(**writer_overrides)
     if model_xml is None:

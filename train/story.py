@@ -4,7 +4,7 @@
 
 1. trains an ESL on LASA ``Sshape`` (a small CPU default: 1000 reservoir nodes; the model's
    recipe, a ridge warm start and 200 BPTT steps of the closed-loop loss; ``--nodes 5000`` is
-   the paper's size) through ``esl_mjx.experiment.train_and_evaluate`` (run dir ``WORKDIR/train``);
+   the paper's size) through ``esl_mjx.learn.pipeline.train_and_evaluate`` (run dir ``WORKDIR/train``);
 2. deploys it on the simulated Panda (dm_control suite task ``panda_write``, mink IK,
    closed loop on the observed pen) without and with joint noise;
 3. writes ``WORKDIR/story.json`` (training and deployment metrics, timings),
@@ -19,9 +19,9 @@ import sys
 import time
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
-from esl_mjx.atomic_write import write_json
+from esl_mjx.run.atomic_write import write_json
 from esl_mjx.errors import InvalidConfigError
-from eval.cli import parse_floats, run_cli, writable_dir
+from esl_mjx.run.cli import parse_floats, run_cli, writable_dir
 
 __all__ = ["story_config", "run_story", "main"]
 
@@ -44,7 +44,7 @@ def run_story(workdir, *, shape: str = "Sshape", seed: int = 0, nodes: int = 100
               progress: bool = True) -> dict:  # fmt: skip
     """Runs the three acts (see the module docstring); returns the story summary."""
     import tasks
-    from esl_mjx.experiment import train_and_evaluate
+    from esl_mjx.learn.pipeline import train_and_evaluate
     from eval.policy import evaluate, load_run
     from eval.render import _ghost, render_video
 

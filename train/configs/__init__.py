@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-from esl_mjx.run_config import MODELS, RunConfig
+from esl_mjx.learn.config import MODELS, RunConfig
 
 __all__ = ["get_config", "TRAINING_DATA"]
 

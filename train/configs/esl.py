@@ -6,7 +6,7 @@ before BPTT (λ 1e-3), then a BPTT fine-tune of the closed-loop
 drawing's loss at a low peak learning rate (``FINETUNE_LR``; why so low: below).
 """
 
-from esl_mjx.run_config import RunConfig
+from esl_mjx.learn.config import RunConfig
 from train.configs import ESN_RIDGE, SCHEDULE, TRAINING_DATA  # noqa: F401
 
 # Measured on S, seed 0, with the shared reservoir (spectral radius 0.5; docs/results.md): warm start at the ESN's ridge 1e-8 -> Fréchet 0.139, but any

@@ -1,6 +1,6 @@
 """Default config of the esn model (reservoir values: see docs/results.md, grid search)."""
 
-from esl_mjx.run_config import RunConfig
+from esl_mjx.learn.config import RunConfig
 from train.configs import ESN_RIDGE, RESERVOIR, SCHEDULE, TRAINING_DATA  # noqa: F401
 
 

@@ -20,7 +20,7 @@ layout, about 1.6x less work per step forward and backward.
 Three implementations of the same product, chosen at trace time by :func:`set_matvec_backend`
 (or ``ESL_MATVEC=auto|gather|native|host``): ``"gather"`` is the pure-JAX gather above (any
 device, ``jax.export``-able); ``"native"`` is a C++ kernel behind an XLA FFI custom call
-(:mod:`esl_mjx.ell_kernel`, CPU only, compiled on first use); ``"host"`` runs SciPy's CSR
+(:mod:`esl_mjx.models.ell_kernel`, CPU only, compiled on first use); ``"host"`` runs SciPy's CSR
 kernel (padding dropped) through ``jax.pure_callback`` on matrices registered by
 :func:`register_host` (every :func:`ell_from_csr` result is). All are jit-able, vmap-able and
 differentiable through the same custom VJP with the transpose. XLA:CPU's gather sums each row
@@ -46,7 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from esl_mjx import ell_kernel
+from esl_mjx.models import ell_kernel
 from esl_mjx.errors import InvalidConfigError
 
 __all__ = [
@@ -287,7 +287,7 @@ def _host_csr_product(x, idx, val):
         m = _HOST_CSR.get(_fingerprint(ib[g], vb[g]))
         if m is None:
             raise InvalidConfigError("host matvec: this ELL matrix is not registered; call "
-                                     "esl_mjx.reservoir.register_host(ell) or set_matvec_backend('gather')")
+                                     "esl_mjx.models.reservoir.register_host(ell) or set_matvec_backend('gather')")
         out[g] = (m @ xb[g].T).T
     return out.reshape(*lead, *rest, n)
 

@@ -20,13 +20,13 @@ from typing import Any, Callable, NamedTuple
 import jax
 from flax import nnx
 
-from esl_mjx import temporal_ensemble as te
-from esl_mjx.esl import ChunkReadout, EchoStateLayer, Fixed, InputEmbedding, ResidualChunkReadout
-from esl_mjx.esn import build_esn
-from esl_mjx.feedforward import build_feedforward
-from esl_mjx.reservoir import build_reservoir
-from esl_mjx.run_config import RunConfig
-from esl_mjx.windows import CHUNK, Normaliser, denormalise, normalise
+from esl_mjx.models import temporal_ensemble as te
+from esl_mjx.models.esl import ChunkReadout, EchoStateLayer, Fixed, InputEmbedding, ResidualChunkReadout
+from esl_mjx.models.esn import build_esn
+from esl_mjx.models.feedforward import build_feedforward
+from esl_mjx.models.reservoir import build_reservoir
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.data.windows import CHUNK, Normaliser, denormalise, normalise
 
 __all__ = ["Params", "Policy", "build_model", "make_policy", "with_temporal_ensembling", "init_policy", "split_model", "count_trainable"]
 

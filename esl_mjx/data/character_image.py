@@ -24,7 +24,8 @@ import pathlib
 import numpy as np
 from scipy.spatial import cKDTree
 
-from esl_mjx import atomic_write, lasa
+from esl_mjx.run import atomic_write
+from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError, InvalidImageError
 
 __all__ = [

@@ -5,7 +5,7 @@ states; the echo state property (App. A) holds on that input if ``|x_k - y_k| ->
 :func:`contraction` returns the distance at every step; :func:`converges` checks that it
 fell below ``tol`` (relative to the initial distance) by the end.
 
->>> from esl_mjx.reservoir import build_reservoir
+>>> from esl_mjx.models.reservoir import build_reservoir
 >>> import jax.numpy as jnp
 >>> res = build_reservoir(0, n=200, p=0.05, spectral_radius_=0.2, leak=0.25)
 >>> d = contraction(res, jnp.zeros((200, 2)), jnp.full(200, 0.9), jnp.full(200, -0.9))
@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from esl_mjx.reservoir import Reservoir, leaky_step
+from esl_mjx.models.reservoir import Reservoir, leaky_step
 
 __all__ = ["contraction", "converges"]
 

@@ -1,7 +1,7 @@
 """The ESN baseline (paper, Sec. 5.2.1): the same reservoir and sampling, a linear readout fit
 in closed form by ridge regression on teacher-forced states.
 
-An ESN is an :class:`~esl_mjx.esl.EchoStateLayer` whose ``f_θ`` is zero and whose ``g_θ``
+An ESN is an :class:`~esl_mjx.models.esl.EchoStateLayer` whose ``f_θ`` is zero and whose ``g_θ``
 is linear (``W_out [x; 1]``), so it shares the layer's step and rollout code exactly.
 The readout is solved, not trained: ``W = argmin |[X 1] W - Y|² + λ|W|²`` over the states
 of every window of every demo, after dropping ``washout`` leading windows per demo.
@@ -16,8 +16,8 @@ import scipy.linalg
 from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.esl import EchoStateLayer
-from esl_mjx.reservoir import Reservoir
+from esl_mjx.models.esl import EchoStateLayer
+from esl_mjx.models.reservoir import Reservoir
 
 __all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "fit_readout"]
 

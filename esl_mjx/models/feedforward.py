@@ -1,7 +1,7 @@
 """The FF baseline (paper, Sec. 5.2.2): the ESL's learnable layers with the reservoir removed.
 
 ``y = g_θ(tanh(f_θ(u)))`` with the same ``f_θ`` (position -> N) and ``g_θ`` (N -> chunk)
-as :mod:`esl_mjx.esl`, so the learnable parameter count is exactly the ESL's. It keeps the
+as :mod:`esl_mjx.models.esl`, so the learnable parameter count is exactly the ESL's. It keeps the
 recurrent-cell contract with an empty carry (..., 0), so every model rolls out the same way.
 """
 
@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx.esl import ChunkReadout, InputEmbedding
+from esl_mjx.models.esl import ChunkReadout, InputEmbedding
 
 __all__ = ["FeedForward", "build_feedforward"]
 

@@ -1,7 +1,7 @@
 """The configuration of one multi-task run: which shapes, which model, the conditioner's sizes.
 
 Reservoir, optimiser and ensembling values come from the single-task
-:class:`~esl_mjx.run_config.RunConfig` (``run_config()`` builds it), whose defaults are the
+:class:`~esl_mjx.learn.config.RunConfig` (``run_config()`` builds it), whose defaults are the
 paper's multi-task table (App. C: 5000 nodes, p 0.01, inputs ±0.1, dynamics ±0.5, S 0.2,
 α 0.25) and training table (AdamW wd 1e-4, clip 1.0, 1e-7 → 1e-3 → 1e-5, 10 / 2000 steps).
 
@@ -17,9 +17,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from esl_mjx import lasa
+from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError, UnknownShapeError
-from esl_mjx.run_config import MODELS, RunConfig, config_from_dict
+from esl_mjx.learn.config import MODELS, RunConfig, config_from_dict
 
 __all__ = ["SHAPE_SETS", "MultiTaskConfig", "resolve_shapes"]
 
@@ -91,7 +91,7 @@ class MultiTaskConfig:
             raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of heads={self.heads}")
         rc = self.run_config()  # validates seed, steps, feedback, overrides
         if self.model in ("esl", "esn"):  # reservoir values: refused (alpha) or warned (S >= 1) here, as build_reservoir does
-            from esl_mjx.reservoir import check_hyperparameters
+            from esl_mjx.models.reservoir import check_hyperparameters
 
             check_hyperparameters(rc.n_nodes, rc.connectivity, rc.leak, rc.spectral_radius, rc.input_scale)
 

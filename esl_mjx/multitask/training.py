@@ -8,12 +8,12 @@ shape, so a batch is (S, D) sequences of 20 windows. Three things make it cheap 
    (S, D, W) windows in one batched call, since it does not depend on the state.
 2. The time loop holds the reservoir alone, in a batch-last layout (N, B): the ELL gather
    then reads rows of B contiguous floats (2.3x faster than the batch-first
-   :func:`~esl_mjx.reservoir.ell_matvec` at B = 10 on this CPU).
+   :func:`~esl_mjx.models.reservoir.ell_matvec` at B = 10 on this CPU).
 3. BPTT keeps the leak path ``(1 - α) x(t-1)`` and the tanh but stops the gradient
    through ``W x(t-1)`` (its Jacobian is ~αS = 0.05 of the leak's 0.75): no backward
    gather. The forward pass is exact; ``tests/test_multitask.py`` bounds the gradient error.
 
-The optimiser is the single-task recipe (:func:`esl_mjx.training.make_optimizer`).
+The optimiser is the single-task recipe (:func:`esl_mjx.learn.training.make_optimizer`).
 """
 
 from __future__ import annotations
@@ -26,13 +26,13 @@ import numpy as np
 import optax
 from flax import nnx
 
-from esl_mjx import character_image, lasa
-from esl_mjx.esn import fit_readout, ridge
-from esl_mjx.multitask import model_inputs, task_inputs
-from esl_mjx.multitask_config import MultiTaskConfig
-from esl_mjx.reservoir import Reservoir
-from esl_mjx.training import TrainState, init_train_state, make_optimizer
-from esl_mjx.windows import WINDOW, Normaliser, fit_normaliser, make_windows, normalise
+from esl_mjx.data import character_image, lasa
+from esl_mjx.models.esn import fit_readout, ridge
+from esl_mjx.multitask.model import model_inputs, task_inputs
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.models.reservoir import Reservoir
+from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer
+from esl_mjx.data.windows import WINDOW, Normaliser, fit_normaliser, make_windows, normalise
 
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "reservoir_scan", "chunks_teacher_forced",
            "loss_fn", "make_train_step", "init_train_state", "fit_esn", "warm_start_esl"]

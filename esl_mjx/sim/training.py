@@ -37,9 +37,9 @@ import optax
 from flax import struct
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.policy import Policy
-from esl_mjx.sim_loop import burn_in, closed_loop
-from esl_mjx.windows import Normaliser
+from esl_mjx.models.policy import Policy
+from esl_mjx.sim.closed_loop import burn_in, closed_loop
+from esl_mjx.data.windows import Normaliser
 
 __all__ = ["SimBatch", "SimSetup", "TrainingState", "make_batch", "trace_loss", "arm_loss", "loss_fn", "batch_loss",
            "train_step", "init_training_state"]
@@ -82,7 +82,7 @@ def make_batch(demos: np.ndarray, batch: int, points: int, key: jax.Array, segme
     ``segment_stride=None``: every arm draws the first ``points`` points of its demo. An integer
     (the policy's stride): each arm draws a random ``points``-long segment starting at a multiple of
     it (``k * stride``, uniform over those that fit), and the policy is first fed the demo's points
-    ``0, stride, ..., (k - 1) * stride`` (:func:`esl_mjx.sim_loop.burn_in`), so its reservoir enters
+    ``0, stride, ..., (k - 1) * stride`` (:func:`esl_mjx.sim.closed_loop.burn_in`), so its reservoir enters
     the segment as the demo's beginning leaves it: truncated BPTT over the whole drawing.
     """
     demos = np.asarray(demos, np.float32)

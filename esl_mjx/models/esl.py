@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx.reservoir import Ell, Reservoir, leaky_step
+from esl_mjx.models.reservoir import Ell, Reservoir, leaky_step
 
 __all__ = ["Fixed", "Mlp", "InputEmbedding", "ChunkReadout", "ResidualChunkReadout", "EchoStateLayer",
            "fixed_reservoir"]
@@ -76,7 +76,7 @@ class ResidualChunkReadout(nnx.Module):
     """``g_θ(x) = W_lin x + b + MLP(x)``: a linear path from the full state plus an MLP branch.
 
     Both start at exactly 0 (``W_lin``, ``b`` zero; the MLP's last layer zero), so with
-    :func:`esl_mjx.esn.fit_readout` (which fits ``self.linear``) the fresh layer *is* the
+    :func:`esl_mjx.models.esn.fit_readout` (which fits ``self.linear``) the fresh layer *is* the
     ESN of its reservoir; BPTT then fine-tunes everything (docs/results.md, warm start).
     """
 

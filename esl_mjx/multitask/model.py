@@ -7,13 +7,13 @@
     I(t) = W_in u + f_θ(u, image);  x(t) = (1-α) x + α tanh(I + W x);  chunk = g_θ(x) (..., 48, 2)
 
 :class:`MultiTaskConditioner` is the ``embed(u, task)`` module of the ESL engineer's
-:class:`~esl_mjx.esl.EchoStateLayer` (ESL) and :class:`~esl_mjx.feedforward.FeedForward`
+:class:`~esl_mjx.models.esl.EchoStateLayer` (ESL) and :class:`~esl_mjx.models.feedforward.FeedForward`
 (FF, FF + ensembling); its ``task`` argument is the image token from :meth:`encode`, so
 the ResNet runs once per shape per training step and once per drawing. The ESN baseline
 has no learnable input map: it takes the task as a one-hot vector appended to ``u``
 (``W_in`` is (N, 2 + S)) and keeps the ridge readout.
 
-Every model is then a :class:`~esl_mjx.policy.Policy` over params
+Every model is then a :class:`~esl_mjx.models.policy.Policy` over params
 ``{"trainable", "fixed", "norm", "task"}`` where ``task`` is (S, 1, d) image tokens or
 (S, 1, S) one-hots, broadcast against positions (S, D, 2): one rollout draws all shapes.
 """
@@ -26,15 +26,15 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx.attention import AttentionStack
-from esl_mjx.esl import ChunkReadout, EchoStateLayer, Mlp, ResidualChunkReadout
-from esl_mjx.esn import LinearReadout, ZeroEmbedding
-from esl_mjx.feedforward import FeedForward
-from esl_mjx.multitask_config import MultiTaskConfig
-from esl_mjx.policy import Params, Policy, split_model, with_temporal_ensembling
-from esl_mjx.reservoir import build_reservoir
-from esl_mjx.resnet import ResNet
-from esl_mjx.windows import CHUNK, denormalise, normalise
+from esl_mjx.multitask.attention import AttentionStack
+from esl_mjx.models.esl import ChunkReadout, EchoStateLayer, Mlp, ResidualChunkReadout
+from esl_mjx.models.esn import LinearReadout, ZeroEmbedding
+from esl_mjx.models.feedforward import FeedForward
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.models.policy import Params, Policy, split_model, with_temporal_ensembling
+from esl_mjx.models.reservoir import build_reservoir
+from esl_mjx.multitask.resnet import ResNet
+from esl_mjx.data.windows import CHUNK, denormalise, normalise
 
 __all__ = ["MultiTaskConditioner", "build_multitask_model", "task_inputs", "model_inputs",
            "make_multitask_policy", "init_multitask"]

@@ -24,10 +24,10 @@ import optax
 from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.esl import EchoStateLayer
-from esl_mjx.feedforward import FeedForward
-from esl_mjx.reservoir import leaky_step
-from esl_mjx.run_config import RunConfig
+from esl_mjx.models.esl import EchoStateLayer
+from esl_mjx.models.feedforward import FeedForward
+from esl_mjx.models.reservoir import leaky_step
+from esl_mjx.learn.config import RunConfig
 
 __all__ = ["TrainState", "make_schedule", "make_optimizer", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 

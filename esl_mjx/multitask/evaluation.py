@@ -1,7 +1,7 @@
 """Evaluating a multi-task model: closed-loop drawings of every shape, metrics, latency.
 
 Every (shape, demo) pair is drawn from that demo's start point in one batched
-:func:`~esl_mjx.rollout.rollout` (positions (S, D, 2), task inputs (S, 1, k)) and
+:func:`~esl_mjx.learn.rollout.rollout` (positions (S, D, 2), task inputs (S, 1, k)) and
 compared with that demo: discrete Fréchet, velocity DTW and mean squared jerk, each with
 the shape's own ``dt``. The noise sweep repeats the drawing with Gaussian noise on the
 fed-back position (as the single-task run does). Latency is the wall time of one whole
@@ -19,10 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
-from esl_mjx import lasa, metrics
-from esl_mjx.multitask import task_inputs
-from esl_mjx.policy import Params, Policy
-from esl_mjx.rollout import n_queries, rollout
+from esl_mjx.data import lasa, metrics
+from esl_mjx.multitask.model import task_inputs
+from esl_mjx.models.policy import Params, Policy
+from esl_mjx.learn.rollout import n_queries, rollout
 
 __all__ = ["make_params", "draw", "score", "evaluate_drawings", "drawing_latency_ms"]
 

@@ -19,15 +19,15 @@ import jax.numpy as jnp
 from flax import nnx
 from tqdm import tqdm
 
-from esl_mjx import lasa
-from esl_mjx.atomic_write import write_json, write_npz
-from esl_mjx.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
-from esl_mjx.esn import fit_readout
-from esl_mjx.evaluation import evaluate
-from esl_mjx.policy import init_policy
-from esl_mjx.run_config import RunConfig
-from esl_mjx.training import init_train_state, make_train_step
-from esl_mjx.windows import fit_normaliser, normalise
+from esl_mjx.data import lasa
+from esl_mjx.run.atomic_write import write_json, write_npz
+from esl_mjx.learn.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
+from esl_mjx.models.esn import fit_readout
+from esl_mjx.learn.evaluation import evaluate
+from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.training import init_train_state, make_train_step
+from esl_mjx.data.windows import fit_normaliser, normalise
 
 __all__ = ["train_and_evaluate", "fit_esn_readout"]
 

@@ -6,7 +6,7 @@
 ``__init__`` prints on import. The licence forbids redistribution, so the files are never
 copied into this repository.
 
->>> from esl_mjx import lasa
+>>> from esl_mjx.data import lasa
 >>> s = lasa.load("S")
 >>> s.name, s.pos.shape, s.t.shape
 ('Sshape', (7, 1000, 2), (7, 1000))

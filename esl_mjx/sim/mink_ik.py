@@ -1,11 +1,11 @@
 """The CPU reference IK: mink (FrameTask + PostureTask + ConfigurationLimit, quadprog).
 
-Same objective and costs as :mod:`esl_mjx.ik` (one :class:`~esl_mjx.ik.IKConfig` drives
+Same objective and costs as :mod:`esl_mjx.sim.ik` (one :class:`~esl_mjx.sim.ik.IKConfig` drives
 both), solved as mink's QP with the joint limits as inequality constraints. It is the
 oracle the JAX twin is tested against, and a convenient CPU solver for scripts.
 
 >>> import robots
->>> from esl_mjx.mink_ik import MinkIK
+>>> from esl_mjx.sim.mink_ik import MinkIK
 >>> ik = MinkIK(robots.load_model(visual_meshes=False))
 >>> q, err = ik.solve(robots.HOME_QPOS, [0.45, 0.1, robots.BOARD_HEIGHT])
 >>> bool(err < 1e-3)
@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.ik import IKConfig
+from esl_mjx.sim.ik import IKConfig
 
 __all__ = ["MinkIK"]
 

@@ -1,6 +1,6 @@
 """Closed-loop evaluation of a policy on a shape's demos: precision, smoothness, latency, robustness.
 
-For every demo the policy draws from the demo's start point (:mod:`esl_mjx.rollout`) and
+For every demo the policy draws from the demo's start point (:mod:`esl_mjx.learn.rollout`) and
 the drawing is compared with the demo: discrete Fréchet distance (per demo), mean squared
 jerk, DTW distance of velocity profiles; the noise sweep repeats the Fréchet evaluation
 with Gaussian noise on the fed-back position at every query. Latency is the wall time of
@@ -17,9 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from esl_mjx import metrics
-from esl_mjx.policy import Params, Policy
-from esl_mjx.rollout import make_rollout, n_queries
+from esl_mjx.data import metrics
+from esl_mjx.models.policy import Params, Policy
+from esl_mjx.learn.rollout import make_rollout, n_queries
 
 __all__ = ["device_name", "median_ms", "evaluate"]
 

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.policy import Params, Policy
+from esl_mjx.models.policy import Params, Policy
 
 __all__ = ["n_queries", "rollout", "make_rollout"]
 

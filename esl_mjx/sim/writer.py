@@ -29,10 +29,10 @@ import numpy as np
 from mujoco import mjx
 
 import robots
-from esl_mjx import ik
-from esl_mjx.board import BoardMapping
+from esl_mjx.sim import ik
+from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.joint_noise import JointNoise, perturb
+from esl_mjx.sim.joint_noise import JointNoise, perturb
 
 __all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer"]
 

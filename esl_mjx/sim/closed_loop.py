@@ -15,9 +15,9 @@ One arm is one call of :func:`closed_loop` (pure; no batch axis); :func:`make_cl
 ``vmap``-s it over a flat batch (demos × noise samples) and ``jit``-s at the outermost
 call. ``remat=True`` wraps each policy query in ``jax.checkpoint``, so a reverse pass
 stores one (writer state, policy carry) per query instead of every physics step's
-residuals (see :mod:`esl_mjx.sim_training`).
+residuals (see :mod:`esl_mjx.sim.training`).
 
-Works for every model of the :class:`~esl_mjx.policy.Policy` interface: the carry is
+Works for every model of the :class:`~esl_mjx.models.policy.Policy` interface: the carry is
 opaque (ESL/ESN reservoir state, FF nothing, FF + Ens its chunk history).
 """
 
@@ -31,8 +31,8 @@ import jax
 import jax.numpy as jnp
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.policy import Params, Policy
-from esl_mjx.writer import Writer, WriterParams
+from esl_mjx.models.policy import Params, Policy
+from esl_mjx.sim.writer import Writer, WriterParams
 
 __all__ = ["SimTrace", "sim_queries", "burn_in", "closed_loop", "make_closed_loop", "python_closed_loop"]
 

@@ -17,9 +17,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from esl_mjx import atomic_write
+from esl_mjx.run import atomic_write
 from esl_mjx.errors import ArchitectureMismatchError
-from esl_mjx.multitask_config import MultiTaskConfig
+from esl_mjx.multitask.config import MultiTaskConfig
 
 __all__ = ["ARCHITECTURE_FIELDS", "check_workdir", "latest_step", "all_steps", "save", "restore", "restore_latest"]
 
@@ -63,8 +63,8 @@ def latest_step(ckpt_dir: pathlib.Path) -> int | None:
 
 def restore_latest(ckpt_dir: pathlib.Path, like: Any, log=None) -> tuple[int | None, Any]:
     """``(step, state)`` of the newest checkpoint that restores; a damaged one is reported and set
-    aside under ``<ckpt_dir>_corrupt/`` (:mod:`esl_mjx.checkpoint_recovery`). ``(None, None)``: none."""
-    from esl_mjx.checkpoint_recovery import restore_newest_valid
+    aside under ``<ckpt_dir>_corrupt/`` (:mod:`esl_mjx.run.checkpoint_recovery`). ``(None, None)``: none."""
+    from esl_mjx.run.checkpoint_recovery import restore_newest_valid
 
     kw = {} if log is None else {"log": log}
     return restore_newest_valid(all_steps(ckpt_dir), lambda s: restore(ckpt_dir, s, like),

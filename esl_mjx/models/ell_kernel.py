@@ -1,6 +1,6 @@
 """The native CPU kernel for the reservoir's ELL matvec: C++ behind an XLA FFI custom call.
 
-XLA:CPU lowers the pure-JAX gather (:func:`esl_mjx.reservoir.ell_matvec`'s ``"gather"``
+XLA:CPU lowers the pure-JAX gather (:func:`esl_mjx.models.reservoir.ell_matvec`'s ``"gather"``
 backend) to a loop with per-element index arithmetic, and SciPy (``"host"``) pays a Python
 callback on every step. ``ell_kernel.cc`` does the same product inside the compiled program:
 one state is a plain indexed loop; a batch is transposed in blocks of 16 states, so each
@@ -116,7 +116,7 @@ def ell_matvec_native(x: jax.Array, idx: jax.Array, val: jax.Array) -> jax.Array
     """``out[..., i] = sum_j val[i, j] x[..., idx[i, j]]``: x (..., N) float32, idx/val (N, k).
 
     CPU only; vmaps over the state and over the matrix (``expand_dims``: the kernel
-    broadcasts size-1 group axes). No VJP of its own: :func:`esl_mjx.reservoir.ell_matvec`
+    broadcasts size-1 group axes). No VJP of its own: :func:`esl_mjx.models.reservoir.ell_matvec`
     differentiates through the transposed matrix.
     """
     library_path()

@@ -116,13 +116,13 @@ class RunConfig:
         if self.checkpoint_every < 1:
             bad("checkpoint_every", "must be >= 1")
         if self.model in ("esl", "esn"):  # the same checks (and S >= 1 warning) as build_reservoir, before any compute
-            from esl_mjx.reservoir import check_hyperparameters
+            from esl_mjx.models.reservoir import check_hyperparameters
 
             check_hyperparameters(self.n_nodes, self.connectivity, self.leak, self.spectral_radius, self.input_scale)
 
     def windows(self, pos):
         """The training windows of normalised demos ``pos`` (D, T, 2) under this config."""
-        from esl_mjx.windows import WINDOW, make_windows
+        from esl_mjx.data.windows import WINDOW, make_windows
         return make_windows(pos, WINDOW, stride=self.window_stride, n_windows=self.n_windows or None)
 
     def to_dict(self) -> dict[str, Any]:

@@ -1,0 +1,1 @@
+"""LASA demonstrations, training windows and normalisation, trajectory metrics, character images."""

@@ -1,0 +1,1 @@
+"""Run plumbing: atomic writes, checkpoints, run directories."""
