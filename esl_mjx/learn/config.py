@@ -15,6 +15,7 @@ import dataclasses
 from typing import Any
 
 from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.protocol import check_protocol
 
 __all__ = ["MODELS", "FEEDBACK", "RunConfig", "config_from_dict"]
 
@@ -75,7 +76,14 @@ class RunConfig:
     # FF + temporal ensembling (ACT): weights exp(-m i), query every `period` points.
     ens_m: float = 0.01
     ens_period: int = 24
+    # Protocol (esl_mjx.learn.protocol): "train" scores the 7 training demos (the paper's); "heldout"
+    # trains on 6 and scores demo ``fold`` (None: every fold in turn, their mean).
+    protocol: str = "train"
+    fold: int | None = None
     # Evaluation.
+    start_radii: tuple[float, ...] = (2.0, 5.0)  # start-perturbation circles (LASA units), start_angles on each
+    start_angles: int = 8
+    convergence_tol: float = 1.0  # LASA units: "reached the end point" (drawings continued to twice the demo)
     noise_scales: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 4.0)
     noise_repeats: int = 3
     latency_repeats: int = 50
@@ -115,6 +123,10 @@ class RunConfig:
             bad("topology", "must be 'bernoulli' or 'fixed'")
         if self.checkpoint_every < 1:
             bad("checkpoint_every", "must be >= 1")
+        check_protocol(self.protocol, self.fold)
+        if self.start_angles < 1 or any(not r > 0 for r in self.start_radii) or not self.convergence_tol > 0:
+            bad("start_angles" if self.start_angles < 1 else "convergence_tol" if not self.convergence_tol > 0
+                else "start_radii", "must be > 0")
         if self.model in ("esl", "esn"):  # the same checks (and S >= 1 warning) as build_reservoir, before any compute
             from esl_mjx.models.reservoir import check_hyperparameters
 

@@ -6,6 +6,12 @@ jerk, DTW distance of velocity profiles; the noise sweep repeats the Fréchet ev
 with Gaussian noise on the fed-back position at every query. Latency is the wall time of
 one whole compiled drawing at batch 1 (median of repeats after a warm-up call), on the
 device named in the result.
+
+Two scores probe the dynamics beyond the demo's own start (both optional):
+:func:`start_perturbation` draws from starts displaced by ``r (cos φ, sin φ)`` and scores the
+drawing against the demo, as the stable-dynamics literature tests; :func:`convergence`
+continues the drawing to twice the demo's length and asks whether it stops at the demo's end
+point — the limitation the paper states (its model may not stop once the character is drawn).
 """
 
 from __future__ import annotations
@@ -19,9 +25,10 @@ import numpy as np
 
 from esl_mjx.data import metrics
 from esl_mjx.models.policy import Params, Policy
+from esl_mjx.learn.protocol import start_offsets
 from esl_mjx.learn.rollout import make_rollout, n_queries
 
-__all__ = ["device_name", "median_ms", "evaluate"]
+__all__ = ["device_name", "median_ms", "evaluate", "start_perturbation", "convergence"]
 
 
 def device_name() -> str:
@@ -49,9 +56,48 @@ def _curve_metrics(pred: jax.Array, demo: jax.Array, dt: float):
             jax.vmap(lambda p, d: metrics.dtw_velocity(p, d, dt))(pred, demo))
 
 
+def start_perturbation(policy: Policy, params: Params, demos: np.ndarray, radii=(2.0, 5.0),
+                       n_angles: int = 8) -> dict[str, float]:
+    """``{radius: mean Fréchet}`` of drawings from each demo's start displaced by ``n_angles``
+    offsets on a circle of that radius (dataset units), each scored against its demo."""
+    demos = jnp.asarray(demos, jnp.float32)
+    draw = make_rollout(policy, n_queries(demos.shape[1], policy.stride), noisy=False)
+    frechet_b = jax.jit(jax.vmap(metrics.frechet))
+    out = {}
+    for r in radii:
+        vals = [frechet_b(draw(params, demos[:, 0] + jnp.asarray(o)), demos) for o in start_offsets((r,), n_angles)]
+        out[str(float(r))] = float(jnp.mean(jnp.stack(vals)))
+    return out
+
+
+def convergence(policy: Policy, params: Params, demos: np.ndarray, tol: float = 1.0) -> dict[str, Any]:
+    """Does the drawing stop at the demo's end? Drawn from each demo's start to twice its length:
+
+    ``final_distance`` = |p_last - g| (g the demo's end point); ``path_after_reaching`` = the path
+    length Σ |p_{j+1} - p_j| from the first point within ``tol`` of g to the end (0 for a drawing
+    that stops there; over the demos that reach g); ``reached_fraction`` of demos that get within
+    ``tol`` at all.
+    """
+    demos = np.asarray(demos, np.float32)
+    draw = make_rollout(policy, n_queries(2 * demos.shape[1], policy.stride), noisy=False)
+    pred = np.asarray(draw(params, jnp.asarray(demos[:, 0])), np.float64)  # (D, >= 2T, 2)
+    dist = np.linalg.norm(pred - demos[:, -1:].astype(np.float64), axis=-1)  # (D, T2)
+    seg = np.linalg.norm(np.diff(pred, axis=1), axis=-1)  # (D, T2 - 1)
+    reached = (dist < tol).any(axis=1)
+    first = np.argmax(dist < tol, axis=1)
+    after = [float(seg[i, first[i]:].sum()) for i in range(len(pred)) if reached[i]]
+    return {"final_distance_mean": float(dist[:, -1].mean()), "final_distance_per_demo": dist[:, -1].tolist(),
+            "path_after_reaching_mean": float(np.mean(after)) if after else None,
+            "reached_fraction": float(reached.mean()), "tolerance": float(tol), "points": int(pred.shape[1])}
+
+
 def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, noise_scales=(0.0,),
-             noise_repeats: int = 3, latency_repeats: int = 50, seed: int = 0) -> tuple[dict[str, Any], np.ndarray]:
-    """Metrics dict (see module doc) and the noise-free drawings (D, T', 2) in dataset units."""
+             noise_repeats: int = 3, latency_repeats: int = 50, seed: int = 0, start_radii=(),
+             start_angles: int = 8, convergence_tol: float | None = None) -> tuple[dict[str, Any], np.ndarray]:
+    """Metrics dict (see module doc) and the noise-free drawings (D, T', 2) in dataset units.
+
+    ``start_radii`` non-empty adds ``start_perturbation``; ``convergence_tol`` adds ``convergence``.
+    """
     demos = jnp.asarray(demos, jnp.float32)  # (D, T, 2)
     q = n_queries(demos.shape[1], policy.stride)
     draw = make_rollout(policy, q, noisy=False)
@@ -72,4 +118,8 @@ def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, no
         "latency_ms": latency, "device": device_name(), "n_queries": q, "points": int(pred.shape[1]),
         "noise_sweep": sweep,
     }
+    if start_radii:
+        result["start_perturbation"] = start_perturbation(policy, params, demos, start_radii, start_angles)
+    if convergence_tol is not None:
+        result["convergence"] = convergence(policy, params, demos, convergence_tol)
     return result, np.asarray(pred)

@@ -1,9 +1,12 @@
 """One run from config to outputs: ``train_and_evaluate(config, workdir)``.
 
-Loads the shape, fits the normaliser and windows (all 7 demos), trains (ESL, FF, FF+Ens:
-gradient steps with checkpoints every ``checkpoint_every`` steps, resumed on rerun; ESN:
-the closed-form ridge readout), then evaluates closed loop and writes, atomically,
-``metrics.json`` and ``rollouts.npz`` (``pred`` (D, T', 2), ``demo`` (D, 1000, 2)).
+Loads the shape, splits its demos by the config's protocol (:mod:`esl_mjx.learn.protocol`),
+fits the normaliser and windows on the training demos, trains (ESL, FF, FF+Ens: gradient
+steps with checkpoints every ``checkpoint_every`` steps, resumed on rerun; ESN: the
+closed-form ridge readout), then evaluates closed loop on the scored demos and writes,
+atomically, ``metrics.json`` and ``rollouts.npz`` (``pred`` (D, T', 2), ``demo`` (D, 1000, 2)
+of the scored demos). A held-out run without a fold trains every fold in ``folds/<k>/`` (each
+its own resumable run) and reports their mean.
 """
 
 from __future__ import annotations
@@ -16,14 +19,17 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import nnx
 from tqdm import tqdm
 
 from esl_mjx.data import lasa
 from esl_mjx.run.atomic_write import write_json, write_npz
+from esl_mjx.run.run_files import read_json
 from esl_mjx.learn.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
 from esl_mjx.models.esn import fit_readout
 from esl_mjx.learn.evaluation import evaluate
+from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.models.policy import init_policy
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.training import init_train_state, make_train_step
@@ -56,10 +62,58 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
 
 def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: bool = True) -> dict[str, Any]:
     """Trains (or resumes) ``cfg`` in ``workdir``, evaluates, writes outputs; returns the metrics."""
+    if cfg.protocol == "heldout" and cfg.fold is None:
+        return _every_fold(cfg, workdir, progress)
+    return _one_run(cfg, workdir, progress)["metrics"]
+
+
+def _every_fold(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict[str, Any]:
+    """Leave-one-out over the 7 demos: fold k in ``workdir/folds/k``, then the mean over folds."""
+    wd = prepare_workdir(workdir, cfg)
+    runs = [_one_run(dataclasses.replace(cfg, fold=k), wd / "folds" / str(k), progress) for k in range(N_DEMOS)]
+    folds = [r["metrics"] for r in runs]
+    metrics = fold_mean(folds)
+    metrics.update(fold=None, frechet_per_demo=[m["frechet_mean"] for m in folds],
+                   heldout_frechet_per_fold=[m["frechet_mean"] for m in folds])
+    write_json(wd / "metrics.json", metrics)
+    write_npz(wd / "rollouts.npz", pred=np.concatenate([r["pred"] for r in runs]),
+              demo=np.concatenate([r["demo"] for r in runs]))
+    return metrics
+
+
+def _mean(values: list) -> Any:
+    """The mean of numbers, or key by key of dicts of numbers (None where any fold has None)."""
+    if isinstance(values[0], dict):
+        return {k: _mean([v[k] for v in values]) for k in values[0] if not isinstance(values[0][k], list)}
+    if any(v is None for v in values):
+        return None
+    return float(np.mean(values))
+
+
+def fold_mean(folds: list[dict[str, Any]]) -> dict[str, Any]:
+    """The metrics of a run over several folds: numbers (and dicts of numbers) averaged over the
+    folds, latency their median, times and clip counts summed, labels kept."""
+    m0 = folds[0]
+    out = {k: m0[k] for k in ("model", "shape", "seed", "protocol", "device", "n_queries", "points")}
+    out["fold"] = None
+    for k, v in m0.items():
+        if k in out or isinstance(v, (str, list)) or k in ("latency_ms", "train_seconds", "steps", "clipped_steps"):
+            continue
+        out[k] = _mean([m[k] for m in folds])
+    out["latency_ms"] = float(np.median([m["latency_ms"] for m in folds]))
+    out["train_seconds"] = float(sum(m["train_seconds"] for m in folds))
+    out["steps"], out["clipped_steps"] = m0["steps"], int(sum(m["clipped_steps"] for m in folds))
+    return out
+
+
+def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict[str, Any]:
+    """One training set and its scored demos (the train protocol, or one held-out fold)."""
     wd = prepare_workdir(workdir, cfg)
     data = lasa.load(cfg.shape)
-    norm = fit_normaliser(data.pos)
-    win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
+    train_idx, scored_idx = split(cfg.protocol, cfg.fold, data.pos.shape[0])
+    train_pos, scored_pos = data.pos[list(train_idx)], data.pos[list(scored_idx)]
+    norm = fit_normaliser(train_pos)
+    win = cfg.windows(normalise(jnp.asarray(train_pos, jnp.float32), norm))
     policy, params, graphdef = init_policy(cfg, norm)
     state = init_train_state(cfg, params["trainable"])
     store = CheckpointStore(wd)
@@ -77,7 +131,7 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
             scores, best = {}, None
             for lam in cfg.warm_ridges or (cfg.ridge,):  # closed-loop Fréchet of each warm start (the ESN grid's score)
                 tr = fit_esn_readout(dataclasses.replace(cfg, ridge=lam), graphdef, params, win.inputs, win.targets)
-                r0, _ = evaluate(policy, {**params, "trainable": tr}, data.pos, data.dt,
+                r0, _ = evaluate(policy, {**params, "trainable": tr}, train_pos, data.dt,
                                  noise_scales=cfg.warm_score_noise, noise_repeats=1, latency_repeats=1, seed=cfg.seed)
                 score = sum(r0["noise_sweep"].values()) / len(r0["noise_sweep"])  # mean over the scoring noise
                 scores[str(lam)] = {"score": score, "frechet_mean": r0["frechet_mean"], "noise_sweep": r0["noise_sweep"]}
@@ -85,8 +139,12 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
                     best = (score, lam, tr, r0["frechet_mean"])
             state = init_train_state(cfg, best[2])
             store.save(0, checkpoint_tree(state, norm))
-            write_json(wd / "warm_start.json", {"frechet_mean": best[3], "score": best[0], "ridge": best[1],
-                                                "by_ridge": scores})
+            record = {"frechet_mean": best[3], "score": best[0], "ridge": best[1], "by_ridge": scores}
+            if cfg.protocol == "heldout":  # reported beside the final score (never used to choose): what BPTT improves on
+                r_s, _ = evaluate(policy, {**params, "trainable": best[2]}, scored_pos, data.dt, noise_scales=(),
+                                  latency_repeats=1, seed=cfg.seed)
+                record["heldout_frechet_mean"] = r_s["frechet_mean"]
+            write_json(wd / "warm_start.json", record)
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
         start = int(state.step)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
@@ -108,13 +166,22 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
     store.close()
     train_s = time.perf_counter() - t0
     params = {**params, "trainable": state.trainable}
-    result, pred = evaluate(policy, params, data.pos, data.dt, noise_scales=cfg.noise_scales,
-                            noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed)
-    metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, **result,
+    result, pred = evaluate(policy, params, scored_pos, data.dt, noise_scales=cfg.noise_scales,
+                            noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed,
+                            start_radii=cfg.start_radii, start_angles=cfg.start_angles,
+                            convergence_tol=cfg.convergence_tol)
+    metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, "protocol": cfg.protocol, "fold": cfg.fold,
+               "scored_demos": list(scored_idx), **result,
                "train_seconds": train_s, "steps": int(state.step), "clipped_steps": clipped_steps}
+    if cfg.protocol == "heldout":  # the same model on the demos it trained on, beside the held-out one
+        on_train, _ = evaluate(policy, params, train_pos, data.dt, noise_scales=(), latency_repeats=1, seed=cfg.seed)
+        metrics["heldout_frechet_per_fold"] = [result["frechet_mean"]]
+        metrics["training_demos_frechet_mean"] = on_train["frechet_mean"]
     if (wd / "warm_start.json").is_file():
-        ws = json.loads((wd / "warm_start.json").read_text())
+        ws = read_json(wd / "warm_start.json")
         metrics["warm_start_frechet"], metrics["warm_start_ridge"] = ws["frechet_mean"], ws.get("ridge", cfg.ridge)
+        if "heldout_frechet_mean" in ws:
+            metrics["warm_start_heldout_frechet"] = ws["heldout_frechet_mean"]
     write_json(wd / "metrics.json", metrics)
-    write_npz(wd / "rollouts.npz", pred=pred, demo=data.pos)
-    return metrics
+    write_npz(wd / "rollouts.npz", pred=pred, demo=scored_pos)
+    return {"metrics": metrics, "pred": pred, "demo": scored_pos}

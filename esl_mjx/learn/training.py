@@ -26,17 +26,20 @@ from flax import nnx
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.models.esl import EchoStateLayer
 from esl_mjx.models.feedforward import FeedForward
-from esl_mjx.models.reservoir import leaky_step
+from esl_mjx.models.reservoir import input_drive, leaky_step
 from esl_mjx.learn.config import RunConfig
 
 __all__ = ["TrainState", "make_schedule", "make_optimizer", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
 
 class TrainState(NamedTuple):
+    """Everything that changes during training, of every pipeline (LASA, sim end to end): a pytree,
+    checkpointed as ``{"state": TrainState, "norm": Normaliser}`` (:func:`esl_mjx.learn.checkpoint.checkpoint_tree`)."""
+
     step: jax.Array  # () int32
-    trainable: nnx.State
+    trainable: nnx.State  # the nnx.Param leaves
     opt_state: optax.OptState
-    key: jax.Array  # PRNG key data (uint32) for the training noise
+    key: jax.Array  # (2,) uint32 PRNG key data: the training noise (LASA) or the arms' noise keys (sim)
 
 
 def make_schedule(cfg: RunConfig) -> optax.Schedule:
@@ -130,7 +133,7 @@ def teacher_forced_outputs(model: nnx.Module, u: jax.Array) -> jax.Array:
         _, ys = jax.lax.scan(step, model.initialize_carry(u.shape[:1]), jnp.swapaxes(u, 0, 1))
         return jnp.swapaxes(ys, 0, 1)
     res = model.reservoir()
-    drive = u @ res.w_in.T + model.embed(u)  # (D, W, N)
+    drive = input_drive(res, u) + model.embed(u)  # (D, W, N)
 
     def step(x, d_t):
         x = leaky_step(res, x, d_t)
@@ -161,8 +164,10 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
     return train_step
 
 
-def init_train_state(cfg: RunConfig, trainable: nnx.State) -> TrainState:
-    """Step 0; the noise key derives from ``cfg.seed``."""
-    opt_state = make_optimizer(cfg).init(trainable)
-    key = jax.random.key_data(jax.random.fold_in(jax.random.key(cfg.seed), 1))
+def init_train_state(cfg: RunConfig, trainable: nnx.State, tx: optax.GradientTransformation | None = None,
+                     stream: int = 1) -> TrainState:
+    """Step 0 with a fresh state of ``tx`` (default :func:`make_optimizer` of ``cfg``); the key is
+    ``fold_in(key(cfg.seed), stream)``: stream 1 the LASA input noise, 6 the sim's arm noise keys."""
+    opt_state = (make_optimizer(cfg) if tx is None else tx).init(trainable)
+    key = jax.random.key_data(jax.random.fold_in(jax.random.key(cfg.seed), stream))
     return TrainState(jnp.zeros((), jnp.int32), trainable, opt_state, key)

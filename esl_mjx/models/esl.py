@@ -19,10 +19,20 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx.models.reservoir import Ell, Reservoir, leaky_step
+from esl_mjx.models.reservoir import Ell, Reservoir, input_drive, leaky_step
 
 __all__ = ["Fixed", "Mlp", "InputEmbedding", "ChunkReadout", "ResidualChunkReadout", "EchoStateLayer",
-           "fixed_reservoir"]
+           "fixed_reservoir", "FULL", "ridge_linear"]
+
+# Products whose operands come out of a ridge fit run at full float32 precision: a GPU's default
+# (TF32, 10-bit mantissa) perturbs a λ-1e-8 readout's output by its condition number
+# (docs/environment.md, "TF32").
+FULL = jax.lax.Precision.HIGHEST
+
+
+def ridge_linear(n: int, out: int, *, rngs: nnx.Rngs) -> nnx.Linear:
+    """The zero-initialised ``n -> out`` linear map a ridge regression fits, at :data:`FULL` precision."""
+    return nnx.Linear(n, out, kernel_init=nnx.initializers.zeros, precision=FULL, rngs=rngs)
 
 
 class Fixed(nnx.Variable):
@@ -81,7 +91,7 @@ class ResidualChunkReadout(nnx.Module):
     """
 
     def __init__(self, n: int, hidden: int, chunk: int, out_dim: int, *, rngs: nnx.Rngs):
-        self.linear = nnx.Linear(n, chunk * out_dim, kernel_init=nnx.initializers.zeros, rngs=rngs)
+        self.linear = ridge_linear(n, chunk * out_dim, rngs=rngs)
         self.mlp = Mlp((n, hidden, chunk * out_dim), rngs=rngs, zero_last=True)
         self.chunk, self.out_dim = chunk, out_dim
 
@@ -119,6 +129,6 @@ class EchoStateLayer(nnx.Module):
     def __call__(self, carry: jax.Array, u: jax.Array, task=None) -> tuple[jax.Array, jax.Array]:
         """carry (..., N), u (..., d) -> (new carry (..., N), y = g_θ(new carry))."""
         res = self.reservoir()
-        drive = u @ res.w_in.T + self.embed(u, task)  # (..., N)
+        drive = input_drive(res, u) + self.embed(u, task)  # (..., N)
         x = leaky_step(res, carry, drive)
         return x, self.readout(x)

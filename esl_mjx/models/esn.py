@@ -16,7 +16,7 @@ import scipy.linalg
 from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.models.esl import EchoStateLayer
+from esl_mjx.models.esl import EchoStateLayer, ridge_linear
 from esl_mjx.models.reservoir import Reservoir
 
 __all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "fit_readout"]
@@ -36,7 +36,7 @@ class LinearReadout(nnx.Module):
     """``W_out x + b`` reshaped to a chunk (..., chunk, d)."""
 
     def __init__(self, n: int, chunk: int, out_dim: int, *, rngs: nnx.Rngs):
-        self.linear = nnx.Linear(n, chunk * out_dim, kernel_init=nnx.initializers.zeros, rngs=rngs)
+        self.linear = ridge_linear(n, chunk * out_dim, rngs=rngs)
         self.chunk, self.out_dim = chunk, out_dim
 
     def __call__(self, x: jax.Array) -> jax.Array:

@@ -52,6 +52,7 @@ from esl_mjx.errors import InvalidConfigError
 __all__ = [
     "Ell",
     "Reservoir",
+    "input_drive",
     "EchoStatePropertyWarning",
     "check_hyperparameters",
     "sample_matrix",
@@ -334,6 +335,12 @@ def _matvec_bwd(w, g):
 
 
 ell_matvec.defvjp(_matvec_fwd, _matvec_bwd)
+
+
+def input_drive(res: Reservoir, u: jax.Array) -> jax.Array:
+    """The fixed input term ``W_in u``: u (..., d) -> (..., N), at full float32 precision (a GPU's
+    default TF32 product would perturb every state a ridge readout is fitted on)."""
+    return jnp.matmul(u, res.w_in.T, precision=jax.lax.Precision.HIGHEST)
 
 
 def leaky_step(res: Reservoir, x: jax.Array, drive: jax.Array) -> jax.Array:

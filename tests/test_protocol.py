@@ -1,0 +1,129 @@
+"""The held-out protocol: what a fold trains on, what it scores, and the two dynamics probes.
+
+References: the scored drawing is rescored by ``similaritymeasures`` (the field's oracle);
+"never trained on" is checked by replacing the held-out demo with garbage and getting the same
+trained parameters bit for bit; the convergence probe against a hand computation on a policy
+whose drawing is known in closed form.
+"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import similaritymeasures
+
+from esl_mjx.data import lasa
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn import pipeline
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.evaluation import convergence, start_perturbation
+from esl_mjx.learn.protocol import split, start_offsets
+from esl_mjx.models.policy import Policy
+from esl_mjx.run.run_files import read_npz
+
+TINY = dict(model="ff", shape="S", hidden=8, steps=3, warmup_steps=1, decay_steps=2, noise_scales=(0.0,),
+            noise_repeats=1, latency_repeats=1, start_radii=(2.0,), start_angles=2)
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(protocol="loo"), "protocol='loo'"),
+    (dict(protocol="heldout", fold=7), "fold=7"),
+    (dict(protocol="heldout", fold=-1), "fold=-1"),
+    (dict(protocol="train", fold=2), "fold=2: a fold needs protocol 'heldout'"),
+])
+def test_bad_protocol_is_refused_at_construction(kw, match):
+    with pytest.raises(InvalidConfigError, match=match):
+        RunConfig(**kw)
+
+
+def test_split_leaves_exactly_one_demo_out():
+    for k in range(7):
+        tr, sc = split("heldout", k)
+        assert sc == (k,) and set(tr) | {k} == set(range(7)) and k not in tr
+
+
+def test_start_offsets_lie_on_their_circles():
+    o = start_offsets((2.0, 5.0), 8)
+    np.testing.assert_allclose(np.linalg.norm(o, axis=1), [2.0] * 8 + [5.0] * 8, rtol=1e-6)
+    np.testing.assert_allclose(o[:8].sum(0), 0.0, atol=1e-5)  # evenly spaced
+
+
+def test_a_fold_scores_its_heldout_demo_and_never_sees_it(tmp_path, monkeypatch):
+    cfg = RunConfig(**TINY, protocol="heldout", fold=3)
+    m = pipeline.train_and_evaluate(cfg, tmp_path / "a", progress=False)
+    r = read_npz(tmp_path / "a" / "rollouts.npz")
+    demo3 = lasa.load("S").pos[3]
+    np.testing.assert_array_equal(r["demo"], demo3[None])
+    oracle = similaritymeasures.frechet_dist(r["pred"][0].astype(np.float64), demo3.astype(np.float64))
+    assert m["frechet_mean"] == pytest.approx(oracle, rel=1e-4)
+    assert m["protocol"] == "heldout" and m["fold"] == 3 and m["scored_demos"] == [3]
+    assert m["heldout_frechet_per_fold"] == [m["frechet_mean"]] and m["training_demos_frechet_mean"] > 0
+    assert set(m["start_perturbation"]) == {"2.0"} and m["convergence"]["points"] >= 2000
+
+    # The same fold with demo 3 replaced by garbage after its start point trains to the same model:
+    # the same scores on the training demos and the same drawing from demo 3's start, bit for bit.
+    real = lasa.load
+
+    def tampered(name):
+        d = real(name)
+        pos = d.pos.copy()
+        pos[3, 1:] = np.random.default_rng(0).normal(scale=40.0, size=pos[3, 1:].shape)
+        return d._replace(pos=pos)
+
+    monkeypatch.setattr(lasa, "load", tampered)
+    m2 = pipeline.train_and_evaluate(cfg, tmp_path / "b", progress=False)
+    assert m2["training_demos_frechet_mean"] == m["training_demos_frechet_mean"]
+    pa, pb = (read_npz(tmp_path / d / "rollouts.npz")["pred"] for d in ("a", "b"))
+    np.testing.assert_array_equal(pa, pb)
+    assert m2["frechet_mean"] != m["frechet_mean"]  # scored against the garbage: the check can fail
+
+
+def test_every_fold_is_the_mean_of_its_folds(tmp_path):
+    cfg = RunConfig(**TINY, protocol="heldout")
+    m = pipeline.train_and_evaluate(cfg, tmp_path, progress=False)
+    per_fold = [json.loads((tmp_path / "folds" / str(k) / "metrics.json").read_text()) for k in range(7)]
+    assert [p["fold"] for p in per_fold] == list(range(7))
+    assert m["heldout_frechet_per_fold"] == [p["frechet_mean"] for p in per_fold]
+    assert m["frechet_mean"] == pytest.approx(np.mean(m["heldout_frechet_per_fold"]), rel=1e-12)
+    assert m["start_perturbation"]["2.0"] == pytest.approx(np.mean([p["start_perturbation"]["2.0"] for p in per_fold]))
+    r = read_npz(tmp_path / "rollouts.npz", keys=("pred", "demo"))
+    np.testing.assert_array_equal(r["demo"], lasa.load("S").pos)  # demo k scored by fold k, in order
+    assert r["pred"].shape[:1] == (7,) and m["fold"] is None
+
+
+def _glide(goal, speed):
+    """A policy that moves ``speed`` units per point straight to ``goal`` and stops there."""
+    goal = jnp.asarray(goal, jnp.float32)
+
+    def step(params, carry, pos):
+        pts, p = [], pos
+        for _ in range(4):
+            d = goal - p
+            n = jnp.linalg.norm(d, axis=-1, keepdims=True)
+            p = jnp.where(n > speed, p + speed * d / jnp.maximum(n, 1e-9), goal)
+            pts.append(p)
+        return carry, jnp.stack(pts, axis=-2)
+
+    return Policy("glide", lambda params, batch: jnp.zeros(batch), step, 4)
+
+
+def test_convergence_of_a_drawing_known_in_closed_form():
+    demo = np.stack([np.linspace(10.0, 0.0, 50), np.zeros(50)], -1)[None].astype(np.float32)  # ends at 0
+    c = convergence(_glide([0.0, 0.0], 0.5), None, demo, tol=1.0)
+    # from x=10 at 0.5 per point: first within 1 of the goal at x=0.5, then 0.5 more to the goal
+    assert c["final_distance_mean"] == pytest.approx(0.0, abs=1e-6)
+    assert c["path_after_reaching_mean"] == pytest.approx(0.5, abs=1e-5)
+    assert c["reached_fraction"] == 1.0
+    # a drawing that stops 3 units short never reaches the end point
+    c2 = convergence(_glide([3.0, 0.0], 0.5), None, demo, tol=1.0)
+    assert c2["final_distance_mean"] == pytest.approx(3.0, abs=1e-5) and c2["reached_fraction"] == 0.0
+    assert c2["path_after_reaching_mean"] is None
+
+
+def test_start_perturbation_of_a_policy_that_ignores_its_start():
+    # a glide to the demo's end from a start displaced by r: Fréchet = the start's distance to the demo's start
+    demo = np.stack([np.linspace(10.0, 0.0, 41), np.zeros(41)], -1)[None].astype(np.float32)
+    sp = start_perturbation(_glide([0.0, 0.0], 0.25), None, demo, radii=(2.0,), n_angles=4)
+    assert sp["2.0"] == pytest.approx(2.0, abs=1e-4)
