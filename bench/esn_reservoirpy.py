@@ -31,6 +31,8 @@ from esl_mjx.data import lasa
 from esl_mjx.learn.evaluation import device_name
 from esl_mjx.data.windows import fit_normaliser, make_windows, normalise
 
+__all__ = ["demo_windows", "ours", "reservoirpy_esn", "main"]
+
 UNITS, P, SR, LEAK, INPUT_SCALE, RIDGE, QUERIES = 5000, 0.01, 0.2, 0.25, 0.1, 1e-6, 21
 
 
@@ -45,7 +47,7 @@ def ours(norm, inputs, targets, repeats: int) -> dict:
     import dataclasses
 
     from esl_mjx.learn.pipeline import fit_esn_readout
-    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.policies import init_policy
     from esl_mjx.learn.rollout import make_rollout
     from esl_mjx.learn.config import RunConfig
 
@@ -104,7 +106,13 @@ def reservoirpy_esn(backend: str, inputs, targets, drawings: int) -> dict:
     return {"fit_s": fit_s, "draw_ms": 1e3 * statistics.median(times)}
 
 
-def main(argv=None) -> None:
+def main(argv=None) -> int:
+    from esl_mjx.run.cli import run_cli
+
+    return run_cli(_main, argv)
+
+
+def _main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m bench.esn_reservoirpy", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="3 shapes (21 demos) instead of 30 (210)")
     p.add_argument("--backends", default="numpy,jax")
@@ -128,4 +136,4 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -16,4 +16,4 @@ python3 -m eval.sim --runs $W/esl_kin_0 $W/esl_e2e_0 --shape S --noise 0,0.01,0.
   --workdir $W/eval --model-xml "$ESL_MJX_WRITER_XML"
 echo "eval done in $((SECONDS - t0)) s"
 cp $W/eval/sim_eval.json $W/eval/*.png "$OUT"/ 2>/dev/null
-cp $W/esl_e2e_0/sim_metrics.json "$OUT"/e2e_sim_metrics.json 2>/dev/null
+cp $W/esl_e2e_0/metrics.json "$OUT"/e2e_sim_metrics.json 2>/dev/null

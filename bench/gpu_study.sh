@@ -11,7 +11,7 @@
 #   the same noise keys for both: a paired comparison).
 # Everything is written into $OUT as it happens (the device returns what is there even after a
 # timeout), at most 8 files: eval_<seed>.json, runs_<seed>.tgz (the
-# end-to-end sim_metrics.json is inside), log.txt, timing.txt.
+# end-to-end metrics.json is inside), log.txt, timing.txt.
 # FF / FF + Ens / ESN on the arm: BASELINES=1 adds them (one more process, into eval_base.json).
 set -u
 cd "$(dirname "$0")/.."
@@ -39,10 +39,10 @@ esl_seed() {
     --steps $E2E_STEPS --select-batch $E2E_SELECT --deadline $DEADLINE --no-arm-eval $X
   echo "end to end done at $(( $(date +%s) - T_START )) s"
   # Both policies of the seed come back before the evaluation starts, so a call cut off during the
-  # evaluation can still be evaluated elsewhere (eval.sim on the CPU): newest kinematic checkpoint,
-  # end-to-end best_checkpoint + configs (16.2 MB of the 16 MiB a returned file may have: the kinematic
-  # checkpoint holds the LASA optimiser state, 10.6 MB).
-  tar czf "$OUT/runs_$s.tgz" -C $W --exclude="esl_kin_$s/checkpoints/0" --exclude="*.npz" --exclude="esl_e2e_$s/checkpoints" \
+  # evaluation can still be evaluated elsewhere (eval.sim on the CPU): newest kinematic checkpoint (in the
+  # run's lasa/ sub-run), end-to-end best_checkpoint + configs (16.2 MB of the 16 MiB a returned file may
+  # have: the kinematic checkpoint holds the LASA optimiser state, 10.6 MB).
+  tar czf "$OUT/runs_$s.tgz" -C $W --exclude="esl_kin_$s/lasa/checkpoints/0" --exclude="*.npz" --exclude="esl_e2e_$s/checkpoints" \
     --exclude="esl_e2e_$s/tb" esl_kin_$s esl_e2e_$s
   python3 -m eval.sim --runs $W/esl_kin_$s $W/esl_e2e_$s --shape S --noise $NOISE_EVAL --repeats $REPEATS \
     --points 1000 --workdir $W/eval_$s --model-xml "$ESL_MJX_WRITER_XML"

@@ -15,13 +15,13 @@ from __future__ import annotations
 import argparse
 
 import esl_mjx  # noqa: F401
-import jax
 import jax.numpy as jnp
 from flax import nnx
 
 from esl_mjx.models import reservoir
 from esl_mjx.learn.evaluation import device_name, median_ms
-from esl_mjx.models.policy import Policy, init_policy
+from esl_mjx.models.policy import Policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.models.reservoir import Ell
 from esl_mjx.learn.rollout import make_rollout, n_queries
 from esl_mjx.learn.config import RunConfig

@@ -11,8 +11,8 @@ ratio are printed for each metric.
 from __future__ import annotations
 
 import argparse
-import sys
 import importlib.util
+import sys
 import platform
 import statistics
 import time
@@ -23,6 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from esl_mjx.data import lasa, metrics
+
+__all__ = ["ORACLES", "demo_pairs", "time_ours", "time_oracle", "main"]
 
 
 def demo_pairs() -> tuple[np.ndarray, np.ndarray]:

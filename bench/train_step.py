@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from esl_mjx.data import lasa
 from esl_mjx.models import reservoir
 from esl_mjx.learn.evaluation import device_name
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.data.windows import fit_normaliser, normalise
 from train.configs import get_config

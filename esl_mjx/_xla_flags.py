@@ -1,7 +1,8 @@
 """Sets the XLA CPU flag that MJX needs, before JAX initialises its CPU backend.
 
 Without ``--xla_cpu_use_fusion_emitters=false`` MJX on the CPU is about 1000x slower
-(batch-64 Panda step: ~26 instead of ~50 000 env-steps/s, measured here with jaxlib 0.10.2).
+(batch-64 Panda step: ~26 instead of ~50 000 env-steps/s with jaxlib 0.10.2; docs/environment.md,
+pitfall 1).
 The flag only takes effect if it is in ``XLA_FLAGS`` before the first JAX computation, so
 importing ``esl_mjx`` sets it; a flag the user already chose is left alone. jaxlib 0.11
 dropped the flag and aborts on unknown XLA flags, so it is only added for jaxlib < 0.11.

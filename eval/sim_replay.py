@@ -4,7 +4,7 @@
 
 For each noise level (joint-position noise sigma in radians, at every control step; see
 ``--noise-on``) a batch of arms, each with its own seed, writes the demo's own waypoints
-(no learned policy). Writes, atomically:
+(no learned policy; :func:`esl_mjx.sim.replay.replay`). Writes, atomically:
 
 - ``DIR/sim_metrics.json``: per level the Fréchet distance of each pen trace to the demo
   (LASA units) with mean/std, and the count of arms flagged unreachable;
@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run.cli import parse_floats, run_cli, writable_dir
+from esl_mjx.sim.replay import NOISE_ON, replay
 
 __all__ = ["replay", "main"]
 
@@ -49,46 +49,6 @@ def _int(text: str, flag: str, lo: int, hi: int | None = None) -> int:
     return v
 
 
-def replay(shape: str, noise: list[float], batch: int, *, demo: int = 0, seed: int = 0, noise_on: str = "qpos"):
-    """Library entry point: returns ``(metrics dict, arrays dict)`` of the replay."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
-    from esl_mjx.data import lasa
-    from esl_mjx.sim import writer
-    from esl_mjx.data.metrics import frechet
-
-    data = lasa.load(shape)
-    waypoints = data.pos[demo].astype(np.float32)  # (T, 2)
-    env = writer.get_writer(writer.default_config())
-    writer.check_waypoints(env.config.mapping, waypoints)
-    wps = jnp.asarray(np.broadcast_to(waypoints, (batch,) + waypoints.shape))
-    keys = jax.random.split(jax.random.key(seed), batch)
-    fr_fn = jax.jit(jax.vmap(frechet, (0, None)))
-    pens, qposs, levels = [], [], {}
-    t0 = time.perf_counter()
-    for sigma in noise:
-        qn, cn = (sigma if noise_on in ("qpos", "both") else 0.0), (sigma if noise_on in ("ctrl", "both") else 0.0)
-        tr = env.replay(env.params(qpos_noise=qn, ctrl_noise=cn), keys, wps)
-        fr = np.asarray(fr_fn(tr.pen, jnp.asarray(waypoints)))
-        pens.append(np.asarray(tr.pen))
-        qposs.append(np.asarray(tr.qpos))
-        levels[f"{sigma:g}"] = dict(
-            sigma=sigma, frechet=fr.tolist(), frechet_mean=float(fr.mean()), frechet_std=float(fr.std()),
-            unreachable_arms=int(np.asarray(tr.unreachable).any(1).sum()),
-            invalid_waypoint_arms=int(np.asarray(tr.invalid_waypoint).any(1).sum()),
-        )  # fmt: skip
-    c = env.config
-    metrics = dict(
-        shape=data.name, demo=demo, batch=batch, seed=seed, noise_on=noise_on, steps=len(waypoints),
-        ctrl_dt=c.ctrl_dt, substeps=c.substeps, ik_iterations=c.ik_iterations, board_scale_m=c.mapping.scale,
-        levels=levels, seconds=time.perf_counter() - t0,
-    )  # fmt: skip
-    arrays = dict(pen=np.stack(pens), demo=waypoints, qpos=np.stack(qposs), noise=np.asarray(noise))
-    return metrics, arrays
-
-
 def _run(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
     from esl_mjx.data import lasa
@@ -96,16 +56,16 @@ def _run(argv: list[str] | None) -> None:
 
     shape = lasa.resolve_name(args.shape)
     noise = parse_floats(args.noise, "--noise")
-    if args.noise_on not in ("qpos", "ctrl", "both"):
+    if args.noise_on not in NOISE_ON:
         raise InvalidConfigError(f"--noise-on must be qpos, ctrl or both, got {args.noise_on!r}")
     batch = _int(args.batch, "--batch", 1, 65536)
     demo = _int(args.demo, "--demo", 0, 6)
     seed = _int(args.seed, "--seed", 0)
     workdir = writable_dir(args.workdir, "--workdir")
     lasa.dataset_dir()  # the data package, before compute
-    import robots
+    from esl_mjx.sim.writer import require_menagerie
 
-    robots.panda_spec()  # Menagerie reachable offline, before compute
+    require_menagerie()  # Menagerie reachable offline, before compute
     metrics, arrays = replay(shape, noise, batch, demo=demo, seed=seed, noise_on=args.noise_on)
     write_npz(workdir / "sim_rollouts.npz", **arrays)
     write_json(workdir / "sim_metrics.json", metrics)

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import os
 import pathlib
+import tempfile
 
 import mujoco
 import numpy as np
 
-from esl_mjx.run.atomic_write import write_text
-from esl_mjx.errors import MenagerieModelMissingError
+from robots.errors import MenagerieModelMissingError
 
 __all__ = [
     "ARM_JOINTS", "ACTUATORS", "PEN_TIP_SITE", "PEN_TIP_GEOM", "BOARD_GEOM", "HOME_QPOS",
@@ -152,7 +152,7 @@ def build_spec(
       visual_meshes: keep the visual mesh geoms (for rendering); ``False`` strips every
         mesh, giving a standalone XML of a few KB with identical dynamics.
       contacts: enable the pen-tip/board contact. Off by default: the differentiable
-        configuration (ENVIRONMENT.md pitfall 3) needs no constraints.
+        configuration (docs/environment.md, pitfall 3) needs no constraints.
       joint_limits: enforce joint limits as constraints in the simulation. Off by default
         (no constraint rows at all: cheap and differentiable); the IK keeps every position
         target inside the limits instead.
@@ -208,5 +208,15 @@ def write_stripped_xml(path: str | os.PathLike, **kwargs) -> pathlib.Path:
     :func:`load_model`'s by ~1e-6 relative: fine for benchmarks, not bit-identical.
     """
     kwargs["visual_meshes"] = False
-    write_text(path, to_xml(build_spec(**kwargs)))
-    return pathlib.Path(path)
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp.", dir=path.parent)  # atomic: write, then rename
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(to_xml(build_spec(**kwargs)))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
+    return path

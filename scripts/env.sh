@@ -1,5 +1,5 @@
 # Environment the stack needs; sourced by scripts/*.sh and .ci/run.
-# MJX on CPU is ~1000x slower with XLA's fusion emitters (ENVIRONMENT.md, pitfall 1).
+# MJX on CPU is ~1000x slower with XLA's fusion emitters (docs/environment.md, pitfall 1).
 case " ${XLA_FLAGS:-} " in
   *xla_cpu_use_fusion_emitters*) ;;
   *) export XLA_FLAGS="${XLA_FLAGS:-} --xla_cpu_use_fusion_emitters=false" ;;

@@ -22,6 +22,8 @@ from dm_control import mujoco as dm_mujoco
 from dm_control.mujoco import wrapper
 
 import robots
+from esl_mjx.errors import MenagerieModelMissingError
+from robots.errors import RobotModelError
 
 __all__ = ["WriterPhysics", "CAMERAS", "compiled_model"]
 
@@ -47,8 +49,15 @@ def _xyaxes(pos, target, up_hint) -> list[float]:
 
 @functools.cache
 def compiled_model(visual_meshes: bool = True, contacts: bool = False) -> mujoco.MjModel:
-    """The writer scene plus :data:`CAMERAS`, compiled once per configuration (do not mutate)."""
-    spec = robots.build_spec(visual_meshes=visual_meshes, contacts=contacts)
+    """The writer scene plus :data:`CAMERAS`, compiled once per configuration (do not mutate).
+
+    A missing Menagerie model is esl_mjx's :class:`~esl_mjx.errors.MenagerieModelMissingError`
+    (``robots`` raises its own type; the command lines catch esl_mjx's).
+    """
+    try:
+        spec = robots.build_spec(visual_meshes=visual_meshes, contacts=contacts)
+    except RobotModelError as e:
+        raise MenagerieModelMissingError(str(e)) from e
     for name, (pos, target, up) in CAMERAS.items():
         spec.worldbody.add_camera(name=name, pos=list(pos), xyaxes=_xyaxes(pos, target, up), fovy=45)
     spec.visual.global_.offwidth, spec.visual.global_.offheight = MAX_OFFSCREEN

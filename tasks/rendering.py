@@ -5,7 +5,7 @@ batch, reduces to ``qpos`` (T, 7); forward kinematics gives the pen tip at every
 and every step where the tip is within ``pen_down`` metres of the board leaves ink.
 The ink and the faint demonstration "ghost" are MuJoCo user geoms (flat boxes lying
 on the board) appended to the ``mjvScene`` after ``update_scene``; shadows and
-reflections are off (ENVIRONMENT.md: ~6x faster on Mesa llvmpipe).
+reflections are off (docs/environment.md, pitfall 7: ~6x faster on Mesa llvmpipe).
 
 >>> import numpy as np, robots
 >>> with InkRenderer(width=160, height=120) as r:

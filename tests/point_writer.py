@@ -1,65 +1,14 @@
-"""A trivial fast stand-in for the MJX writer (brax keeps one to keep training tests quick).
+"""Shared setup of the sim-training tests; the point writer itself is :mod:`esl_mjx.sim.point_writer`.
 
-Same pure interface as :class:`esl_mjx.sim.writer.Writer`: ``reset(params, rng, start)`` and
-``step(params, state, waypoint)`` with ``state.pen``, ``state.data.qpos`` and the sticky
-``state.metrics`` flags. The pen is a first-order lag towards each waypoint plus seeded
-Gaussian noise; an arm whose start has ``x > diverge_above`` blows up to inf/NaN within
-a few steps (the injected diverging arm of the NaN-safety tests).
+``PointWriter`` / ``PointParams`` are re-exported for the tests that still import them from here
+(``from point_writer import PointWriter``); new code imports ``esl_mjx.sim.point_writer``.
 """
 
 from __future__ import annotations
 
-import dataclasses
+from esl_mjx.sim.point_writer import PointParams, PointWriter
 
-import jax
-import jax.numpy as jnp
-
-__all__ = ["PointParams", "PointWriter"]
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class PointParams:
-    sigma: jax.Array  # () noise std (LASA units) per control step
-    gain: jax.Array  # () fraction of the way to the waypoint per step
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class PointData:
-    qpos: jax.Array  # (2,) = pen (the "joint" state)
-    start: jax.Array  # (2,)
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class PointState:
-    data: PointData
-    pen: jax.Array  # (2,)
-    rng: jax.Array
-    metrics: dict
-
-
-class PointWriter:
-    def __init__(self, diverge_above: float = 1e3):
-        self.diverge_above = diverge_above
-
-    def params(self, qpos_noise: float = 0.0, ctrl_noise: float = 0.0, gain: float = 0.6) -> PointParams:
-        return PointParams(jnp.asarray(qpos_noise, jnp.float32), jnp.asarray(gain, jnp.float32))
-
-    def reset(self, params: PointParams, rng: jax.Array, start: jax.Array) -> PointState:
-        f = jnp.asarray(False)
-        return PointState(PointData(start, start), start, rng,
-                          dict(unreachable=jnp.asarray(start[1] > self.diverge_above), invalid_waypoint=f))
-
-    def step(self, params: PointParams, state: PointState, waypoint: jax.Array) -> PointState:
-        rng, key = jax.random.split(state.rng)
-        pen = state.pen + params.gain * (waypoint - state.pen) + params.sigma * jax.random.normal(key, (2,))
-        pen = pen * jnp.where(state.data.start[0] > self.diverge_above, 1e30, 1.0)  # overflows: inf, then NaN
-        pen = pen - jnp.where(state.data.start[0] > self.diverge_above, pen[::-1], 0.0)
-        m = dict(unreachable=state.metrics["unreachable"],
-                 invalid_waypoint=state.metrics["invalid_waypoint"] | ~jnp.all(jnp.isfinite(waypoint)))
-        return PointState(PointData(pen, state.data.start), pen, rng, m)
+__all__ = ["PointParams", "PointWriter", "tiny_sim_setup"]
 
 
 def tiny_sim_setup(queries: int = 2):
@@ -69,7 +18,7 @@ def tiny_sim_setup(queries: int = 2):
 
     from esl_mjx.data import lasa
     from esl_mjx.sim import training as sim_training
-    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.policies import init_policy
     from esl_mjx.learn.config import RunConfig
     from esl_mjx.learn.training import make_optimizer
     from esl_mjx.data.windows import fit_normaliser

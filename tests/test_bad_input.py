@@ -25,6 +25,13 @@ CASES = [
      "-3", False),
     ("lasa-other-run", "train.lasa", ["--model", "esl", "--shape", "S", "--workdir", "{tmp}/other_lasa",
                                       "--steps", "0", "--no-progress"], "another config", False),
+    ("lasa-protocol", "train.lasa", ["--model", "ff", "--shape", "S", "--workdir", "{tmp}/p", "--protocol", "loo"],
+     "protocol='loo'", False),
+    ("lasa-fold-range", "train.lasa", ["--model", "ff", "--shape", "S", "--workdir", "{tmp}/p", "--protocol",
+                                       "heldout", "--fold", "7"], "fold=7", False),
+    ("lasa-fold-train", "train.lasa", ["--model", "ff", "--shape", "S", "--workdir", "{tmp}/p", "--fold", "2"],
+     "fold=2: a fold needs protocol 'heldout'", False),
+    ("sweep-variant", "train.sweep", ["--variants", "bogus", "--workdir", "{tmp}/w"], "bogus", False),
     ("multi-shapes", "train.lasa_multi", ["--model", "esl", "--shapes", "Zzz", "--workdir", "{tmp}/m"], "Zzz", False),
     ("multi-workdir", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", BAD_DIR], BAD_DIR, False),
     ("multi-steps", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/m", "--steps", "-1"],
@@ -72,14 +79,32 @@ CASES = [
     ("bench-metrics", "bench.metrics", ["--repeats", "-1"], "-1", False),
     ("bench-run", "bench.run", ["--only", "bogus"], "bogus", False),
     ("bench-reliability", "bench.reliability", ["--kills", "0"], "0", True),
+    # damaged run files: a typed error naming the file, nothing written (NOT_WRITTEN)
+    ("lasa-cut-config", "train.lasa", ["--model", "ff", "--shape", "S", "--workdir", "{tmp}/cut_lasa", "--steps", "0",
+                                       "--no-progress"], "cut_lasa/config.json is not valid JSON", False),
+    ("table-cut-metrics", "eval.table", ["--runs", "{tmp}/cut_metrics", "--out", "{tmp}/fig_m"],
+     "cut_metrics/metrics.json is not valid JSON", False),
+    ("table-cut-rollouts", "eval.table", ["--runs", "{tmp}/cut_rollouts", "--out", "{tmp}/fig_r"],
+     "cut_rollouts/rollouts.npz is not a readable .npz", False),
+    ("render-garbage-config", "eval.render", ["--run", "{tmp}/garbage_run", "--shape", "S", "--png", "{tmp}/g.png"],
+     "garbage_run/config.json is not valid JSON", False),
+    ("render-cut-qpos", "eval.render", ["--qpos", "{tmp}/cut.npz", "--out", "{tmp}/c.mp4"], "cut.npz", False),
+    ("policy-garbage-config", "eval.policy", ["--run", "{tmp}/garbage_run", "--out", "{tmp}/p.json"],
+     "garbage_run/config.json", False),
 ]
+# What each damaged-input case must leave unwritten (paths under the fixture's folder).
+NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.json"], "table-cut-metrics": ["fig_m"],
+               "table-cut-rollouts": ["fig_r"], "render-garbage-config": ["g.png"], "render-cut-qpos": ["c.mp4"],
+               "policy-garbage-config": ["p.json"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
+               "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 
 # More cases of the same checks, run with ``-m slow`` (the default suite keeps one or two per CLI).
 SLOW = {"lasa-steps", "multi-steps", "sim-model", "sim-shape", "sim-batch", "story-shape", "story-nodes",
         "evalsim-noise", "replay-noise-on", "replay-demo", "render-width", "policy-noise", "bench-sim-noise",
-        "bench-metrics", "lasa-other-run", "bench-latency-unroll"}
+        "bench-metrics", "lasa-other-run", "bench-latency-unroll", "table-cut-rollouts", "render-cut-qpos",
+        "policy-garbage-config"}
 
 
 def _selected(config) -> list:
@@ -101,6 +126,7 @@ def results(tmp_path_factory, pytestconfig):
     import numpy as np
 
     np.savez(tmp / "q.npz", qpos=np.zeros((1, 1, 3, 7)))
+    _damaged_runs(tmp, get_config)
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
 
     def run(case):
@@ -111,7 +137,28 @@ def results(tmp_path_factory, pytestconfig):
         return cid, p
 
     with concurrent.futures.ThreadPoolExecutor(3) as pool:
-        return dict(pool.map(run, _selected(pytestconfig)))
+        return {**dict(pool.map(run, _selected(pytestconfig))), "_tmp": tmp}
+
+
+def _damaged_runs(tmp: pathlib.Path, get_config) -> None:
+    """Run folders with one cut or garbage file each (the other files intact)."""
+    import numpy as np
+
+    (tmp / "cut_lasa").mkdir()
+    (tmp / "cut_lasa" / "config.json").write_text(json.dumps(get_config("ff", "Sshape", 0).to_dict())[:60])
+    metrics = dict(model="esl", shape="Sshape", seed=0, frechet_mean=1.0, latency_ms=1.0, device="cpu",
+                   noise_sweep={"0.0": 1.0}, jerk_mean=1.0, dtw_velocity_mean=1.0)
+    for name in ("cut_metrics", "cut_rollouts"):
+        (tmp / name).mkdir()
+        (tmp / name / "metrics.json").write_text(json.dumps(metrics))
+        np.savez(tmp / name / "rollouts.npz", pred=np.zeros((7, 9, 2)), demo=np.zeros((7, 9, 2)))
+    (tmp / "cut_metrics" / "metrics.json").write_text(json.dumps(metrics)[:30])
+    z = tmp / "cut_rollouts" / "rollouts.npz"
+    z.write_bytes(z.read_bytes()[:200])
+    (tmp / "garbage_run" / "checkpoints").mkdir(parents=True)
+    (tmp / "garbage_run" / "config.json").write_text("garbage{{")
+    np.savez(tmp / "cut.npz", qpos=np.zeros((1, 1, 30, 7)))
+    (tmp / "cut.npz").write_bytes((tmp / "cut.npz").read_bytes()[:300])
 
 
 def _noise(line: str) -> bool:
@@ -137,3 +184,5 @@ def test_cli_refuses_bad_input(results, cid, module, argv, needle, usage):
     assert len(lines) == 1, lines
     assert needle in lines[0], lines[0]
     assert not pathlib.Path(BAD_DIR).exists()
+    tmp = results["_tmp"]
+    assert not [f for f in NOT_WRITTEN.get(cid, []) if (tmp / f).exists()]

@@ -1,4 +1,4 @@
-"""eval.paired: the paired bootstrap against scipy.stats.bootstrap, and its file checks."""
+"""eval.paired (esl_mjx.sim.paired): the paired bootstrap against scipy.stats.bootstrap, and its file checks."""
 
 import json
 
@@ -7,7 +7,8 @@ import pytest
 from scipy import stats
 
 from esl_mjx.errors import InvalidConfigError
-from eval import paired
+from esl_mjx.sim import paired
+from eval import paired as paired_cli
 
 
 def test_bootstrap_ci_matches_scipy():
@@ -32,17 +33,25 @@ def _write(path, base, other, diverged=0):
     return path
 
 
+def _write_legacy(path):
+    level = dict(frechet_mean=1.0, frechet_seed_means=[1.0], diverged_arms=0)
+    path.write_text(json.dumps({"results": {"A": {"0.01": level}, "B": {"0.01": level}}}))
+    return path
+
+
 def test_files_are_concatenated_and_checked(tmp_path, capsys):
     f1 = _write(tmp_path / "a.json", [1.0, 2.0], [0.5, 1.0])
     f2 = _write(tmp_path / "b.json", [3.0], [2.0])
     a, b, sa, sb = paired.load_pairs([f1, f2], "A", "B", "0.01")
     assert a.tolist() == [1.0, 2.0, 3.0] and b.tolist() == [0.5, 1.0, 2.0] and sa == [[1.5], [3.0]]
-    assert paired.main([str(f1), str(f2), "--base", "A", "--other", "B"]) == 0
+    assert paired_cli.main([str(f1), str(f2), "--base", "A", "--other", "B"]) == 0
     assert "-0.83" in capsys.readouterr().out  # mean of (-0.5, -1, -1)
     with pytest.raises(InvalidConfigError, match="no model 'C'"):
         paired.load_pairs([f1], "A", "C", "0.01")
     with pytest.raises(InvalidConfigError, match="do not pair"):
         paired.load_pairs([_write(tmp_path / "c.json", [1.0, 2.0], [1.0], diverged=1)], "A", "B", "0.01")
+    with pytest.raises(InvalidConfigError, match="older eval.sim"):  # no per-arm scores kept
+        paired.load_pairs([_write_legacy(tmp_path / "d.json")], "A", "B", "0.01")
     with pytest.raises(InvalidConfigError, match="equal non-empty"):
         paired.paired_difference([1.0, 2.0], [1.0])
-    assert paired.main([str(tmp_path / "missing.json"), "--base", "A", "--other", "B"]) == 2
+    assert paired_cli.main([str(tmp_path / "missing.json"), "--base", "A", "--other", "B"]) == 2

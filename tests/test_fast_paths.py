@@ -10,7 +10,7 @@ from flax import nnx
 from esl_mjx.models import reservoir as R
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError, NativeKernelUnavailableError
 from esl_mjx.models.esn import ridge
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.models.reservoir import Ell
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.training import loss_fn, teacher_forced_outputs
@@ -140,7 +140,7 @@ def test_windows_stride_and_goal_padding():
 
 
 def test_ridge_path_matches_ridge():
-    from train.grid import ridge_path
+    from esl_mjx.learn.grid_search import ridge_path
     rng = np.random.default_rng(0)
     x, y = rng.normal(size=(30, 80)), rng.normal(size=(30, 4))
     for lam, (w, b) in zip((1e-6, 1e-2, 1.0), ridge_path(x, y, (1e-6, 1e-2, 1.0))):
@@ -150,7 +150,7 @@ def test_ridge_path_matches_ridge():
 
 
 def test_grid_search_small_ranks_and_reference():
-    from train.grid import esn_grid_search
+    from esl_mjx.learn.grid_search import esn_grid_search
     base = RunConfig(model="esn", shape="LShape", n_nodes=300, connectivity=0.03, window_stride=48, n_windows=21)
     rows = esn_grid_search(base, dict(spectral_radius=(0.5,), leak=(0.5, 1.0), input_scale=(1.0,), ridge=(1e-6, 1e-2)),
                            log=lambda *a: None)

@@ -70,7 +70,7 @@ def test_sim_killed_resumes_to_same_metrics(sim_ref, tmp_path):
 
 def _damage_and_copy(ref_wd, dst, kind, how):
     shutil.copytree(ref_wd, dst)
-    for name in ("metrics.json", "sim_metrics.json", "rollouts.npz"):
+    for name in ("metrics.json", "sim_metrics.json", "rollouts.npz"):  # sim_metrics.json: the sim's old name
         (dst / name).unlink(missing_ok=True)
     return rel.corrupt(kind, dst, how)
 
@@ -89,22 +89,23 @@ def test_sim_damaged_latest_checkpoint_falls_back_to_previous(sim_ref, tmp_path,
     assert rel.ckpt_steps("sim", wd)[-1] == rel.STEPS["sim"]
 
 
-def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path):
-    from esl_mjx.multitask import checkpoint as ckpt
+def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path, capfd):
+    from esl_mjx.learn.config import RunConfig
     from esl_mjx.multitask.config import MultiTaskConfig
-    from train import lasa_multi
+    from esl_mjx.multitask.pipeline import train_and_evaluate
 
-    tiny = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8, noise_scales=(0.0,),
-                latency_repeats=1, overrides=(("n_nodes", 64), ("connectivity", 0.1)))
-    cfg = MultiTaskConfig(model="ff", shapes=("C", "L"), steps=4, checkpoint_every=2, heldout=False, **tiny)
-    ref = lasa_multi.train_and_evaluate(cfg, tmp_path / "ref", log=lambda *a: None)
+    run = RunConfig(model="ff", shape="CShape", steps=4, decay_steps=1, checkpoint_every=2, hidden=8,
+                    noise_scales=(0.0,), latency_repeats=1, n_nodes=64, connectivity=0.1)
+    cfg = MultiTaskConfig(shapes=("C", "L"), run=run, heldout=False, d_model=16, heads=2, depth=1, widths=(4, 8),
+                          image_size=16)
+    ref = train_and_evaluate(cfg, tmp_path / "ref", log=lambda *a: None)
     shutil.copytree(tmp_path / "ref", tmp_path / "dmg")
     step = rel.corrupt("multi", tmp_path / "dmg", "truncate")
     logs = []
-    m = lasa_multi.train_and_evaluate(cfg, tmp_path / "dmg", log=logs.append)
-    assert step == 4 and any("checkpoint 4 is unreadable" in s for s in logs)
+    m = train_and_evaluate(cfg, tmp_path / "dmg", log=logs.append)
+    assert step == 4 and "checkpoint 4 is unreadable" in capfd.readouterr().err
     assert "resumed from step 2" in logs
-    assert (tmp_path / "dmg" / "ckpt_corrupt" / "4").is_dir() and ckpt.all_steps(tmp_path / "dmg" / "ckpt") == [2, 4]
+    assert (tmp_path / "dmg" / "corrupt_checkpoints" / "4").is_dir() and rel.ckpt_steps("multi", tmp_path / "dmg") == [2, 4]
     assert rel.same_metrics(ref, m)[0]
 
 

@@ -11,6 +11,7 @@ from esl_mjx.sim import ik
 from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.sim.mink_ik import MinkIK
+from finite_differences import along_axes
 
 CFG = ik.IKConfig()
 
@@ -104,8 +105,7 @@ def test_grad_through_ik_matches_finite_differences(model, problem):
         t0 = jnp.asarray([0.5, 0.1, 0.25])
         vg = jax.jit(jax.value_and_grad(loss))  # one compile for the gradient and the values
         g = np.asarray(vg(t0)[1])
-        eps = 1e-6
-        fd = np.array([(vg(t0 + eps * e)[0] - vg(t0 - eps * e)[0]) / (2 * eps) for e in np.eye(3)])
+        fd = along_axes(lambda t: vg(jnp.asarray(t))[0], t0, 1e-6)
     assert np.abs(g).max() > 1e-2
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7)
 

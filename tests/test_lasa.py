@@ -30,7 +30,7 @@ def test_values_match_the_raw_mat_file():
     np.testing.assert_array_equal(s.pos[3], demo3["pos"].T)
     np.testing.assert_array_equal(s.vel[3], demo3["vel"].T)
     np.testing.assert_array_equal(s.t[3], demo3["t"][0])
-    np.testing.assert_allclose(s.dt, 0.004622, atol=1e-6)  # ENVIRONMENT.md
+    np.testing.assert_allclose(s.dt, 0.004622, atol=1e-6)  # docs/environment.md
 
 
 @pytest.mark.parametrize(

@@ -6,11 +6,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from compile_log import compile_log
+from finite_differences import directional, grad_along
 from flax import nnx
 
 from esl_mjx.models import esn, temporal_ensemble as te
 from esl_mjx.models.esl import Fixed
-from esl_mjx.models.policy import count_trainable, init_policy
+from esl_mjx.models.policy import count_trainable
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.models.reservoir import ell_to_dense
 from esl_mjx.learn.rollout import make_rollout, rollout
 from esl_mjx.learn.config import RunConfig
@@ -66,12 +68,10 @@ def test_bptt_gradient_matches_finite_differences():
         leaves, treedef = jax.tree.flatten(tr)
         gl = jax.tree.leaves(g)
         for li in (0, 1):  # the embedding's first layer: gradient flows back through the reservoir
-            e = np.zeros(leaves[li].shape)
-            e.flat[3] = 1e-6
-            plus = jax.tree.unflatten(treedef, [l + e if i == li else l for i, l in enumerate(leaves)])
-            minus = jax.tree.unflatten(treedef, [l - e if i == li else l for i, l in enumerate(leaves)])
-            fd = (f(plus) - f(minus)) / 2e-6
-            assert float(np.asarray(gl[li]).flat[3]) == pytest.approx(float(fd), rel=1e-5, abs=1e-10)
+            e = [np.zeros(leaf.shape) for leaf in leaves]  # the unit direction of entry 3 of leaf li
+            e[li].flat[3] = 1.0
+            fd = directional(f, tr, jax.tree.unflatten(treedef, e), 1e-6)
+            assert float(np.asarray(gl[li]).flat[3]) == pytest.approx(fd, rel=1e-5, abs=1e-10)
     finally:
         jax.config.update("jax_enable_x64", False)
 
@@ -244,7 +244,7 @@ def test_warm_start_finetune_lowers_training_loss():
 
 
 def test_fit_esn_readout_leaves_params_and_earlier_fits_untouched():
-    # Regression (session 2): nnx.merge without copy=True shares Variables, so fitting λ = 1e-2
+    # Regression: nnx.merge without copy=True shares Variables, so fitting λ = 1e-2
     # after λ = 1e-4 rewrote the first result (the λ search then fine-tuned the wrong readout).
     from esl_mjx.data import lasa
     from esl_mjx.learn.pipeline import fit_esn_readout
@@ -284,14 +284,10 @@ def test_rollout_loss_gradient_matches_finite_differences():
     keys = jax.random.split(jax.random.key(1), len(leaves))
     v = jax.tree.unflatten(tdef, [jax.random.normal(k, a.shape) for k, a in zip(keys, leaves)])
     for fb in ("rollout", "closed"):
-        g = jax.grad(f)(tr, fb)
-        directional = sum(float(jnp.vdot(a, b)) for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(v)))
-        eps = 1e-3
-        plus = jax.tree.map(lambda a, b: a + eps * b, tr, v)
-        minus = jax.tree.map(lambda a, b: a - eps * b, tr, v)
-        fd = (float(f(plus, fb)) - float(f(minus, fb))) / (2 * eps)
+        ad = grad_along(jax.grad(f)(tr, fb), v)
+        fd = directional(lambda t: f(t, fb), tr, v, 1e-3)
         if fb == "rollout":
-            assert directional == pytest.approx(fd, rel=2e-2, abs=1e-4), (directional, fd)
-            g_rollout = directional
+            assert ad == pytest.approx(fd, rel=2e-2, abs=1e-4), (ad, fd)
+            g_rollout = ad
         else:  # the gradient stopped at the feedback is a different (truncated) gradient
-            assert abs(directional - g_rollout) > 1e-3 * abs(g_rollout), (directional, g_rollout)
+            assert abs(ad - g_rollout) > 1e-3 * abs(g_rollout), (ad, g_rollout)

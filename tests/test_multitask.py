@@ -1,6 +1,8 @@
-"""Multi-task architecture: attention vs NumPy, ResNet shapes, zero conditioner = plain ESL, reservoir scan."""
+"""Multi-task architecture: attention vs NumPy, ResNet shapes, zero conditioner = plain ESL, reservoir scan
+vs a dense NumPy loop, the config (composed RunConfig, flat layout of older runs)."""
 
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -8,18 +10,26 @@ import numpy as np
 import pytest
 from flax import nnx
 
+from esl_mjx.data import lasa
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.attention import AttentionBlock
 from esl_mjx.errors import InvalidConfigError, UnknownShapeError
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.models import reservoir as R
 from esl_mjx.models.esl import EchoStateLayer
 from esl_mjx.models.esn import ZeroEmbedding
 from esl_mjx.multitask.config import MultiTaskConfig
-from esl_mjx.models.reservoir import build_reservoir, ell_to_dense, leaky_step
+from esl_mjx.models.reservoir import build_reservoir, ell_to_dense
 from esl_mjx.multitask.resnet import ResNet
+from train.configs.multitask import default_config
 
-SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8,
-             overrides=(("n_nodes", 64), ("connectivity", 0.1)))
+SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
+SMALL_RUN = dict(hidden=8, n_nodes=64, connectivity=0.1)
+
+
+def small(model: str, shapes: tuple[str, ...]) -> MultiTaskConfig:
+    return MultiTaskConfig(shapes=shapes, run=RunConfig(model=model, **SMALL_RUN), **SMALL)
 
 
 def _ln(x, scale, bias, eps=1e-6):
@@ -56,7 +66,7 @@ def test_resnet_embeds_each_image_independently():
 
 
 def test_zero_conditioner_step_equals_plain_esl_step():
-    cfg = MultiTaskConfig(model="esl", shapes=("C", "L"), **SMALL)
+    cfg = small("esl", ("C", "L"))
     model = mt.build_multitask_model(cfg)
     model.embed.out.kernel[...] = jnp.zeros_like(model.embed.out.kernel[...])
     model.embed.out.bias[...] = jnp.zeros_like(model.embed.out.bias[...])
@@ -73,27 +83,54 @@ def test_zero_conditioner_step_equals_plain_esl_step():
     np.testing.assert_allclose(xa, ref, atol=1e-5)
 
 
-def test_reservoir_scan_forward_exact_gradient_close():
+def _dense_scan(res, drive, cut: bool):
+    """The paper's Eqn. 4 with the dense matrix, one Python step at a time; ``cut``: no gradient
+    through ``W x(t-1)`` (what :func:`reservoir_scan` differentiates)."""
+    w, a = ell_to_dense(res.w), res.leak
+    x, xs = jnp.zeros(drive.shape[1:]), []
+    for d in drive:
+        wx = (jax.lax.stop_gradient(x) if cut else x) @ w.T
+        x = (1 - a) * x + a * jnp.tanh(d + wx)
+        xs.append(x)
+    return jnp.stack(xs)
+
+
+def test_reservoir_scan_matches_dense_loop_and_cuts_only_the_w_gradient():
     res = build_reservoir(0, 200, 0.05)
     drive = 0.5 * jax.random.normal(jax.random.key(0), (20, 3, 200))
-
-    def exact(d):
-        def step(x, di):
-            x = leaky_step(res, x, di)
-            return x, x
-        return jax.lax.scan(step, jnp.zeros((3, 200)), d)[1]
-
-    np.testing.assert_allclose(mtt.reservoir_scan(res, drive), exact(drive), atol=1e-5)
+    with jax.default_matmul_precision("highest"):
+        ref = _dense_scan(res, drive, cut=False)
+    np.testing.assert_allclose(mtt.reservoir_scan(res, drive), ref, atol=1e-5)
     target = jax.random.normal(jax.random.key(1), (20, 3, 200))
     g_fast = jax.grad(lambda d: jnp.sum(mtt.reservoir_scan(res, d) * target))(drive)
-    g_exact = jax.grad(lambda d: jnp.sum(exact(d) * target))(drive)
+    with jax.default_matmul_precision("highest"):
+        g_exact = jax.grad(lambda d: jnp.sum(_dense_scan(res, d, cut=False) * target))(drive)
+        g_cut = jax.grad(lambda d: jnp.sum(_dense_scan(res, d, cut=True) * target))(drive)
+    np.testing.assert_allclose(g_fast, g_cut, atol=1e-5)  # the gradient it means to compute
     cos = float(jnp.sum(g_fast * g_exact) / jnp.linalg.norm(g_fast) / jnp.linalg.norm(g_exact))
     assert 0.99 < cos < 1.0 - 1e-7  # close, and not the exact gradient (the W path is cut)
 
 
+@pytest.mark.skipif(not R.runnable_backends()[0] == "native", reason="native kernel not buildable here")
+def test_reservoir_scan_uses_the_chosen_matvec_kernel():
+    """One reservoir step for every path: the scan goes through ``ell_matvec``'s backend choice."""
+    res = build_reservoir(0, 200, 0.05)
+    drive = 0.5 * jax.random.normal(jax.random.key(0), (20, 3, 200))
+    old = R.set_matvec_backend("native")
+    try:
+        jaxpr = str(jax.make_jaxpr(lambda d: mtt.reservoir_scan(res, d))(drive))
+        native = mtt.reservoir_scan(res, drive)
+        R.set_matvec_backend("gather")
+        gather = mtt.reservoir_scan(res, drive)
+    finally:
+        R.set_matvec_backend(old)
+    assert "ffi_call" in jaxpr
+    np.testing.assert_allclose(native, gather, atol=1e-5)
+
+
 @pytest.mark.parametrize("model", ["esl", "ff", "ff_ens", "esn"])
 def test_policy_draws_all_shapes_at_once(model):
-    cfg = MultiTaskConfig(model=model, shapes=("C", "L", "S"), **SMALL)
+    cfg = small(model, ("C", "L", "S"))
     g, tr, fx = mt.init_multitask(cfg)
     policy = mt.make_multitask_policy(cfg, g)
     imgs = jax.random.uniform(jax.random.key(0), (3, 16, 16, 1))
@@ -115,19 +152,60 @@ def test_config_errors():
         MultiTaskConfig(shapes=("S", "Sshape"))
     with pytest.raises(InvalidConfigError, match="d_model"):
         MultiTaskConfig(d_model=10, heads=4)
-    assert MultiTaskConfig(steps=100).run_config().decay_steps == 90
-    assert dataclasses.replace(MultiTaskConfig(), steps=2010).run_config().decay_steps == 2000
+    with pytest.raises(InvalidConfigError, match="must be a RunConfig"):
+        MultiTaskConfig(run={"model": "ff"})
+    with pytest.raises(InvalidConfigError, match="latency_repeats=0"):
+        MultiTaskConfig(run=RunConfig(latency_repeats=0))
+
+
+def test_config_round_trips_and_refuses_unknown_keys():
+    cfg = small("ff", ("C", "L"))
+    d = json.loads(json.dumps(cfg.to_dict()))  # as config.json holds it
+    assert d["run"]["n_nodes"] == 64 and "n_nodes" not in d
+    assert MultiTaskConfig.from_dict(d) == cfg
+    with pytest.raises(InvalidConfigError, match="unknown config keys.*'bogus'"):
+        MultiTaskConfig.from_dict({**d, "bogus": 1})
+    with pytest.raises(InvalidConfigError, match="unknown config keys.*'bogus'"):
+        MultiTaskConfig.from_dict({**d, "run": {**d["run"], "bogus": 1}})
+
+
+def test_flat_config_of_older_runs_reads_as_the_run_it_described():
+    """The layout before ``run`` was nested: RunConfig fields flat, others in ``overrides``, and a
+    run shorter than 2010 steps decaying over the steps after the warmup."""
+    flat = {"model": "esl", "shapes": ["CShape", "LShape"], "seed": 1, "steps": 100, "hidden": 8, "ridge": 1e-3,
+            "d_model": 16, "heads": 2, "demos_per_step": 7, "overrides": [["n_nodes", 64], ["lr_peak", 1e-6]]}
+    cfg = MultiTaskConfig.from_dict(flat)
+    assert (cfg.d_model, cfg.heads, cfg.demos_per_step, cfg.shapes) == (16, 2, 7, ("CShape", "LShape"))
+    assert cfg.run == RunConfig(model="esl", shape="CShape", seed=1, steps=100, decay_steps=90, hidden=8, ridge=1e-3,
+                                n_nodes=64, lr_peak=1e-6, latency_repeats=20)
+    assert MultiTaskConfig.from_dict({"steps": 2010}).run.decay_steps == 2000
+    with pytest.raises(InvalidConfigError, match="unknown config keys.*'bogus'"):
+        MultiTaskConfig.from_dict({**flat, "overrides": [["bogus", 1]]})
+
+
+def test_default_configs():
+    """train/configs/multitask.py: TRAINING_DATA for every model, the ESL's warm start, the schedule
+    of a shorter run (values of the flat config these replace: docs/results_multitask.md)."""
+    for model in ("esl", "esn", "ff", "ff_ens"):
+        run = default_config(model, "C,L").run
+        assert (run.window_stride, run.n_windows, run.input_noise, run.noise_from_window) == (48, 21, 0.02, 1)
+        assert (run.latency_repeats, default_config(model).demos_per_step) == (20, 7)
+    d = default_config("esl")  # the multi-task ESL default: random conditioner kept, warm start, no BPTT steps
+    assert (d.zero_conditioner, d.run.warm_start, d.run.steps, d.run.ridge, d.run.lr_peak) == (False, True, 0, 1e-3, 1e-6)
+    assert (d.run.readout, d.shapes, d.run.shape) == ("linear+mlp", lasa.PAPER_SHAPES, "CShape")
+    ff = default_config("ff", "S", 3, heldout=False)
+    assert (ff.run.steps, ff.run.decay_steps, ff.run.seed, ff.heldout, ff.zero_conditioner) == (2010, 2000, 3, False, True)
+    assert default_config("ff", steps=100).run.decay_steps == 90
+    assert default_config("esl", steps=30).run.decay_steps == 20
 
 
 def test_warm_started_multitask_esl_is_the_task_blind_esn():
     from esl_mjx.models import esn
-    from train.lasa_multi import default_config
-    cfg = default_config("esl", "C,L", 0, heldout=False, zero_conditioner=True,
-                         **{k: v for k, v in SMALL.items() if k != "overrides"},
-                         overrides=(("n_nodes", 120), ("connectivity", 0.1)))
-    assert (cfg.window_stride, cfg.n_windows, cfg.noise_from_window, cfg.readout) == (48, 21, 1, "linear+mlp")
-    d = default_config("esl")  # the multi-task ESL default: random conditioner kept, warm start, no BPTT steps
-    assert (d.zero_conditioner, d.warm_start, d.steps, d.ridge) == (False, True, 0, 1e-3)
+    base = default_config("esl", "C,L", 0, heldout=False)
+    cfg = dataclasses.replace(base, zero_conditioner=True, **SMALL,
+                              run=dataclasses.replace(base.run, **{**SMALL_RUN, "n_nodes": 120}))
+    assert (cfg.run.window_stride, cfg.run.n_windows, cfg.run.noise_from_window, cfg.run.readout) == (48, 21, 1,
+                                                                                                      "linear+mlp")
     data = mtt.prepare_data(cfg)
     assert data.inputs.shape == (2, 7, 21, 2)
     g, tr, fx = mt.init_multitask(cfg)

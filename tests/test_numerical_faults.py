@@ -31,7 +31,9 @@ def test_build_reservoir_refuses_leak_outside_0_1(leak):
 @pytest.mark.parametrize("leak", BAD_LEAK)
 def test_multitask_config_refuses_leak_like_build_reservoir(leak):
     with pytest.raises(InvalidConfigError, match="alpha"):
-        MultiTaskConfig(model="esl", shapes=("S",), overrides=(("leak", leak),))
+        MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl", leak=leak))
+    with pytest.raises(InvalidConfigError, match="alpha"):  # an old run directory's flat config.json
+        MultiTaskConfig.from_dict({"model": "esl", "shapes": ["S"], "overrides": [["leak", leak]]})
 
 
 @pytest.mark.parametrize("leak", [1.5, math.nan])
@@ -41,11 +43,13 @@ def test_run_config_refuses_leak_like_build_reservoir(leak):
 
 
 def test_spectral_radius_above_one_warns_at_every_entry_point():
-    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.policies import init_policy
     from esl_mjx.data.windows import Normaliser
 
     for make in (lambda: build_reservoir(0, 32, 0.2, spectral_radius_=1.2),
-                 lambda: MultiTaskConfig(model="esl", shapes=("S",), overrides=(("spectral_radius", 1.2),)),
+                 lambda: MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl", spectral_radius=1.2)),
+                 lambda: MultiTaskConfig.from_dict({"model": "esl", "shapes": ["S"],
+                                                    "overrides": [["spectral_radius", 1.2]]}),
                  lambda: init_policy(RunConfig(model="esl", n_nodes=32, connectivity=0.2, spectral_radius=1.2),
                                      Normaliser(np.zeros(2, np.float32), np.ones((), np.float32)))):
         with pytest.warns(EchoStatePropertyWarning, match="1.2"):
@@ -58,17 +62,16 @@ def test_spectral_radius_above_one_warns_at_every_entry_point():
 
 
 def test_sim_training_counts_clipped_steps_and_keeps_clip_norm_apart(tmp_path):
-    """train.sim reports how many steps the global-norm clip acted on; configs differing only in
+    """The sim pipeline reports how many steps the global-norm clip acted on; configs differing only in
     clip_norm do not share a compiled optimiser."""
-    from point_writer import PointWriter
-    from train import sim
-    from train.sim_configs import default_config
+    from esl_mjx.sim.pipeline import train_and_evaluate
+    from esl_mjx.sim.point_writer import PointWriter
+    from train.configs.sim import default_config
 
     env = PointWriter()
     small = dict(n_nodes=64, points=49, batch=4, eval_noise=(), eval_points=49, noise=0.1, steps=3)
-    loose = sim.train_and_evaluate(default_config(clip_norm=1e6, **small), tmp_path / "a", writer=env, progress=False)
-    tight = sim.train_and_evaluate(default_config(clip_norm=1e-9, **small), tmp_path / "b", writer=env,
-                                   progress=False)
+    loose = train_and_evaluate(default_config(clip_norm=1e6, **small), tmp_path / "a", writer=env, progress=False)
+    tight = train_and_evaluate(default_config(clip_norm=1e-9, **small), tmp_path / "b", writer=env, progress=False)
     assert loose["clipped_steps"] == 0 and tight["clipped_steps"] == 3
     assert loose["loss_history"][0] == pytest.approx(tight["loss_history"][0], rel=1e-6)  # same start
     assert tight["loss_history"][-1] != pytest.approx(loose["loss_history"][-1], rel=1e-7)  # other updates
@@ -77,7 +80,7 @@ def test_sim_training_counts_clipped_steps_and_keeps_clip_norm_apart(tmp_path):
 def test_lasa_training_counts_clipped_steps(tmp_path):
     import jax.numpy as jnp
 
-    from esl_mjx.models.policy import init_policy
+    from esl_mjx.learn.policies import init_policy
     from esl_mjx.learn.training import init_train_state, make_train_step
     from esl_mjx.data.windows import Normaliser
 
@@ -107,7 +110,7 @@ import hashlib, json, sys
 import numpy as np, jax
 from esl_mjx.models.reservoir import build_reservoir
 from esl_mjx.learn.config import RunConfig
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.data.windows import Normaliser
 out = {}
 for seed in map(int, sys.argv[1:]):

@@ -1,17 +1,21 @@
-"""The policy runner: closed loop on the observed pen, one waypoint per step, joint noise."""
+"""The policy runner (tasks.policy_runner, eval.policy): closed loop on the observed pen, one waypoint
+per step, joint noise."""
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import similaritymeasures
 
 import tasks
 from esl_mjx.data import lasa
-from esl_mjx.errors import CheckpointMissingError, EslMjxError
-from esl_mjx.models.policy import Policy, init_policy
-from esl_mjx.learn.config import RunConfig
 from esl_mjx.data.windows import fit_normaliser
-from eval import policy as runner
+from esl_mjx.errors import CheckpointMissingError, EslMjxError, RunFileError
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.models.policy import Policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.cli import run_cli
+from eval import policy as policy_cli
+from tasks import policy_runner as runner
 
 DEMO = np.asarray(lasa.load("S").pos[0], np.float32)  # (1000, 2)
 
@@ -73,7 +77,11 @@ def test_a_real_esl_runs_through_evaluate():
     ep, result = runner.evaluate(loaded, "S", noise=0.005, seed=0)
     assert result["steps"] == 1008 and result["queries"] == 21 and result["shape"] == "Sshape"
     assert np.all(np.isfinite(ep.pen)) and 0.0 <= result["mean_reward"] <= 1.0
-    assert result["frechet"] == pytest.approx(runner.score(ep)["frechet"])
+    # the oracle, on the pen trace the episode recorded and the task's own reference demo
+    np.testing.assert_array_equal(ep.reference, lasa.load("S").pos[0])
+    assert result["frechet"] == pytest.approx(similaritymeasures.frechet_dist(ep.pen, ep.reference), rel=1e-5)
+    assert result["final_distance"] == pytest.approx(float(np.linalg.norm(ep.pen[-1] - ep.reference[-1])))
+    assert result["mean_reward"] == pytest.approx(float(np.mean(ep.rewards)))
 
 
 def test_joint_action_space_is_refused():
@@ -85,11 +93,14 @@ def test_joint_action_space_is_refused():
 def test_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(CheckpointMissingError, match="does not exist"):
         runner.load_run(tmp_path / "nope")
-    assert run_cli(runner.main, ["--run", str(tmp_path / "nope")]) == 2
+    assert run_cli(policy_cli.main, ["--run", str(tmp_path / "nope")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: run directory") and "\n" not in err
     with pytest.raises(EslMjxError):
         runner.load_run(tmp_path)  # exists, but holds no run
+    (tmp_path / "config.json").write_text('{"model": "esl", "n_no')  # cut
+    with pytest.raises(RunFileError, match="config.json is not valid JSON"):
+        runner.load_run(tmp_path)
 
 
 def test_load_run_restores_a_saved_checkpoint(tmp_path):

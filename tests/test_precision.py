@@ -13,7 +13,7 @@ import pytest
 from esl_mjx.data.windows import Normaliser
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.models.esn import ridge
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.policies import init_policy
 
 TINY = dict(n_nodes=64, connectivity=0.1, hidden=8)
 NORM = Normaliser(jnp.zeros(2), jnp.asarray(1.0))

@@ -127,3 +127,27 @@ def test_start_perturbation_of_a_policy_that_ignores_its_start():
     demo = np.stack([np.linspace(10.0, 0.0, 41), np.zeros(41)], -1)[None].astype(np.float32)
     sp = start_perturbation(_glide([0.0, 0.0], 0.25), None, demo, radii=(2.0,), n_angles=4)
     assert sp["2.0"] == pytest.approx(2.0, abs=1e-4)
+
+
+def test_inner_fold_ridge_selection_never_sees_the_scored_demo(tmp_path, monkeypatch):
+    from esl_mjx.learn import ridge_selection
+
+    seen = []
+    real_eval = ridge_selection.evaluate
+
+    def spy(policy, params, demos, *a, **kw):
+        seen.append(np.asarray(demos)[:, 0].copy())  # the start points of what was scored
+        return real_eval(policy, params, demos, *a, **kw)
+
+    monkeypatch.setattr(ridge_selection, "evaluate", spy)
+    cfg = RunConfig(model="esn", shape="S", n_nodes=64, connectivity=0.1, protocol="heldout", fold=2,
+                    warm_ridges=(1e-6, 1.0), ridge_selection="inner_folds", noise_scales=(0.0,), noise_repeats=1,
+                    latency_repeats=1, start_radii=(2.0,), start_angles=1)
+    m = pipeline.train_and_evaluate(cfg, tmp_path, progress=False)
+    record = json.loads((tmp_path / "ridge.json").read_text())
+    held_start = lasa.load("S").pos[2, 0]
+    assert len(seen) == 2 * 6 and not any(np.allclose(s, held_start) for s in np.concatenate(seen))
+    scores = {lam: r["score"] for lam, r in record["by_ridge"].items()}
+    assert record["ridge"] == float(min(scores, key=scores.get)) == m["ridge"]
+    for r in record["by_ridge"].values():  # the score is the mean of the 6 inner folds
+        assert len(r["inner_fold_frechet"]) == 6 and r["score"] == pytest.approx(np.mean(r["inner_fold_frechet"]))

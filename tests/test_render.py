@@ -9,11 +9,12 @@ import robots
 from esl_mjx.data import lasa
 from esl_mjx.sim.board import BoardMapping
 from esl_mjx.sim.mink_ik import MinkIK
-from eval import render as render_cli
 from esl_mjx.run.cli import run_cli
+from eval import render as render_cli
 from tasks.board_affine import BoardAffine
 from tasks.physics import compiled_model
 from tasks.rendering import InkRenderer, ink_mask, pen_tips, tile
+from tasks.rollout_video import frame_times
 from tasks.video_file import VideoFile, write_png
 
 W, H = 160, 120
@@ -76,8 +77,11 @@ def test_tile_and_frame_times():
     f = np.arange(3 * 2 * 2 * 3).reshape(3, 2, 2, 3)
     t = tile(f, cols=2)
     assert t.shape == (4, 4, 3)
-    np.testing.assert_array_equal(t[:2, 2:], f[1]) and np.testing.assert_array_equal(t[2:, 2:], 0)
-    assert render_cli.frame_times(10, 4) == [0, 4, 8, 9] and render_cli.frame_times(9, 4) == [0, 4, 8]
+    np.testing.assert_array_equal(t[:2, :2], f[0])
+    np.testing.assert_array_equal(t[:2, 2:], f[1])
+    np.testing.assert_array_equal(t[2:, :2], f[2])
+    np.testing.assert_array_equal(t[2:, 2:], 0)  # the empty fourth tile
+    assert frame_times(10, 4) == [0, 4, 8, 9] and frame_times(9, 4) == [0, 4, 8]
 
 
 def test_video_roundtrip_and_atomicity(tmp_path):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import robots
-from esl_mjx.errors import MenagerieModelMissingError
+from robots.errors import MenagerieModelMissingError, RobotModelError
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +71,7 @@ def test_stripped_xml_is_standalone(tmp_path, stripped):
     path = robots.write_stripped_xml(tmp_path / "writer.xml")
     text = path.read_text()
     assert "<mesh" not in text and len(text) < 20_000
+    assert [p.name for p in tmp_path.iterdir()] == ["writer.xml"]  # written atomically: no temporary left
     m = mujoco.MjModel.from_xml_path(str(path))
     assert (m.nq, m.nu, m.nmesh) == (7, 7, 0)
     # MjSpec.to_xml prints 6 significant digits: a ~1e-6 relative change, no more.
@@ -108,3 +109,17 @@ def test_missing_menagerie_is_a_typed_error(monkeypatch, tmp_path):
     monkeypatch.setenv("MENAGERIE_CACHE_DIR", str(tmp_path / "cache"))
     with pytest.raises(MenagerieModelMissingError, match="MENAGERIE_ROOT"):
         robots.load_model()
+
+
+def test_robots_errors_are_its_own_and_the_library_wraps_them(monkeypatch, tmp_path):
+    """robots imports no esl_mjx (its error is not an EslMjxError); tasks turns it into esl_mjx's typed
+    error, which the command lines print as one line."""
+    from esl_mjx import errors
+    from tasks.physics import compiled_model
+
+    assert issubclass(MenagerieModelMissingError, (RobotModelError, FileNotFoundError))
+    assert not issubclass(MenagerieModelMissingError, errors.EslMjxError)
+    monkeypatch.setenv("MENAGERIE_ROOT", str(tmp_path))
+    with pytest.raises(errors.MenagerieModelMissingError, match="franka_emika_panda") as e:
+        compiled_model.__wrapped__(visual_meshes=False)  # past the per-configuration cache
+    assert isinstance(e.value.__cause__, MenagerieModelMissingError)

@@ -8,7 +8,7 @@ import pytest
 from esl_mjx.data import lasa
 from esl_mjx.sim import closed_loop as sim_loop
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.config import MODELS, RunConfig
 from esl_mjx.data.windows import fit_normaliser
 from point_writer import PointWriter

@@ -9,13 +9,15 @@ import pytest
 from esl_mjx.data import lasa
 from esl_mjx.sim import training as sim_training
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.config import RunConfig
-from esl_mjx.learn.training import make_optimizer
+from esl_mjx.learn.training import init_train_state, make_optimizer
 from esl_mjx.data.windows import fit_normaliser
-from point_writer import PointWriter, tiny_sim_setup
+from finite_differences import directional, grad_along
+from point_writer import tiny_sim_setup
 
 POINTS = 97
+CFG = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)  # tiny_sim_setup's policy (seed 0)
 
 
 @pytest.fixture(scope="module")
@@ -29,18 +31,20 @@ def _flat(tree):
     return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(tree)])
 
 
+def _direction(tree, seed):
+    """A random direction (one normal draw per leaf) in the space of ``tree``."""
+    leaves, treedef = jax.tree.flatten(tree)
+    ks = jax.random.split(jax.random.key(seed), len(leaves))
+    return jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
+
+
 def test_grad_matches_finite_differences(setup):
     s, p = setup, setup["params"]
     batch = sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(0))
     loss, g, _ = s["lf"](p["trainable"], p, s["wp"], batch, setup=s["setup"])
-    leaves, treedef = jax.tree.flatten(p["trainable"])
-    ks = jax.random.split(jax.random.key(7), len(leaves))
-    v = jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
-    eps = 1e-3
-    lp = s["lf"](jax.tree.map(lambda a, b: a + eps * b, p["trainable"], v), p, s["wp"], batch, setup=s["setup"])[0]
-    lm = s["lf"](jax.tree.map(lambda a, b: a - eps * b, p["trainable"], v), p, s["wp"], batch, setup=s["setup"])[0]
-    fd = float(lp - lm) / (2 * eps)
-    ad = float(_flat(g) @ _flat(v))
+    v = _direction(p["trainable"], 7)
+    fd = directional(lambda t: s["lf"](t, p, s["wp"], batch, setup=s["setup"])[0], p["trainable"], v, 1e-3)
+    ad = grad_along(g, v)
     assert abs(ad) > 1e-2
     np.testing.assert_allclose(ad, fd, rtol=2e-2)
 
@@ -92,7 +96,7 @@ def test_training_lowers_the_loss_and_leaves_the_reservoir_alone(setup):
     s, p = setup, setup["params"]
     tx = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(3e-3, weight_decay=1e-4))
     st = s["setup"]._replace(tx=tx)
-    state = sim_training.init_training_state(p["trainable"], tx, 0)
+    state = init_train_state(CFG, p["trainable"], tx, sim_training.NOISE_STREAM)
     batch = sim_training.make_batch(s["demos"], 4, POINTS, jax.random.key(3))
     step = jax.jit(sim_training.train_step, static_argnames="setup")
     losses = []
@@ -118,13 +122,8 @@ def test_mjx_grad_matches_finite_differences():
     batch = sim_training.make_batch(demos, 2, 49, jax.random.key(0))
     vg = jax.jit(lambda t: sim_training.loss_fn(t, params, wp, batch, st)[:2])
     loss, g = vg(params["trainable"])
-    leaves, treedef = jax.tree.flatten(params["trainable"])
-    ks = jax.random.split(jax.random.key(7), len(leaves))
-    v = jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
-    eps = 3e-3
-    lp = vg(jax.tree.map(lambda a, b: a + eps * b, params["trainable"], v))[0]
-    lm = vg(jax.tree.map(lambda a, b: a - eps * b, params["trainable"], v))[0]
-    fd, ad = float(lp - lm) / (2 * eps), float(_flat(g) @ _flat(v))
+    v = _direction(params["trainable"], 7)
+    fd, ad = directional(lambda t: vg(t)[0], params["trainable"], v, 3e-3), grad_along(g, v)
     assert abs(ad) > 1e-3 and np.all(np.isfinite(np.asarray(_flat(g))))
     np.testing.assert_allclose(ad, fd, rtol=5e-2)
 
@@ -134,7 +133,7 @@ def test_sim_train_step_does_not_recompile(setup):
     # each step must reuse the first compile (SimSetup is a hashable static argument).
     from compile_log import compile_log
     s, p = setup, setup["params"]
-    state = sim_training.init_training_state(p["trainable"], s["setup"].tx, 0)
+    state = init_train_state(CFG, p["trainable"], s["setup"].tx, sim_training.NOISE_STREAM)
     step = jax.jit(sim_training.train_step, static_argnames="setup")
     shared = {"fixed": p["fixed"], "norm": p["norm"]}
     state, _ = step(state, shared, s["wp"], sim_training.make_batch(s["demos"], 3, POINTS, jax.random.key(0)),
@@ -157,7 +156,7 @@ def test_train_only_moves_the_named_module_and_freezes_the_rest(setup):
     base = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(3e-3, weight_decay=1e-4))
     tx = train_only(base, p["trainable"], ("embed",))
     st = s["setup"]._replace(tx=tx)
-    state = sim_training.init_training_state(p["trainable"], tx, 0)
+    state = init_train_state(CFG, p["trainable"], tx, sim_training.NOISE_STREAM)
     batch = sim_training.make_batch(s["demos"], 4, POINTS, jax.random.key(3))
     step = jax.jit(sim_training.train_step, static_argnames="setup")
     for _ in range(3):
@@ -210,14 +209,27 @@ def test_segment_batches_cover_the_drawing_and_their_gradient_matches_fd(setup):
     # BPTT through the segment and the burn-in: jax.grad vs central differences.
     small = jax.tree.map(lambda x: x[:3], batch)
     _, g, _ = s["lf"](p["trainable"], p, s["wp"], small, setup=s["setup"])
-    leaves, treedef = jax.tree.flatten(p["trainable"])
-    ks = jax.random.split(jax.random.key(8), len(leaves))
-    v = jax.tree.unflatten(treedef, [jax.random.normal(k, x.shape, x.dtype) for k, x in zip(ks, leaves)])
-    eps = 1e-3
-    lp, lm = (s["lf"](jax.tree.map(lambda a, b: a + sgn * eps * b, p["trainable"], v), p, s["wp"], small,
-                      setup=s["setup"])[0] for sgn in (1.0, -1.0))
-    fd, ad = float(lp - lm) / (2 * eps), float(_flat(g) @ _flat(v))
+    v = _direction(p["trainable"], 8)
+    fd = directional(lambda t: s["lf"](t, p, s["wp"], small, setup=s["setup"])[0], p["trainable"], v, 1e-3)
+    ad = grad_along(g, v)
     assert abs(ad) > 1e-2
     np.testing.assert_allclose(ad, fd, rtol=2e-2)
     with pytest.raises(InvalidConfigError, match="segment_stride"):
         sim_training.make_batch(s["demos"], 2, POINTS, jax.random.key(0), segment_stride=0)
+
+
+def test_the_sim_trains_the_one_train_state_type(setup):
+    """The sim's train step takes and returns esl_mjx.learn.training.TrainState (checkpointed as the LASA
+    pipeline's is); its arm-noise key is fold_in(key(seed), 6), the LASA input noise's fold_in(key(seed), 1)."""
+    from esl_mjx.learn.training import TrainState
+
+    s, p = setup, setup["params"]
+    state = init_train_state(CFG, p["trainable"], s["setup"].tx, sim_training.NOISE_STREAM)
+    np.testing.assert_array_equal(state.key, jax.random.key_data(jax.random.fold_in(jax.random.key(0), 6)))
+    lasa = init_train_state(CFG, p["trainable"])
+    np.testing.assert_array_equal(lasa.key, jax.random.key_data(jax.random.fold_in(jax.random.key(0), 1)))
+    assert jax.tree.structure(lasa.opt_state) == jax.tree.structure(state.opt_state)  # both make_optimizer(CFG)
+    batch = sim_training.make_batch(s["demos"], 2, POINTS, jax.random.key(5))
+    out, _ = jax.jit(sim_training.train_step, static_argnames="setup")(state, p, s["wp"], batch, setup=s["setup"])
+    assert type(out) is TrainState and int(out.step) == 1
+    np.testing.assert_array_equal(out.key, state.key)  # the step's keys derive from it and the step index

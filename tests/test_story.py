@@ -1,17 +1,24 @@
 """The story command end to end on a tiny budget: train, deploy under noise, metrics, video."""
 
+import dataclasses
 import json
 
 import pytest
 
 from esl_mjx.run.cli import run_cli
 from train import story
+from train.configs.story import story_config
 
 
 def test_story_config_shrinks_only_the_budget():
-    cfg = story.story_config("Sshape", 0, nodes=200, steps=30)
+    cfg = story_config("S", 0, nodes=200, steps=30)  # an alias resolves to the task's name
     assert (cfg.model, cfg.shape, cfg.n_nodes, cfg.steps, cfg.decay_steps) == ("esl", "Sshape", 200, 30, 20)
-    assert cfg.spectral_radius == story.story_config().spectral_radius  # reservoir values untouched
+    from train.configs import get_config
+
+    default = get_config("esl", "Sshape", 0)
+    assert dataclasses.replace(cfg, n_nodes=default.n_nodes, steps=default.steps, decay_steps=default.decay_steps,
+                               checkpoint_every=default.checkpoint_every, noise_scales=default.noise_scales,
+                               noise_repeats=default.noise_repeats, latency_repeats=default.latency_repeats) == default
 
 
 @pytest.mark.parametrize("argv,message", [

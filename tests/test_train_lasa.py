@@ -6,6 +6,7 @@ import json
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import similaritymeasures
 
 from esl_mjx.learn.checkpoint import load_policy
 from esl_mjx.errors import ArchitectureMismatchError, WorkdirError
@@ -44,6 +45,12 @@ def test_tiny_run_outputs_resume_and_load(tmp_path):
     assert set(m["noise_sweep"]) == {"0.0", "1.0"} and len(m["frechet_per_demo"]) == 7
     r = np.load(tmp_path / "run" / "rollouts.npz")
     assert r["pred"].shape == (7, 1009, 2) and r["demo"].shape == (7, 1000, 2)
+    from esl_mjx.data import lasa
+
+    np.testing.assert_array_equal(r["demo"], lasa.load("LShape").pos)  # the demos the run was scored on
+    oracle = [similaritymeasures.frechet_dist(np.float64(p), np.float64(d)) for p, d in zip(r["pred"], r["demo"])]
+    np.testing.assert_allclose(m["frechet_per_demo"], oracle, rtol=1e-5)
+    assert m["frechet_mean"] == pytest.approx(np.mean(oracle), rel=1e-5)
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["steps"] == 4
     # resume: more steps continue from step 4
     m2 = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(steps=6))), tmp_path / "run", progress=False)

@@ -1,38 +1,50 @@
-"""The multi-task CLI: a tiny run's loss falls, outputs and resumption, typed errors and exit 2."""
+"""The multi-task pipeline and CLI: a tiny run's loss falls, outputs (Fréchet recomputed by an oracle),
+resumption, the workdir rule, typed errors and exit 2, the sweep's plan."""
 
+import dataclasses
 import json
 
 import jax
 import numpy as np
 import pytest
+import similaritymeasures
 
+from esl_mjx.errors import WorkdirError
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
-from esl_mjx.errors import ArchitectureMismatchError
 from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.multitask.pipeline import train_and_evaluate
+from esl_mjx.multitask.sweep import plan
 from train import lasa_multi
-from train.lasa_multi_sweep import plan
 
-TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16, hidden=8, noise_scales=(0.0,),
-            latency_repeats=2, overrides=(("n_nodes", 64), ("connectivity", 0.1)))
+TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
+TINY_RUN = dict(hidden=8, noise_scales=(0.0,), latency_repeats=2, n_nodes=64, connectivity=0.1)
+
+
+def tiny(model: str, heldout: bool = True, demos_per_step: int = 1, **run) -> MultiTaskConfig:
+    return MultiTaskConfig(shapes=("C", "L"), run=RunConfig(model=model, **{**TINY_RUN, **run}), heldout=heldout,
+                           demos_per_step=demos_per_step, **TINY)
 
 
 def test_tiny_training_loss_falls_2_5_fold():
-    cfg = MultiTaskConfig(model="esl", shapes=("C", "L"), steps=200, demos_per_step=2, **TINY)
+    cfg = tiny("esl", demos_per_step=2, steps=200, decay_steps=190)
     data = mtt.prepare_data(cfg)
     g, tr, fx = mt.init_multitask(cfg)
-    state = mtt.init_train_state(cfg.run_config(), tr)
-    step = jax.jit(mtt.make_train_step(g, cfg, 2))
+    state = init_train_state(cfg.run, tr)
+    step = jax.jit(mtt.make_train_step(g, cfg))
     losses = []
-    for _ in range(cfg.steps):
+    for _ in range(cfg.run.steps):
         state, loss = step(state, fx, data.inputs, data.targets, data.images)
         losses.append(float(loss))
+    assert int(state.step) == 200
     assert losses[-1] < losses[0] / 2.5, (losses[0], losses[-1])  # measured: 0.586 -> 0.194
 
 
-def test_cli_writes_outputs_and_resumes(tmp_path, capsys):
-    cfg = MultiTaskConfig(model="ff", shapes=("C", "L"), steps=4, checkpoint_every=2, heldout=True, **TINY)
-    m = lasa_multi.train_and_evaluate(cfg, tmp_path, log=lambda *a: None)
+def test_cli_writes_outputs_and_resumes(tmp_path):
+    cfg = tiny("ff", steps=4, checkpoint_every=2)
+    m = train_and_evaluate(cfg, tmp_path, log=lambda *a: None)
     stored = json.loads((tmp_path / "metrics.json").read_text())
     for key in ("model", "shapes", "seed", "frechet_mean", "frechet_per_demo", "jerk_mean", "dtw_velocity_mean",
                 "latency_ms", "device", "noise_sweep", "per_shape", "heldout_frechet_mean"):
@@ -42,22 +54,41 @@ def test_cli_writes_outputs_and_resumes(tmp_path, capsys):
     with np.load(tmp_path / "rollouts.npz") as z:
         assert z["pred_CShape"].shape == (7, 1009, 2) and z["demo_LShape"].shape == (7, 1000, 2)
         assert z["heldout_pred_LShape"].shape == (1009, 2)
-    assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["2", "4"]
+        # the stored Fréchet, recomputed from the stored drawings by an independent implementation
+        oracle = [[similaritymeasures.frechet_dist(z[f"pred_{s}"][d], z[f"demo_{s}"][d]) for d in range(7)]
+                  for s in ("CShape", "LShape")]
+        held = [similaritymeasures.frechet_dist(z[f"heldout_pred_{s}"], z[f"demo_{s}"][6]) for s in ("CShape", "LShape")]
+    np.testing.assert_allclose(stored["frechet_per_demo"], oracle, rtol=1e-4)
+    assert stored["frechet_mean"] == pytest.approx(np.mean(oracle), rel=1e-4)
+    assert stored["heldout_frechet_mean"] == pytest.approx(np.mean(held), rel=1e-4)
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["2", "4"]
+    assert sorted(p.name for p in (tmp_path / "checkpoints_heldout").iterdir()) == ["2", "4"]
+    assert list((tmp_path / "tb").glob("events.out.tfevents.*"))
+    assert MultiTaskConfig.from_dict(json.loads((tmp_path / "config.json").read_text())) == cfg
     logs = []
-    again = lasa_multi.train_and_evaluate(cfg, tmp_path, log=logs.append)  # resumes at the end
-    assert "resumed from step 4" in logs
+    again = train_and_evaluate(cfg, tmp_path, log=logs.append)  # resumes at the end
+    assert logs.count("resumed from step 4") == 2  # the model and the held-out model
     assert again["frechet_mean"] == pytest.approx(m["frechet_mean"], rel=1e-5)
 
 
-def test_other_architecture_is_refused_before_compute(tmp_path):
-    cfg = MultiTaskConfig(model="ff", shapes=("C", "L"), **TINY)
-    (tmp_path / "config.json").write_text(json.dumps({**cfg.to_dict(), "model": "esl"}))
-    with pytest.raises(ArchitectureMismatchError, match="model='esl' there"):
-        lasa_multi.train_and_evaluate(cfg, tmp_path)
-    (tmp_path / "config.json").write_text(json.dumps({**cfg.to_dict(), "model": "ff_ens"}))
-    other = MultiTaskConfig(model="ff", shapes=("C", "L"), **{**TINY, "d_model": 8})
-    with pytest.raises(ArchitectureMismatchError, match="d_model=16 there, 8 asked"):
-        lasa_multi.train_and_evaluate(other, tmp_path)
+def test_another_run_is_refused_before_compute_and_free_fields_may_change(tmp_path):
+    cfg = tiny("ff")
+    stored = cfg.to_dict()
+    (tmp_path / "config.json").write_text(json.dumps({**stored, "run": {**stored["run"], "model": "esl"}}))
+    with pytest.raises(WorkdirError, match="run.model: 'esl' -> 'ff'"):
+        train_and_evaluate(cfg, tmp_path)
+    (tmp_path / "config.json").write_text(json.dumps(stored))
+    with pytest.raises(WorkdirError, match="d_model: 16 -> 8"):
+        train_and_evaluate(dataclasses.replace(cfg, d_model=8), tmp_path)
+    with pytest.raises(WorkdirError, match="run.seed: 0 -> 1"):
+        train_and_evaluate(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, seed=1)), tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json"]  # nothing computed, nothing written
+    from esl_mjx.multitask.run_dir import prepare_run_dir
+
+    longer = dataclasses.replace(cfg, heldout=False, run=dataclasses.replace(
+        cfg.run, steps=30, decay_steps=20, checkpoint_every=5, noise_scales=(0.0, 1.0), latency_repeats=5))
+    prepare_run_dir(tmp_path, longer)  # training length and evaluation may differ ...
+    assert MultiTaskConfig.from_dict(json.loads((tmp_path / "config.json").read_text())) == longer  # ... and are stored
 
 
 @pytest.mark.parametrize("argv, needle", [
@@ -78,3 +109,31 @@ def test_sweep_plan():
     assert p[:4] == [("paper", "esl", 0), ("paper", "ff", 0), ("paper", "esn", 0), ("paper", "ff_ens", 0)]
     assert [r for r in p if r[0] == "all"] == [("all", m, 0) for m in ("esl", "ff", "esn", "ff_ens")]
     assert len([r for r in p if r[0] == "paper" and r[1] == "esl"]) == 3
+
+
+def test_sweep_runs_what_is_left_and_starts_ff_ens_from_ff(tmp_path, monkeypatch):
+    from esl_mjx.multitask import sweep
+
+    made = []
+
+    def fake_run(cfg, workdir, log):  # stands in for train_and_evaluate: records, writes what a run writes
+        if cfg == "boom":
+            raise RuntimeError("boom")
+        made.append((workdir.name, cfg, sorted(p.name for p in workdir.iterdir()) if workdir.is_dir() else []))
+        (workdir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        (workdir / "metrics.json").write_text("{}")
+
+    monkeypatch.setattr(sweep, "train_and_evaluate", fake_run)
+    (tmp_path / "paper_esl_s0").mkdir()
+    (tmp_path / "paper_esl_s0" / "metrics.json").write_text("{}")  # finished: skipped
+    asked = []
+
+    def make_config(model, shapes, seed, steps, heldout):
+        asked.append((model, shapes, seed, steps, heldout))
+        return "boom" if model == "esn" else (model, seed)
+
+    with pytest.raises(RuntimeError, match=r"1 run\(s\) failed: \['paper_esn_s0'\]"):
+        sweep.run_plan(tmp_path, "paper", [0, 1], make_config, steps=7, log=lambda *a: None)
+    assert [m[0] for m in made] == ["paper_ff_s0", "paper_ff_ens_s0", "paper_esl_s1", "paper_ff_s1"]
+    assert made[1][2] == ["checkpoints"]  # FF + ensembling starts from FF's checkpoints
+    assert asked[0] == ("ff", "paper", 0, 7, True) and asked[-1] == ("ff", "paper", 1, 7, False)

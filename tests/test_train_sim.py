@@ -1,4 +1,5 @@
-"""train.sim: resumable end-to-end run, kinematic run, sharded == single-device, typed batch error."""
+"""train.sim (esl_mjx.sim.pipeline): resumable end-to-end run, kinematic run, one run layout, one compile per
+architecture, sharded == single-device, typed batch error."""
 
 import dataclasses
 import json
@@ -12,12 +13,19 @@ import pytest
 
 from esl_mjx.learn.checkpoint import load_policy
 from esl_mjx.errors import BatchShardingError, InvalidConfigError
-from point_writer import PointWriter
-from train import sim
-from train.sim_configs import default_config
+from esl_mjx.sim import pipeline as sim
+from esl_mjx.sim.point_writer import PointWriter
+from esl_mjx.sim.programs import SimPrograms
+from train.configs.sim import default_config
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SMALL = dict(n_nodes=64, points=49, batch=4, eval_noise=(0.0, 0.5), eval_points=49, noise=0.1)
+
+
+@pytest.fixture(scope="module")
+def programs():
+    """One point writer and its compiled programs for the module (a process's runs share them)."""
+    return SimPrograms(PointWriter())
 
 
 def _events(wd):
@@ -39,19 +47,23 @@ def _scalars(path):
             yield v.tag, ev.step, v.simple_value
 
 
-def test_end_to_end_run_is_resumable_and_loadable(tmp_path):
-    env = PointWriter()
+def test_end_to_end_run_is_resumable_and_loadable(tmp_path, programs):
     wd = tmp_path / "e2e"
-    m = sim.train_and_evaluate(default_config(steps=3, checkpoint_every=3, **SMALL), wd, writer=env, progress=False)
+    m = sim.train_and_evaluate(default_config(steps=3, checkpoint_every=3, **SMALL), wd, programs=programs, progress=False)
     assert m["steps"] == 3 and len(m["loss_history"]) == 3 and m["diverged_arms"] == 0
     assert (wd / "checkpoints" / "3").is_dir() and _events(wd)
-    m2 = sim.train_and_evaluate(default_config(steps=5, checkpoint_every=3, **SMALL), wd, writer=env, progress=False)
+    m2 = sim.train_and_evaluate(default_config(steps=5, checkpoint_every=3, **SMALL), wd, programs=programs, progress=False)
     assert m2["steps"] == 5 and len(m2["loss_history"]) == 5  # resumed at 3 (history kept), not restarted
     assert m2["loss_history"][:3] == m["loss_history"]
     policy, params, cfg = load_policy(wd)
     assert cfg.model == "esl" and cfg.n_nodes == 64
-    saved = json.loads((wd / "sim_metrics.json").read_text())
+    saved = json.loads((wd / "metrics.json").read_text())
     assert set(saved["eval"]) == {"0", "0.5"} and saved["mode"] == "end_to_end"
+    assert saved["loss_history"] == m2["loss_history"]
+    assert json.loads((wd / "sim_metrics.json").read_text()) == saved  # the old name: a copy, for now
+    stored = json.loads((wd / "config.json").read_text())  # the SimConfig, the policy's RunConfig inside
+    assert stored["steps"] == 5 and stored["batch"] == 4 and stored["run"]["n_nodes"] == 64
+    assert stored["run"] == json.loads(json.dumps(default_config(n_nodes=64).run.to_dict()))
     tags = {}
     for f in _events(wd):
         for tag, step, value in _scalars(f):
@@ -62,16 +74,24 @@ def test_end_to_end_run_is_resumable_and_loadable(tmp_path):
     assert "train/arm_steps_per_s" in tags and "train/diverged_arms" in tags
 
 
-def test_kinematic_then_fine_tune_from_it(tmp_path):
-    env = PointWriter()
+def test_kinematic_then_fine_tune_from_it(tmp_path, programs):
     kin = tmp_path / "kin"
-    m = sim.train_and_evaluate(default_config(mode="kinematic", lasa_steps=30, **SMALL), kin, writer=env,
+    m = sim.train_and_evaluate(default_config(mode="kinematic", lasa_steps=30, **SMALL), kin, programs=programs,
                                progress=False)
-    assert m["mode"] == "kinematic" and m["steps"] == 30 and (kin / "metrics.json").is_file()
+    assert m["mode"] == "kinematic" and m["steps"] == 30
+    # One layout: the sim's config and scores on top, the LASA training a complete LASA run in lasa/.
+    assert json.loads((kin / "metrics.json").read_text())["eval"] == json.loads(json.dumps(m["eval"]))
+    lasa_metrics = json.loads((kin / "lasa" / "metrics.json").read_text())
+    assert lasa_metrics["steps"] == 30 and m["lasa_frechet"] == lasa_metrics["frechet_mean"]
+    assert (kin / "lasa" / "checkpoints" / "30").is_dir() and not (kin / "checkpoints").exists()
+    assert json.loads((kin / "config.json").read_text())["run"] == json.loads((kin / "lasa" / "config.json").read_text())
     _, p_kin, _ = load_policy(kin)
+    _, p_sub, _ = load_policy(kin / "lasa")  # the sim run reads as its LASA sub-run's policy
+    for a, b in zip(__import__("jax").tree.leaves(p_kin), __import__("jax").tree.leaves(p_sub)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     e2e = tmp_path / "e2e"
     # select_best=False: the final parameters (with selection, step 0 = these very weights may win)
-    sim.train_and_evaluate(default_config(steps=2, init_run=str(kin), select_best=False, **SMALL), e2e, writer=env,
+    sim.train_and_evaluate(default_config(steps=2, init_run=str(kin), select_best=False, **SMALL), e2e, programs=programs,
                            progress=False)
     _, p_e2e, _ = load_policy(e2e)
     a, b = (np.concatenate([np.ravel(x) for x in __import__("jax").tree.leaves(p["trainable"])])
@@ -81,14 +101,14 @@ def test_kinematic_then_fine_tune_from_it(tmp_path):
     # state is multi_transform's, not the LASA one's) still loads and resumes.
     emb = tmp_path / "e2e_embed"
     cfg = default_config(steps=2, init_run=str(kin), select_best=False, train_modules=("embed",), **SMALL)
-    sim.train_and_evaluate(cfg, emb, writer=env, progress=False)
+    sim.train_and_evaluate(cfg, emb, programs=programs, progress=False)
     _, p_emb, _ = load_policy(emb)
     for name, moved in (("embed", True), ("readout", False)):
         d = max(float(np.abs(np.asarray(x) - np.asarray(y)).max()) for x, y in
                 zip(__import__("jax").tree.leaves(p_emb["trainable"][name]),
                     __import__("jax").tree.leaves(p_kin["trainable"][name])))
         assert (d > 0) == moved, (name, d)
-    m3 = sim.train_and_evaluate(dataclasses.replace(cfg, steps=3), emb, writer=env, progress=False)
+    m3 = sim.train_and_evaluate(dataclasses.replace(cfg, steps=3), emb, programs=programs, progress=False)
     assert m3["steps"] == 3 and len(m3["loss_history"]) == 3
     with pytest.raises(InvalidConfigError, match="train_modules.*'bogus'"):
         dataclasses.replace(cfg, train_modules=("bogus",))
@@ -151,27 +171,26 @@ def test_batch_not_divisible_is_refused_before_compute(tmp_path):
     assert r.returncode == 2 and "{seed}" in r.stderr
 
 
-def test_deadline_stops_after_a_checkpoint_and_the_rerun_finishes(tmp_path):
+def test_deadline_stops_after_a_checkpoint_and_the_rerun_finishes(tmp_path, programs):
     # --deadline in the past: one step (the compiling one) runs, then a checkpoint at step 1 -- which
     # the schedule (checkpoint_every=1) already wrote, so it must not be written twice -- and the
     # rerun without a deadline resumes there and reaches the configured steps with the same history.
     import time
 
-    env = PointWriter()
     small = dict(SMALL, eval_noise=(0.0,), checkpoint_every=1)
-    ref = sim.train_and_evaluate(default_config(steps=3, **small), tmp_path / "ref", writer=env, progress=False)
+    ref = sim.train_and_evaluate(default_config(steps=3, **small), tmp_path / "ref", programs=programs, progress=False)
     wd = tmp_path / "cut"
-    cut = sim.train_and_evaluate(default_config(steps=3, deadline=time.time() - 1.0, **small), wd, writer=env,
+    cut = sim.train_and_evaluate(default_config(steps=3, deadline=time.time() - 1.0, **small), wd, programs=programs,
                                  progress=False)
     assert cut["steps"] == 1 and len(cut["loss_history"]) == 1
-    done = sim.train_and_evaluate(default_config(steps=3, **small), wd, writer=env, progress=False)
+    done = sim.train_and_evaluate(default_config(steps=3, **small), wd, programs=programs, progress=False)
     assert done["steps"] == 3
     np.testing.assert_allclose(done["loss_history"], ref["loss_history"], rtol=1e-6)
     with pytest.raises(InvalidConfigError, match="time_budget"):
         default_config(time_budget=0.0)
 
 
-def test_selection_on_a_fixed_validation_batch(tmp_path):
+def test_selection_on_a_fixed_validation_batch(tmp_path, programs):
     """select_batch: candidates every select_every steps, each scored on the same fixed batch; the
     kept parameters reproduce the recorded validation loss when rescored independently."""
     import jax
@@ -181,10 +200,10 @@ def test_selection_on_a_fixed_validation_batch(tmp_path):
     from esl_mjx.sim.closed_loop import sim_queries
     from esl_mjx.learn.training import make_optimizer
 
-    env = PointWriter()
+    env = programs.writer
     wd = tmp_path / "sel"
     cfg = default_config(steps=6, checkpoint_every=3, select_batch=5, select_every=2, lr_peak=3e-3, **SMALL)
-    m = sim.train_and_evaluate(cfg, wd, writer=env, progress=False)
+    m = sim.train_and_evaluate(cfg, wd, programs=programs, progress=False)
     assert m["selected"]["step"] in (0, 2, 4)
     policy, params, rcfg = load_policy(wd)  # the kept (best_checkpoint) parameters
     data = lasa.load("S")
@@ -195,3 +214,23 @@ def test_selection_on_a_fixed_validation_batch(tmp_path):
     assert int(vm["valid_arms"]) == 5
     with pytest.raises(InvalidConfigError, match="select_batch=-1"):
         default_config(select_batch=-1)
+
+
+def test_runs_of_one_architecture_share_one_compile(tmp_path, programs):
+    """A second run on the same SimPrograms (another workdir, another training noise) compiles no train
+    step and no closed loop; on fresh programs both compile again (the compile the CLI's seeds share)."""
+    from compile_log import compile_log
+
+    cfg = default_config(steps=1, **dict(SMALL, eval_noise=(0.0,)))
+    sim.train_and_evaluate(cfg, tmp_path / "a", programs=programs, progress=False)
+
+    def big(compiles):  # the train step, the evaluation's closed loop and its scores (not small eager ops)
+        names = [c.split("jit(", 1)[1].split(")", 1)[0] for c in compiles if "jit(" in c]
+        return sorted(n for n in names if n in ("train_step", "one", "_scores"))
+
+    with compile_log() as shared:
+        sim.train_and_evaluate(dataclasses.replace(cfg, noise=0.2), tmp_path / "b", programs=programs,
+                               progress=False)
+    with compile_log() as fresh:
+        sim.train_and_evaluate(cfg, tmp_path / "c", programs=SimPrograms(programs.writer), progress=False)
+    assert big(shared) == [] and big(fresh) == ["_scores", "one", "train_step"], (shared, fresh)

@@ -12,6 +12,7 @@ from esl_mjx.data import lasa
 from esl_mjx.sim import writer
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.data.metrics import frechet
+from finite_differences import directional, grad_along
 
 B = 4  # one batch shape for every replay below: one compile
 
@@ -153,8 +154,7 @@ def test_grad_through_rollout_matches_finite_differences(env, demos):
 
     vg = jax.jit(jax.value_and_grad(loss))
     g = np.asarray(vg(wps)[1])
-    v = np.random.default_rng(0).normal(size=wps.shape).astype(np.float32)
-    eps = 0.05
-    fd = (vg(wps + eps * v)[0] - vg(wps - eps * v)[0]) / (2 * eps)
+    v = jnp.asarray(np.random.default_rng(0).normal(size=wps.shape).astype(np.float32))
+    fd = directional(lambda w: vg(w)[0], wps, v, 0.05)
     assert np.all(np.isfinite(g)) and np.abs(g).max() > 1e-3
-    np.testing.assert_allclose(float(np.sum(g * v)), float(fd), rtol=5e-2)
+    np.testing.assert_allclose(grad_along(g, v), fd, rtol=5e-2)

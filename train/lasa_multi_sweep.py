@@ -2,63 +2,27 @@
 
     python -m train.lasa_multi_sweep --runs DIR [--part paper|all|both] [--seeds 0,1,2] [--steps N]
 
-Runs ``DIR/<shapes>_<model>_s<seed>`` with :func:`train.lasa_multi.train_and_evaluate`:
-on the paper's list ESL and FF for every seed, ESN and FF + ensembling for the first; on
-all 30 shapes ESL, FF, ESN and FF + ensembling for the first seed. The leave-one-demo-out
-model is trained for the first seed only. FF + ensembling has FF's parameters (ensembling
-changes only the rollout), so its folder starts from a copy of the FF checkpoints of the
-same seed instead of training the same network twice. A finished run (``metrics.json``
-present) is skipped.
+Runs ``DIR/<shapes>_<model>_s<seed>`` (:func:`esl_mjx.multitask.sweep.run_plan`, which says
+which runs) with the configs of ``train/configs/multitask.py``. A finished run is skipped.
 """
 
 from __future__ import annotations
 
 import argparse
-import pathlib
-import shutil
-import traceback
 
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.multitask.sweep import run_plan
 from esl_mjx.run.cli import run_cli, writable_dir
-from train.lasa_multi import default_config, train_and_evaluate
+from train.configs.multitask import default_config
 
-__all__ = ["plan", "run_plan", "main"]
-
-
-def plan(part: str, seeds: list[int]) -> list[tuple[str, str, int]]:
-    """(shapes, model, seed) in run order; FF before FF + ensembling of the same seed."""
-    out = []
-    for shapes in (["paper", "all"] if part == "both" else [part]):
-        for seed in seeds:
-            out += [(shapes, "esl", seed), (shapes, "ff", seed)]
-            if seed == seeds[0]:
-                out += [(shapes, "esn", seed), (shapes, "ff_ens", seed)]
-            if shapes == "all":
-                break  # one seed on all 30 shapes
-    return out
+__all__ = ["main"]
 
 
-def run_plan(runs: pathlib.Path, part: str, seeds: list[int], steps: int | None = None, log=print) -> None:
-    """Runs every planned run not finished yet; a failed run is logged, the rest still run."""
-    failed = []
-    for shapes, model, seed in plan(part, seeds):
-        workdir = runs / f"{shapes}_{model}_s{seed}"
-        if (workdir / "metrics.json").is_file():
-            continue
-        if model == "ff_ens":  # same network as FF: start from its checkpoints
-            src = runs / f"{shapes}_ff_s{seed}"
-            for name in ("ckpt", "ckpt_heldout"):
-                if (src / name).is_dir() and not (workdir / name).exists():
-                    shutil.copytree(src / name, workdir / name)
-        extra = {} if steps is None else {"steps": steps}
-        cfg = default_config(model, shapes, seed, heldout=seed == seeds[0], **extra)
-        log(f"== {workdir.name}")
-        try:
-            train_and_evaluate(cfg, workdir, log)
-        except Exception as e:  # noqa: BLE001 - keep the other runs; re-raised below
-            log(f"!! {workdir.name} failed: {traceback.format_exc()}")
-            failed.append((workdir.name, e))
-    if failed:
-        raise RuntimeError(f"{len(failed)} run(s) failed: {[name for name, _ in failed]}") from failed[0][1]
+def _seeds(text: str) -> list[int]:
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise InvalidConfigError(f"--seeds must be comma-separated integers, got {text!r}") from None
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -68,8 +32,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--steps", type=int, default=None)
     a = p.parse_args(argv)
-    seeds = [int(s) for s in a.seeds.split(",") if s.strip()]
-    run_plan(writable_dir(a.runs, "--runs"), a.part, seeds, a.steps)
+    seeds = _seeds(a.seeds)  # before the folder is made: a bad flag writes nothing
+    runs = writable_dir(a.runs, "--runs")
+    made = run_plan(runs, a.part, seeds, default_config, a.steps)
+    print(f"{made} run(s) made under {runs}")
 
 
 if __name__ == "__main__":

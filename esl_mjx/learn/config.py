@@ -53,6 +53,10 @@ class RunConfig:
     # "teacher": demo inputs (Alg. 1); "closed": own last predicted point, gradient stopped there;
     # "rollout": own last predicted point with the gradient through it (BPTT over the whole drawing)
     feedback: str = "teacher"
+    # Per-module learning rates: ((dotted path prefix, factor), ...), e.g. (("readout.linear", 0.0),) freezes
+    # the ridge-fitted linear path while f_θ and the MLP branch train; the longest matching prefix wins.
+    module_lr: tuple[tuple[str, float], ...] = ()
+    start_noise: float = 0.0  # std (model units) of a random displacement of each training drawing's start
     input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
     noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
     # Training windows: the paper's are non-overlapping (stride 49, 20 per demo). stride 48 makes a
@@ -66,10 +70,13 @@ class RunConfig:
     # W_lin, b by the ESN's ridge regression (``ridge``, same noisy copies) before BPTT.
     readout: str = "mlp"
     warm_start: bool = False
-    warm_ridges: tuple[float, ...] = ()  # non-empty: the warm start's λ is the one of these whose ESN draws best
+    warm_ridges: tuple[float, ...] = ()  # non-empty: λ (ESN, ESL warm start) is the one of these that draws best
     # ... "best" = lowest closed-loop Fréchet averaged over these feedback-noise scales (LASA units; one
     # noisy drawing per demo each): (0.0,) scores the clean drawing only, (0.0, 1.0) also its robustness
     warm_score_noise: tuple[float, ...] = (0.0,)
+    # How λ is chosen among warm_ridges (ESN readout and ESL warm start; esl_mjx.learn.ridge_selection):
+    # "inner_folds" leave-one-out inside the training demos; "training_demos" on the fitted demos themselves.
+    ridge_selection: str = "training_demos"
     # ESN readout (and the ESL's warm start).
     ridge: float = 1e-6
     washout: int = 0
@@ -105,6 +112,11 @@ class RunConfig:
             bad("hidden", "must be >= 1")
         if not 1 <= self.ens_period <= 48:
             bad("ens_period", "must be in [1, 48]")
+        object.__setattr__(self, "module_lr", tuple(tuple(m) for m in self.module_lr))
+        if any(len(m) != 2 or not isinstance(m[0], str) or not m[1] >= 0 for m in self.module_lr):
+            bad("module_lr", "must be (path prefix, factor >= 0) pairs")
+        if not self.start_noise >= 0:
+            bad("start_noise", "must be >= 0")
         if self.input_noise < 0 or self.ridge < 0 or self.washout < 0:
             bad("input_noise" if self.input_noise < 0 else "ridge" if self.ridge < 0 else "washout", "must be >= 0")
         if not 1 <= self.window_stride <= 49:
@@ -115,6 +127,8 @@ class RunConfig:
             bad("readout", "must be 'mlp' or 'linear+mlp'")
         if self.warm_start and (self.model != "esl" or self.readout != "linear+mlp"):
             bad("warm_start", "needs model='esl' and readout='linear+mlp'")
+        if self.ridge_selection not in ("training_demos", "inner_folds"):
+            bad("ridge_selection", "must be 'training_demos' or 'inner_folds'")
         if any(r < 0 for r in self.warm_ridges):
             bad("warm_ridges", "must be >= 0")
         if not self.warm_score_noise or any(not v >= 0 for v in self.warm_score_noise):
@@ -152,4 +166,8 @@ def config_from_dict(cls, d: dict[str, Any]):
     unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
     if unknown:
         raise InvalidConfigError(f"unknown config keys {sorted(unknown)}")
-    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    return cls(**{k: _tuples(v) for k, v in d.items()})
+
+
+def _tuples(v):
+    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v

@@ -12,7 +12,6 @@ its own resumable run) and reports their mean.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import time
 from typing import Any
@@ -30,7 +29,8 @@ from esl_mjx.learn.checkpoint import CheckpointStore, checkpoint_tree, prepare_w
 from esl_mjx.models.esn import fit_readout
 from esl_mjx.learn.evaluation import evaluate
 from esl_mjx.learn.protocol import N_DEMOS, split
-from esl_mjx.models.policy import init_policy
+from esl_mjx.learn.ridge_selection import select_ridge
+from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.data.windows import fit_normaliser, normalise
@@ -122,33 +122,28 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     if saved is not None:
         state = saved["state"]
     clipped_steps = 0  # gradient steps whose global norm clip_by_global_norm scaled down
-    if cfg.model == "esn":
-        if store.latest_step() is None:
-            state = state._replace(trainable=fit_esn_readout(cfg, graphdef, params, win.inputs, win.targets))
+    if cfg.model == "esn" or (cfg.warm_start and store.latest_step() is None):
+        if store.latest_step() is None:  # the ESN's readout, or an ESL's warm start: a ridge fit of g_θ's linear path
+            lam, trainable, record = select_ridge(
+                cfg, lambda c, w: fit_esn_readout(c, graphdef, params, w.inputs, w.targets),
+                lambda pos: cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm)),
+                policy, params, train_pos, data.dt, cfg.ridge_selection)
+            state = init_train_state(cfg, trainable)
             store.save(0, checkpoint_tree(state, norm))
-    else:
-        if cfg.warm_start and store.latest_step() is None:  # ESN ridge fit of g_θ's linear path, then BPTT
-            scores, best = {}, None
-            for lam in cfg.warm_ridges or (cfg.ridge,):  # closed-loop Fréchet of each warm start (the ESN grid's score)
-                tr = fit_esn_readout(dataclasses.replace(cfg, ridge=lam), graphdef, params, win.inputs, win.targets)
-                r0, _ = evaluate(policy, {**params, "trainable": tr}, train_pos, data.dt,
-                                 noise_scales=cfg.warm_score_noise, noise_repeats=1, latency_repeats=1, seed=cfg.seed)
-                score = sum(r0["noise_sweep"].values()) / len(r0["noise_sweep"])  # mean over the scoring noise
-                scores[str(lam)] = {"score": score, "frechet_mean": r0["frechet_mean"], "noise_sweep": r0["noise_sweep"]}
-                if best is None or score < best[0]:
-                    best = (score, lam, tr, r0["frechet_mean"])
-            state = init_train_state(cfg, best[2])
-            store.save(0, checkpoint_tree(state, norm))
-            record = {"frechet_mean": best[3], "score": best[0], "ridge": best[1], "by_ridge": scores}
-            if cfg.protocol == "heldout":  # reported beside the final score (never used to choose): what BPTT improves on
-                r_s, _ = evaluate(policy, {**params, "trainable": best[2]}, scored_pos, data.dt, noise_scales=(),
-                                  latency_repeats=1, seed=cfg.seed)
-                record["heldout_frechet_mean"] = r_s["frechet_mean"]
-            write_json(wd / "warm_start.json", record)
+            if cfg.warm_start:
+                r0, _ = evaluate(policy, {**params, "trainable": trainable}, train_pos, data.dt, noise_scales=(),
+                                 latency_repeats=1, seed=cfg.seed)
+                record["frechet_mean"] = r0["frechet_mean"]
+                if cfg.protocol == "heldout":  # reported beside the final score (never used to choose)
+                    r_s, _ = evaluate(policy, {**params, "trainable": trainable}, scored_pos, data.dt, noise_scales=(),
+                                      latency_repeats=1, seed=cfg.seed)
+                    record["heldout_frechet_mean"] = r_s["frechet_mean"]
+            write_json(wd / ("warm_start.json" if cfg.warm_start else "ridge.json"), record)
+    if cfg.model != "esn":
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
         start = int(state.step)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
-        clipped = json.loads(counts.read_text())["clipped"][:start] if start and counts.is_file() else []
+        clipped = read_json(counts)["clipped"][:start] if start and counts.is_file() else []
         bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,
                    desc=f"{cfg.model} {cfg.shape} seed {cfg.seed}", dynamic_ncols=True)
         for i in bar:
@@ -177,6 +172,8 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
         on_train, _ = evaluate(policy, params, train_pos, data.dt, noise_scales=(), latency_repeats=1, seed=cfg.seed)
         metrics["heldout_frechet_per_fold"] = [result["frechet_mean"]]
         metrics["training_demos_frechet_mean"] = on_train["frechet_mean"]
+    if (wd / "ridge.json").is_file():
+        metrics["ridge"] = read_json(wd / "ridge.json")["ridge"]
     if (wd / "warm_start.json").is_file():
         ws = read_json(wd / "warm_start.json")
         metrics["warm_start_frechet"], metrics["warm_start_ridge"] = ws["frechet_mean"], ws.get("ridge", cfg.ridge)

@@ -29,7 +29,7 @@ from esl_mjx.models.feedforward import FeedForward
 from esl_mjx.models.reservoir import input_drive, leaky_step
 from esl_mjx.learn.config import RunConfig
 
-__all__ = ["TrainState", "make_schedule", "make_optimizer", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
+__all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
 
 class TrainState(NamedTuple):
@@ -49,8 +49,33 @@ def make_schedule(cfg: RunConfig) -> optax.Schedule:
 
 
 def make_optimizer(cfg: RunConfig) -> optax.GradientTransformation:
-    return optax.chain(optax.clip_by_global_norm(cfg.clip_norm),
-                       optax.adamw(make_schedule(cfg), weight_decay=cfg.weight_decay))
+    """AdamW under global-norm clipping (App. C); ``cfg.module_lr`` scales some modules' steps."""
+    tx = optax.chain(optax.clip_by_global_norm(cfg.clip_norm),
+                     optax.adamw(make_schedule(cfg), weight_decay=cfg.weight_decay))
+    return optax.chain(tx, scale_by_module(dict(cfg.module_lr))) if cfg.module_lr else tx
+
+
+def scale_by_module(factors: dict[str, float]) -> optax.GradientTransformation:
+    """Multiplies each leaf's update by the factor of the longest dotted-path prefix in ``factors``
+    that names it (1 where none does): per-module learning rates, decay included, of an
+    optimiser whose update is linear in its learning rate (Adam, AdamW, SGD). A factor 0 freezes.
+
+    >>> import jax.numpy as jnp, optax
+    >>> tx = scale_by_module({"readout": 0.5, "readout.linear": 0.0})
+    >>> g = {"embed": {"w": jnp.ones(2)}, "readout": {"linear": jnp.ones(1), "mlp": jnp.ones(1)}}
+    >>> u, _ = tx.update(g, tx.init(g))
+    >>> [float(x.sum()) for x in jax.tree.leaves(u)]
+    [2.0, 0.0, 0.5]
+    """
+    def factor(path) -> float:
+        name = ".".join(_key_name(p) for p in path)
+        hits = [k for k in factors if name == k or name.startswith(k + ".")]
+        return factors[max(hits, key=len)] if hits else 1.0
+
+    def update(updates, state, params=None):
+        return jax.tree_util.tree_map_with_path(lambda path, u: u * factor(path), updates), state
+
+    return optax.GradientTransformation(lambda params: optax.EmptyState(), update)
 
 
 def train_only(tx: optax.GradientTransformation, trainable, modules) -> optax.GradientTransformation:
@@ -91,13 +116,19 @@ def _top_level(tree) -> set[str]:
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,
-            targets: jax.Array, key: jax.Array, feedback: str, noise: float, noise_from: int = 0) -> jax.Array:
+            targets: jax.Array, key: jax.Array, feedback: str, noise: float, noise_from: int = 0,
+            start_noise: float = 0.0) -> jax.Array:
     """Mean squared error over all windows of all demos (Alg. 1), model units.
 
     inputs (D, W, d) and targets (D, W, chunk, d) are normalised windows; the state starts at 0.
-    ``feedback``: ``"teacher"``, ``"closed"`` or ``"rollout"`` (module docstring).
+    ``feedback``: ``"teacher"``, ``"closed"`` or ``"rollout"`` (module docstring). ``start_noise``
+    displaces each drawing's start (window 0's input) by a Gaussian draw; the targets stay the
+    demo's, so the model learns to return to the demo from starts it never saw.
     """
     model = nnx.merge(graphdef, trainable, fixed)
+    if start_noise:
+        key, k0 = jax.random.split(key)
+        inputs = inputs.at[:, 0].add(start_noise * jax.random.normal(k0, inputs[:, 0].shape, inputs.dtype))
     through = feedback == "rollout"
     if feedback == "teacher":  # every input is known: embed and read out all windows at once, scan the reservoir only
         mask = (jnp.arange(inputs.shape[1]) >= noise_from)[None, :, None]
@@ -154,7 +185,7 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
     def train_step(state: TrainState, fixed, inputs, targets):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
-                                                  sub, cfg.feedback, noise, cfg.noise_from_window)
+                                                  sub, cfg.feedback, noise, cfg.noise_from_window, cfg.start_noise)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         grad_norm = optax.global_norm(grads)

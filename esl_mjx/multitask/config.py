@@ -1,13 +1,17 @@
-"""The configuration of one multi-task run: which shapes, which model, the conditioner's sizes.
+"""The configuration of one multi-task run: the shapes, the single-task run values, the conditioner.
 
-Reservoir, optimiser and ensembling values come from the single-task
-:class:`~esl_mjx.learn.config.RunConfig` (``run_config()`` builds it), whose defaults are the
-paper's multi-task table (App. C: 5000 nodes, p 0.01, inputs ±0.1, dynamics ±0.5, S 0.2,
-α 0.25) and training table (AdamW wd 1e-4, clip 1.0, 1e-7 → 1e-3 → 1e-5, 10 / 2000 steps).
+A :class:`MultiTaskConfig` holds a single-task :class:`~esl_mjx.learn.config.RunConfig` as
+``run`` (model, seed, reservoir, optimiser, training data, readout, evaluation values; its
+``shape`` is unused: the shapes are ``shapes``), and adds only what is multi-task: the shape
+list, the conditioner's sizes (Fig. 1), the demos per step, the held-out model and whether the
+conditioner's output starts at zero. ``RunConfig``'s defaults are the paper's multi-task
+table (App. C: 5000 nodes, p 0.01, inputs ±0.1, dynamics ±0.5, S 0.2, α 0.25) and training
+table (AdamW wd 1e-4, clip 1.0, 1e-7 → 1e-3 → 1e-5, 10 / 2000 steps). The runs' defaults are
+code: ``train/configs/multitask.py``.
 
->>> c = MultiTaskConfig(model="esl", shapes=("S", "c"))
->>> c.shapes
-('Sshape', 'CShape')
+>>> c = MultiTaskConfig(shapes=("S", "c"), run=RunConfig(model="ff", steps=30))
+>>> c.shapes, c.run.model
+(('Sshape', 'CShape'), 'ff')
 >>> MultiTaskConfig.from_dict(c.to_dict()) == c
 True
 """
@@ -19,7 +23,7 @@ from typing import Any
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError, UnknownShapeError
-from esl_mjx.learn.config import MODELS, RunConfig, config_from_dict
+from esl_mjx.learn.config import RunConfig, config_from_dict
 
 __all__ = ["SHAPE_SETS", "MultiTaskConfig", "resolve_shapes"]
 
@@ -42,76 +46,62 @@ def resolve_shapes(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
 
 @dataclasses.dataclass(frozen=True)
 class MultiTaskConfig:
-    """Every knob of one multi-task run (see the module docstring for the defaults' source)."""
+    """One multi-task run: ``run`` (the single-task values) plus the multi-task ones below."""
 
-    model: str = "esl"
     shapes: tuple[str, ...] = lasa.PAPER_SHAPES
-    seed: int = 0
-    steps: int = 2010
-    # Conditioner (Fig. 1): token width, attention heads and blocks, ResNet stage widths.
+    run: RunConfig = dataclasses.field(default_factory=RunConfig)
+    # Conditioner (Fig. 1): token width, attention heads and blocks, ResNet stage widths, image side.
     d_model: int = 64
     heads: int = 4
     depth: int = 2
     widths: tuple[int, ...] = (16, 32, 64)
     image_size: int = 64
-    # Readout hidden width and training tricks, as in the single-task RunConfig.
-    hidden: int = 48
-    feedback: str = "teacher"
-    input_noise: float = 0.0
-    ridge: float = 1e-6
     demos_per_step: int = 1  # demos of every shape per training step (7: the full batch)
-    # Training data and ESL readout as in the single-task RunConfig (docs/results.md): stride 48,
-    # 21 windows, no noise on window 0; readout "linear+mlp" (+ the conditioner's output layer
-    # zero-initialised) and warm_start (ridge fit of the linear path before BPTT).
-    window_stride: int = 49
-    n_windows: int = 0
-    noise_from_window: int = 0
-    readout: str = "mlp"
-    warm_start: bool = False
-    zero_conditioner: bool = True  # readout "linear+mlp": zero the conditioner's output layer at init
-    # Leave-one-demo-out: also train on demos 0-5 of every shape and draw the 7th.
-    heldout: bool = True
-    noise_scales: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 4.0)
-    noise_repeats: int = 3
-    latency_repeats: int = 20
-    checkpoint_every: int = 500
-    overrides: tuple[tuple[str, Any], ...] = ()  # other RunConfig fields, e.g. (("leak", 0.3),)
+    zero_conditioner: bool = True  # ESL readout "linear+mlp": zero the conditioner's output layer at init
+    heldout: bool = True  # also train on demos 0-5 of every shape and draw the 7th
 
     def __post_init__(self):
         object.__setattr__(self, "shapes", resolve_shapes(self.shapes))
         object.__setattr__(self, "widths", tuple(self.widths))
-        object.__setattr__(self, "overrides", tuple(tuple(kv) for kv in self.overrides))
-        object.__setattr__(self, "noise_scales", tuple(self.noise_scales))
-        if self.model not in MODELS:
-            raise InvalidConfigError(f"model={self.model!r}: unknown model; valid: {', '.join(MODELS)}")
-        for name in ("d_model", "heads", "image_size", "latency_repeats", "demos_per_step"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise InvalidConfigError(f"{name}={getattr(self, name)!r}: must be an integer >= 1")
+        if not isinstance(self.run, RunConfig):
+            raise InvalidConfigError(f"run={self.run!r}: must be a RunConfig")
+        for name in ("d_model", "heads", "image_size", "demos_per_step"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise InvalidConfigError(f"{name}={value!r}: must be an integer >= 1")
+        if self.run.latency_repeats < 1:
+            raise InvalidConfigError(f"run.latency_repeats={self.run.latency_repeats!r}: must be >= 1")
         if self.d_model % self.heads:
             raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of heads={self.heads}")
-        rc = self.run_config()  # validates seed, steps, feedback, overrides
-        if self.model in ("esl", "esn"):  # reservoir values: refused (alpha) or warned (S >= 1) here, as build_reservoir does
-            from esl_mjx.models.reservoir import check_hyperparameters
-
-            check_hyperparameters(rc.n_nodes, rc.connectivity, rc.leak, rc.spectral_radius, rc.input_scale)
-
-    def run_config(self) -> RunConfig:
-        """The single-task config carrying this run's shared values (reservoir, optimiser ...)."""
-        try:
-            base = dict(model=self.model, shape=self.shapes[0], seed=self.seed, steps=self.steps,
-                        hidden=self.hidden, feedback=self.feedback, input_noise=self.input_noise,
-                        ridge=self.ridge, checkpoint_every=self.checkpoint_every,
-                        window_stride=self.window_stride, n_windows=self.n_windows,
-                        noise_from_window=self.noise_from_window, readout=self.readout, warm_start=self.warm_start)
-            if self.steps < 2010:  # a shorter run keeps the schedule's shape: decay over what is left
-                base["decay_steps"] = max(1, self.steps - 10)
-            return RunConfig(**{**base, **dict(self.overrides)})
-        except TypeError as e:
-            raise InvalidConfigError(f"overrides={self.overrides!r}: {e}") from None
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return dataclasses.asdict(self)  # ``run`` nested as its own dict
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MultiTaskConfig:
-        return config_from_dict(cls, d)
+        """The config of a ``config.json``; unknown keys (here or in ``run``) are refused. A file of
+        the flat layout written before ``run`` was nested is read as the run it described."""
+        if "run" not in d:
+            d = _from_flat(d)
+        run = d["run"] if isinstance(d["run"], RunConfig) else RunConfig.from_dict(d["run"])
+        return config_from_dict(cls, {**d, "run": run})
+
+
+# The flat layout (before the run values were nested): these keys were RunConfig fields declared
+# again here, ``overrides`` held any other RunConfig field, and the schedule decayed over what a
+# shorter run had left. Kept so that older run directories resume.
+_FLAT_RUN_KEYS = ("model", "seed", "steps", "hidden", "feedback", "input_noise", "ridge", "window_stride",
+                  "n_windows", "noise_from_window", "readout", "warm_start", "noise_scales", "noise_repeats",
+                  "latency_repeats", "checkpoint_every")
+_FLAT_DEFAULTS = dict(model="esl", seed=0, steps=2010, latency_repeats=20)
+
+
+def _from_flat(d: dict[str, Any]) -> dict[str, Any]:
+    """A flat-layout config dict -> the nested one, with the same effective run values."""
+    d = dict(d)
+    run = {**_FLAT_DEFAULTS, **{k: d.pop(k) for k in _FLAT_RUN_KEYS if k in d}}
+    run["shape"] = resolve_shapes(d.get("shapes", lasa.PAPER_SHAPES))[0]
+    if run["steps"] < 2010:
+        run["decay_steps"] = max(1, run["steps"] - 10)
+    overrides = dict(tuple(kv) for kv in d.pop("overrides", ()))  # an unknown name is refused by from_dict
+    return {**d, "run": RunConfig.from_dict({"topology": RunConfig.topology, **run, **overrides})}

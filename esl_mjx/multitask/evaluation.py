@@ -19,12 +19,15 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
-from esl_mjx.data import lasa, metrics
-from esl_mjx.multitask.model import task_inputs
-from esl_mjx.models.policy import Params, Policy
+from esl_mjx.data import character_image, lasa, metrics
+from esl_mjx.data.windows import fit_normaliser
+from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.rollout import n_queries, rollout
+from esl_mjx.models.policy import Params, Policy
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.multitask.model import init_multitask, make_multitask_policy, task_inputs
 
-__all__ = ["make_params", "draw", "score", "evaluate_drawings", "drawing_latency_ms"]
+__all__ = ["make_params", "draw", "score", "evaluate_drawings", "drawing_latency_ms", "untrained_latency_ms"]
 
 _frechet = jax.jit(jax.vmap(jax.vmap(metrics.frechet)))  # (S, D, n, 2) x (S, D, m, 2) -> (S, D)
 _dtw_velocity = jax.jit(jax.vmap(metrics.dtw_velocity, in_axes=(0, 0, None)))  # (D, n, 2) x (D, m, 2) -> (D,)
@@ -101,3 +104,14 @@ def drawing_latency_ms(policy: Policy, name: str, graphdef: nnx.GraphDef, traina
         jax.block_until_ready(fn(trainable, fixed, norm, image, start))
         times.append((time.perf_counter() - t) * 1e3)
     return {"median_ms": float(np.median(times)), "min_ms": float(np.min(times)), "repeats": repeats}
+
+
+def untrained_latency_ms(model: str, shapes: str | tuple[str, ...] = "paper", repeats: int = 20) -> dict[str, float]:
+    """:func:`drawing_latency_ms` of a fresh ``model`` of the default :class:`MultiTaskConfig` on
+    ``shapes``, drawing the first shape's first demo (latency does not depend on the parameters)."""
+    cfg = MultiTaskConfig(shapes=shapes, run=RunConfig(model=model))
+    g, tr, fx = init_multitask(cfg)
+    demos = lasa.load(cfg.shapes[0]).pos
+    image = jnp.asarray(character_image.character_images(cfg.shapes[:1], cfg.image_size))
+    return drawing_latency_ms(make_multitask_policy(cfg, g), model, g, tr, fx, fit_normaliser(demos), image,
+                              jnp.asarray(demos[0, 0], jnp.float32), repeats)

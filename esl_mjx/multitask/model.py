@@ -65,25 +65,25 @@ class MultiTaskConditioner(nnx.Module):
 
 
 def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
-    """The cell of ``cfg.model`` for ``len(cfg.shapes)`` tasks; fixed parts drawn from ``cfg.seed``."""
-    n_tasks, run = len(cfg.shapes), cfg.run_config()
-    if cfg.model == "esn":
-        res = build_reservoir(cfg.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
+    """The cell of ``cfg.run.model`` for ``len(cfg.shapes)`` tasks; fixed parts drawn from ``cfg.run.seed``."""
+    n_tasks, run = len(cfg.shapes), cfg.run
+    if run.model == "esn":
+        res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
                               leak=run.leak, input_scale=run.input_scale, in_dim=2 + n_tasks,
                               weight_range=run.weight_range, topology=run.topology)
         return EchoStateLayer(res, ZeroEmbedding(run.n_nodes), LinearReadout(run.n_nodes, CHUNK, 2,
                                                                               rngs=nnx.Rngs(0)))
-    rngs = nnx.Rngs(cfg.seed)
+    rngs = nnx.Rngs(run.seed)
     embed = MultiTaskConditioner(run.n_nodes, cfg.d_model, cfg.heads, cfg.depth, cfg.widths, rngs=rngs)
     readout = ChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
-    if cfg.model == "esl" and cfg.readout == "linear+mlp":  # starts as the (task-blind) ESN of its reservoir
+    if run.model == "esl" and run.readout == "linear+mlp":  # starts as the (task-blind) ESN of its reservoir
         readout = ResidualChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
         if cfg.zero_conditioner:
             embed.out.kernel[...] = jnp.zeros_like(embed.out.kernel[...])
             embed.out.bias[...] = jnp.zeros_like(embed.out.bias[...])
-    if cfg.model in ("ff", "ff_ens"):
+    if run.model in ("ff", "ff_ens"):
         return FeedForward(embed, readout)
-    res = build_reservoir(cfg.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
+    res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
                           leak=run.leak, input_scale=run.input_scale, weight_range=run.weight_range,
                           topology=run.topology)
     return EchoStateLayer(res, embed, readout)
@@ -106,8 +106,8 @@ def model_inputs(model_name: str, u: jax.Array, task: jax.Array) -> tuple[jax.Ar
 
 
 def make_multitask_policy(cfg: MultiTaskConfig, graphdef: nnx.GraphDef) -> Policy:
-    """The closed-loop :class:`Policy` of ``cfg.model``; ``params["task"]`` from :func:`task_inputs`."""
-    name = cfg.model
+    """The closed-loop :class:`Policy` of ``cfg.run.model``; ``params["task"]`` from :func:`task_inputs`."""
+    name = cfg.run.model
 
     def cell_init(params: Params, batch_shape):
         return nnx.merge(graphdef, params["trainable"], params["fixed"]).initialize_carry(tuple(batch_shape))
@@ -120,8 +120,7 @@ def make_multitask_policy(cfg: MultiTaskConfig, graphdef: nnx.GraphDef) -> Polic
 
     if name != "ff_ens":
         return Policy(name, cell_init, cell_step, CHUNK)
-    run = cfg.run_config()
-    return with_temporal_ensembling(cell_init, cell_step, run.ens_period, run.ens_m)
+    return with_temporal_ensembling(cell_init, cell_step, cfg.run.ens_period, cfg.run.ens_m)
 
 
 def init_multitask(cfg: MultiTaskConfig) -> tuple[nnx.GraphDef, nnx.State, nnx.State]:

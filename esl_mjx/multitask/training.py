@@ -1,19 +1,18 @@
 """Training one model across shapes: data, the teacher-forced loss, the step, the ESN fit.
 
 Alg. 1 batched over shapes and demos: every step draws ``demos_per_step`` demos of every
-shape, so a batch is (S, D) sequences of 20 windows. Three things make it cheap on a CPU:
+shape, so a batch is (S, D) sequences of W windows. Two things make it cheap on a CPU:
 
 1. The conditioner runs once per step outside the time loop: the image tokens (S, 1, d)
    once per shape, and with teacher forcing the drive ``W_in u + f_θ(u, T)`` of all
    (S, D, W) windows in one batched call, since it does not depend on the state.
-2. The time loop holds the reservoir alone, in a batch-last layout (N, B): the ELL gather
-   then reads rows of B contiguous floats (2.3x faster than the batch-first
-   :func:`~esl_mjx.models.reservoir.ell_matvec` at B = 10 on this CPU).
-3. BPTT keeps the leak path ``(1 - α) x(t-1)`` and the tanh but stops the gradient
-   through ``W x(t-1)`` (its Jacobian is ~αS = 0.05 of the leak's 0.75): no backward
-   gather. The forward pass is exact; ``tests/test_multitask.py`` bounds the gradient error.
+2. The time loop holds the reservoir alone: :func:`~esl_mjx.models.reservoir.leaky_step`,
+   the same step (and matvec kernel: native on the CPU) as every other path. BPTT keeps the
+   leak path ``(1 - α) x(t-1)`` and the tanh but stops the gradient through ``W x(t-1)`` (its
+   Jacobian is ~αS = 0.05 of the leak's 0.75): no backward gather. The forward pass is exact;
+   ``tests/test_multitask.py`` bounds the gradient error.
 
-The optimiser is the single-task recipe (:func:`esl_mjx.learn.training.make_optimizer`).
+The optimiser and train state are the single-task ones (:mod:`esl_mjx.learn.training`).
 """
 
 from __future__ import annotations
@@ -30,12 +29,12 @@ from esl_mjx.data import character_image, lasa
 from esl_mjx.models.esn import fit_readout, ridge
 from esl_mjx.multitask.model import model_inputs, task_inputs
 from esl_mjx.multitask.config import MultiTaskConfig
-from esl_mjx.models.reservoir import Reservoir
-from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer
-from esl_mjx.data.windows import WINDOW, Normaliser, fit_normaliser, make_windows, normalise
+from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
+from esl_mjx.learn.training import make_optimizer
+from esl_mjx.data.windows import Normaliser, fit_normaliser, normalise
 
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "reservoir_scan", "chunks_teacher_forced",
-           "loss_fn", "make_train_step", "init_train_state", "fit_esn", "warm_start_esl"]
+           "loss_fn", "make_train_step", "fit_esn", "warm_start_esl"]
 
 
 class MultiTaskData(NamedTuple):
@@ -63,8 +62,7 @@ def prepare_data(cfg: MultiTaskConfig, heldout: bool = False) -> MultiTaskData:
     train = np.take_along_axis(demos, ids[:, :, None, None], axis=1)  # (S, D, 1000, 2)
     norm = fit_normaliser(train)
     s, d = train.shape[:2]
-    w = make_windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm), WINDOW,
-                     stride=cfg.window_stride, n_windows=cfg.n_windows or None)
+    w = cfg.run.windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm))
     images = character_image.check_images(character_image.character_images(cfg.shapes, cfg.image_size),
                                           cfg.image_size)
     return MultiTaskData(cfg.shapes, demos, ids, w.inputs.reshape(s, d, *w.inputs.shape[1:]),
@@ -72,18 +70,16 @@ def prepare_data(cfg: MultiTaskConfig, heldout: bool = False) -> MultiTaskData:
 
 
 def reservoir_scan(res: Reservoir, drive: jax.Array) -> jax.Array:
-    """States x(1..W) (W, ..., N) from x(0) = 0 for drives (W, ..., N); see the module docstring."""
-    w, batch, n = drive.shape[0], drive.shape[1:-1], drive.shape[-1]
-    d = drive.reshape(w, -1, n).swapaxes(1, 2)  # (W, N, B)
-    idx, val = res.w.indices, res.w.values  # (N, k)
+    """States x(1..W) (W, ..., N) from x(0) = 0 for drives (W, ..., N): :func:`leaky_step` with the
+    gradient through ``W x(t-1)`` stopped (module docstring)."""
 
-    def step(x, di):  # x (N, B)
-        wx = jnp.einsum("nkb,nk->nb", jax.lax.stop_gradient(x)[idx], val)  # W x(t-1), no gradient
-        x = (1 - res.leak) * x + res.leak * jnp.tanh(di + wx)
+    def step(x, d):
+        held = jax.lax.stop_gradient(x)
+        # value: leaky_step(res, x, d) exactly (x - held is 0); gradient: the leak path alone
+        x = leaky_step(res, held, d) + (1 - res.leak) * (x - held)
         return x, x
 
-    _, xs = jax.lax.scan(step, jnp.zeros(d.shape[1:], drive.dtype), d)  # (W, N, B)
-    return xs.swapaxes(1, 2).reshape(w, *batch, n)
+    return jax.lax.scan(step, jnp.zeros(drive.shape[1:], drive.dtype), drive)[1]
 
 
 def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, images: jax.Array) -> jax.Array:
@@ -93,7 +89,7 @@ def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, image
         return model.readout(jnp.tanh(model.embed(inputs, task)))
     res = model.reservoir()
     u, t = model_inputs(name, inputs, task)
-    drive = u @ res.w_in.T + model.embed(u, t)  # (S, D, W, N), all windows in one call
+    drive = input_drive(res, u) + model.embed(u, t)  # (S, D, W, N), all windows in one call
     xs = reservoir_scan(res, jnp.moveaxis(drive, 2, 0))  # (W, S, D, N)
     return model.readout(jnp.moveaxis(xs, 0, 2))
 
@@ -109,27 +105,28 @@ def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name
     return jnp.mean((chunks_teacher_forced(model, name, inputs, images) - targets) ** 2)
 
 
-def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, demos_per_step: int):
-    """Pure ``(TrainState, fixed, inputs, targets, images) -> (TrainState, loss)``; jit it outside.
+def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig):
+    """Pure ``(state, fixed, inputs, targets, images) -> (state, loss)`` on the single-task train state
+    (:func:`esl_mjx.learn.training.init_train_state`); jit it outside.
 
-    Each step draws ``demos_per_step`` of the D training demos of every shape (without
+    Each step draws ``cfg.demos_per_step`` of the D training demos of every shape (without
     replacement); all D when ``demos_per_step >= D``.
     """
-    tx = make_optimizer(cfg.run_config())
+    tx, run, demos_per_step = make_optimizer(cfg.run), cfg.run, cfg.demos_per_step
 
-    def train_step(state: TrainState, fixed, inputs, targets, images):
+    def train_step(state, fixed, inputs, targets, images):
         key, k_pick, k_noise = jax.random.split(jax.random.wrap_key_data(state.key), 3)
         s, d = inputs.shape[:2]
         if demos_per_step < d:
             pick = jax.vmap(lambda k: jax.random.permutation(k, d)[:demos_per_step])(jax.random.split(k_pick, s))
             inputs = jnp.take_along_axis(inputs, pick[:, :, None, None], axis=1)
             targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
-        loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, cfg.model, inputs,
-                                                  targets, images, k_noise, cfg.input_noise,
-                                                  cfg.noise_from_window)
+        loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, run.model, inputs,
+                                                  targets, images, k_noise, run.input_noise, run.noise_from_window)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
-        return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), loss
+        return type(state)(step=state.step + 1, trainable=trainable, opt_state=opt_state,
+                           key=jax.random.key_data(key)), loss
 
     return train_step
 
@@ -171,7 +168,7 @@ def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: fl
     res = model.reservoir()
     pos = pos.reshape(-1, s, d, w, 2)  # (copies + 1, S, D, W, 2)
     task = task_inputs("esl", model, data.images)[:, None]  # (S, 1, 1, k)
-    drive = (pos @ res.w_in.T + model.embed(pos, task)).reshape(-1, w, res.w_in.shape[0])  # (B, W, N)
+    drive = (input_drive(res, pos) + model.embed(pos, task)).reshape(-1, w, res.w_in.shape[0])  # (B, W, N)
     xs = jnp.moveaxis(reservoir_scan(res, jnp.moveaxis(drive, 1, 0)), 0, 1)  # (B, W, N)
     wl, b = ridge(xs.reshape(-1, xs.shape[-1]), tgt.reshape(-1, tgt.shape[-2] * tgt.shape[-1]), lam)
     model.readout.linear.kernel[...] = jnp.asarray(wl, jnp.float32)

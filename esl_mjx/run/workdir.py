@@ -28,7 +28,7 @@ from esl_mjx.errors import CheckpointMissingError, RunFileError, WorkdirError
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.run_files import CONFIG, read_json
 
-__all__ = ["prepare_workdir", "read_config"]
+__all__ = ["prepare_workdir", "read_config", "flat_keys"]
 
 C = TypeVar("C")
 
@@ -50,9 +50,22 @@ def _plain(d: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(d))  # tuples -> lists, as stored
 
 
+def flat_keys(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested config dict by dotted keys: ``{"run": {"steps": 3}}`` -> ``{"run.steps": 3}``.
+
+    >>> flat_keys({"run": {"steps": 3, "seed": 0}, "batch": 4})
+    {'run.steps': 3, 'run.seed': 0, 'batch': 4}
+    """
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(flat_keys(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
 def prepare_workdir(workdir: str | os.PathLike, cfg: Any, may_differ: tuple[str, ...] = ("steps",)) -> pathlib.Path:
     """Creates ``workdir`` and writes ``cfg``, or checks that it holds a run of ``cfg``; returns its
-    absolute path. Only the fields in ``may_differ`` may change between reruns."""
+    absolute path. Only the fields in ``may_differ`` may change between reruns: dotted names
+    reach into a nested config (``"run.steps"``), a plain name frees that field and all below it."""
     wd = pathlib.Path(workdir).absolute()
     try:
         wd.mkdir(parents=True, exist_ok=True)
@@ -60,10 +73,11 @@ def prepare_workdir(workdir: str | os.PathLike, cfg: Any, may_differ: tuple[str,
             raise PermissionError(f"not writable: {wd}")
     except OSError as e:
         raise WorkdirError(f"cannot write run directory {str(workdir)!r}: {e.strerror or e}") from None
-    new = _plain(cfg.to_dict())
+    new = flat_keys(_plain(cfg.to_dict()))
     if (wd / CONFIG).is_file():
-        old = _plain(read_config(wd, type(cfg)).to_dict())
-        diff = sorted(k for k in new if k not in may_differ and old.get(k) != new[k])
+        old = flat_keys(_plain(read_config(wd, type(cfg)).to_dict()))
+        free = tuple(may_differ)
+        diff = sorted(k for k in new if not any(k == f or k.startswith(f + ".") for f in free) and old.get(k) != new[k])
         if diff:
             shown = ", ".join(f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in diff[:4])
             raise WorkdirError(f"{str(workdir)!r} holds a run of another config ({shown}); use a new --workdir")

@@ -29,7 +29,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from esl_mjx.errors import BatchShardingError, InvalidConfigError
 
-__all__ = ["AXIS", "maybe_initialize_distributed", "make_mesh", "check_batch", "shard_batch", "replicate"]
+__all__ = ["AXIS", "maybe_initialize_distributed", "make_mesh", "check_batch", "shard_batch", "replicate",
+           "peak_memory_gb"]
 
 AXIS = "batch"
 
@@ -97,3 +98,9 @@ def shard_batch(tree: Any, mesh: Mesh) -> Any:
 def replicate(tree: Any, mesh: Mesh) -> Any:
     """Puts every leaf of ``tree`` on every device of the mesh (parameters, MJX model)."""
     return jax.device_put(tree, NamedSharding(mesh, PartitionSpec()))
+
+
+def peak_memory_gb() -> float | None:
+    """The first device's peak allocation so far (GB), where the backend reports one (GPUs do, the CPU not)."""
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats["peak_bytes_in_use"] / 1e9 if "peak_bytes_in_use" in stats else None

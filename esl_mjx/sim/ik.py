@@ -14,7 +14,7 @@ form::
 With no joint limit active this equals mink's step exactly (its QP has the same
 minimiser); where one is active we clip instead of re-solving the QP, which keeps the
 step a 7x7 solve that ``jit``, ``vmap`` and ``grad`` all go through. ``J_b`` comes from
-``mjx.jac`` after ``mjx.kinematics`` + ``mjx.com_pos`` (ENVIRONMENT.md pitfall 4).
+``mjx.jac`` after ``mjx.kinematics`` + ``mjx.com_pos`` (docs/environment.md, pitfall 4).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ drawing (BPTT over every policy query and control step) w.r.t. ``params["trainab
 only; the fixed reservoir, ``W_in``, leak, normaliser and MJX model are arguments that
 receive no gradient. ``remat=True`` wraps each policy query in ``jax.checkpoint``.
 
-Why MJX is reverse-differentiable here (ENVIRONMENT.md pitfall 3; set by
+Why MJX is reverse-differentiable here (docs/environment.md, pitfall 3; set by
 ``robots.build_spec`` and ``WriterConfig(contacts=False)``): contacts and joint-limit
 constraints are disabled, so the constraint solver has no rows and no ``while_loop``;
 ``opt.iterations = 1`` (``ls_iterations = 4``) bounds it anyway; the integrator is
@@ -22,8 +22,11 @@ diverged (non-finite pen/qpos/loss/gradient, or a non-finite waypoint) is droppe
 ``jnp.where`` before the batch reduction, so its loss and gradient are exactly zero and
 NaNs never reach the sum. The count is reported. An arm that only left the board or the
 IK's reach (the writer's ``unreachable`` flag) has a finite trace and stays in the loss
-(counted as ``unreachable_arms``): masking it made the loss fall by shedding hard arms
-(session 3: up to 83 of 128 masked mid-run) instead of by drawing better.
+(counted as ``unreachable_arms``): masking it lets the loss fall by shedding hard arms instead
+of by drawing better (measured: docs/results_sim.md).
+
+The train state is the one of every pipeline, :class:`esl_mjx.learn.training.TrainState`
+(:func:`esl_mjx.learn.training.init_train_state` with ``stream=NOISE_STREAM``).
 """
 
 from __future__ import annotations
@@ -37,12 +40,15 @@ import optax
 from flax import struct
 
 from esl_mjx.errors import InvalidConfigError
+from esl_mjx.data.windows import Normaliser
+from esl_mjx.learn.training import TrainState
 from esl_mjx.models.policy import Policy
 from esl_mjx.sim.closed_loop import burn_in, closed_loop
-from esl_mjx.data.windows import Normaliser
 
-__all__ = ["SimBatch", "SimSetup", "TrainingState", "make_batch", "trace_loss", "arm_loss", "loss_fn", "batch_loss",
-           "train_step", "init_training_state"]
+__all__ = ["NOISE_STREAM", "SimBatch", "SimSetup", "make_batch", "trace_loss", "arm_loss", "loss_fn", "batch_loss",
+           "train_step"]
+
+NOISE_STREAM = 6  # init_train_state(cfg, trainable, tx, stream=NOISE_STREAM): the arms' noise keys
 
 
 @struct.dataclass
@@ -64,16 +70,6 @@ class SimSetup(NamedTuple):
     tx: optax.GradientTransformation
     queries: int  # policy queries per drawing
     remat: bool = True  # jax.checkpoint per policy query
-
-
-@struct.dataclass
-class TrainingState:
-    """Everything that changes during training (a pytree; checkpointed)."""
-
-    step: jax.Array  # () int32
-    trainable: Any  # nnx.State of the nnx.Param leaves
-    opt_state: optax.OptState
-    key: jax.Array  # (2,) uint32 PRNG key data (batch noise keys derive from it)
 
 
 def make_batch(demos: np.ndarray, batch: int, points: int, key: jax.Array, segment_stride: int | None = None) -> SimBatch:
@@ -167,16 +163,10 @@ def batch_loss(trainable, params, wparams, batch: SimBatch, setup: SimSetup):
     return loss, metrics
 
 
-def train_step(state: TrainingState, params, wparams, batch: SimBatch, setup: SimSetup):
+def train_step(state: TrainState, params, wparams, batch: SimBatch, setup: SimSetup):
     """One AdamW step on the masked end-to-end loss: ``(state, metrics)``. Jit it outside
     (``static_argnames="setup"``); ``batch`` may be sharded over devices."""
     _, grads, metrics = loss_fn(state.trainable, params, wparams, batch, setup)
     updates, opt_state = setup.tx.update(grads, state.opt_state, state.trainable)
     trainable = optax.apply_updates(state.trainable, updates)
-    return TrainingState(step=state.step + 1, trainable=trainable, opt_state=opt_state, key=state.key), metrics
-
-
-def init_training_state(trainable, tx: optax.GradientTransformation, seed: int) -> TrainingState:
-    """Step 0 with a fresh optimiser state; the batch key derives from ``seed``."""
-    key = jax.random.key_data(jax.random.fold_in(jax.random.key(seed), 6))
-    return TrainingState(step=jnp.zeros((), jnp.int32), trainable=trainable, opt_state=tx.init(trainable), key=key)
+    return state._replace(step=state.step + 1, trainable=trainable, opt_state=opt_state), metrics

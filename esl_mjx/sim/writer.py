@@ -1,6 +1,6 @@
 """The batched MJX writer: a Panda tracks LASA waypoints with IK + position servos.
 
-Playground style, but with the model passed in (never jit-captured, ENVIRONMENT.md
+Playground style, but with the model passed in (never jit-captured, docs/environment.md,
 pitfall 5): ``reset(params, rng, start)`` and ``step(params, state, waypoint)`` are pure
 functions of pytrees; ``jax.vmap`` them at the outermost call for a batch of arms.
 
@@ -29,12 +29,14 @@ import numpy as np
 from mujoco import mjx
 
 import robots
+import robots.errors
 from esl_mjx.sim import ik
 from esl_mjx.sim.board import BoardMapping
-from esl_mjx.errors import InvalidConfigError
+from esl_mjx.errors import InvalidConfigError, MenagerieModelMissingError
 from esl_mjx.sim.joint_noise import JointNoise, perturb
 
-__all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer"]
+__all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer",
+           "build_writer", "robot_model", "require_menagerie"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,6 +77,23 @@ class WriterConfig:
 def default_config(**overrides) -> WriterConfig:
     """A new default configuration, with ``overrides`` applied."""
     return dataclasses.replace(WriterConfig(), **overrides)
+
+
+def robot_model(**kwargs) -> mujoco.MjModel:
+    """:func:`robots.load_model` (same keyword arguments); a missing Menagerie model is esl_mjx's
+    :class:`MenagerieModelMissingError` (``robots`` stands alone with its own error type)."""
+    try:
+        return robots.load_model(**kwargs)
+    except robots.errors.RobotModelError as e:
+        raise MenagerieModelMissingError(str(e)) from e
+
+
+def require_menagerie() -> None:
+    """Checks, before any compute, that Menagerie's Panda is there offline (typed error if not)."""
+    try:
+        robots.panda_spec()
+    except robots.errors.RobotModelError as e:
+        raise MenagerieModelMissingError(str(e)) from e
 
 
 @jax.tree_util.register_dataclass
@@ -129,7 +148,7 @@ class Writer:
         self.config = config or default_config()
         c = self.config
         if mj_model is None:
-            mj_model = robots.load_model(
+            mj_model = robot_model(
                 visual_meshes=False, contacts=c.contacts, timestep=c.timestep,
                 board_height=c.mapping.board_height,
             )  # fmt: skip
@@ -221,6 +240,19 @@ class Writer:
 def get_writer(config: WriterConfig | None = None) -> Writer:
     """A shared :class:`Writer` per configuration (so compiled replays are reused)."""
     return Writer(config)
+
+
+def build_writer(model_xml: str | None = None, **overrides) -> Writer:
+    """The writer of a command line: from a stripped standalone XML if given (machines without
+    Menagerie), else Menagerie's Panda (shared per configuration, :func:`get_writer`)."""
+    wcfg = default_config(**overrides)
+    if model_xml is None:
+        return get_writer(wcfg)
+    try:
+        mj = mujoco.MjModel.from_xml_path(str(model_xml))
+    except (ValueError, OSError) as e:
+        raise InvalidConfigError(f"cannot load --model-xml {str(model_xml)!r}: {e}") from None
+    return Writer(wcfg, mj_model=mj)
 
 
 def check_waypoints(mapping: BoardMapping, waypoints) -> np.ndarray:

@@ -1,7 +1,9 @@
-"""Default config of the ff_ens model (reservoir values: see docs/results.md, grid search)."""
+"""Default config of the ff_ens model: the shared training data and gradient schedule (docs/results.md, "Protocol")."""
 
 from esl_mjx.learn.config import RunConfig
-from train.configs import ESN_RIDGE, RESERVOIR, SCHEDULE, TRAINING_DATA  # noqa: F401
+from train.configs import SCHEDULE, TRAINING_DATA
+
+__all__ = ["default_config"]
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:

@@ -1,0 +1,124 @@
+"""Reservoir hyperparameter grid search (paper, Sec. 4.2.1 and App. C: "a grid search over candidate sets").
+
+For every (spectral radius S, leak α, input scale s) the reservoir is built from the seed,
+the ESN readout is fitted in closed form for every ridge penalty λ of the grid, and each
+fitted ESN draws all demos closed loop from their start points (the table's protocol); the
+score is the mean Fréchet distance. The λ axis is vectorised (``vmap`` over stacked
+readouts: one compiled drawing for all λ of a reservoir). The ESN's closed form makes the
+whole grid cost seconds per reservoir, so this is the search for the *reservoir* values of
+both reservoir models (docs/results.md, "Reservoir hyperparameter search").
+:func:`grid_search_report` is the whole command ``python -m train.grid``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx
+
+from esl_mjx.data import lasa, metrics
+from esl_mjx.data.windows import fit_normaliser, normalise
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.rollout import n_queries, rollout
+from esl_mjx.models.esn import build_esn, harvest_states, ridge
+from esl_mjx.models.policy import split_model
+from esl_mjx.learn.policies import make_policy
+from esl_mjx.models.reservoir import Reservoir, build_reservoir
+
+__all__ = ["GRID", "SMALL_GRID", "ridge_path", "esn_grid_search", "grid_search_report"]
+
+# The candidate sets of every axis; SMALL_GRID (2 x 2 x 2 x 3) keeps the command quick in tests.
+GRID = dict(spectral_radius=(0.2, 0.5, 0.8, 0.95), leak=(0.25, 0.5, 0.75, 1.0), input_scale=(0.1, 0.5, 1.0, 2.0),
+            ridge=(1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0))
+SMALL_GRID = dict(spectral_radius=(0.2, 0.8), leak=(0.25, 1.0), input_scale=(0.1, 1.0), ridge=(1e-6, 1e-3, 1.0))
+
+
+def ridge_path(x: np.ndarray, y: np.ndarray, lams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`esl_mjx.models.esn.ridge` for every λ of ``lams`` from one Gram matrix and one
+    eigendecomposition (dual form, samples < features): the same minimisers, ~len(lams)x cheaper.
+    """
+    xa = np.concatenate([np.asarray(x, np.float64), np.ones((x.shape[0], 1))], axis=1)
+    y = np.asarray(y, np.float64)
+    if xa.shape[0] >= xa.shape[1]:
+        return [ridge(x, y, lam) for lam in lams]
+    e, u = np.linalg.eigh(xa @ xa.T)
+    uty = u.T @ y
+    out = []
+    for lam in lams:
+        w = xa.T @ (u @ (uty / (np.maximum(e, 0) + lam)[:, None]))
+        out.append((w[:-1], w[-1]))
+    return out
+
+
+def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]:
+    """Scores of every grid point for ``base`` (an ``esn`` config: shape, seed, windows, noise).
+
+    The matrix ``W`` depends on (seed, S) only, so it is built once per S; ``W_in`` of scale
+    ``s`` is ``s`` times that of scale 1 (the same draw). Returns dicts
+    ``{spectral_radius, leak, input_scale, ridge, frechet}`` sorted best first.
+    """
+    data = lasa.load(base.shape)
+    norm = fit_normaliser(data.pos)
+    demos = jnp.asarray(data.pos, jnp.float32)
+    win = base.windows(normalise(demos, norm))
+    inputs, targets = win.inputs, win.targets
+    if base.input_noise > 0:  # the same noisy copies as esl_mjx.learn.pipeline.fit_esn_readout
+        mask = (jnp.arange(inputs.shape[1]) >= base.noise_from_window)[None, :, None]
+        keys = jax.random.split(jax.random.key(base.seed), 8)
+        inputs = jnp.concatenate([inputs] + [inputs + mask * base.input_noise * jax.random.normal(k, inputs.shape)
+                                             for k in keys])
+        targets = jnp.concatenate([targets] * 9)
+    lams = tuple(grid["ridge"])
+    rows = []
+    frechet_b = jax.jit(jax.vmap(jax.vmap(metrics.frechet), in_axes=(0, None)))
+    for sr in grid["spectral_radius"]:
+        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius_=sr, leak=1.0,
+                                   input_scale=1.0, weight_range=base.weight_range, topology=base.topology)
+        for leak, s_in in itertools.product(grid["leak"], grid["input_scale"]):
+            t0 = time.perf_counter()
+            cfg = dataclasses.replace(base, model="esn", spectral_radius=sr, leak=leak, input_scale=s_in)
+            res = Reservoir(base_res.w, base_res.w_in * s_in, jnp.asarray(leak, jnp.float32))
+            graphdef, trainable, fixed = split_model(build_esn(res))
+            policy = make_policy(cfg, graphdef)
+            params = {"trainable": trainable, "fixed": fixed, "norm": norm}
+            model = nnx.merge(graphdef, trainable, fixed)
+            xs = harvest_states(model, inputs)[:, cfg.washout:]
+            ys = targets[:, cfg.washout:].reshape(*xs.shape[:2], -1)
+            fits = ridge_path(np.asarray(xs).reshape(-1, xs.shape[-1]), np.asarray(ys).reshape(-1, ys.shape[-1]), lams)
+            kern = jnp.asarray(np.stack([w for w, _ in fits]), jnp.float32)
+            bias = jnp.asarray(np.stack([b for _, b in fits]), jnp.float32)
+            q = n_queries(demos.shape[1], policy.stride)
+
+            def draw(kern, bias, params=params, policy=policy):
+                t = jax.tree.map(lambda a: a, params["trainable"])
+                t["readout"]["linear"]["kernel"] = t["readout"]["linear"]["kernel"].replace(kern)
+                t["readout"]["linear"]["bias"] = t["readout"]["linear"]["bias"].replace(bias)
+                return rollout(policy, {**params, "trainable": t}, demos[:, 0], q)
+            preds = jax.jit(jax.vmap(draw))(kern, bias)  # (L, D, T', 2): every λ at once
+            fr = np.asarray(frechet_b(preds, demos)).mean(-1)
+            fr = np.where(np.isfinite(fr), fr, np.inf)
+            for lam, f in zip(lams, fr):
+                rows.append(dict(spectral_radius=sr, leak=leak, input_scale=s_in, ridge=lam, frechet=float(f)))
+            best = int(np.argmin(fr))
+            log(f"S={sr} a={leak} s_in={s_in}: best ridge {lams[best]:g} Fréchet {fr[best]:.3f} "
+                f"({time.perf_counter() - t0:.1f} s)")
+    return sorted(rows, key=lambda r: r["frechet"])
+
+
+def grid_search_report(base: RunConfig, grid: dict = GRID, out: str | os.PathLike | None = None,
+                       log=print) -> list[dict]:  # fmt: skip
+    """:func:`esn_grid_search` of ``base``, written to ``out`` (JSON: shape, seed, grid, every score,
+    atomically) when given; returns the rows, best first."""
+    rows = esn_grid_search(base, grid, log)
+    if out is not None:
+        from esl_mjx.run.atomic_write import write_text
+
+        write_text(out, json.dumps({"shape": base.shape, "seed": base.seed, "grid": grid, "scores": rows}, indent=1))
+    return rows

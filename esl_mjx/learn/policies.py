@@ -1,0 +1,58 @@
+"""From a run config to a policy: the model of ``cfg.model`` (fixed parts drawn from ``cfg.seed``),
+its :class:`~esl_mjx.models.policy.Policy` in dataset units, and fresh parameters.
+
+The models know nothing of run configs (:mod:`esl_mjx.models`); this is where the two meet.
+"""
+
+from __future__ import annotations
+
+from flax import nnx
+
+from esl_mjx.data.windows import CHUNK, Normaliser, denormalise, normalise
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.models.esl import ChunkReadout, EchoStateLayer, InputEmbedding, ResidualChunkReadout
+from esl_mjx.models.esn import build_esn
+from esl_mjx.models.feedforward import build_feedforward
+from esl_mjx.models.policy import Params, Policy, split_model, with_temporal_ensembling
+from esl_mjx.models.reservoir import build_reservoir
+
+__all__ = ["build_model", "make_policy", "init_policy"]
+
+
+def build_model(cfg: RunConfig) -> nnx.Module:
+    """The cell module of ``cfg.model``, all fixed parts drawn from ``cfg.seed``."""
+    if cfg.model in ("ff", "ff_ens"):
+        return build_feedforward(cfg.n_nodes, cfg.hidden, CHUNK, 2, seed=cfg.seed)
+    res = build_reservoir(cfg.seed, cfg.n_nodes, cfg.connectivity, spectral_radius_=cfg.spectral_radius,
+                          leak=cfg.leak, input_scale=cfg.input_scale, weight_range=cfg.weight_range,
+                          topology=cfg.topology)
+    if cfg.model == "esn":
+        return build_esn(res, CHUNK, 2)
+    rngs = nnx.Rngs(cfg.seed)
+    if cfg.readout == "linear+mlp":  # the ESN of this reservoir plus zero-initialised residual branches
+        return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, cfg.n_nodes, rngs=rngs, zero_last=True),
+                              ResidualChunkReadout(cfg.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
+    return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, cfg.n_nodes, rngs=rngs),
+                          ChunkReadout(cfg.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
+
+
+def make_policy(cfg: RunConfig, graphdef: nnx.GraphDef) -> Policy:
+    """The :class:`Policy` of ``cfg.model`` over modules of structure ``graphdef``."""
+
+    def cell_init(params, batch_shape):
+        return nnx.merge(graphdef, params["trainable"], params["fixed"]).initialize_carry(tuple(batch_shape))
+
+    def cell_step(params, carry, position):
+        model = nnx.merge(graphdef, params["trainable"], params["fixed"])
+        carry, y = model(carry, normalise(position, params["norm"]))
+        return carry, denormalise(y, params["norm"])  # (..., 48, 2) dataset units
+
+    if cfg.model != "ff_ens":
+        return Policy(cfg.model, cell_init, cell_step, CHUNK)
+    return with_temporal_ensembling(cell_init, cell_step, cfg.ens_period, cfg.ens_m)
+
+
+def init_policy(cfg: RunConfig, norm: Normaliser) -> tuple[Policy, Params, nnx.GraphDef]:
+    """A freshly initialised policy: (policy, params, graphdef)."""
+    graphdef, trainable, fixed = split_model(build_model(cfg))
+    return make_policy(cfg, graphdef), {"trainable": trainable, "fixed": fixed, "norm": norm}, graphdef

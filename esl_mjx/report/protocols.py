@@ -1,0 +1,132 @@
+"""Table 1 on both protocols, from sweep summaries (``python -m train.sweep``'s ``summary.json``).
+
+A summary maps ``<variant>/<shape>/<tag>_seed<s>`` to one run's numbers (``tag``: ``train`` for
+the paper's protocol, ``fold<k>`` for one held-out fold). Per variant and shape:
+
+* held-out: each seed's mean over its 7 folds, then the mean ± std over seeds and a 95%
+  Student-t interval over the seed means (n seeds, t_{0.975, n-1}); the worst single fold;
+* train protocol: the mean ± std over seeds and the same interval.
+
+>>> seed_stats([2.0, 2.0, 2.0])["mean"], seed_stats([2.0])["ci95"]
+(2.0, None)
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from esl_mjx.errors import RunFileError
+from esl_mjx.report.table1 import PAPER
+from esl_mjx.run.run_files import read_json
+
+__all__ = ["load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table"]
+
+
+def load_summaries(paths: Iterable[str | os.PathLike]) -> dict[str, dict[str, Any]]:
+    """Every run of the given summary files, by name (a later file's run replaces an earlier one's)."""
+    runs: dict[str, dict[str, Any]] = {}
+    for p in paths:
+        d = read_json(p)
+        for name, run in d.items():
+            if name.count("/") != 2 or "_seed" not in name or not isinstance(run, dict) or "frechet_mean" not in run:
+                raise RunFileError(f"{p}: {name!r} is not a sweep run (variant/shape/tag_seedN with a frechet_mean)")
+            runs[name] = run
+    return runs
+
+
+def seed_stats(values: list[float]) -> dict[str, Any]:
+    """Mean, std (ddof 1) and 95% Student-t interval of per-seed values (no interval for one seed)."""
+    from scipy import stats
+
+    v = np.asarray(values, np.float64)
+    n = len(v)
+    if n < 2:
+        return {"mean": float(v.mean()), "std": None, "ci95": None, "n": n}
+    sd = float(v.std(ddof=1))
+    h = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
+    return {"mean": float(v.mean()), "std": sd, "ci95": (float(v.mean() - h), float(v.mean() + h)), "n": n}
+
+
+def protocol_table(runs: dict[str, dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """``{(variant, shape): {"heldout": stats, "heldout_worst": (value, fold, seed), "train": stats,
+    "folds_per_seed": n}}`` from the runs of :func:`load_summaries`."""
+    held = collections.defaultdict(lambda: collections.defaultdict(dict))  # (v, s) -> seed -> fold -> value
+    train = collections.defaultdict(dict)
+    for name, r in runs.items():
+        variant, shape, tag = name.split("/")
+        seed = int(tag.rsplit("_seed", 1)[1])
+        if tag.startswith("train"):
+            train[(variant, shape)][seed] = r["frechet_mean"]
+        elif tag.startswith("fold"):
+            held[(variant, shape)][seed][int(tag[4:].split("_")[0])] = r["frechet_mean"]
+    out = {}
+    for key in sorted(set(held) | set(train)):
+        row: dict[str, Any] = {}
+        if key in held:
+            seeds = held[key]
+            row["folds_per_seed"] = min(len(f) for f in seeds.values())
+            row["heldout"] = seed_stats([float(np.mean(list(f.values()))) for f in seeds.values()])
+            row["heldout_worst"] = max((v, k, s) for s, f in seeds.items() for k, v in f.items())
+        if key in train:
+            row["train"] = seed_stats(list(train[key].values()))
+        out[key] = row
+    return out
+
+
+def _cell(st: dict[str, Any] | None) -> str:
+    if st is None:
+        return "-"
+    if st["std"] is None:
+        return f"{st['mean']:.2f} (1 seed)"
+    lo, hi = st["ci95"]
+    return f"{st['mean']:.2f} ± {st['std']:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def format_protocol_table(table: dict[tuple[str, str], dict[str, Any]], shapes=("Sshape", "CShape", "LShape")) -> str:
+    """Markdown: one row per variant, per shape the held-out and train-protocol Fréchet, the paper's
+    Table 1 value beside the train protocol where the variant is one of its models."""
+    variants = sorted({v for v, _ in table}, key=lambda v: (v not in PAPER, v))
+    head = "| variant | " + " | ".join(f"{s} held-out (fold mean) | {s} worst fold | {s} train protocol" for s in shapes)
+    lines = [head + " |", "|---" * (1 + 3 * len(shapes)) + "|"]
+    for v in variants:
+        cells = []
+        for s in shapes:
+            row = table.get((v, s), {})
+            worst = row.get("heldout_worst")
+            paper = PAPER.get(v, {}).get(s)
+            tr = _cell(row.get("train")) + (f" (paper {paper[0]})" if paper and "train" in row else "")
+            folds = row.get("folds_per_seed")
+            held = _cell(row.get("heldout")) + (f" ({folds} folds)" if folds not in (None, 7) else "")
+            cells += [held, "-" if worst is None else f"{worst[0]:.2f} (fold {worst[1]}, seed {worst[2]})", tr]
+        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_warm_start_table(runs: dict[str, dict[str, Any]], shapes=("Sshape", "CShape", "LShape")) -> str:
+    """Markdown: for every variant with a warm start, the held-out Fréchet of the warm start and of
+    the final (BPTT-trained) model, mean over the runs of each shape, and the relative change."""
+    acc = collections.defaultdict(lambda: ([], []))
+    for name, r in runs.items():
+        variant, shape, tag = name.split("/")
+        if tag.startswith("fold") and r.get("warm_start_heldout_frechet") is not None:
+            acc[(variant, shape)][0].append(r["warm_start_heldout_frechet"])
+            acc[(variant, shape)][1].append(r["frechet_mean"])
+    variants = sorted({v for v, _ in acc})
+    lines = ["| variant | " + " | ".join(f"{s} warm start -> final (change)" for s in shapes) + " |",
+             "|---" * (1 + len(shapes)) + "|"]
+    for v in variants:
+        cells = []
+        for s in shapes:
+            if (v, s) not in acc:
+                cells.append("-")
+                continue
+            w, f = (float(np.mean(x)) for x in acc[(v, s)])
+            cells.append(f"{w:.2f} -> {f:.2f} ({100 * (f - w) / w:+.0f}%, {len(acc[(v, s)][0])} runs)")
+        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

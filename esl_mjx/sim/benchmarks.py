@@ -1,0 +1,99 @@
+"""Timings of the simulated writer: its control step against bare MJX, and one end-to-end gradient step.
+
+* :func:`writer_throughput`: env-steps/s vs batch of ``substeps`` x ``mjx.step`` with a fixed control
+  (``bare``) and of ``Writer.step`` (``full``: board target, ``ik_iterations`` DLS steps, joint noise,
+  the same physics, the pen-tip kinematics), each a jitted ``lax.scan`` of ``steps`` control steps,
+  timed after a warm-up call, best of ``repeats``; one env-step is one control step (one LASA point).
+* :func:`grad_step`: ``jit(train_step)`` of :mod:`esl_mjx.sim.training` (compile timed apart), seconds
+  per step after a warm-up call, and the device's peak memory (``None`` on a CPU, which reports none).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from esl_mjx.learn.config import RunConfig
+
+__all__ = ["best_time", "writer_throughput", "grad_step"]
+
+
+def best_time(fn, *args, repeats: int) -> float:
+    """Best wall time of ``fn(*args)`` over ``repeats`` calls, after one compiling / warm-up call."""
+    jax.block_until_ready(fn(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def writer_throughput(env, batches: list[int], steps: int, repeats: int, noise: float) -> Iterator[dict[str, Any]]:
+    """``{"batch", "bare", "full"}`` (env-steps/s) per batch size, as each is measured."""
+    from mujoco import mjx
+
+    params = env.params(qpos_noise=noise)
+    sub = env.config.substeps
+    t = jnp.arange(steps, dtype=jnp.float32)
+    wps = 10.0 * jnp.stack([jnp.cos(t / 5), jnp.sin(t / 5)], -1)  # (steps, 2) a small circle
+
+    @jax.jit
+    def bare(m, d):  # d: (B,) batch of mjx.Data
+        def ctrl_step(d, _):
+            d, _ = jax.lax.scan(lambda d, _: (jax.vmap(mjx.step, (None, 0))(m, d), None), d, None, length=sub)
+            return d, None
+
+        return jax.lax.scan(ctrl_step, d, None, length=steps)[0].qpos
+
+    @jax.jit
+    def full(p, s):  # s: (B,) batch of WriterState
+        step = jax.vmap(env.step, (None, 0, None))
+        return jax.lax.scan(lambda s, wp: (step(p, s, wp), None), s, wps)[0].pen
+
+    reset = jax.jit(jax.vmap(env.reset, (None, 0, None)))
+    for b in batches:
+        s = reset(params, jax.random.split(jax.random.key(0), b), jnp.zeros(2))
+        tb = best_time(bare, params.model, s.data, repeats=repeats)
+        tf = best_time(full, params, s, repeats=repeats)
+        yield dict(batch=b, bare=b * steps / tb, full=b * steps / tf)
+
+
+def grad_step(cfg: RunConfig, batch: int, points: int, steps: int, remat: bool, writer) -> dict[str, Any]:
+    """Seconds per end-to-end gradient step of a fresh ``cfg`` policy (after compile), compile seconds,
+    arm-steps/s and peak memory, at ``batch`` arms of ``points`` points, sharded over every device."""
+    from esl_mjx.data import lasa
+    from esl_mjx.data.windows import fit_normaliser
+    from esl_mjx.learn.training import init_train_state, make_optimizer
+    from esl_mjx.learn.policies import init_policy
+    from esl_mjx.sim.closed_loop import sim_queries
+    from esl_mjx.sim.data_parallel import make_mesh, peak_memory_gb, replicate, shard_batch
+    from esl_mjx.sim.training import NOISE_STREAM, SimSetup, make_batch, train_step
+
+    data = lasa.load(cfg.shape)
+    policy, params, _ = init_policy(cfg, fit_normaliser(data.pos))
+    tx = make_optimizer(cfg)
+    setup = SimSetup(policy, writer, tx, sim_queries(points, policy.stride), remat)
+    mesh = make_mesh()
+    state = replicate(init_train_state(cfg, params["trainable"], tx, NOISE_STREAM), mesh)
+    shared = replicate({"fixed": params["fixed"], "norm": params["norm"]}, mesh)
+    wparams = replicate(writer.params(qpos_noise=0.01), mesh)
+    batch_ = shard_batch(make_batch(data.pos, batch, points, jax.random.key(0)), mesh)
+    fn = jax.jit(train_step, static_argnames="setup")
+    t0 = time.perf_counter()
+    compiled = fn.lower(state, shared, wparams, batch_, setup=setup).compile()
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(steps + 1):  # first call: warm-up (allocation), not timed
+        t = time.perf_counter()
+        state, m = compiled(state, shared, wparams, batch_)
+        jax.block_until_ready(m["loss"])
+        times.append(time.perf_counter() - t)
+    per = sum(times[1:]) / max(len(times) - 1, 1)
+    return dict(remat=remat, batch=batch, points=points, compile_s=compile_s, step_s=per,
+                arm_steps_per_s=batch * setup.queries * policy.stride / per, peak_gb=peak_memory_gb(),
+                loss=float(m["loss"]), device=jax.devices()[0].device_kind, n_devices=len(jax.devices()))

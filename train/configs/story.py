@@ -1,0 +1,25 @@
+"""Config of ``train.story``: the ESL's default (``train/configs/esl.py``) on a small CPU budget."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.config import RunConfig
+
+__all__ = ["story_config"]
+
+
+def story_config(shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps: int = 200) -> RunConfig:
+    """The ESL config of the story: the model's default with ``nodes`` reservoir nodes (paper: 5000) and
+    ``steps`` BPTT steps after the warm start; ``shape`` is a ``panda_write`` task name or alias."""
+    import tasks
+    from train.configs import get_config
+
+    if nodes < 10 or steps < 0:
+        raise InvalidConfigError(f"--nodes {nodes} must be >= 10 and --steps {steps} >= 0")
+    cfg = get_config("esl", tasks.resolve_task("panda_write", shape), seed)
+    return dataclasses.replace(
+        cfg, n_nodes=nodes, steps=steps, decay_steps=max(steps - cfg.warmup_steps, 1),
+        checkpoint_every=max(steps, 1), noise_scales=(0.0, 1.0), noise_repeats=1, latency_repeats=10,
+    )  # fmt: skip

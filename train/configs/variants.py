@@ -1,0 +1,56 @@
+"""Named single-task recipes for sweeps (``python -m train.sweep``): the table's models and the
+ESL variants tried on the held-out protocol (docs/results.md says what each scored).
+
+Every variant is a function ``(shape, seed) -> RunConfig``; none reads the scored demos.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from esl_mjx.learn.config import RunConfig
+from train.configs import get_config
+
+__all__ = ["VARIANTS", "variant"]
+
+
+def _esl(**kw):
+    return lambda shape, seed: dataclasses.replace(get_config("esl", shape, seed), **kw)
+
+
+# BPTT of the residual branches on the closed-loop drawing: the ridge-fitted linear path frozen
+# (Adam moves each of its 5000-wide fan-in weights by ~lr, which adds up coherently), f_θ and the
+# MLP branch at the paper's peak, with noise on the fed-back points and the start.
+_RESIDUAL = dict(feedback="rollout", lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=1010, warmup_steps=10,
+                 decay_steps=1000, module_lr=(("readout.linear", 0.0),), input_noise=0.05, start_noise=0.1)
+
+# λ of a ridge readout chosen by leave-one-out inside the training demos (never the scored ones).
+CV_RIDGES = dict(warm_ridges=(0.1, 1.0, 10.0, 100.0, 1000.0), ridge_selection="inner_folds")
+
+VARIANTS = {
+    "esl": lambda shape, seed: get_config("esl", shape, seed),
+    "esn": lambda shape, seed: get_config("esn", shape, seed),
+    "ff": lambda shape, seed: get_config("ff", shape, seed),
+    "ff_ens": lambda shape, seed: get_config("ff_ens", shape, seed),
+    "paper": lambda shape, seed: RunConfig(model="esl", shape=shape, seed=seed),  # Alg. 1 with App. C's values
+    "esl_cv": _esl(**CV_RIDGES, steps=0),
+    "esn_cv": lambda shape, seed: dataclasses.replace(
+        get_config("esn", shape, seed), warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds"),
+    "esl_ws_l1": _esl(ridge=1.0, steps=0),
+    "esl_ws_l100": _esl(ridge=100.0, steps=0),
+    "esl_ws_l1e4": _esl(ridge=1e4, steps=0),
+    "esl_res": _esl(**_RESIDUAL),
+    "esl_res_l1_lr4": _esl(**{**_RESIDUAL, "lr_peak": 1e-4}, ridge=1.0),
+    "esl_res_l100_lr4": _esl(**{**_RESIDUAL, "lr_peak": 1e-4}, ridge=100.0),
+    "esl_res_l100_lr5": _esl(**{**_RESIDUAL, "lr_peak": 1e-5, "lr_end": 1e-6}, ridge=100.0),
+    "esl_all_l100_lr4": _esl(**{**_RESIDUAL, "lr_peak": 1e-4, "module_lr": (("readout.linear", 1e-2),)}, ridge=100.0),
+}
+
+
+def variant(name: str, shape: str, seed: int) -> RunConfig:
+    """The config of variant ``name``; an unknown name is an :class:`InvalidConfigError`."""
+    if name not in VARIANTS:
+        from esl_mjx.errors import InvalidConfigError
+
+        raise InvalidConfigError(f"unknown variant {name!r}; valid: {', '.join(VARIANTS)}")
+    return VARIANTS[name](shape, seed)

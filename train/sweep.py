@@ -1,0 +1,58 @@
+"""Run named recipes over shapes, folds and seeds, one resumable run each, and gather their metrics.
+
+    python -m train.sweep --variants esl,ff --shapes S,C,L --protocol heldout --folds 0,3,6 \\
+        --seeds 0 --workdir DIR [--jobs N] [--steps N]
+
+Runs go to ``DIR/<variant>/<shape>/fold<k>_seed<s>`` (``all`` for every fold of a held-out run,
+``train`` for the paper's protocol); ``DIR/summary.json`` gathers them (:mod:`esl_mjx.learn.sweep`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from esl_mjx.data import lasa
+from esl_mjx.learn.sweep import run_sweep
+from esl_mjx.run.cli import run_cli, writable_dir
+from train.configs.variants import variant
+
+
+def _ints(text: str, flag: str) -> list[int]:
+    from esl_mjx.errors import InvalidConfigError
+
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InvalidConfigError(f"{flag} must be comma-separated integers, got {text!r}") from None
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m train.sweep", description=__doc__.splitlines()[0])
+    p.add_argument("--variants", required=True, help="comma-separated names of train/configs/variants.py")
+    p.add_argument("--shapes", default="S,C,L")
+    p.add_argument("--protocol", default="heldout", help="train or heldout")
+    p.add_argument("--folds", default="", help="held-out folds, comma-separated (default: all 7 in one run)")
+    p.add_argument("--seeds", default="0")
+    p.add_argument("--steps", type=int, default=None, help="override every run's gradient steps")
+    p.add_argument("--jobs", type=int, default=1)
+    p.add_argument("--workdir", required=True)
+    a = p.parse_args(argv)
+    folds = _ints(a.folds, "--folds") if a.folds else [None]
+    shapes = [lasa.resolve_name(s.strip()) for s in a.shapes.split(",") if s.strip()]
+    runs = {}
+    for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
+        for shape in shapes:
+            for seed in _ints(a.seeds, "--seeds"):
+                for fold in folds if a.protocol == "heldout" else [None]:
+                    cfg = dataclasses.replace(variant(name, shape, seed), protocol=a.protocol, fold=fold)
+                    if a.steps is not None:
+                        cfg = dataclasses.replace(cfg, steps=a.steps)
+                    tag = "train" if a.protocol == "train" else "all" if fold is None else f"fold{fold}"
+                    runs[f"{name}/{shape}/{tag}_seed{seed}"] = cfg  # validated above, before any compute
+    out = run_sweep(runs, writable_dir(a.workdir, "--workdir"), jobs=a.jobs)
+    print(f"{len(out)} of {len(runs)} runs in {a.workdir}/summary.json")
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_cli(main))
