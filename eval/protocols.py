@@ -18,11 +18,12 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m eval.protocols", description=__doc__.splitlines()[0])
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
     p.add_argument("--shapes", default="S,C,L")
+    p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2 or start_r5")
     p.add_argument("--warm-start", action="store_true", help="instead: each warm start vs its final model, held out")
     a = p.parse_args(argv)
     shapes = tuple(lasa.resolve_name(s.strip()) for s in a.shapes.split(",") if s.strip())
     runs = load_summaries(a.summaries)
-    print(format_warm_start_table(runs, shapes) if a.warm_start else format_protocol_table(protocol_table(runs), shapes))
+    print(format_warm_start_table(runs, shapes) if a.warm_start else format_protocol_table(protocol_table(runs, a.metric), shapes))
 
 
 if __name__ == "__main__":

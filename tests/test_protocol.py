@@ -151,3 +151,29 @@ def test_inner_fold_ridge_selection_never_sees_the_scored_demo(tmp_path, monkeyp
     assert record["ridge"] == float(min(scores, key=scores.get)) == m["ridge"]
     for r in record["by_ridge"].values():  # the score is the mean of the 6 inner folds
         assert len(r["inner_fold_frechet"]) == 6 and r["score"] == pytest.approx(np.mean(r["inner_fold_frechet"]))
+
+
+def test_protocol_table_statistics_against_a_hand_computation():
+    from scipy import stats
+
+    from esl_mjx.report.protocols import format_protocol_table, protocol_table
+
+    rng = np.random.default_rng(3)
+    vals = rng.uniform(1, 5, size=(3, 7))  # seed x fold
+    runs = {f"esl_cv/Sshape/fold{k}_seed{s}": {"frechet_mean": float(vals[s, k]),
+                                               "convergence": {"final_distance_mean": float(10 * vals[s, k])}}
+            for s in range(3) for k in range(7)}
+    runs.update({f"esl_cv/Sshape/train_seed{s}": {"frechet_mean": float(s + 1.0)} for s in range(3)})
+    row = protocol_table(runs)[("esl_cv", "Sshape")]
+    per_seed = vals.mean(axis=1)
+    half = stats.t.ppf(0.975, 2) * per_seed.std(ddof=1) / np.sqrt(3)
+    assert row["heldout"]["mean"] == pytest.approx(per_seed.mean())
+    assert row["heldout"]["ci95"] == pytest.approx((per_seed.mean() - half, per_seed.mean() + half))
+    s, k = np.unravel_index(vals.argmax(), vals.shape)
+    assert row["heldout_worst"] == (pytest.approx(vals.max()), k, s)
+    assert row["train"]["mean"] == 2.0 and row["train"]["std"] == pytest.approx(1.0)
+    fd = protocol_table({k: v for k, v in runs.items() if "fold" in k}, "final_distance")[("esl_cv", "Sshape")]
+    assert fd["heldout"]["mean"] == pytest.approx(10 * per_seed.mean())
+    assert f"{per_seed.mean():.2f} ± {per_seed.std(ddof=1):.2f}" in format_protocol_table(protocol_table(runs), ("Sshape",))
+    with pytest.raises(InvalidConfigError, match="metric 'bogus'"):
+        protocol_table(runs, "bogus")

@@ -25,7 +25,7 @@ from esl_mjx.errors import RunFileError
 from esl_mjx.report.table1 import PAPER
 from esl_mjx.run.run_files import read_json
 
-__all__ = ["load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table"]
+__all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table"]
 
 
 def load_summaries(paths: Iterable[str | os.PathLike]) -> dict[str, dict[str, Any]]:
@@ -53,18 +53,30 @@ def seed_stats(values: list[float]) -> dict[str, Any]:
     return {"mean": float(v.mean()), "std": sd, "ci95": (float(v.mean() - h), float(v.mean() + h)), "n": n}
 
 
-def protocol_table(runs: dict[str, dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+METRICS = {"frechet": lambda r: r["frechet_mean"],
+           "final_distance": lambda r: r["convergence"]["final_distance_mean"],
+           "start_r2": lambda r: r["start_perturbation"]["2.0"], "start_r5": lambda r: r["start_perturbation"]["5.0"]}
+
+
+def protocol_table(runs: dict[str, dict[str, Any]], metric: str = "frechet") -> dict[tuple[str, str], dict[str, Any]]:
     """``{(variant, shape): {"heldout": stats, "heldout_worst": (value, fold, seed), "train": stats,
-    "folds_per_seed": n}}`` from the runs of :func:`load_summaries`."""
+    "folds_per_seed": n}}`` of one of :data:`METRICS` (Fréchet by default; ``final_distance``: the
+    convergence probe's distance of the last point to the demo's end after twice its length;
+    ``start_r2`` / ``start_r5``: Fréchet from starts displaced by 2 / 5 units) from :func:`load_summaries`."""
+    if metric not in METRICS:
+        from esl_mjx.errors import InvalidConfigError
+
+        raise InvalidConfigError(f"metric {metric!r}: valid: {', '.join(METRICS)}")
+    value = METRICS[metric]
     held = collections.defaultdict(lambda: collections.defaultdict(dict))  # (v, s) -> seed -> fold -> value
     train = collections.defaultdict(dict)
     for name, r in runs.items():
         variant, shape, tag = name.split("/")
         seed = int(tag.rsplit("_seed", 1)[1])
         if tag.startswith("train"):
-            train[(variant, shape)][seed] = r["frechet_mean"]
+            train[(variant, shape)][seed] = value(r)
         elif tag.startswith("fold"):
-            held[(variant, shape)][seed][int(tag[4:].split("_")[0])] = r["frechet_mean"]
+            held[(variant, shape)][seed][int(tag[4:].split("_")[0])] = value(r)
     out = {}
     for key in sorted(set(held) | set(train)):
         row: dict[str, Any] = {}

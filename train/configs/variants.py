@@ -36,6 +36,11 @@ VARIANTS = {
     "esl_cv": _esl(**CV_RIDGES, steps=0),
     "esn_cv": lambda shape, seed: dataclasses.replace(
         get_config("esn", shape, seed), warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds"),
+    # The demo's end point held for a second drawing's length (42 windows, not 21): trains the stop
+    # the paper says its model lacks (docs/results.md, convergence).
+    "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
+    "ff_stop": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), n_windows=42),
+    "ff_ens_stop": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), n_windows=42),
     "esl_ws_l1": _esl(ridge=1.0, steps=0),
     "esl_ws_l100": _esl(ridge=100.0, steps=0),
     "esl_ws_l1e4": _esl(ridge=1e4, steps=0),
