@@ -36,6 +36,12 @@ CASES = [
     ("multi-workdir", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", BAD_DIR], BAD_DIR, False),
     ("multi-steps", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/m", "--steps", "-1"],
      "-1", False),
+    ("multi-protocol", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/mp", "--protocol",
+                                            "loo"], "protocol='loo'", False),
+    ("multi-fold-range", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/mp",
+                                              "--protocol", "heldout", "--fold", "7"], "fold=7", False),
+    ("multi-fold-train", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/mp", "--fold",
+                                              "2"], "fold=2: a fold needs protocol 'heldout'", False),
     ("sim-mode", "train.sim", ["--shape", "S", "--mode", "bogus", "--workdir", "{tmp}/s"], "bogus", True),
     ("sim-noise-nan", "train.sim", ["--shape", "S", "--mode", "end_to_end", "--noise", "nan", "--workdir", "{tmp}/s"],
      "nan", False),
@@ -96,7 +102,8 @@ CASES = [
 NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.json"], "table-cut-metrics": ["fig_m"],
                "table-cut-rollouts": ["fig_r"], "render-garbage-config": ["g.png"], "render-cut-qpos": ["c.mp4"],
                "policy-garbage-config": ["p.json"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
-               "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"]}
+               "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
+               "multi-fold-range": ["mp"], "multi-fold-train": ["mp"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

@@ -50,6 +50,10 @@ def test_cli_writes_outputs_and_resumes(tmp_path):
                 "latency_ms", "device", "noise_sweep", "per_shape", "heldout_frechet_mean"):
         assert key in stored
     assert np.array(stored["frechet_per_demo"]).shape == (2, 7)
+    assert (stored["protocol"], stored["fold"], stored["scored_demos"]) == ("train", None, list(range(7)))
+    assert stored["heldout_frechet_per_fold"] is None  # the legacy demo-6 model is no fold of the protocol
+    assert set(stored["start_perturbation"]) == {"2.0", "5.0"} and stored["convergence"]["points"] >= 2000
+    assert np.array(stored["convergence"]["final_distance_per_demo"]).shape == (2, 7)
     assert stored["per_shape"]["CShape"] == pytest.approx(np.mean(stored["frechet_per_demo"][0]))
     with np.load(tmp_path / "rollouts.npz") as z:
         assert z["pred_CShape"].shape == (7, 1009, 2) and z["demo_LShape"].shape == (7, 1000, 2)

@@ -1,13 +1,16 @@
 """Train and evaluate one multi-task model (paper, Table 2) on a list of LASA shapes.
 
     python -m train.lasa_multi --model {esl,esn,ff,ff_ens} --shapes {paper,all,S,C,...} \\
-        --seed N --workdir DIR [--steps N] [--no-heldout]
+        --seed N --workdir DIR [--steps N] [--no-heldout] [--protocol {train,heldout}] [--fold K]
 
-Writes (atomically) ``DIR/config.json``, ``DIR/metrics.json``, ``DIR/rollouts.npz``
-(``pred_<shape>`` (7, 1009, 2), ``demo_<shape>`` (7, 1000, 2), ``heldout_pred_<shape>``
-(1009, 2)) and ``DIR/tb/``; training resumes from the newest checkpoint under
-``DIR/checkpoints`` (held-out model: ``DIR/checkpoints_heldout``). Configs are code
-(``train/configs/multitask.py``); the CLI only picks model, shapes, seed, steps.
+``--protocol train`` (the paper's) trains on and scores all 7 demos of every shape; ``--protocol
+heldout --fold K`` trains on the other 6 and scores demo K of every shape, no ``--fold`` runs all
+7 folds (``DIR/folds/<k>``) and reports their mean. Writes (atomically) ``DIR/config.json``,
+``DIR/metrics.json``, ``DIR/rollouts.npz`` (``pred_<shape>``, ``demo_<shape>`` of the scored demos;
+train protocol: also ``heldout_pred_<shape>`` (1009, 2) of the legacy demo-6 model, off with
+``--no-heldout``) and ``DIR/tb/``; training resumes from the newest checkpoint under
+``DIR/checkpoints`` (legacy held-out model: ``DIR/checkpoints_heldout``). Configs are code
+(``train/configs/multitask.py``); the CLI only picks model, shapes, seed, steps, protocol.
 """
 
 from __future__ import annotations
@@ -29,9 +32,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workdir", required=True)
     p.add_argument("--steps", type=int, default=None, help="training steps (default: the paper's 2010; ESL: 0)")
-    p.add_argument("--no-heldout", action="store_true", help="skip the leave-one-demo-out model")
+    p.add_argument("--no-heldout", action="store_true", help="train protocol: skip the legacy demo-6 model")
+    p.add_argument("--protocol", default="train", help="train (the paper's) or heldout (leave one demo out)")
+    p.add_argument("--fold", type=int, default=None, help="held-out fold 0..6 (default: all 7)")
     a = p.parse_args(argv)
-    cfg = default_config(a.model, a.shapes, a.seed, a.steps, heldout=not a.no_heldout)  # validates first
+    cfg = default_config(a.model, a.shapes, a.seed, a.steps, heldout=not a.no_heldout,  # validates first
+                         protocol=a.protocol, fold=a.fold)
     train_and_evaluate(cfg, writable_dir(a.workdir, "--workdir"))  # prints progress and the result line
 
 

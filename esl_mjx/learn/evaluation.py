@@ -28,7 +28,7 @@ from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.protocol import start_offsets
 from esl_mjx.learn.rollout import make_rollout, n_queries
 
-__all__ = ["device_name", "median_ms", "evaluate", "start_perturbation", "convergence"]
+__all__ = ["device_name", "median_ms", "evaluate", "start_perturbation", "convergence", "convergence_stats"]
 
 
 def device_name() -> str:
@@ -80,8 +80,19 @@ def convergence(policy: Policy, params: Params, demos: np.ndarray, tol: float = 
     """
     demos = np.asarray(demos, np.float32)
     draw = make_rollout(policy, n_queries(2 * demos.shape[1], policy.stride), noisy=False)
-    pred = np.asarray(draw(params, jnp.asarray(demos[:, 0])), np.float64)  # (D, >= 2T, 2)
-    dist = np.linalg.norm(pred - demos[:, -1:].astype(np.float64), axis=-1)  # (D, T2)
+    return convergence_stats(np.asarray(draw(params, jnp.asarray(demos[:, 0]))), demos[:, -1], tol)
+
+
+def convergence_stats(pred: np.ndarray, goal: np.ndarray, tol: float = 1.0) -> dict[str, Any]:
+    """The statistics of :func:`convergence` for drawings ``pred`` (D, T2, 2) and end points ``goal`` (D, 2).
+
+    >>> p = np.array([[[3.0, 0.0], [1.5, 0.0], [0.5, 0.0], [0.0, 0.0]]])
+    >>> c = convergence_stats(p, np.zeros((1, 2)))
+    >>> c["final_distance_mean"], c["path_after_reaching_mean"], c["reached_fraction"]
+    (0.0, 0.5, 1.0)
+    """
+    pred = np.asarray(pred, np.float64)
+    dist = np.linalg.norm(pred - np.asarray(goal, np.float64)[:, None], axis=-1)  # (D, T2)
     seg = np.linalg.norm(np.diff(pred, axis=1), axis=-1)  # (D, T2 - 1)
     reached = (dist < tol).any(axis=1)
     first = np.argmax(dist < tol, axis=1)

@@ -3,8 +3,9 @@
 A :class:`MultiTaskConfig` holds a single-task :class:`~esl_mjx.learn.config.RunConfig` as
 ``run`` (model, seed, reservoir, optimiser, training data, readout, evaluation values; its
 ``shape`` is unused: the shapes are ``shapes``), and adds only what is multi-task: the shape
-list, the conditioner's sizes (Fig. 1), the demos per step, the held-out model and whether the
-conditioner's output starts at zero. ``RunConfig``'s defaults are the paper's multi-task
+list, the conditioner's sizes (Fig. 1), the demos per step, the legacy held-out model and whether the
+conditioner's output starts at zero. ``run.protocol`` / ``run.fold`` pick the demos trained on
+and scored (:mod:`esl_mjx.learn.protocol`). ``RunConfig``'s defaults are the paper's multi-task
 table (App. C: 5000 nodes, p 0.01, inputs ±0.1, dynamics ±0.5, S 0.2, α 0.25) and training
 table (AdamW wd 1e-4, clip 1.0, 1e-7 → 1e-3 → 1e-5, 10 / 2000 steps). The runs' defaults are
 code: ``train/configs/multitask.py``.
@@ -58,7 +59,9 @@ class MultiTaskConfig:
     image_size: int = 64
     demos_per_step: int = 1  # demos of every shape per training step (7: the full batch)
     zero_conditioner: bool = True  # ESL readout "linear+mlp": zero the conditioner's output layer at init
-    heldout: bool = True  # also train on demos 0-5 of every shape and draw the 7th
+    # run.protocol "train" only: also train on demos 0-5 of every shape and draw demo 6 (the legacy held-out
+    # model, kept as it was: its character images show all 7 demos); run.protocol "heldout" is the clean one
+    heldout: bool = True
 
     def __post_init__(self):
         object.__setattr__(self, "shapes", resolve_shapes(self.shapes))

@@ -6,6 +6,11 @@ compared with that demo: discrete Fréchet, velocity DTW and mean squared jerk, 
 the shape's own ``dt``. The noise sweep repeats the drawing with Gaussian noise on the
 fed-back position (as the single-task run does). Latency is the wall time of one whole
 drawing of one character, image encoding included, on whatever device JAX runs on.
+
+The two dynamics probes of the single-task runs (:mod:`esl_mjx.learn.evaluation`), here for
+demos (S, D, T, 2) whose policy takes the task inputs (S, 1, k) that broadcast against
+positions (S, D, 2): :func:`start_perturbation` (starts displaced on circles) and
+:func:`convergence` (the drawing continued to twice the demo's length).
 """
 
 from __future__ import annotations
@@ -22,12 +27,15 @@ from flax import nnx
 from esl_mjx.data import character_image, lasa, metrics
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.protocol import start_offsets
+from esl_mjx.learn.evaluation import convergence_stats
 from esl_mjx.learn.rollout import n_queries, rollout
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.model import init_multitask, make_multitask_policy, task_inputs
 
-__all__ = ["make_params", "draw", "score", "evaluate_drawings", "drawing_latency_ms", "untrained_latency_ms"]
+__all__ = ["make_params", "draw", "score", "evaluate_drawings", "start_perturbation", "convergence",
+           "drawing_latency_ms", "untrained_latency_ms"]
 
 _frechet = jax.jit(jax.vmap(jax.vmap(metrics.frechet)))  # (S, D, n, 2) x (S, D, m, 2) -> (S, D)
 _dtw_velocity = jax.jit(jax.vmap(metrics.dtw_velocity, in_axes=(0, 0, None)))  # (D, n, 2) x (D, m, 2) -> (D,)
@@ -81,6 +89,36 @@ def evaluate_drawings(policy: Policy, params: Params, demos: np.ndarray, shapes:
             vals.append(float(np.asarray(_frechet(noisy, jnp.asarray(demos))).mean()))
         sweep[str(scale)] = float(np.mean(vals)) if vals else float(out["frechet"].mean())
     return {"pred": pred, **out, "noise_sweep": sweep}
+
+
+def start_perturbation(policy: Policy, params: Params, demos: np.ndarray, radii=(2.0, 5.0),
+                       n_angles: int = 8) -> dict[str, float]:
+    """``{radius: mean Fréchet}`` over every (shape, demo) of ``demos`` (S, D, T, 2) and every one of
+    ``n_angles`` offsets ``r (cos 2πj/n, sin 2πj/n)`` of its start (dataset units), each drawing
+    scored against its own demo."""
+    demos = jnp.asarray(demos, jnp.float32)
+    out = {}
+    for r in radii:
+        vals = [_frechet(draw(policy, params, demos[:, :, 0] + jnp.asarray(o), demos.shape[2]), demos)
+                for o in start_offsets((r,), n_angles)]
+        out[str(float(r))] = float(jnp.mean(jnp.stack(vals)))
+    return out
+
+
+def convergence(policy: Policy, params: Params, demos: np.ndarray, tol: float = 1.0) -> dict[str, Any]:
+    """Does the drawing stop at the demo's end? Each (shape, demo) of ``demos`` (S, D, T, 2) drawn
+    from its start to twice the demo's length (``n_queries(2T, stride)`` queries).
+
+    ``final_distance`` = |p_last - g| (g the demo's end point; per demo (S, D)); ``path_after_reaching``
+    = Σ |p_{j+1} - p_j| from the first point within ``tol`` of g to the end (over the demos that get
+    there); ``reached_fraction`` of demos that get within ``tol`` at all. The statistics are those of
+    :func:`esl_mjx.learn.evaluation.convergence`, which draws (D, T, 2) demos without task inputs.
+    """
+    demos = np.asarray(demos, np.float32)
+    s, d = demos.shape[:2]
+    pred = np.asarray(draw(policy, params, demos[:, :, 0], 2 * demos.shape[2]), np.float64)  # (S, D, >= 2T, 2)
+    c = convergence_stats(pred.reshape(s * d, *pred.shape[2:]), demos[:, :, -1].reshape(s * d, -1), tol)
+    return {**c, "final_distance_per_demo": np.reshape(c["final_distance_per_demo"], (s, d)).tolist()}
 
 
 def drawing_latency_ms(policy: Policy, name: str, graphdef: nnx.GraphDef, trainable, fixed, norm,

@@ -2,14 +2,23 @@
 
 Trains one model on every shape of ``cfg.shapes`` (ESL, FF, FF + ensembling: gradient steps,
 checkpointed every ``run.checkpoint_every`` steps and resumed on rerun; the ESL may start from
-the ridge warm start of its linear path; ESN: the closed-form ridge readout), draws every demo
-of every shape closed-loop, and writes the run layout of :mod:`esl_mjx.multitask.run_dir`:
-``metrics.json``, ``rollouts.npz`` (``pred_<shape>`` (7, 1009, 2), ``demo_<shape>`` (7, 1000, 2),
-``heldout_pred_<shape>`` (1009, 2)), checkpoints and ``tb/`` (the training loss).
+the ridge warm start of its linear path; ESN: the closed-form ridge readout) on the demos that
+``cfg.run.protocol`` / ``cfg.run.fold`` pick (:func:`esl_mjx.learn.protocol.split`), draws the
+scored demos of every shape closed-loop, and writes the run layout of
+:mod:`esl_mjx.multitask.run_dir`: ``metrics.json``, ``rollouts.npz`` (``pred_<shape>`` (D, 1009, 2),
+``demo_<shape>`` (D, 1000, 2) of the D scored demos), checkpoints and ``tb/`` (the training loss).
+
+Protocols: ``"train"`` trains on and scores all 7 demos of every shape (with ``cfg.heldout``
+also the legacy second model on demos 0-5 that draws demo 6: ``heldout_pred_<shape>``
+(1009, 2)); ``"heldout"`` fold k trains on the other 6 demos of every shape (normaliser,
+character images and the ESL's warm start from those alone) and scores demo k of every shape
+from its own start; no fold runs all 7 folds in ``folds/<k>/`` (each its own resumable run)
+and reports their mean. Every run also scores the start-perturbation and convergence probes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pathlib
 import time
@@ -21,19 +30,23 @@ import numpy as np
 from flax import nnx
 from tensorboardX import SummaryWriter
 
+from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
-from esl_mjx.multitask.evaluation import drawing_latency_ms, evaluate_drawings, make_params
+from esl_mjx.multitask.evaluation import (convergence, drawing_latency_ms, evaluate_drawings, make_params,
+                                          start_perturbation)
 from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, adopt_old_checkpoint, prepare_run_dir
 from esl_mjx.run.atomic_write import write_json, write_npz
 from esl_mjx.run.checkpoint_store import CheckpointStore
-from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, TB
+from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, TB, read_json
 
-__all__ = ["train_model", "train_and_evaluate"]
+__all__ = ["train_model", "train_and_evaluate", "fold_mean"]
 
 Log = Callable[[str], None]
+WARM_START = "warm_start.json"  # the ESL's warm start scored (written once, when it is fitted)
+WARM_START_HELDOUT = "warm_start_heldout.json"  # ... of the legacy held-out model
 
 
 def _warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, graphdef, trainable, fixed, log: Log):
@@ -47,11 +60,12 @@ def _warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, graphdef, trainab
 
 
 def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: CheckpointStore, log: Log = print,
-                tb=None, tag: str = "train"):
+                tb=None, tag: str = "train", on_warm_start: Callable | None = None):
     """(graphdef, trainable, fixed) after training (or the ESN ridge fit), resuming from ``store``.
 
     ``tb``: a TensorBoard writer; the loss goes to ``<tag>/loss``, written at each checkpoint so
-    that a resumed run logs every step once.
+    that a resumed run logs every step once. ``on_warm_start(graphdef, trainable, fixed)`` is
+    called once, right after the ESL's ridge warm start (to score it beside the final model).
     """
     run = cfg.run
     graphdef, trainable, fixed = mt.init_multitask(cfg)
@@ -68,6 +82,8 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
     elif run.warm_start:
         state = _warm_start(cfg, data, graphdef, trainable, fixed, log)
         store.save(0, state)
+        if on_warm_start is not None:
+            on_warm_start(graphdef, state.trainable, fixed)
     step_fn = jax.jit(mtt.make_train_step(graphdef, cfg))
     losses, t0 = [], time.time()
     for i in range(int(state.step), run.steps):
@@ -88,17 +104,44 @@ def _per_shape(shapes, values) -> dict[str, float]:
     return {s: float(np.mean(v)) for s, v in zip(shapes, values)}
 
 
-def _train(cfg: MultiTaskConfig, data, wd: pathlib.Path, subdir: str, log: Log, tb, tag: str):
+def _train(cfg: MultiTaskConfig, data, wd: pathlib.Path, subdir: str, log: Log, tb, tag: str, on_warm_start=None):
     store = CheckpointStore(wd, subdir=subdir)
     try:
-        return train_model(cfg, data, store, log, tb, tag)
+        return train_model(cfg, data, store, log, tb, tag, on_warm_start)
     finally:
         store.close()
 
 
+def _score_warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, scored: np.ndarray | None, path: pathlib.Path):
+    """A hook for :func:`train_model`: writes the warm start's Fréchet on its training demos and,
+    if ``scored`` (S, D, T, 2) is given, on those held-out demos (reported, never used to choose)."""
+    def hook(graphdef, trainable, fixed):
+        policy = mt.make_multitask_policy(cfg, graphdef)
+        params = make_params(cfg.run.model, graphdef, trainable, fixed, data.norm, data.images)
+        record = {"ridge": cfg.run.ridge, "frechet_mean": float(
+            evaluate_drawings(policy, params, mtt.training_demos(data), cfg.shapes)["frechet"].mean())}
+        if scored is not None:
+            held = evaluate_drawings(policy, params, scored, cfg.shapes)
+            record["heldout_frechet_mean"] = float(held["frechet"].mean())
+        write_json(path, record)
+    return hook
+
+
 def train_and_evaluate(cfg: MultiTaskConfig, workdir: str | os.PathLike, log: Log = print) -> dict:
-    """Trains (resumably), draws every demo of every shape closed-loop, writes metrics and rollouts;
-    returns the metrics. Another run's ``workdir`` is refused before any compute."""
+    """Trains (resumably), draws the scored demos of every shape closed-loop, writes metrics and
+    rollouts; returns the metrics. Another run's ``workdir`` is refused before any compute."""
+    if cfg.run.protocol == "heldout" and cfg.run.fold is None:
+        return _every_fold(cfg, workdir, log)
+    return _one_run(cfg, workdir, log)[0]
+
+
+def _label(cfg: MultiTaskConfig) -> str:
+    run = cfg.run
+    return "" if run.protocol == "train" else f" heldout {'(7 folds)' if run.fold is None else f'fold {run.fold}'}"
+
+
+def _one_run(cfg: MultiTaskConfig, workdir: str | os.PathLike, log: Log) -> tuple[dict, dict]:
+    """(metrics, rollout arrays) of one training set: the train protocol or one held-out fold."""
     wd = prepare_run_dir(workdir, cfg)
     tb = SummaryWriter(str(wd / TB))
     try:
@@ -107,33 +150,86 @@ def train_and_evaluate(cfg: MultiTaskConfig, workdir: str | os.PathLike, log: Lo
         tb.close()
     write_npz(wd / ROLLOUTS, **arrays)
     write_json(wd / METRICS, metrics)
-    log(f"{metrics['model']} on {len(cfg.shapes)} shapes: Fréchet {metrics['frechet_mean']:.3f}, held-out "
-        f"{metrics['heldout_frechet_mean']}, latency {metrics['latency_ms']:.2f} ms")
+    log(f"{metrics['model']} on {len(cfg.shapes)} shapes{_label(cfg)}: Fréchet {metrics['frechet_mean']:.3f}, "
+        f"held-out {metrics['heldout_frechet_mean']}, latency {metrics['latency_ms']:.2f} ms")
+    return metrics, arrays
+
+
+def _every_fold(cfg: MultiTaskConfig, workdir: str | os.PathLike, log: Log) -> dict:
+    """Leave-one-out over the 7 demos: fold k in ``workdir/folds/k``, then the mean over folds."""
+    wd = prepare_run_dir(workdir, cfg)
+    runs = [_one_run(dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, fold=k)), wd / "folds" / str(k), log)
+            for k in range(N_DEMOS)]
+    metrics = fold_mean([m for m, _ in runs])
+    arrays = {name: np.concatenate([a[name] for _, a in runs]) for name in runs[0][1]}  # demo k from fold k
+    write_npz(wd / ROLLOUTS, **arrays)
+    write_json(wd / METRICS, metrics)
+    log(f"{metrics['model']} on {len(cfg.shapes)} shapes{_label(cfg)}: Fréchet {metrics['frechet_mean']:.3f} "
+        f"(folds {', '.join(f'{v:.2f}' for v in metrics['heldout_frechet_per_fold'])}), "
+        f"latency {metrics['latency_ms']:.2f} ms")
     return metrics
 
 
+def _mean(values: list):
+    """The mean of numbers, or key by key of dicts of numbers (lists dropped; None where every fold
+    has None, else the mean over the folds that have a number)."""
+    if isinstance(values[0], dict):
+        return {k: _mean([v[k] for v in values]) for k in values[0] if not isinstance(values[0][k], list)}
+    numbers = [v for v in values if v is not None]
+    return float(np.mean(numbers)) if numbers else None
+
+
+_LABELS = ("model", "shapes", "seed", "steps", "protocol", "device", "latency")
+
+
+def fold_mean(folds: list[dict]) -> dict:
+    """The metrics of the 7 folds of a held-out run: numbers (and dicts of numbers) averaged over the
+    folds, ``frechet_per_demo`` (S, 7) with column k fold k's, latency the median, times summed."""
+    m0 = folds[0]
+    out = {k: m0[k] for k in _LABELS}
+    for k, v in m0.items():
+        if k not in out and not isinstance(v, (str, list)) and k not in ("latency_ms", "train_seconds",
+                                                                           "total_seconds"):
+            out[k] = _mean([m[k] for m in folds])
+    out.update(fold=None, scored_demos=[m["fold"] for m in folds],
+               frechet_per_demo=np.concatenate([m["frechet_per_demo"] for m in folds], axis=1).tolist(),
+               heldout_frechet_per_fold=[m["frechet_mean"] for m in folds],
+               latency_ms=float(np.median([m["latency_ms"] for m in folds])),
+               train_seconds=float(sum(m["train_seconds"] for m in folds)),
+               total_seconds=float(sum(m["total_seconds"] for m in folds)))
+    out["heldout_frechet_mean"], out["heldout_per_shape"] = out["frechet_mean"], out["per_shape"]
+    return out
+
+
 def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tuple[dict, dict]:
-    """(metrics, rollout arrays) of the model and, with ``cfg.heldout``, the leave-one-demo-out model."""
+    """(metrics, rollout arrays) of the model on its scored demos and, with the train protocol and
+    ``cfg.heldout``, of the legacy leave-demo-6-out model."""
     run, t0 = cfg.run, time.time()
-    data = mtt.prepare_data(cfg)
-    graphdef, trainable, fixed = _train(cfg, data, wd, CHECKPOINTS, log, tb, "train")
+    train_idx, scored_idx = split(run.protocol, run.fold)
+    fold = run.protocol == "heldout"
+    data = mtt.prepare_data(cfg, train_idx=train_idx if fold else None)
+    scored = data.demos[:, list(scored_idx)]  # (S, D, T, 2)
+    graphdef, trainable, fixed = _train(cfg, data, wd, CHECKPOINTS, log, tb, "train",
+                                        _score_warm_start(cfg, data, scored if fold else None, wd / WARM_START))
     train_s = time.time() - t0
     policy = mt.make_multitask_policy(cfg, graphdef)
     params = make_params(run.model, graphdef, trainable, fixed, data.norm, data.images)
-    ev = evaluate_drawings(policy, params, data.demos, cfg.shapes, run.noise_scales, run.noise_repeats, run.seed)
+    ev = evaluate_drawings(policy, params, scored, cfg.shapes, run.noise_scales, run.noise_repeats, run.seed)
     lat = drawing_latency_ms(policy, run.model, graphdef, trainable, fixed, data.norm, data.images[:1],
                              jnp.asarray(data.demos[0, 0, 0]), run.latency_repeats)
     arrays = {f"pred_{s}": ev["pred"][i] for i, s in enumerate(cfg.shapes)}
-    arrays.update({f"demo_{s}": data.demos[i] for i, s in enumerate(cfg.shapes)})
-    held = None
-    if cfg.heldout:  # leave-one-demo-out: train on demos 0-5, draw demo 6 from its start
+    arrays.update({f"demo_{s}": scored[i] for i, s in enumerate(cfg.shapes)})
+    held = ev if fold else None  # a fold's scored demo is its held-out one
+    if not fold and cfg.heldout:  # legacy: train on demos 0-5, draw demo 6 from its start
         hdata = mtt.prepare_data(cfg, heldout=True)
-        hg, ht, hf = _train(cfg, hdata, wd, HELDOUT_CHECKPOINTS, log, tb, "heldout")
+        hg, ht, hf = _train(cfg, hdata, wd, HELDOUT_CHECKPOINTS, log, tb, "heldout",
+                            _score_warm_start(cfg, hdata, data.demos[:, 6:7], wd / WARM_START_HELDOUT))
         hparams = make_params(run.model, hg, ht, hf, hdata.norm, hdata.images)
         held = evaluate_drawings(mt.make_multitask_policy(cfg, hg), hparams, data.demos[:, 6:7], cfg.shapes)
         arrays.update({f"heldout_pred_{s}": held["pred"][i, 0] for i, s in enumerate(cfg.shapes)})
     metrics = {
         "model": run.model, "shapes": list(cfg.shapes), "seed": run.seed, "steps": run.steps,
+        "protocol": run.protocol, "fold": run.fold, "scored_demos": list(scored_idx),
         "frechet_mean": float(ev["frechet"].mean()), "frechet_per_demo": ev["frechet"].tolist(),
         "per_shape": _per_shape(cfg.shapes, ev["frechet"]),
         "jerk_mean": float(ev["jerk"].mean()), "dtw_velocity_mean": float(ev["dtw_velocity"].mean()),
@@ -141,8 +237,19 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
         "noise_sweep": ev["noise_sweep"],
         "heldout_frechet_mean": None if held is None else float(held["frechet"].mean()),
         "heldout_per_shape": None if held is None else _per_shape(cfg.shapes, held["frechet"]),
-        "train_seconds": train_s, "total_seconds": time.time() - t0,
+        "heldout_frechet_per_fold": [float(ev["frechet"].mean())] if fold else None,
+        "start_perturbation": start_perturbation(policy, params, scored, run.start_radii, run.start_angles)
+        if run.start_radii else None,
+        "convergence": convergence(policy, params, scored, run.convergence_tol),
     }
+    if fold:  # the same model on the demos it trained on, beside the held-out one
+        on_train = evaluate_drawings(policy, params, mtt.training_demos(data), cfg.shapes)
+        metrics["training_demos_frechet_mean"] = float(on_train["frechet"].mean())
+    for name, key in ((WARM_START, "frechet_mean"), (WARM_START, "heldout_frechet_mean"),
+                      (WARM_START_HELDOUT, "heldout_frechet_mean")):
+        if (wd / name).is_file() and key in (ws := read_json(wd / name)):
+            metrics["warm_start_frechet" if key == "frechet_mean" else "warm_start_heldout_frechet"] = ws[key]
+    metrics.update(train_seconds=train_s, total_seconds=time.time() - t0)
     for name in ("frechet_mean", "heldout_frechet_mean", "latency_ms"):
         if metrics[name] is not None:
             tb.add_scalar(f"eval/{name}", metrics[name], run.steps)

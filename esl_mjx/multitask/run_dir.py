@@ -1,8 +1,9 @@
 """A multi-task run directory: the one workdir rule on a nested config, and its checkpoint folders.
 
 The layout is every pipeline's (``docs/run_layout.md``): ``config.json``, ``metrics.json``,
-``rollouts.npz``, ``tb/``, the model's checkpoints under ``checkpoints/`` and the held-out
-model's under ``checkpoints_heldout/``. A rerun in the same folder resumes it; it may change
+``rollouts.npz``, ``tb/``, the model's checkpoints under ``checkpoints/`` and the legacy held-out
+model's (train protocol) under ``checkpoints_heldout/``; a held-out run without a fold holds one
+such run per fold in ``folds/<k>/``. A rerun in the same folder resumes it; it may change
 only :data:`MAY_DIFFER` (how long it trains, with the schedule the CLI derives from ``--steps``,
 and what is evaluated): any other difference is another run, refused before any compute.
 

@@ -33,8 +33,8 @@ from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
 from esl_mjx.learn.training import make_optimizer
 from esl_mjx.data.windows import Normaliser, fit_normaliser, normalise
 
-__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "reservoir_scan", "chunks_teacher_forced",
-           "loss_fn", "make_train_step", "fit_esn", "warm_start_esl"]
+__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "training_demos", "reservoir_scan",
+           "chunks_teacher_forced", "loss_fn", "make_train_step", "fit_esn", "warm_start_esl"]
 
 
 class MultiTaskData(NamedTuple):
@@ -49,24 +49,41 @@ class MultiTaskData(NamedTuple):
     norm: Normaliser
 
 
-def train_demo_ids(n_shapes: int, heldout: bool) -> np.ndarray:
-    """(S, 7) all demos, or (S, 6) without the 7th demo (index 6) of each shape."""
-    ids = np.arange(6 if heldout else 7)
+def train_demo_ids(n_shapes: int, heldout: bool, train_idx: tuple[int, ...] | None = None) -> np.ndarray:
+    """(S, D) training demo indices: ``train_idx`` of every shape if given, else all 7 or, with
+    ``heldout``, the first 6 (the legacy held-out model, which leaves demo 6 out)."""
+    ids = np.asarray(train_idx) if train_idx is not None else np.arange(6 if heldout else 7)
     return np.tile(ids, (n_shapes, 1))
 
 
-def prepare_data(cfg: MultiTaskConfig, heldout: bool = False) -> MultiTaskData:
-    """Loads the shapes, draws their images, fits one normaliser over all training demos."""
+def prepare_data(cfg: MultiTaskConfig, heldout: bool = False,
+                 train_idx: tuple[int, ...] | None = None) -> MultiTaskData:
+    """Loads the shapes, draws their images, fits one normaliser over all training demos.
+
+    ``train_idx`` (a protocol's fold, :func:`esl_mjx.learn.protocol.split`): train on those demos
+    of every shape, and draw each character image from them alone, since the image
+    (:mod:`esl_mjx.data.character_image`) is splatted from demos and would otherwise show the
+    held-out one. Without it the image is of all 7 demos (the train protocol, and the legacy
+    ``heldout`` model, kept as it was).
+    """
     demos = np.stack([lasa.load(s).pos for s in cfg.shapes]).astype(np.float32)  # (S, 7, 1000, 2)
-    ids = train_demo_ids(len(cfg.shapes), heldout)
+    ids = train_demo_ids(len(cfg.shapes), heldout, train_idx)
     train = np.take_along_axis(demos, ids[:, :, None, None], axis=1)  # (S, D, 1000, 2)
     norm = fit_normaliser(train)
     s, d = train.shape[:2]
     w = cfg.run.windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm))
-    images = character_image.check_images(character_image.character_images(cfg.shapes, cfg.image_size),
-                                          cfg.image_size)
+    if train_idx is None:
+        images = character_image.character_images(cfg.shapes, cfg.image_size)
+    else:
+        images = np.stack([character_image.rasterise(t.reshape(-1, 2), cfg.image_size) for t in train])[..., None]
+    images = character_image.check_images(images, cfg.image_size)
     return MultiTaskData(cfg.shapes, demos, ids, w.inputs.reshape(s, d, *w.inputs.shape[1:]),
                          w.targets.reshape(s, d, *w.targets.shape[1:]), jnp.asarray(images), norm)
+
+
+def training_demos(data: MultiTaskData) -> np.ndarray:
+    """The demos a run trains on (S, D, T, 2), dataset units."""
+    return np.take_along_axis(data.demos, data.train_ids[:, :, None, None], axis=1)
 
 
 def reservoir_scan(res: Reservoir, drive: jax.Array) -> jax.Array:

@@ -18,15 +18,17 @@ LATENCY_REPEATS = 20  # drawings timed per run (median)
 
 
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, steps: int | None = None,
-                   heldout: bool = True) -> MultiTaskConfig:
+                   heldout: bool = True, protocol: str = "train", fold: int | None = None) -> MultiTaskConfig:
     """The run of ``model`` on ``shapes`` (``"paper"``, ``"all"`` or names); ``steps`` ``None``: the
     model's default (2010, the ESL's 0). A shorter run keeps the schedule's shape: it decays over
-    the steps left after the warmup."""
+    the steps left after the warmup. ``protocol``, ``fold``: :mod:`esl_mjx.learn.protocol` (refused at
+    construction when bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only."""
     names = resolve_shapes(shapes)
     run = dict(model=model, shape=names[0], seed=seed, latency_repeats=LATENCY_REPEATS, **TRAINING_DATA,
-               **(ESL_WARM if model == "esl" else {}))
+               **(ESL_WARM if model == "esl" else {}), protocol=protocol, fold=fold)
     run["steps"] = run.get("steps", PAPER_STEPS) if steps is None else steps
     if run["steps"] < PAPER_STEPS:
         run["decay_steps"] = max(1, run["steps"] - RunConfig.warmup_steps)
-    return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7, heldout=heldout,
+    return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
+                           heldout=heldout and protocol == "train",
                            zero_conditioner=model != "esl")
