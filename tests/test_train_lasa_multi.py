@@ -141,3 +141,27 @@ def test_sweep_runs_what_is_left_and_starts_ff_ens_from_ff(tmp_path, monkeypatch
     assert [m[0] for m in made] == ["paper_ff_s0", "paper_ff_ens_s0", "paper_esl_s1", "paper_ff_s1"]
     assert made[1][2] == ["checkpoints"]  # FF + ensembling starts from FF's checkpoints
     assert asked[0] == ("ff", "paper", 0, 7, True) and asked[-1] == ("ff", "paper", 1, 7, False)
+
+
+def test_heldout_sweep_sets_the_protocol_and_copies_every_folds_checkpoints(tmp_path, monkeypatch):
+    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.multitask import sweep
+    from esl_mjx.multitask.config import MultiTaskConfig
+
+    made = []
+
+    def fake_run(cfg, workdir, log):  # writes the layout of an all-folds run
+        seen = sorted(str(p.relative_to(workdir)) for p in workdir.rglob("checkpoints")) if workdir.is_dir() else []
+        made.append((workdir.name, cfg.run.protocol, cfg.run.fold, cfg.heldout, seen))
+        for k in range(7):
+            (workdir / "folds" / str(k) / "checkpoints").mkdir(parents=True, exist_ok=True)
+        (workdir / "metrics.json").write_text("{}")
+
+    def make_config(model, shapes, seed, steps, heldout):
+        return MultiTaskConfig(shapes=("C",), run=RunConfig(model=model, n_nodes=64, connectivity=0.1), heldout=heldout)
+
+    monkeypatch.setattr(sweep, "train_and_evaluate", fake_run)
+    sweep.run_plan(tmp_path, "paper", [0], make_config, log=lambda *a: None, protocol="heldout")
+    assert [m[0] for m in made] == [f"paper_{m}_s0_heldout" for m in ("esl", "ff", "esn", "ff_ens")]
+    assert all(m[1:4] == ("heldout", None, False) for m in made)
+    assert made[3][4] == [f"folds/{k}/checkpoints" for k in range(7)]  # FF + Ens starts from every FF fold

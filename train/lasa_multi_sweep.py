@@ -1,6 +1,7 @@
 """Every multi-task run behind docs/results_multitask.md, one after another, resumably.
 
     python -m train.lasa_multi_sweep --runs DIR [--part paper|all|both] [--seeds 0,1,2] [--steps N]
+        [--protocol train|heldout]
 
 Runs ``DIR/<shapes>_<model>_s<seed>`` (:func:`esl_mjx.multitask.sweep.run_plan`, which says
 which runs) with the configs of ``train/configs/multitask.py``. A finished run is skipped.
@@ -31,10 +32,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--part", default="both", choices=("paper", "all", "both"))
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--steps", type=int, default=None)
+    p.add_argument("--protocol", default="train", choices=("train", "heldout"),
+                   help="heldout: every run on the leave-one-demo-out protocol (7 folds), into *_heldout")
     a = p.parse_args(argv)
     seeds = _seeds(a.seeds)  # before the folder is made: a bad flag writes nothing
     runs = writable_dir(a.runs, "--runs")
-    made = run_plan(runs, a.part, seeds, default_config, a.steps)
+    made = run_plan(runs, a.part, seeds, default_config, a.steps, protocol=a.protocol)
     print(f"{made} run(s) made under {runs}")
 
 

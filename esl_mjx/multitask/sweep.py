@@ -5,6 +5,8 @@ On the paper's list ESL and FF for every seed, ESN and FF + ensembling for the f
 is trained for the first seed only. FF + ensembling has FF's parameters (ensembling changes
 only the rollout), so its folder starts from a copy of the FF checkpoints of the same seed
 instead of training the same network twice. A finished run (``metrics.json`` present) is skipped.
+``protocol="heldout"`` runs every planned model on the leave-one-out protocol instead (all 7 folds,
+``runs/<shapes>_<model>_s<seed>_heldout``; the fold-6 ``heldout`` model is then not trained).
 
 >>> plan("paper", [0, 1])
 [('paper', 'esl', 0), ('paper', 'ff', 0), ('paper', 'esn', 0), ('paper', 'ff_ens', 0), ('paper', 'esl', 1), ('paper', 'ff', 1)]
@@ -12,6 +14,7 @@ instead of training the same network twice. A finished run (``metrics.json`` pre
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import shutil
 import traceback
@@ -41,21 +44,32 @@ def plan(part: str, seeds: list[int]) -> list[tuple[str, str, int]]:
     return out
 
 
+def _copy_checkpoints(src: pathlib.Path, dst: pathlib.Path) -> None:
+    """FF's checkpoints into an FF + ensembling folder (of every fold, for a held-out run)."""
+    for name in (CHECKPOINTS, HELDOUT_CHECKPOINTS, *OLD_CHECKPOINTS.values()):
+        if (src / name).is_dir() and not (dst / name).exists():
+            shutil.copytree(src / name, dst / name)
+    if (src / "folds").is_dir():
+        for fold in sorted((src / "folds").iterdir()):
+            _copy_checkpoints(fold, dst / "folds" / fold.name)
+
+
 def run_plan(runs: pathlib.Path, part: str, seeds: list[int], make_config: ConfigFn, steps: int | None = None,
-             log=print) -> int:
-    """Runs every planned run not finished yet into ``runs/<shapes>_<model>_s<seed>``; a failed run is
-    logged and the rest still run, then the first failure is raised. Returns the number of runs made."""
+             log=print, protocol: str = "train") -> int:
+    """Runs every planned run not finished yet into ``runs/<shapes>_<model>_s<seed>`` (``_heldout`` appended
+    for that protocol); a failed run is logged and the rest still run, then the first failure is raised.
+    Returns the number of runs made."""
     failed, made = [], 0
+    suffix = "" if protocol == "train" else f"_{protocol}"
     for shapes, model, seed in plan(part, seeds):
-        workdir = runs / f"{shapes}_{model}_s{seed}"
+        workdir = runs / f"{shapes}_{model}_s{seed}{suffix}"
         if (workdir / METRICS).is_file():
             continue
         if model == "ff_ens":  # same network as FF: start from its checkpoints
-            src = runs / f"{shapes}_ff_s{seed}"
-            for name in (CHECKPOINTS, HELDOUT_CHECKPOINTS, *OLD_CHECKPOINTS.values()):
-                if (src / name).is_dir() and not (workdir / name).exists():
-                    shutil.copytree(src / name, workdir / name)
-        cfg = make_config(model, shapes, seed, steps, heldout=seed == seeds[0])
+            _copy_checkpoints(runs / f"{shapes}_ff_s{seed}{suffix}", workdir)
+        cfg = make_config(model, shapes, seed, steps, heldout=seed == seeds[0] and protocol == "train")
+        if protocol != "train":
+            cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, protocol=protocol))
         log(f"== {workdir.name}")
         try:
             train_and_evaluate(cfg, workdir, log)
