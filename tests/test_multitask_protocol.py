@@ -10,7 +10,6 @@ against the single-task probes on the same drawings.
 import json
 import shutil
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 import similaritymeasures
@@ -19,12 +18,12 @@ from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn import evaluation as single
 from esl_mjx.learn.config import RunConfig
-from esl_mjx.models.policy import Policy
 from esl_mjx.multitask import evaluation as mte
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
 from esl_mjx.run.run_files import read_npz
 from train.configs.multitask import default_config
+from closed_form_policies import glide, tamper_demo
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,
@@ -65,15 +64,7 @@ def test_a_fold_scores_its_heldout_demo_of_every_shape_and_never_sees_it(tmp_pat
 
     # Demo 3 of every shape replaced by garbage after its start point: the same training (scores on
     # the training demos) and the same drawing from demo 3's start, bit for bit.
-    real = lasa.load
-
-    def tampered(name):
-        d = real(name)
-        pos = d.pos.copy()
-        pos[3, 1:] = np.random.default_rng(0).normal(scale=40.0, size=pos[3, 1:].shape)
-        return d._replace(pos=pos)
-
-    monkeypatch.setattr(lasa, "load", tampered)
+    tamper_demo(monkeypatch, 3)
     m2 = train_and_evaluate(cfg, tmp_path / "b", log=_quiet)
     assert m2["training_demos_frechet_mean"] == m["training_demos_frechet_mean"]
     r2 = read_npz(tmp_path / "b" / "rollouts.npz")
@@ -129,39 +120,23 @@ def test_every_fold_resumes_fold_by_fold(every_fold, tmp_path):
     assert again["heldout_frechet_per_fold"] == pytest.approx(m["heldout_frechet_per_fold"], rel=1e-6)
 
 
-def _glide(goal, speed):
-    """A policy that moves ``speed`` units per point straight to ``goal`` (broadcast to any batch)."""
-    goal = jnp.asarray(goal, jnp.float32)
-
-    def step(params, carry, pos):
-        pts, p = [], pos
-        for _ in range(4):
-            d = goal - p
-            n = jnp.linalg.norm(d, axis=-1, keepdims=True)
-            p = jnp.where(n > speed, p + speed * d / jnp.maximum(n, 1e-9), goal)
-            pts.append(p)
-        return carry, jnp.stack(pts, axis=-2)
-
-    return Policy("glide", lambda params, batch: jnp.zeros(batch), step, 4)
-
-
 def _line(x0: float, n: int) -> np.ndarray:
     return np.stack([np.linspace(x0, 0.0, n), np.zeros(n)], -1).astype(np.float32)  # ends at the origin
 
 
 def test_convergence_on_shape_demo_batches_known_in_closed_form():
     demos = np.stack([np.stack([_line(10.0, 50), _line(6.0, 50)]), np.stack([_line(3.0, 50), _line(20.0, 50)])])
-    c = mte.convergence(_glide([0.0, 0.0], 0.5), None, demos, tol=1.0)  # demos (2 shapes, 2 demos, 50, 2)
+    c = mte.convergence(glide([0.0, 0.0], 0.5), None, demos, tol=1.0)  # demos (2 shapes, 2 demos, 50, 2)
     # each drawing glides at 0.5 per point to the origin: first within 1 of it at x = 0.5, 0.5 more to go
     assert c["final_distance_mean"] == pytest.approx(0.0, abs=1e-6)
     assert np.array(c["final_distance_per_demo"]).shape == (2, 2)
     assert c["path_after_reaching_mean"] == pytest.approx(0.5, abs=1e-5) and c["reached_fraction"] == 1.0
-    short = mte.convergence(_glide([3.0, 0.0], 0.5), None, demos, tol=1.0)
+    short = mte.convergence(glide([3.0, 0.0], 0.5), None, demos, tol=1.0)
     assert short["final_distance_mean"] == pytest.approx(3.0, abs=1e-5) and short["reached_fraction"] == 0.0
     # the same statistics as the single-task probe on the same demos, one shape at a time
     for goal in ([0.0, 0.0], [0.6, 0.3]):
-        multi = mte.convergence(_glide(goal, 0.5), None, demos, tol=1.0)
-        per = [single.convergence(_glide(goal, 0.5), None, demos[i], tol=1.0) for i in range(2)]
+        multi = mte.convergence(glide(goal, 0.5), None, demos, tol=1.0)
+        per = [single.convergence(glide(goal, 0.5), None, demos[i], tol=1.0) for i in range(2)]
         np.testing.assert_allclose(multi["final_distance_per_demo"], [p["final_distance_per_demo"] for p in per],
                                    atol=1e-6)
         assert multi["points"] == per[0]["points"]
@@ -170,7 +145,7 @@ def test_convergence_on_shape_demo_batches_known_in_closed_form():
 def test_start_perturbation_on_shape_demo_batches():
     # a glide to the demo's end from a start displaced by r: Fréchet = r (the start's distance)
     demos = np.stack([_line(10.0, 41)[None], _line(8.0, 41)[None]])  # (2, 1, 41, 2)
-    sp = mte.start_perturbation(_glide([0.0, 0.0], 0.25), None, demos, radii=(2.0, 3.0), n_angles=4)
+    sp = mte.start_perturbation(glide([0.0, 0.0], 0.25), None, demos, radii=(2.0, 3.0), n_angles=4)
     assert sp == pytest.approx({"2.0": 2.0, "3.0": 3.0}, abs=1e-4)
 
 

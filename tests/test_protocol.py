@@ -8,8 +8,6 @@ whose drawing is known in closed form.
 
 import json
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 import similaritymeasures
@@ -20,8 +18,8 @@ from esl_mjx.learn import pipeline
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.evaluation import convergence, start_perturbation
 from esl_mjx.learn.protocol import split, start_offsets
-from esl_mjx.models.policy import Policy
 from esl_mjx.run.run_files import read_npz
+from closed_form_policies import glide, tamper_demo
 
 TINY = dict(model="ff", shape="S", hidden=8, steps=3, warmup_steps=1, decay_steps=2, noise_scales=(0.0,),
             noise_repeats=1, latency_repeats=1, start_radii=(2.0,), start_angles=2)
@@ -64,15 +62,7 @@ def test_a_fold_scores_its_heldout_demo_and_never_sees_it(tmp_path, monkeypatch)
 
     # The same fold with demo 3 replaced by garbage after its start point trains to the same model:
     # the same scores on the training demos and the same drawing from demo 3's start, bit for bit.
-    real = lasa.load
-
-    def tampered(name):
-        d = real(name)
-        pos = d.pos.copy()
-        pos[3, 1:] = np.random.default_rng(0).normal(scale=40.0, size=pos[3, 1:].shape)
-        return d._replace(pos=pos)
-
-    monkeypatch.setattr(lasa, "load", tampered)
+    tamper_demo(monkeypatch, 3)
     m2 = pipeline.train_and_evaluate(cfg, tmp_path / "b", progress=False)
     assert m2["training_demos_frechet_mean"] == m["training_demos_frechet_mean"]
     pa, pb = (read_npz(tmp_path / d / "rollouts.npz")["pred"] for d in ("a", "b"))
@@ -93,31 +83,15 @@ def test_every_fold_is_the_mean_of_its_folds(tmp_path):
     assert r["pred"].shape[:1] == (7,) and m["fold"] is None
 
 
-def _glide(goal, speed):
-    """A policy that moves ``speed`` units per point straight to ``goal`` and stops there."""
-    goal = jnp.asarray(goal, jnp.float32)
-
-    def step(params, carry, pos):
-        pts, p = [], pos
-        for _ in range(4):
-            d = goal - p
-            n = jnp.linalg.norm(d, axis=-1, keepdims=True)
-            p = jnp.where(n > speed, p + speed * d / jnp.maximum(n, 1e-9), goal)
-            pts.append(p)
-        return carry, jnp.stack(pts, axis=-2)
-
-    return Policy("glide", lambda params, batch: jnp.zeros(batch), step, 4)
-
-
 def test_convergence_of_a_drawing_known_in_closed_form():
     demo = np.stack([np.linspace(10.0, 0.0, 50), np.zeros(50)], -1)[None].astype(np.float32)  # ends at 0
-    c = convergence(_glide([0.0, 0.0], 0.5), None, demo, tol=1.0)
+    c = convergence(glide([0.0, 0.0], 0.5), None, demo, tol=1.0)
     # from x=10 at 0.5 per point: first within 1 of the goal at x=0.5, then 0.5 more to the goal
     assert c["final_distance_mean"] == pytest.approx(0.0, abs=1e-6)
     assert c["path_after_reaching_mean"] == pytest.approx(0.5, abs=1e-5)
     assert c["reached_fraction"] == 1.0
     # a drawing that stops 3 units short never reaches the end point
-    c2 = convergence(_glide([3.0, 0.0], 0.5), None, demo, tol=1.0)
+    c2 = convergence(glide([3.0, 0.0], 0.5), None, demo, tol=1.0)
     assert c2["final_distance_mean"] == pytest.approx(3.0, abs=1e-5) and c2["reached_fraction"] == 0.0
     assert c2["path_after_reaching_mean"] is None
 
@@ -125,7 +99,7 @@ def test_convergence_of_a_drawing_known_in_closed_form():
 def test_start_perturbation_of_a_policy_that_ignores_its_start():
     # a glide to the demo's end from a start displaced by r: Fréchet = the start's distance to the demo's start
     demo = np.stack([np.linspace(10.0, 0.0, 41), np.zeros(41)], -1)[None].astype(np.float32)
-    sp = start_perturbation(_glide([0.0, 0.0], 0.25), None, demo, radii=(2.0,), n_angles=4)
+    sp = start_perturbation(glide([0.0, 0.0], 0.25), None, demo, radii=(2.0,), n_angles=4)
     assert sp["2.0"] == pytest.approx(2.0, abs=1e-4)
 
 
