@@ -1,8 +1,7 @@
 """The writer scene as a dm_control ``Physics``: named accessors for the pen and the arm.
 
 The scene is the sim engineer's (``robots.build_spec``): Panda, pen, board. We only add
-two cameras for rendering (``front``: over the board from its far side, ``top``:
-straight down). Compiling the scene with its visual meshes
+the cameras of :data:`CAMERAS` for rendering. Compiling the scene with its visual meshes
 takes ~1.6 s, so the compiled ``MjModel`` is cached per configuration and every
 environment gets its own copy (``Physics`` never shares mutable state between episodes).
 
@@ -15,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import functools
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -25,15 +25,37 @@ import robots
 from esl_mjx.errors import MenagerieModelMissingError
 from robots.errors import RobotModelError
 
-__all__ = ["WriterPhysics", "CAMERAS", "compiled_model"]
+__all__ = ["WriterPhysics", "Camera", "CAMERAS", "VIEWS", "READABLE_VIEWS", "DEFAULT_VIEW", "DEFAULT_SIZE",
+           "compiled_model"]
 
-# Cameras added to the writer scene: name -> (position, look-at point, image-up hint), m.
-# Both look from the board's far side back at the robot (the arm never hides the ink);
-# a drawing is therefore seen turned by a half turn (LASA "up" is image-down).
-CAMERAS: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = {
-    "front": ((0.85, 0.0, 0.72), (0.43, 0.0, robots.BOARD_HEIGHT), (0.0, 0.0, 1.0)),
-    "top": ((0.45, 0.0, 1.3), (0.45, 0.0, robots.BOARD_HEIGHT), (-1.0, 0.0, 0.0)),
+
+class Camera(NamedTuple):
+    """A fixed camera: position and look-at point (m), image-up hint, vertical field of view (deg)."""
+
+    pos: tuple[float, float, float]
+    target: tuple[float, float, float]
+    up: tuple[float, float, float]
+    fovy: float
+
+
+# The board maps LASA +y to world +x (away from the robot) and LASA +x to world -y
+# (esl_mjx.sim.board). A letter reads when world +x is image-up and world -y image-right: the
+# cameras that read take +x as their up hint and look from above. The Panda reaches from -x and
+# its elbow bulges to +y, so "top" leans 30 deg past vertical towards the far side (the hand's
+# occlusion falls behind the pen, towards the robot) and "shoulder" looks over the robot's right.
+_BOARD_UP = (1.0, 0.0, 0.0)
+CAMERAS: dict[str, Camera] = {
+    "top": Camera((1.10, 0.0, 1.37), (0.455, 0.0, robots.BOARD_HEIGHT), _BOARD_UP, 20.0),
+    "shoulder": Camera((0.15, -0.45, 0.95), (0.46, 0.0, robots.BOARD_HEIGHT), _BOARD_UP, 40.0),
+    "side": Camera((0.45, 0.95, 0.60), (0.45, 0.0, robots.BOARD_HEIGHT), (0.0, 0.0, 1.0), 45.0),  # pen height
+    # The old default, from the board's far side back at the robot: a letter is seen turned by a
+    # half turn (LASA "up" is image-down). Kept as the view that does not read (tests).
+    "far": Camera((0.85, 0.0, 0.72), (0.43, 0.0, robots.BOARD_HEIGHT), (0.0, 0.0, 1.0), 45.0),
 }
+VIEWS = ("shoulder", "top", "side")  # the views ``eval.render --view`` offers
+READABLE_VIEWS = ("shoulder", "top")  # where every letter reads as written
+DEFAULT_VIEW = "top"  # the largest letter, least hidden by the arm
+DEFAULT_SIZE = (640, 480)  # (width, height) of a rendered view
 MAX_OFFSCREEN = (1920, 1080)  # largest render size (width, height) the model allows
 
 
@@ -58,8 +80,8 @@ def compiled_model(visual_meshes: bool = True, contacts: bool = False) -> mujoco
         spec = robots.build_spec(visual_meshes=visual_meshes, contacts=contacts)
     except RobotModelError as e:
         raise MenagerieModelMissingError(str(e)) from e
-    for name, (pos, target, up) in CAMERAS.items():
-        spec.worldbody.add_camera(name=name, pos=list(pos), xyaxes=_xyaxes(pos, target, up), fovy=45)
+    for name, c in CAMERAS.items():
+        spec.worldbody.add_camera(name=name, pos=list(c.pos), xyaxes=_xyaxes(c.pos, c.target, c.up), fovy=c.fovy)
     spec.visual.global_.offwidth, spec.visual.global_.offheight = MAX_OFFSCREEN
     spec.visual.quality.shadowsize = 0  # no shadow map: ~6x faster on llvmpipe
     return spec.compile()

@@ -23,7 +23,7 @@ import numpy as np
 
 import robots
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError
-from tasks.physics import CAMERAS, MAX_OFFSCREEN, compiled_model
+from tasks.physics import CAMERAS, DEFAULT_SIZE, DEFAULT_VIEW, MAX_OFFSCREEN, compiled_model
 
 __all__ = ["InkStyle", "InkRenderer", "pen_tips", "project", "ink_mask", "tile"]
 
@@ -86,21 +86,22 @@ class InkRenderer:
 
     Args:
       width, height: image size in pixels (at most ``MAX_OFFSCREEN``).
-      camera: one of ``tasks.physics.CAMERAS`` (``"front"``, ``"top"``) or ``"board_cam"``.
+      camera: one of ``tasks.physics.CAMERAS`` (``"top"``, ``"shoulder"``, ``"side"``, ``"far"``)
+        or the scene's own ``"board_cam"``; ``"top"`` and ``"shoulder"`` show letters as written.
       style: ink colours and sizes.
       board_height: z of the board surface (m).
     """
 
-    def __init__(self, width: int = 320, height: int = 240, camera: str = "front",
+    def __init__(self, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1], camera: str = DEFAULT_VIEW,
                  style: InkStyle | None = None, board_height: float = robots.BOARD_HEIGHT):  # fmt: skip
         if not (0 < int(width) <= MAX_OFFSCREEN[0] and 0 < int(height) <= MAX_OFFSCREEN[1]):
             raise InvalidConfigError(
                 f"render size {width}x{height} must be within 1..{MAX_OFFSCREEN[0]}x{MAX_OFFSCREEN[1]}"
             )
-        self.model = compiled_model(visual_meshes=True)
         valid = (*CAMERAS, "board_cam")
         if camera not in valid:
             raise InvalidConfigError(f"unknown camera {camera!r}; valid: {', '.join(valid)}")
+        self.model = compiled_model(visual_meshes=True)
         self.camera, self.width, self.height = camera, int(width), int(height)
         self.style = style or InkStyle()
         self.board_height = float(board_height)
@@ -166,7 +167,8 @@ class InkRenderer:
 def project(model: mujoco.MjModel, data: mujoco.MjData, camera: str, points, width: int, height: int) -> np.ndarray:
     """Pinhole projection of world points (n, 3) to (column, row) pixels (n, 2) of a named camera."""
     cam = model.camera(camera).id
-    mujoco.mj_kinematics(model, data)  # camera poses of the current qpos
+    mujoco.mj_kinematics(model, data)  # body poses of the current qpos, then
+    mujoco.mj_camlight(model, data)  # the camera poses (mj_kinematics alone leaves them unset)
     rot = data.cam_xmat[cam].reshape(3, 3)  # columns: camera x (right), y (up), z (backwards)
     local = (np.asarray(points, dtype=np.float64).reshape(-1, 3) - data.cam_xpos[cam]) @ rot  # (n, 3)
     f = 0.5 * height / np.tan(np.deg2rad(model.cam_fovy[cam]) / 2)

@@ -5,7 +5,8 @@
 2. deploys it on the ``panda_write`` task (mink IK, closed loop on the observed pen), demo 0,
    without and with joint noise (:mod:`tasks.policy_runner`);
 3. writes ``WORKDIR/story.json`` (training and deployment metrics, timings),
-   ``WORKDIR/story.mp4`` (the noisy deployment, ink and ghosted demo) and ``story.png``.
+   ``WORKDIR/story.mp4`` (the noisy deployment, ink and ghosted demo, 640x480 from the view where
+   the letter reads) and ``story.png``.
 """
 
 from __future__ import annotations
@@ -21,11 +22,13 @@ from esl_mjx.run.cli import writable_dir
 __all__ = ["run_story"]
 
 
-def run_story(cfg: RunConfig, workdir: str | os.PathLike, *, noise: float = 0.005, width: int = 320,
-              height: int = 240, every: int = 4, progress: bool = True) -> dict[str, Any]:  # fmt: skip
+def run_story(cfg: RunConfig, workdir: str | os.PathLike, *, noise: float = 0.005, width: int = 640,
+              height: int = 480, every: int = 4, progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """Runs the three acts (see the module docstring) for ``cfg`` (its shape a task name); returns
-    the story summary written to ``story.json``."""
+    the story summary written to ``story.json``. The video is ``width`` x ``height`` from the default
+    view (:data:`tasks.physics.DEFAULT_VIEW`, where the letter reads as written)."""
     from esl_mjx.learn.pipeline import train_and_evaluate
+    from tasks.physics import DEFAULT_VIEW
     from tasks.policy_runner import evaluate, load_run
     from tasks.rollout_video import demo_ghost, render_video
 
@@ -38,7 +41,8 @@ def run_story(cfg: RunConfig, workdir: str | os.PathLike, *, noise: float = 0.00
     t_deploy = time.perf_counter() - t0 - t_train
     episode = deploy[f"{noise:g}"][0]
     video = render_video(episode.qpos[None], str(wd / "story.mp4"), ghost=demo_ghost(cfg.shape, 0),
-                         png=str(wd / "story.png"), width=width, height=height, every=every, progress=progress)
+                         png=str(wd / "story.png"), width=width, height=height, camera=DEFAULT_VIEW, every=every,
+                         progress=progress)
     summary = {
         "shape": cfg.shape, "seed": cfg.seed, "nodes": cfg.n_nodes, "steps": cfg.steps, "joint_noise": noise,
         "train": {k: trained[k] for k in ("frechet_mean", "latency_ms", "train_seconds", "noise_sweep", "device")},

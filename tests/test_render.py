@@ -39,8 +39,14 @@ def _dense(points: np.ndarray, per_segment: int = 20) -> np.ndarray:
     return np.concatenate([a + s * (b - a) for a, b in zip(points[:-1], points[1:])] + [points[-1:]])
 
 
-def test_ink_follows_the_pen(s_qpos):
-    with InkRenderer(W, H, "front") as r:
+# Share of the projected pen path covered by ink: the arm hides some of it over the shoulder
+# (measured at 160x120: top 1.00, shoulder 0.88, far 1.00).
+COVERAGE = {"top": 0.85, "shoulder": 0.75, "far": 0.85}
+
+
+@pytest.mark.parametrize("view", sorted(COVERAGE))
+def test_ink_follows_the_pen(s_qpos, view):
+    with InkRenderer(W, H, view) as r:
         tips = pen_tips(r.model, s_qpos)
         frame = r.render(s_qpos)
         clean = r.render(s_qpos[:1])  # same pose family, nothing written yet
@@ -54,7 +60,7 @@ def test_ink_follows_the_pen(s_qpos):
     d_ink = np.min(np.linalg.norm(ink[:, None] - pix[None], axis=-1), axis=1)
     assert np.mean(d_ink < 2.5) > 0.95, np.percentile(d_ink, [50, 95, 100])  # ink lies on the path
     d_path = np.min(np.linalg.norm(pix[:, None] - ink[None], axis=-1), axis=1)
-    assert np.mean(d_path < 2.5) > 0.85, np.mean(d_path < 2.5)  # and covers it (the pen hides a bit)
+    assert np.mean(d_path < 2.5) > COVERAGE[view], np.mean(d_path < 2.5)  # and covers it (the pen hides a bit)
 
 
 def test_ink_only_where_the_pen_touches(s_qpos):

@@ -34,8 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--nodes", type=int, default=1000, help="reservoir nodes (paper: 5000)")
     p.add_argument("--steps", type=int, default=200, help="BPTT fine-tune steps after the warm start")
     p.add_argument("--noise", default="0.005", help="joint noise sigma (rad) of the deployment")
-    p.add_argument("--width", type=int, default=320)
-    p.add_argument("--height", type=int, default=240)
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
     p.add_argument("--every", type=int, default=4, help="control steps per video frame")
     p.add_argument("--no-progress", action="store_true")
     return p
