@@ -32,7 +32,8 @@ from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.ridge_selection import select_ridge
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.config import RunConfig
-from esl_mjx.learn.training import init_train_state, make_train_step
+from esl_mjx.learn.training import init_train_state, make_schedule, make_train_step
+from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.data.windows import fit_normaliser, normalise
 
 __all__ = ["train_and_evaluate", "fit_esn_readout"]
@@ -117,6 +118,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     policy, params, graphdef = init_policy(cfg, norm)
     state = init_train_state(cfg, params["trainable"])
     store = CheckpointStore(wd)
+    tb = ScalarLog(wd)  # train/* per step, flushed at checkpoints; eval/frechet_mean at the end
     t0 = time.perf_counter()
     _, saved = store.restore_newest_valid(checkpoint_tree(state, norm))  # a damaged newest one: fall back
     if saved is not None:
@@ -141,6 +143,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             write_json(wd / ("warm_start.json" if cfg.warm_start else "ridge.json"), record)
     if cfg.model != "esn":
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
+        lr = jax.jit(make_schedule(cfg))  # the rate of update i: one async dispatch per step, read at checkpoints
         start = int(state.step)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
         clipped = read_json(counts)["clipped"][:start] if start and counts.is_file() else []
@@ -149,12 +152,14 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
         for i in bar:
             state, m = step_fn(state, params["fixed"], win.inputs, win.targets)
             clipped.append(m["clipped"])  # a device scalar: read back only at checkpoints
+            tb.add(i + 1, {**m, "lr": lr(i)})
             if (i + 1) % 50 == 0:
                 bar.set_postfix(loss=f"{float(m['loss']):.2e}")
             if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:  # counts first: a kill between
                 clipped = [int(c) for c in clipped]                          # the two resumes from the older
                 write_json(counts, {"step": i + 1, "clipped": clipped})    # checkpoint and cuts the list there
                 store.save(i + 1, checkpoint_tree(state, norm))
+                tb.flush()
         if store.latest_step() is None:  # steps == 0: still leave a loadable checkpoint
             store.save(0, checkpoint_tree(state, norm))
         clipped_steps = sum(int(c) for c in clipped)
@@ -165,6 +170,8 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
                             noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed,
                             start_radii=cfg.start_radii, start_angles=cfg.start_angles,
                             convergence_tol=cfg.convergence_tol)
+    tb.write(int(state.step), {"frechet_mean": result["frechet_mean"]}, prefix="eval")
+    tb.close()
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, "protocol": cfg.protocol, "fold": cfg.fold,
                "scored_demos": list(scored_idx), **result,
                "train_seconds": train_s, "steps": int(state.step), "clipped_steps": clipped_steps}

@@ -28,10 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import nnx
-from tensorboardX import SummaryWriter
 
 from esl_mjx.learn.protocol import N_DEMOS, split
-from esl_mjx.learn.training import init_train_state
+from esl_mjx.learn.training import init_train_state, make_schedule
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
@@ -40,7 +39,8 @@ from esl_mjx.multitask.evaluation import (convergence, drawing_latency_ms, evalu
 from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, adopt_old_checkpoint, prepare_run_dir
 from esl_mjx.run.atomic_write import write_json, write_npz
 from esl_mjx.run.checkpoint_store import CheckpointStore
-from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, TB, read_json
+from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, read_json
+from esl_mjx.run.tensorboard import ScalarLog
 
 __all__ = ["train_model", "train_and_evaluate", "fold_mean"]
 
@@ -63,9 +63,10 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
                 tb=None, tag: str = "train", on_warm_start: Callable | None = None):
     """(graphdef, trainable, fixed) after training (or the ESN ridge fit), resuming from ``store``.
 
-    ``tb``: a TensorBoard writer; the loss goes to ``<tag>/loss``, written at each checkpoint so
-    that a resumed run logs every step once. ``on_warm_start(graphdef, trainable, fixed)`` is
-    called once, right after the ESL's ridge warm start (to score it beside the final model).
+    ``tb``: a :class:`~esl_mjx.run.tensorboard.ScalarLog`; loss, lr, grad_norm and clipped go to
+    ``<tag>/...``, written at each checkpoint so that a resumed run logs every step once.
+    ``on_warm_start(graphdef, trainable, fixed)`` is called once, right after the ESL's ridge warm
+    start (to score it beside the final model).
     """
     run = cfg.run
     graphdef, trainable, fixed = mt.init_multitask(cfg)
@@ -84,17 +85,17 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
         store.save(0, state)
         if on_warm_start is not None:
             on_warm_start(graphdef, state.trainable, fixed)
-    step_fn = jax.jit(mtt.make_train_step(graphdef, cfg))
-    losses, t0 = [], time.time()
+    step_fn = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))
+    lr, t0 = jax.jit(make_schedule(run)), time.time()
     for i in range(int(state.step), run.steps):
-        state, loss = step_fn(state, fixed, data.inputs, data.targets, data.images)
-        losses.append((i + 1, loss))  # device scalars: read back at checkpoints and log lines only
+        state, m = step_fn(state, fixed, data.inputs, data.targets, data.images)
+        loss = m["loss"]
+        if tb is not None:  # device scalars: read back at checkpoints and log lines only
+            tb.add(i + 1, {**m, "lr": lr(i)}, prefix=tag)
         if (i + 1) % run.checkpoint_every == 0 or i + 1 == run.steps:
             store.save(i + 1, state)
             if tb is not None:
-                for step, value in losses:
-                    tb.add_scalar(f"{tag}/loss", float(value), step)
-            losses = []
+                tb.flush()
         if i % 100 == 0 or i + 1 == run.steps:
             log(f"step {i + 1}/{run.steps} loss {float(loss):.5f} ({time.time() - t0:.0f} s)")
     return graphdef, state.trainable, fixed
@@ -143,11 +144,8 @@ def _label(cfg: MultiTaskConfig) -> str:
 def _one_run(cfg: MultiTaskConfig, workdir: str | os.PathLike, log: Log) -> tuple[dict, dict]:
     """(metrics, rollout arrays) of one training set: the train protocol or one held-out fold."""
     wd = prepare_run_dir(workdir, cfg)
-    tb = SummaryWriter(str(wd / TB))
-    try:
+    with ScalarLog(wd) as tb:
         metrics, arrays = _train_and_draw(cfg, wd, log, tb)
-    finally:
-        tb.close()
     write_npz(wd / ROLLOUTS, **arrays)
     write_json(wd / METRICS, metrics)
     log(f"{metrics['model']} on {len(cfg.shapes)} shapes{_label(cfg)}: Fréchet {metrics['frechet_mean']:.3f}, "
@@ -252,5 +250,5 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     metrics.update(train_seconds=train_s, total_seconds=time.time() - t0)
     for name in ("frechet_mean", "heldout_frechet_mean", "latency_ms"):
         if metrics[name] is not None:
-            tb.add_scalar(f"eval/{name}", metrics[name], run.steps)
+            tb.write(run.steps, {name: metrics[name]}, prefix="eval")
     return metrics, arrays

@@ -122,9 +122,10 @@ def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name
     return jnp.mean((chunks_teacher_forced(model, name, inputs, images) - targets) ** 2)
 
 
-def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig):
+def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: bool = False):
     """Pure ``(state, fixed, inputs, targets, images) -> (state, loss)`` on the single-task train state
-    (:func:`esl_mjx.learn.training.init_train_state`); jit it outside.
+    (:func:`esl_mjx.learn.training.init_train_state`); jit it outside. ``with_metrics``: ``(state, metrics)``
+    with ``loss``, ``grad_norm`` (global norm before clipping) and ``clipped``, as the single-task step.
 
     Each step draws ``cfg.demos_per_step`` of the D training demos of every shape (without
     replacement); all D when ``demos_per_step >= D``.
@@ -142,8 +143,11 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig):
                                                   targets, images, k_noise, run.input_noise, run.noise_from_window)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
-        return type(state)(step=state.step + 1, trainable=trainable, opt_state=opt_state,
-                           key=jax.random.key_data(key)), loss
+        state = type(state)(step=state.step + 1, trainable=trainable, opt_state=opt_state, key=jax.random.key_data(key))
+        if not with_metrics:
+            return state, loss
+        grad_norm = optax.global_norm(grads)
+        return state, {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > run.clip_norm}
 
     return train_step
 

@@ -26,10 +26,11 @@ from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.errors import ArchitectureMismatchError, InvalidConfigError
 from esl_mjx.learn.checkpoint import LASA_SUBRUN, checkpoint_tree, load_policy, read_policy_config
-from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, train_only
+from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, make_schedule, train_only
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.checkpoint_store import CheckpointStore
+from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.sim.closed_loop import sim_queries
 from esl_mjx.sim.config import SimConfig
 from esl_mjx.sim.data_parallel import (check_batch, make_mesh, maybe_initialize_distributed, peak_memory_gb,
@@ -70,6 +71,9 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
     scores = evaluate_policy(out["policy"], out["params"], out["cfg"], programs, data.pos, data.dt,
                              config.eval_noise, config.eval_repeats, config.eval_len, config.seed)
     metrics = run_metrics(config, out, scores)
+    with ScalarLog(wd) as tb:  # eval/frechet_mean (σ = 0) and eval/frechet_mean_noise_<σ>, at the last step
+        tb.write(out["steps"], {("frechet_mean" if float(k) == 0 else f"frechet_mean_noise_{k}"): v["frechet_mean"]
+                                for k, v in scores.items() if v["frechet_mean"] is not None}, prefix="eval")
     write_metrics(wd, metrics)
     return metrics
 
@@ -114,11 +118,15 @@ def start_policy(config: SimConfig, data: lasa.LasaShape) -> tuple[Policy, Param
 def sim_optimizer(config: SimConfig, trainable) -> optax.GradientTransformation:
     """AdamW after global-norm clipping, warmup 1e-2 x peak -> ``lr_peak`` -> cosine to ``lr_floor``
     over the remaining steps, on ``config.train_modules`` only (all when empty)."""
-    schedule = dataclasses.replace(
+    return train_only(make_optimizer(_schedule_run(config)), trainable, config.train_modules)
+
+
+def _schedule_run(config: SimConfig):
+    """``config.run`` with the sim's optimiser knobs: what :func:`sim_optimizer` (and ``train/lr``) use."""
+    return dataclasses.replace(
         config.run, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak, lr_end=config.lr_floor,
         warmup_steps=config.warmup_steps, decay_steps=max(config.steps - config.warmup_steps, 1),
         weight_decay=config.weight_decay, clip_norm=config.clip_norm)
-    return train_only(make_optimizer(schedule), trainable, config.train_modules)
 
 
 def resume(store: CheckpointStore, state: TrainState, params: Params) -> tuple[TrainState, Params]:
@@ -156,6 +164,7 @@ def train_end_to_end(config: SimConfig, wd: pathlib.Path, programs: SimPrograms,
         val_batch = shard_batch(make_batch(data.pos, config.select_batch, config.points, val_key, stride), mesh)
     start, arm_steps = int(state.step), config.batch * queries * policy.stride
     log = StepLog(wd, f"e2e {config.model} {data.name} seed {config.seed}", start, config.steps, progress)
+    lr = make_schedule(_schedule_run(config))  # the base rate of update i (train/lr)
     t0, step_seconds = time.perf_counter(), []
     history = TrainHistory.resume(wd / HISTORY, start)  # the steps before ``start`` ran in an earlier process
     selection = Selection(config, wd, history.best)
@@ -191,7 +200,7 @@ def train_end_to_end(config: SimConfig, wd: pathlib.Path, programs: SimPrograms,
         step_seconds.append(time.perf_counter() - ts)  # the first one includes compilation
         selection.consider(i, m if is_candidate and not config.select_batch else scored, before)
         m = history.record(m, config.clip_norm)
-        log.step(i, m, step_seconds[-1], arm_steps, sum(history.diverged_arms))
+        log.step(i, {**m, "lr": float(lr(i))}, step_seconds[-1], arm_steps, sum(history.diverged_arms))
         if (i + 1) % config.checkpoint_every == 0 or i + 1 == config.steps:
             save_all(i + 1)
     if store.latest_step() is None:

@@ -1,8 +1,9 @@
 """What an end-to-end run reports per step: a progress bar (or one line per step), TensorBoard scalars.
 
-Scalars under ``tb/``: ``train/<metric>`` (loss, valid / diverged / unreachable arms, grad_norm,
-clipped, arm_steps_per_s) at step ``i + 1`` (after the update of step ``i``), and ``select/loss``
-at step ``i`` (the candidate before it). With ``progress=False`` (batch jobs) every step prints one line.
+Scalars under ``tb/`` (:class:`~esl_mjx.run.tensorboard.ScalarLog`, the tags of every pipeline):
+``train/<metric>`` (loss, lr, valid / diverged / unreachable arms, grad_norm, clipped,
+arm_steps_per_s) at step ``i + 1`` (after the update of step ``i``), and ``select/loss`` at step
+``i`` (the candidate before it). With ``progress=False`` (batch jobs) every step prints one line.
 """
 
 from __future__ import annotations
@@ -16,19 +17,18 @@ class StepLog:
     """The bar over steps ``start .. total - 1`` (iterate :attr:`steps`) and the TensorBoard writer."""
 
     def __init__(self, workdir: str | os.PathLike, desc: str, start: int, total: int, progress: bool):
-        from tensorboardX import SummaryWriter
         from tqdm import tqdm
 
-        from esl_mjx.run.run_files import TB
+        from esl_mjx.run.tensorboard import ScalarLog
 
         self.progress = progress
-        self.tb = SummaryWriter(os.path.join(os.fspath(workdir), TB))
+        self.tb = ScalarLog(workdir)
         self.steps = tqdm(range(start, total), initial=start, total=total, disable=not progress, desc=desc,
                           dynamic_ncols=True)
 
     def candidate(self, step: int, vm: dict[str, float]) -> None:
         """A candidate's score on the fixed validation batch."""
-        self.tb.add_scalar("select/loss", vm["loss"], step)
+        self.tb.write(step, {"loss": vm["loss"]}, prefix="select")
         if not self.progress:
             print(f"select at step {step}: validation loss {vm['loss']:.4e}, {int(vm['diverged_arms'])} diverged, "
                   f"{int(vm['unreachable_arms'])} off board", flush=True)
@@ -40,8 +40,7 @@ class StepLog:
             print(f"step {step + 1}: loss {m['loss']:.4e}, {seconds:.2f} s, {int(m['diverged_arms'])} diverged arms, "
                   f"{int(m['unreachable_arms'])} off board (trained on)", flush=True)
         self.steps.set_postfix(loss=f"{m['loss']:.3e}", arm_steps_s=f"{rate:.3g}", diverged=diverged_total)
-        for k, v in {**m, "arm_steps_per_s": rate}.items():
-            self.tb.add_scalar(f"train/{k}", v, step + 1)
+        self.tb.write(step + 1, {**m, "arm_steps_per_s": rate})
 
     def close(self) -> None:
         self.tb.close()
