@@ -4,14 +4,19 @@
 //
 // x (*G, *M, N) float32, idx/val (*G, N, k): the matrix's leading group axes G come from
 // vmap (size 1 where unbatched), M are the state's own batch axes. XLA:CPU's gather costs
-// ~0.7 ns per element with its per-element index arithmetic; here one state is a plain
-// SIMD-gathered loop, and a batch gathers 16 states at once from a transposed (N, 16) block,
-// so every stored entry is one contiguous 64-byte load and one FMA per 16 states.
+// ~0.7 ns per element with its per-element index arithmetic; here one state is an AVX-512
+// gathered loop (a portable SIMD loop without AVX-512), and a batch gathers 16 states at once
+// from a transposed (N, 16) block, so every stored entry is one contiguous 64-byte load and one
+// FMA per 16 states.
 
 #include <algorithm>
 #include <cstdint>
 #include <thread>
 #include <vector>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 #include "xla/ffi/api/ffi.h"
 
@@ -24,8 +29,37 @@ constexpr int64_t kBlock = 16;  // states per transposed block (one AVX-512 regi
 // Sixteen floats: one AVX-512 register, or two AVX / four SSE registers where that is the CPU.
 typedef float Float16 __attribute__((vector_size(64)));
 
-// One state: out (N) = W x. The row sum is a SIMD reduction (vector gathers, several partial
-// sums): summed in order it is one chain of dependent adds, ~4 cycles per stored entry.
+// One state: out (N) = W x. Each row is 16-lane gathers of x and FMAs into two register
+// accumulators, the ragged end of the row one masked gather; rows are independent, so the
+// out-of-order core overlaps them. (The auto-vectorised `omp simd` reduction kept its
+// accumulator on the stack: a store-to-load chain of ~10 cycles per 8 entries, ~1.2 cycles per
+// stored entry, half this CPU's read bandwidth.)
+#if defined(__AVX512F__)
+void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, int64_t k, float* out) {
+  const int64_t k16 = k - k % 16;
+  const __mmask16 tail = static_cast<__mmask16>((1u << (k - k16)) - 1u);
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t* ri = idx + i * k;
+    const float* rv = val + i * k;
+    __m512 a0 = _mm512_setzero_ps(), a1 = _mm512_setzero_ps();
+    int64_t j = 0;
+    for (; j + 32 <= k16; j += 32) {
+      a0 = _mm512_fmadd_ps(_mm512_loadu_ps(rv + j), _mm512_i32gather_ps(_mm512_loadu_si512(ri + j), x, 4), a0);
+      a1 = _mm512_fmadd_ps(_mm512_loadu_ps(rv + j + 16),
+                           _mm512_i32gather_ps(_mm512_loadu_si512(ri + j + 16), x, 4), a1);
+    }
+    if (j < k16) {
+      a0 = _mm512_fmadd_ps(_mm512_loadu_ps(rv + j), _mm512_i32gather_ps(_mm512_loadu_si512(ri + j), x, 4), a0);
+    }
+    if (tail) {  // masked lanes are neither loaded nor gathered
+      const __m512i vi = _mm512_maskz_loadu_epi32(tail, ri + k16);
+      const __m512 g = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), tail, vi, x, 4);
+      a1 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(tail, rv + k16), g, a1);
+    }
+    out[i] = _mm512_reduce_add_ps(_mm512_add_ps(a0, a1));
+  }
+}
+#else
 void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, int64_t k, float* out) {
   for (int64_t i = 0; i < n; ++i) {
     const int32_t* ri = idx + i * k;
@@ -36,6 +70,7 @@ void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, 
     out[i] = s;
   }
 }
+#endif
 
 // States [b0, b1) of x (M, N) -> out (M, N), kBlock at a time: the block is transposed to
 // (N, kBlock), so a stored entry (i, c) adds val * xt[c] (one load, one FMA for all states);

@@ -17,8 +17,8 @@ union of ``k = round(p N)`` random permutation matrices, so every row and every 
 holds ``k`` entries (minus the rare repeats) - the same density with no padding in either
 layout, about 1.6x less work per step forward and backward.
 
-Three implementations of the same product, chosen at trace time by :func:`set_matvec_backend`
-(or ``ESL_MATVEC=auto|gather|native|host``): ``"gather"`` is the pure-JAX gather above (any
+Four implementations of the same product, chosen at trace time by :func:`set_matvec_backend`
+(or ``ESL_MATVEC=auto|gather|native|host|pallas``): ``"gather"`` is the pure-JAX gather above (any
 device, ``jax.export``-able); ``"native"`` is a C++ kernel behind an XLA FFI custom call
 (:mod:`esl_mjx.models.ell_kernel`, CPU only, compiled on first use); ``"host"`` runs SciPy's CSR
 kernel (padding dropped) through ``jax.pure_callback`` on matrices registered by
@@ -26,7 +26,10 @@ kernel (padding dropped) through ``jax.pure_callback`` on matrices registered by
 differentiable through the same custom VJP with the transpose. XLA:CPU's gather sums each row
 as one chain of dependent adds and SciPy pays a Python callback per step, so ``"auto"`` (the
 default) uses ``"native"`` on the CPU (10-15x the gather for batches, docs/benchmarks.md),
-``"host"`` (``"gather"`` for one state) where no C++ compiler works, and ``"gather"`` elsewhere.
+``"host"`` (``"gather"`` for one state) where no C++ compiler works, ``"pallas"`` on a GPU
+(:mod:`esl_mjx.models.pallas_kernel`: the leaky step with its sparse product in one Triton
+launch) where its probe compiles, for batches of at least ``PALLAS_MIN_BATCH`` states (the gather
+below), and ``"gather"`` elsewhere.
 
 Spectral radius ``S >= 1`` is allowed with an :class:`EchoStatePropertyWarning` (the
 echo-state diagnostic needs such reservoirs); ``S <= 0`` is refused.
@@ -46,7 +49,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from esl_mjx.models import ell_kernel
+from esl_mjx.models import ell_kernel, pallas_kernel
 from esl_mjx.errors import InvalidConfigError
 
 __all__ = [
@@ -68,14 +71,15 @@ __all__ = [
     "runnable_backends",
 ]
 
-_BACKENDS = ("auto", "gather", "native", "host")
+_BACKENDS = ("auto", "gather", "native", "host", "pallas")
 _backend = os.environ.get("ESL_MATVEC", "auto")
 if _backend not in _BACKENDS:
     raise InvalidConfigError(f"ESL_MATVEC={_backend!r}: must be one of {', '.join(_BACKENDS)}")
 
 
 def set_matvec_backend(name: str) -> str:
-    """Selects ``"auto"``, ``"gather"``, ``"native"`` or ``"host"`` for later traces; returns the previous one."""
+    """Selects ``"auto"``, ``"gather"``, ``"native"``, ``"host"`` or ``"pallas"`` for later traces;
+    returns the previous one."""
     global _backend
     if name not in _BACKENDS:
         raise InvalidConfigError(f"matvec backend must be one of {', '.join(_BACKENDS)}, got {name!r}")
@@ -84,21 +88,22 @@ def set_matvec_backend(name: str) -> str:
 
 
 def matvec_backend() -> str:
-    """The implementation a trace made now would use: ``"gather"``, ``"native"`` or ``"host"``."""
+    """The implementation a trace made now would use: ``"gather"``, ``"native"``, ``"host"`` or ``"pallas"``."""
     if _backend != "auto":
         return _backend
     if jax.default_backend() != "cpu":
-        return "gather"
+        return "pallas" if jax.default_backend() == "gpu" and pallas_kernel.available() else "gather"
     return "native" if ell_kernel.available() else "host"
 
 
 def runnable_backends() -> list[str]:
     """The kernels a trace made now can run here, :func:`matvec_backend`'s ``"auto"`` choice first.
 
-    On the CPU: ``"native"`` (where it builds), ``"host"``, ``"gather"``; elsewhere ``"gather"``.
+    On the CPU: ``"native"`` (where it builds), ``"host"``, ``"gather"``; on a GPU ``"pallas"`` (where
+    it compiles) and ``"gather"``; elsewhere ``"gather"`` (``"pallas"`` runs on the CPU only interpreted).
     """
     if jax.default_backend() != "cpu":
-        return ["gather"]
+        return (["pallas"] if jax.default_backend() == "gpu" and pallas_kernel.available() else []) + ["gather"]
     return (["native"] if ell_kernel.available() else []) + ["host", "gather"]
 
 
@@ -305,6 +310,10 @@ def _matvec(x, idx, val):
         return _gather_matvec(x, idx, val)
     if backend == "native":
         return ell_kernel.ell_matvec_native(x, idx, val)
+    if backend == "pallas" and not _gather_is_faster(x):
+        return pallas_kernel.matvec(x, idx, val)
+    if backend == "pallas":
+        return _gather_matvec(x, idx, val)
     if backend == "host" and _backend == "auto" and math.prod(x.shape[:-1]) == 1:
         # one state (a batch-1 drawing): the callback's fixed cost per call outweighs SciPy's speed
         # (CPU, unloaded: ESL drawing 18.5 ms host vs 12.4 ms gather, docs/results.md "Speed")
@@ -343,6 +352,20 @@ def input_drive(res: Reservoir, u: jax.Array) -> jax.Array:
     return jnp.matmul(u, res.w_in.T, precision=jax.lax.Precision.HIGHEST)
 
 
+# Below this many states "auto" keeps the gather on a GPU: the Pallas kernel is slower there (H200,
+# 21 products: 0.58 vs 0.40 ms at batch 1, 2.7x faster at 64; docs/benchmarks.md, issue 20).
+PALLAS_MIN_BATCH = 64
+
+
+def _gather_is_faster(x: jax.Array) -> bool:
+    return _backend == "auto" and math.prod(x.shape[:-1]) < PALLAS_MIN_BATCH
+
+
 def leaky_step(res: Reservoir, x: jax.Array, drive: jax.Array) -> jax.Array:
-    """``(1 - a) x + a tanh(drive + W x)``; x, drive (..., N) (paper, Eqn. 4)."""
+    """``(1 - a) x + a tanh(drive + W x)``; x, drive (..., N) (paper, Eqn. 4).
+
+    With the ``"pallas"`` backend the whole step is one kernel (its own VJP; equal up to rounding)."""
+    if (matvec_backend() == "pallas" and not _gather_is_faster(x) and x.shape == jnp.shape(drive) and jnp.ndim(res.leak) == 0
+            and x.dtype == jnp.result_type(drive) == res.w.values.dtype == jnp.float32):
+        return pallas_kernel.leaky_step(x, drive, res.leak, *res.w)
     return (1 - res.leak) * x + res.leak * jnp.tanh(drive + ell_matvec(x, res.w))

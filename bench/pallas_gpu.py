@@ -1,0 +1,151 @@
+"""The Pallas reservoir kernel at the paper's size: checked against the gather and the dense matrix, then timed
+per block shape (GPU; on the CPU it runs interpreted, only for a smoke test with ``--nodes 200 --p 0.05``).
+
+    python -m bench.pallas_gpu [--nodes 5000] [--p 0.01] [--batch 1 64 1024] [--sweep [--no-check]] [--json FILE]
+
+**Check** (always; exit status 1 if any error is over ``--atol``): for each topology and batch, the
+product ``W x``, its gradient ``W^T g`` and the fused leaky step with its three gradients (state,
+drive, leak), Pallas vs the JAX gather vs a dense float32 matmul at ``Precision.HIGHEST`` (a GPU's
+default TF32 product would be off by ~1e-3). **Sweep** (``--sweep``): the 21-step chain
+``x <- leaky(x, 1)`` (one fused launch per step) for each candidate block shape of both layouts,
+median ms, beside the gather's. Each row is printed as it is measured; ``--json`` gets all of them.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import esl_mjx  # noqa: F401  (XLA CPU flag)
+import jax
+import jax.numpy as jnp
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.evaluation import device_name, median_ms
+from esl_mjx.models import pallas_kernel as P
+from esl_mjx.models import reservoir as R
+
+__all__ = ["check", "sweep", "main"]
+
+HI = jax.lax.Precision.HIGHEST
+SPMV_CANDIDATES = [(16, 32), (32, 32), (64, 32), (128, 32), (32, 16), (64, 64)]
+SPMM_CANDIDATES = [(16, 8, 32), (32, 8, 32), (16, 16, 32), (8, 8, 64), (16, 8, 64), (32, 4, 32)]
+
+
+def _with_backend(name, fn, *args):
+    old = R.set_matvec_backend(name)
+    try:
+        return jax.block_until_ready(jax.jit(lambda *a: fn(*a))(*args))  # a fresh jit: traced with this backend
+    finally:
+        R.set_matvec_backend(old)
+
+
+def check(res, batch: int) -> dict:
+    """Max abs differences of Pallas vs gather and vs dense for product, leaky step and their gradients."""
+    n = res.w.indices.shape[0]
+    kx, kd = jax.random.split(jax.random.key(batch))
+    x, d = jax.random.normal(kx, (batch, n)), jax.random.normal(kd, (batch, n))
+    dense = R.ell_to_dense(res.w)
+
+    def ours(x, d, a):
+        r = res._replace(leak=a)
+        loss = lambda x, d, a: jnp.sum(jnp.sin(R.leaky_step(r._replace(leak=a), x, d)))
+        return (R.ell_matvec(x, r.w), jax.grad(lambda x: jnp.sum(jnp.sin(R.ell_matvec(x, r.w))))(x),
+                R.leaky_step(r, x, d), *jax.grad(loss, (0, 1, 2))(x, d, a))
+
+    def by_dense(x, d, a):
+        mv = lambda x: jnp.matmul(x, dense.T, precision=HI)
+        step = lambda x, d, a: (1 - a) * x + a * jnp.tanh(d + mv(x))
+        return (mv(x), jax.grad(lambda x: jnp.sum(jnp.sin(mv(x))))(x), step(x, d, a),
+                *jax.grad(lambda x, d, a: jnp.sum(jnp.sin(step(x, d, a))), (0, 1, 2))(x, d, a))
+
+    got, ref = _with_backend("pallas", ours, x, d, res.leak), _with_backend("gather", ours, x, d, res.leak)
+    den = jax.block_until_ready(jax.jit(by_dense)(x, d, res.leak))
+    names = ("Wx", "W^T g", "leaky", "d/dx", "d/ddrive", "d/dleak")
+    err = lambda a, b: float(jnp.max(jnp.abs(a - b)) / (1.0 if a.ndim else max(1.0, float(jnp.abs(b)))))
+    return {name: {"vs_gather": err(g, r), "vs_dense": err(g, q)} for name, g, r, q in zip(names, got, ref, den)}
+
+
+def _chain(x, res):
+    return jax.lax.scan(lambda x, _: (R.leaky_step(res, x, jnp.ones_like(x)), None), x, None, length=21)[0]
+
+
+def sweep(res, batch: int, repeats: int) -> list[dict]:
+    """Median ms of the 21-step fused chain per block shape of the layout this batch uses, and the gather's."""
+    x = jax.random.uniform(jax.random.key(0), (batch, res.w.indices.shape[0]), minval=-1.0, maxval=1.0)
+    spmm = batch >= P.SPMM_MIN_BATCH
+    name, cands = ("_SPMM_BLOCKS", SPMM_CANDIDATES) if spmm else ("_SPMV_BLOCKS", SPMV_CANDIDATES)
+    default = getattr(P, name)
+    rows = []
+    old = R.set_matvec_backend("gather")
+    try:
+        ms = median_ms(jax.jit(lambda x, r: _chain(x, r)), x, res, repeats=repeats)
+        rows.append({"batch": batch, "kernel": "gather", "blocks": "-", "ms": ms})
+        print(rows[-1], flush=True)
+        R.set_matvec_backend("pallas")
+        for blocks in cands:
+            setattr(P, name, blocks)
+            try:
+                ms = median_ms(jax.jit(lambda x, r: _chain(x, r)), x, res, repeats=repeats)  # fresh trace
+            except Exception as e:  # a shape Triton refuses: say so, keep sweeping
+                ms = f"FAILED: {type(e).__name__}: {str(e)[:200]}"
+            rows.append({"batch": batch, "kernel": "pallas", "blocks": str(blocks), "ms": ms})
+            print(rows[-1], flush=True)
+    finally:
+        setattr(P, name, default)
+        R.set_matvec_backend(old)
+    return rows
+
+
+def main(argv=None) -> int:
+    from esl_mjx.run.cli import run_cli
+
+    status = []
+    rc = run_cli(lambda a: status.append(_main(a)), argv)
+    return rc if rc else status[0]
+
+
+def _main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.pallas_gpu", description=__doc__.splitlines()[0])
+    p.add_argument("--nodes", type=int, default=5000)
+    p.add_argument("--p", type=float, default=0.01, help="connectivity (the paper's 1%%)")
+    p.add_argument("--batch", type=int, nargs="+", default=[1, 64, 1024])
+    p.add_argument("--sweep", action="store_true")
+    p.add_argument("--no-check", action="store_true", help="sweep only")
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--atol", type=float, default=1e-4)
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    if args.nodes < 2 or any(b < 1 for b in args.batch) or args.repeats < 1:
+        raise InvalidConfigError(f"--nodes >= 2, --batch >= 1, --repeats >= 1: got {args.nodes}, {args.batch}, "
+                                 f"{args.repeats}")
+    print(f"device: {device_name()}; pallas available: {P.available()}; auto picks {R.matvec_backend()}", flush=True)
+    out = {"device": device_name(), "checks": [], "sweep": []}
+    worst = 0.0
+    print("\n| topology (k) | batch | quantity | Pallas vs gather | Pallas vs dense |\n|---|---|---|---|---|")
+    for topo in ("bernoulli", "fixed"):
+        res = R.build_reservoir(0, n=args.nodes, p=args.p, topology=topo)
+        for b in [] if args.no_check else args.batch:
+            for name, e in check(res, b).items():
+                worst = max(worst, e["vs_gather"], e["vs_dense"])
+                out["checks"].append({"topology": topo, "batch": b, "quantity": name, **e})
+                print(f"| {topo} ({res.w.indices.shape[1]}) | {b} | {name} | {e['vs_gather']:.2e} | "
+                      f"{e['vs_dense']:.2e} |", flush=True)
+        if args.sweep and topo == "bernoulli":
+            for b in args.batch:
+                out["sweep"] += sweep(res, b, args.repeats)
+    if out["sweep"]:
+        print(f"\n| batch | kernel | blocks | ms per 21 fused steps ({device_name()}) |\n|---|---|---|---|")
+        for r in out["sweep"]:
+            ms = r["ms"] if isinstance(r["ms"], str) else f"{r['ms']:.3f}"
+            print(f"| {r['batch']} | {r['kernel']} | {r['blocks']} | {ms} |")
+    out["worst_error"], out["ok"] = worst, worst <= args.atol
+    print(f"\nworst error {worst:.2e} (tolerance {args.atol:g}): {'ok' if out['ok'] else 'FAILED'}")
+    if args.json:
+        from esl_mjx.run.atomic_write import write_json
+
+        write_json(args.json, out)
+    return 0 if out["ok"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
