@@ -40,6 +40,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("esn_reservoirpy", ("--quick",), (), ("reservoirpy",)),
     Benchmark("sim", ("--quick",), ()),
     Benchmark("sim_grad", ("--quick",), ()),
+    Benchmark("sim_throughput", ("--quick",), ()),
 )
 
 

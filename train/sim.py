@@ -1,7 +1,7 @@
 """Train a policy for the simulated Panda: kinematic (LASA data only) or end to end through MJX.
 
     python -m train.sim --shape S --mode {kinematic,end_to_end} --batch N --noise SIGMA --seed N
-        --workdir DIR [--steps N] [--init-run DIR] [--model esl] [--model-xml PATH] [--gpu]
+        --workdir DIR [--steps N] [--init-run DIR] [--model esl] [--model-xml PATH] [--gpu] [--eval-noise σ,σ]
 
 The run is :func:`esl_mjx.sim.pipeline.train_and_evaluate` of ``train/configs/sim.py``'s
 ``default_config()`` (``--gpu``: ``gpu_config()``) with the flags applied; ``DIR`` is a sim run
@@ -17,7 +17,7 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import run_cli, writable_dir
+from esl_mjx.run.cli import parse_floats, run_cli, writable_dir
 from esl_mjx.sim.config import MODES
 
 __all__ = ["main"]
@@ -46,6 +46,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="end-to-end: stop (checkpointed, resumable) after this many seconds of steps")
     p.add_argument("--deadline", type=float, default=None,
                    help="end-to-end: stop (checkpointed, resumable) once the clock passes this Unix time")
+    p.add_argument("--eval-noise", default=None, metavar="SIGMAS",
+                   help="comma-separated joint-noise σ (rad) of the evaluation on the arm (default: the config's)")
+    p.add_argument("--ik-iterations", type=int, default=None,
+                   help="the writer's IK steps per control step in training (default 2; 1 is faster)")
+    p.add_argument("--timestep", type=float, default=None,
+                   help="the writer's physics step in training, s (default 0.002; 0.005: 2 substeps)")
     p.add_argument("--model-xml", default=None)
     p.add_argument("--gpu", action="store_true", help="start from gpu_config() instead of the CPU default")
     p.add_argument("--no-remat", action="store_true")
@@ -69,14 +75,34 @@ def _overrides(args) -> dict:
     """The SimConfig fields (and ``lasa_steps``) the flags set."""
     over = {k: v for k, v in dict(batch=args.batch, noise=args.noise, points=args.points, lr_peak=args.lr_peak,
                                   time_budget=args.time_budget, deadline=args.deadline,
-                                  select_batch=args.select_batch).items() if v is not None}
+                                  select_batch=args.select_batch, ik_iterations=args.ik_iterations,
+                                  timestep=args.timestep).items() if v is not None}
     if args.train is not None:
         over["train_modules"] = tuple(m.strip() for m in args.train.split(",") if m.strip())
     if args.steps is not None:
         over["steps" if args.mode == "end_to_end" else "lasa_steps"] = args.steps
+    if args.eval_noise is not None:
+        if args.no_arm_eval:
+            raise InvalidConfigError(f"--eval-noise {args.eval_noise!r} and --no-arm-eval exclude each other")
+        over["eval_noise"] = tuple(parse_floats(args.eval_noise, "--eval-noise"))
     if args.no_arm_eval:
         over["eval_noise"] = ()
     return dict(over, mode=args.mode, model_xml=args.model_xml, remat=not args.no_remat, segments=args.segments)
+
+
+def _preflight(configs) -> None:
+    """What would fail mid-run, refused before any folder is made: a drawing longer than the demos,
+    an end-to-end batch (or fixed selection batch) that does not split over the devices."""
+    from esl_mjx.data import lasa
+    from esl_mjx.sim.data_parallel import check_batch, make_mesh
+
+    for cfg in configs:
+        cfg.check_drawing(lasa.load(cfg.shape).pos.shape[1])
+        if cfg.mode == "end_to_end":
+            mesh = make_mesh()
+            check_batch(cfg.batch, mesh)
+            if cfg.select_batch:
+                check_batch(cfg.select_batch, mesh, "select batch")
 
 
 def _main(argv: list[str] | None) -> None:
@@ -94,6 +120,7 @@ def _main(argv: list[str] | None) -> None:
     make = gpu_config if args.gpu else default_config
     configs = [make(args.model, resolve_name(args.shape), seed, **_overrides(args),
                     init_run=args.init_run.format(seed=seed) if args.init_run else None) for seed in seeds]
+    _preflight(configs)
     for seed in seeds:  # every output folder, before the writer compiles
         writable_dir(args.workdir.format(seed=seed), "--workdir")
     from esl_mjx.sim.evaluation import format_level
@@ -101,7 +128,8 @@ def _main(argv: list[str] | None) -> None:
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
 
-    programs = SimPrograms(build_writer(args.model_xml))  # one per process: the seeds share its compiles
+    # One per process (the seeds share its compiles), with the run's writer knobs (one set for every seed).
+    programs = SimPrograms(build_writer(args.model_xml, **configs[0].writer_overrides))
     for seed, cfg in zip(seeds, configs):
         m = train_and_evaluate(cfg, args.workdir.format(seed=seed), programs=programs, progress=not args.no_progress)
         fr = "  ".join(f"σ={k}: {format_level(v)}" for k, v in m["eval"].items())

@@ -6,6 +6,8 @@
   timed after a warm-up call, best of ``repeats``; one env-step is one control step (one LASA point).
 * :func:`grad_step`: ``jit(train_step)`` of :mod:`esl_mjx.sim.training` (compile timed apart), seconds
   per step after a warm-up call, and the device's peak memory (``None`` on a CPU, which reports none).
+* :func:`writer_agreement`: what a cheaper writer setting (fewer IK iterations or substeps) costs in
+  accuracy: the pen traces of two writers replaying the same waypoints, compared point by point.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import jax.numpy as jnp
 
 from esl_mjx.learn.config import RunConfig
 
-__all__ = ["best_time", "writer_throughput", "grad_step"]
+__all__ = ["best_time", "writer_throughput", "grad_step", "writer_agreement"]
 
 
 def best_time(fn, *args, repeats: int) -> float:
@@ -63,9 +65,17 @@ def writer_throughput(env, batches: list[int], steps: int, repeats: int, noise: 
         yield dict(batch=b, bare=b * steps / tb, full=b * steps / tf)
 
 
-def grad_step(cfg: RunConfig, batch: int, points: int, steps: int, remat: bool, writer) -> dict[str, Any]:
+def grad_step(cfg: RunConfig, batch: int, points: int, steps: int, remat: bool, writer, *, segments: bool = False,
+              compile_only: bool = False, compiler_options: dict | None = None) -> dict[str, Any]:
     """Seconds per end-to-end gradient step of a fresh ``cfg`` policy (after compile), compile seconds,
-    arm-steps/s and peak memory, at ``batch`` arms of ``points`` points, sharded over every device."""
+    arm-steps/s and peak memory, at ``batch`` arms of ``points`` points, sharded over every device.
+
+    ``lower_s`` (tracing, Python) is the part of ``compile_s`` before XLA. ``segments``: each arm draws a
+    random ``points``-long segment after a burn-in (``train.sim --segments``). ``compile_only``: stop after
+    the compile (it fills a persistent compilation cache, if one is set), ``step_s`` NaN.
+    ``compiler_options``: XLA options of this compile (e.g. a lower backend optimisation level for a
+    CPU smoke run, whose compile otherwise takes minutes).
+    """
     from esl_mjx.data import lasa
     from esl_mjx.data.windows import fit_normaliser
     from esl_mjx.learn.training import init_train_state, make_optimizer
@@ -82,11 +92,20 @@ def grad_step(cfg: RunConfig, batch: int, points: int, steps: int, remat: bool, 
     state = replicate(init_train_state(cfg, params["trainable"], tx, NOISE_STREAM), mesh)
     shared = replicate({"fixed": params["fixed"], "norm": params["norm"]}, mesh)
     wparams = replicate(writer.params(qpos_noise=0.01), mesh)
-    batch_ = shard_batch(make_batch(data.pos, batch, points, jax.random.key(0)), mesh)
+    stride = policy.stride if segments else None
+    batch_ = shard_batch(make_batch(data.pos, batch, points, jax.random.key(0), stride), mesh)
     fn = jax.jit(train_step, static_argnames="setup")
     t0 = time.perf_counter()
-    compiled = fn.lower(state, shared, wparams, batch_, setup=setup).compile()
+    lowered = fn.lower(state, shared, wparams, batch_, setup=setup)
+    lower_s = time.perf_counter() - t0
+    compiled = lowered.compile(compiler_options)
     compile_s = time.perf_counter() - t0
+    arm_steps = batch * setup.queries * policy.stride
+    info = dict(remat=remat, batch=batch, points=points, segments=segments, lower_s=lower_s, compile_s=compile_s,
+                device=jax.devices()[0].device_kind, n_devices=len(jax.devices()))
+    if compile_only:
+        nan = float("nan")
+        return dict(info, step_s=nan, arm_steps_per_s=nan, peak_gb=peak_memory_gb(), loss=nan)
     times = []
     for _ in range(steps + 1):  # first call: warm-up (allocation), not timed
         t = time.perf_counter()
@@ -94,6 +113,22 @@ def grad_step(cfg: RunConfig, batch: int, points: int, steps: int, remat: bool, 
         jax.block_until_ready(m["loss"])
         times.append(time.perf_counter() - t)
     per = sum(times[1:]) / max(len(times) - 1, 1)
-    return dict(remat=remat, batch=batch, points=points, compile_s=compile_s, step_s=per,
-                arm_steps_per_s=batch * setup.queries * policy.stride / per, peak_gb=peak_memory_gb(),
-                loss=float(m["loss"]), device=jax.devices()[0].device_kind, n_devices=len(jax.devices()))
+    return dict(info, step_s=per, arm_steps_per_s=arm_steps / per, peak_gb=peak_memory_gb(), loss=float(m["loss"]))
+
+
+def writer_agreement(base, other, waypoints, noise: float = 0.0) -> dict[str, float]:
+    """Pen-trace difference (LASA units) of writer ``other`` from ``base`` replaying ``waypoints`` (B, T, 2).
+
+    Both replay with the same noise keys; returns the max and mean point distance and the max
+    IK residual (m) of ``other``. Two settings of one writer that compute the same numbers (e.g.
+    ``unroll``) agree to float rounding; a physics or IK change shows up here before any training.
+    """
+    import numpy as np
+
+    keys = jax.random.split(jax.random.key(0), waypoints.shape[0])
+    wps = jnp.asarray(waypoints, jnp.float32)
+    ta = base.replay(base.params(qpos_noise=noise), keys, wps)
+    tb = other.replay(other.params(qpos_noise=noise), keys, wps)
+    d = np.linalg.norm(np.asarray(ta.pen, np.float64) - np.asarray(tb.pen, np.float64), axis=-1)  # (B, T)
+    return dict(max_pen_diff=float(d.max()), mean_pen_diff=float(d.mean()),
+                max_ik_error=float(np.asarray(tb.ik_error).max()))

@@ -16,6 +16,7 @@ unknown keys like every config.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from esl_mjx.errors import InvalidConfigError
@@ -25,6 +26,14 @@ __all__ = ["MODES", "TRAIN_MODULES", "SimConfig"]
 
 MODES = ("kinematic", "end_to_end")
 TRAIN_MODULES = ("embed", "readout")  # f_θ (input network) and g_θ (readout) of every learnable model
+
+
+def _sigma(v) -> bool:
+    """Whether ``v`` is a usable noise scale (rad): a finite number >= 0."""
+    try:
+        return math.isfinite(float(v)) and float(v) >= 0
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +75,12 @@ class SimConfig:
     eval_noise: tuple[float, ...] = (0.0, 0.01)
     eval_repeats: int = 1  # noise samples per demo
     eval_points: int | None = None  # None: same as ``points``
+    # The writer's speed knobs (WriterConfig.ik_iterations, .timestep), for train.sim's writer (its own
+    # scores on the arm included; eval.sim keeps the reference writer). The defaults are the reference;
+    # ik_iterations=1 moves the pen by <= 1.5 µm on the S demos, timestep=0.005 (2 substeps) by <= 0.12 mm
+    # (``python -m bench.sim_throughput --accuracy``; tests/test_writer_fast_settings.py).
+    ik_iterations: int = 2
+    timestep: float = 0.002  # s per physics step: 0.01 s / timestep substeps per control step
     init_run: str | None = None  # run directory of the policy to fine-tune (end_to_end)
     model_xml: str | None = None  # stripped standalone writer XML (no Menagerie)
     run: RunConfig = dataclasses.field(default_factory=RunConfig)  # the policy: model, shape, seed, LASA recipe
@@ -84,8 +99,18 @@ class SimConfig:
                 bad(name, "must be a positive integer (points >= 2)")
         if not isinstance(self.steps, int) or self.steps < 0:
             bad("steps", "must be a non-negative integer")
-        if not (self.noise >= 0 and self.ctrl_noise >= 0 and all(s >= 0 for s in self.eval_noise)):
-            bad("noise", "noise scales must be >= 0")
+        for name in ("noise", "ctrl_noise"):  # inf >= 0 holds: finiteness is checked apart
+            if not _sigma(getattr(self, name)):
+                bad(name, "noise scales must be finite and >= 0")
+        if not all(_sigma(s) for s in self.eval_noise):
+            bad("eval_noise", "every evaluation noise σ must be finite and >= 0")
+        if not isinstance(self.ik_iterations, int) or self.ik_iterations < 1:
+            bad("ik_iterations", "must be a positive integer")
+        n = 0.01 / self.timestep if _sigma(self.timestep) and self.timestep > 0 else 0.0
+        if not (n >= 1 and abs(n - round(n)) < 1e-6):
+            bad("timestep", "must divide the 0.01 s control step (0.002: 5 substeps, 0.005: 2)")
+        if self.eval_points is not None and (not isinstance(self.eval_points, int) or self.eval_points < 2):
+            bad("eval_points", "must be an integer >= 2 (or None: same as points)")
         valid_modules = ("readout",) if self.model == "esn" else TRAIN_MODULES  # the ESN has no f_θ
         bad_modules = [m for m in self.train_modules if m not in valid_modules]
         if bad_modules:  # here, before any run directory is written
@@ -118,6 +143,25 @@ class SimConfig:
     @property
     def eval_len(self) -> int:
         return self.eval_points or self.points
+
+    @property
+    def writer_overrides(self) -> dict[str, Any]:
+        """The :class:`~esl_mjx.sim.writer.WriterConfig` fields this run trains with (``build_writer(**...)``)."""
+        return dict(ik_iterations=self.ik_iterations, timestep=self.timestep)
+
+    def check_drawing(self, length: int) -> None:
+        """Refuses drawings longer than the demo (``length`` points): before any run folder is written,
+        where ``make_batch`` and the evaluation would otherwise fail mid-run.
+
+        >>> SimConfig(points=1001).check_drawing(1000)
+        Traceback (most recent call last):
+        ...
+        esl_mjx.errors.InvalidConfigError: SimConfig.points=1001: longer than the 1000-point demos of 'Sshape'
+        """
+        for name in ("points", "eval_points"):
+            if (getattr(self, name) or 0) > length:
+                raise InvalidConfigError(f"SimConfig.{name}={getattr(self, name)!r}: longer than the "
+                                         f"{length}-point demos of {self.shape!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

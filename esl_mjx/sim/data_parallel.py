@@ -67,13 +67,15 @@ def make_mesh(devices: list | None = None) -> Mesh:
     return Mesh(np.asarray(devices), (AXIS,))
 
 
-def check_batch(batch: int, mesh: Mesh) -> None:
-    """Raises :class:`BatchShardingError` unless ``batch`` splits evenly over the mesh (before compute)."""
+def check_batch(batch: int, mesh: Mesh, name: str = "batch") -> None:
+    """Raises :class:`BatchShardingError` unless ``batch`` splits evenly over the mesh (before compute);
+    ``name`` is what the message calls it (``select batch``: the fixed validation batch, also sharded)."""
     n = mesh.size
     if not isinstance(batch, (int, np.integer)) or batch < 1 or batch % n:
+        flag = "--" + name.replace(" ", "-")
         raise BatchShardingError(
-            f"batch {batch!r} is not a positive multiple of the {n} devices of the mesh "
-            f"({', '.join(sorted({d.platform for d in mesh.devices.flat}))}); use e.g. --batch {max(n, (int(batch) // n) * n or n)}")
+            f"{name} {batch!r} is not a positive multiple of the {n} devices of the mesh "
+            f"({', '.join(sorted({d.platform for d in mesh.devices.flat}))}); use e.g. {flag} {max(n, (int(batch) // n) * n or n)}")
 
 
 def shard_batch(tree: Any, mesh: Mesh) -> Any:

@@ -244,7 +244,8 @@ def get_writer(config: WriterConfig | None = None) -> Writer:
 
 def build_writer(model_xml: str | None = None, **overrides) -> Writer:
     """The writer of a command line: from a stripped standalone XML if given (machines without
-    Menagerie), else Menagerie's Panda (shared per configuration, :func:`get_writer`)."""
+    Menagerie), else Menagerie's Panda (shared per configuration, :func:`get_writer`). A ``timestep``
+    override replaces the XML's own (the model is otherwise the same; see ``bench.sim_throughput``)."""
     wcfg = default_config(**overrides)
     if model_xml is None:
         return get_writer(wcfg)
@@ -252,6 +253,8 @@ def build_writer(model_xml: str | None = None, **overrides) -> Writer:
         mj = mujoco.MjModel.from_xml_path(str(model_xml))
     except (ValueError, OSError) as e:
         raise InvalidConfigError(f"cannot load --model-xml {str(model_xml)!r}: {e}") from None
+    if "timestep" in overrides:
+        mj.opt.timestep = wcfg.timestep
     return Writer(wcfg, mj_model=mj)
 
 
