@@ -1,6 +1,7 @@
 """Print Table 1 on both protocols (held-out folds and the paper's) from sweep summaries.
 
     python -m eval.protocols docs/data/protocols/*.json [--shapes S,C,L]
+    python -m eval.protocols --per-shape --shapes all --variants esl_cv,esn_cv,ff,ff_ens SUMMARY.json...
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
 """
@@ -11,6 +12,7 @@ import argparse
 
 from esl_mjx.data import lasa
 from esl_mjx.report.protocols import format_protocol_table, format_warm_start_table, load_summaries, protocol_table
+from esl_mjx.report.shapes_table import format_shapes_table
 from esl_mjx.run.cli import run_cli
 
 
@@ -20,10 +22,19 @@ def main(argv=None) -> None:
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2 or start_r5")
     p.add_argument("--warm-start", action="store_true", help="instead: each warm start vs its final model, held out")
+    p.add_argument("--training-demos", action="store_true", help="with --warm-start: on the demos each run trained on")
+    p.add_argument("--per-shape", action="store_true", help="instead: one row per shape (held out), the bar counted")
+    p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
+    p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     a = p.parse_args(argv)
-    shapes = tuple(lasa.resolve_name(s.strip()) for s in a.shapes.split(",") if s.strip())
+    names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
+    shapes = tuple(lasa.resolve_name(s.strip()) for s in names if s.strip())
     runs = load_summaries(a.summaries)
-    print(format_warm_start_table(runs, shapes) if a.warm_start else format_protocol_table(protocol_table(runs, a.metric), shapes))
+    if a.per_shape:
+        table = {k: v for k, v in protocol_table(runs, a.metric).items() if k[1] in shapes}
+        print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl))
+        return
+    print(format_warm_start_table(runs, shapes, a.training_demos) if a.warm_start else format_protocol_table(protocol_table(runs, a.metric), shapes))
 
 
 if __name__ == "__main__":

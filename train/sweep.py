@@ -1,7 +1,11 @@
 """Run named recipes over shapes, folds and seeds, one resumable run each, and gather their metrics.
 
     python -m train.sweep --variants esl,ff --shapes S,C,L --protocol heldout --folds 0,3,6 \\
-        --seeds 0 --workdir DIR [--jobs N] [--steps N]
+        --seeds 0 --workdir DIR [--jobs N] [--steps N] [--light-eval]
+
+``--shapes all`` is the 30 LASA shapes. ``--light-eval`` scores the clean drawing, start perturbation and
+convergence only (no feedback-noise sweep, one latency repeat): the same ``frechet_mean``, in about
+half the time, for tables of many shapes.
 
 Runs go to ``DIR/<variant>/<shape>/fold<k>_seed<s>`` (``all`` for every fold of a held-out run,
 ``train`` for the paper's protocol); ``DIR/summary.json`` gathers them (:mod:`esl_mjx.learn.sweep`).
@@ -35,17 +39,21 @@ def main(argv=None) -> None:
     p.add_argument("--folds", default="", help="held-out folds, comma-separated (default: all 7 in one run)")
     p.add_argument("--seeds", default="0")
     p.add_argument("--steps", type=int, default=None, help="override every run's gradient steps")
+    p.add_argument("--light-eval", action="store_true", help="no noise sweep, one latency repeat")
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--workdir", required=True)
     a = p.parse_args(argv)
     folds = _ints(a.folds, "--folds") if a.folds else [None]
-    shapes = [lasa.resolve_name(s.strip()) for s in a.shapes.split(",") if s.strip()]
+    names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
+    shapes = [lasa.resolve_name(s.strip()) for s in names if s.strip()]
     runs = {}
-    for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
-        for shape in shapes:
-            for seed in _ints(a.seeds, "--seeds"):
-                for fold in folds if a.protocol == "heldout" else [None]:
+    for shape in shapes:  # shape-major: a sweep cut short still has every variant of its first shapes
+        for seed in _ints(a.seeds, "--seeds"):
+            for fold in folds if a.protocol == "heldout" else [None]:
+                for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
                     cfg = dataclasses.replace(variant(name, shape, seed), protocol=a.protocol, fold=fold)
+                    if a.light_eval:
+                        cfg = dataclasses.replace(cfg, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1)
                     if a.steps is not None:
                         cfg = dataclasses.replace(cfg, steps=a.steps)
                     tag = "train" if a.protocol == "train" else "all" if fold is None else f"fold{fold}"

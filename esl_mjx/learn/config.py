@@ -58,6 +58,7 @@ class RunConfig:
     module_lr: tuple[tuple[str, float], ...] = ()
     start_noise: float = 0.0  # std (model units) of a random displacement of each training drawing's start
     input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
+    mixup: bool = False  # also train on random convex combinations of pairs of training demos
     noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
     # Training windows: the paper's are non-overlapping (stride 49, 20 per demo). stride 48 makes a
     # window's last target the next window's input (what the closed loop feeds back); n_windows

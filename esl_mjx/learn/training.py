@@ -11,7 +11,9 @@ Tricks beyond the paper, both off by default (see docs/results.md):
 input (gradient stopped through the feedback), which is exactly what it sees when
 drawing; ``feedback="rollout"`` does the same with the gradient flowing through the fed-back
 point too, so the loss is that of the closed-loop drawing itself (BPTT over all its queries);
-``input_noise`` adds Gaussian noise to every input, teaching it to correct drift.
+``input_noise`` adds Gaussian noise to every input, teaching it to correct drift;
+``mixup`` adds, at every step, one convex combination of two training demos per demo
+(:func:`mix_demos`): drawings from starts between the demos', which is what a held-out demo is.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from esl_mjx.models.feedforward import FeedForward
 from esl_mjx.models.reservoir import input_drive, leaky_step
 from esl_mjx.learn.config import RunConfig
 
-__all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
+__all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "mix_demos", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
 
 class TrainState(NamedTuple):
@@ -115,17 +117,43 @@ def _top_level(tree) -> set[str]:
     return {_key_name(path[0]) for path, _ in jax.tree_util.tree_leaves_with_path(tree)}
 
 
+def mix_demos(key: jax.Array, inputs: jax.Array, targets: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The windows of ``D`` demos followed by those of ``D`` random mixtures of pairs of them.
+
+    Mixture ``i`` is ``w_i demo_i + (1 - w_i) demo_j`` with ``j ≠ i`` uniform and ``w_i ~ U(0, 1)``,
+    inputs and targets alike. LASA demos are time-aligned drawings of one shape that start apart
+    and meet at the goal, so a mixture is a plausible demo from a start between theirs; windows
+    are slices of the demos and normalisation is affine, so mixing the windows is mixing the demos.
+    inputs (D, W, d), targets (D, W, chunk, d) -> (2D, W, d), (2D, W, chunk, d).
+
+    >>> import jax, jax.numpy as jnp
+    >>> x, y = mix_demos(jax.random.key(0), jnp.array([[[0.0]], [[1.0]]]), jnp.zeros((2, 1, 1, 1)))
+    >>> x.shape, bool(((x >= 0) & (x <= 1)).all())
+    ((4, 1, 1), True)
+    """
+    n = inputs.shape[0]
+    kj, kw = jax.random.split(key)
+    j = (jnp.arange(n) + jax.random.randint(kj, (n,), 1, max(n, 2))) % n
+    w = jax.random.uniform(kw, (n,), inputs.dtype)
+    mix = lambda a: w.reshape((n,) + (1,) * (a.ndim - 1)) * a + (1 - w.reshape((n,) + (1,) * (a.ndim - 1))) * a[j]
+    return jnp.concatenate([inputs, mix(inputs)]), jnp.concatenate([targets, mix(targets)])
+
+
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,
             targets: jax.Array, key: jax.Array, feedback: str, noise: float, noise_from: int = 0,
-            start_noise: float = 0.0) -> jax.Array:
+            start_noise: float = 0.0, mixup: bool = False) -> jax.Array:
     """Mean squared error over all windows of all demos (Alg. 1), model units.
 
     inputs (D, W, d) and targets (D, W, chunk, d) are normalised windows; the state starts at 0.
     ``feedback``: ``"teacher"``, ``"closed"`` or ``"rollout"`` (module docstring). ``start_noise``
     displaces each drawing's start (window 0's input) by a Gaussian draw; the targets stay the
-    demo's, so the model learns to return to the demo from starts it never saw.
+    demo's, so the model learns to return to the demo from starts it never saw. ``mixup``
+    trains on the demos and as many mixtures of them (:func:`mix_demos`).
     """
     model = nnx.merge(graphdef, trainable, fixed)
+    if mixup:
+        key, km = jax.random.split(key)
+        inputs, targets = mix_demos(km, inputs, targets)
     if start_noise:
         key, k0 = jax.random.split(key)
         inputs = inputs.at[:, 0].add(start_noise * jax.random.normal(k0, inputs[:, 0].shape, inputs.dtype))
@@ -185,7 +213,8 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
     def train_step(state: TrainState, fixed, inputs, targets):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
-                                                  sub, cfg.feedback, noise, cfg.noise_from_window, cfg.start_noise)
+                                                  sub, cfg.feedback, noise, cfg.noise_from_window, cfg.start_noise,
+                                                  cfg.mixup)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         grad_norm = optax.global_norm(grads)

@@ -120,15 +120,19 @@ def format_protocol_table(table: dict[tuple[str, str], dict[str, Any]], shapes=(
     return "\n".join(lines)
 
 
-def format_warm_start_table(runs: dict[str, dict[str, Any]], shapes=("Sshape", "CShape", "LShape")) -> str:
+def format_warm_start_table(runs: dict[str, dict[str, Any]], shapes=("Sshape", "CShape", "LShape"),
+                            training_demos: bool = False) -> str:
     """Markdown: for every variant with a warm start, the held-out Fréchet of the warm start and of
-    the final (BPTT-trained) model, mean over the runs of each shape, and the relative change."""
+    the final (BPTT-trained) model, mean over the runs of each shape, and the relative change;
+    ``training_demos``: the same on the demos the held-out runs trained on."""
+    before, after = (("warm_start_frechet", "training_demos_frechet_mean") if training_demos
+                     else ("warm_start_heldout_frechet", "frechet_mean"))
     acc = collections.defaultdict(lambda: ([], []))
     for name, r in runs.items():
         variant, shape, tag = name.split("/")
-        if tag.startswith("fold") and r.get("warm_start_heldout_frechet") is not None:
-            acc[(variant, shape)][0].append(r["warm_start_heldout_frechet"])
-            acc[(variant, shape)][1].append(r["frechet_mean"])
+        if tag.startswith("fold") and r.get("warm_start_heldout_frechet") is not None and r.get(after) is not None:
+            acc[(variant, shape)][0].append(r[before])
+            acc[(variant, shape)][1].append(r[after])
     variants = sorted({v for v, _ in acc})
     lines = ["| variant | " + " | ".join(f"{s} warm start -> final (change)" for s in shapes) + " |",
              "|---" * (1 + len(shapes)) + "|"]

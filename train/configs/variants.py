@@ -27,6 +27,11 @@ _RESIDUAL = dict(feedback="rollout", lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, st
 # λ of a ridge readout chosen by leave-one-out inside the training demos (never the scored ones).
 CV_RIDGES = dict(warm_ridges=(0.1, 1.0, 10.0, 100.0, 1000.0), ridge_selection="inner_folds")
 
+# BPTT of f_θ and the MLP branch from the inner-fold ridge warm start, on the closed-loop drawing's loss
+# (the linear path frozen), 300 steps at peak 1e-4; "_mix" also trains on mixtures of pairs of demos.
+_BPTT = dict(**CV_RIDGES, feedback="rollout", lr_init=1e-7, lr_peak=1e-4, lr_end=1e-5, steps=300, warmup_steps=10,
+             decay_steps=290, module_lr=(("readout.linear", 0.0),))
+
 VARIANTS = {
     "esl": lambda shape, seed: get_config("esl", shape, seed),
     "esn": lambda shape, seed: get_config("esn", shape, seed),
@@ -41,6 +46,8 @@ VARIANTS = {
     "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
     "ff_stop": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), n_windows=42),
     "ff_ens_stop": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), n_windows=42),
+    "esl_bptt": _esl(**_BPTT),
+    "esl_bptt_mix": _esl(**_BPTT, mixup=True),
     "esl_ws_l1": _esl(ridge=1.0, steps=0),
     "esl_ws_l100": _esl(ridge=100.0, steps=0),
     "esl_ws_l1e4": _esl(ridge=1e4, steps=0),

@@ -1,0 +1,67 @@
+"""The held-out table over many shapes: one row per shape, every model's fold mean and worst fold,
+and the issue-18 bar counted over the shapes.
+
+Reads the table of :func:`esl_mjx.report.protocols.protocol_table`. For each shape and variant:
+the held-out Fréchet (mean over seeds of each seed's mean over its folds) and the worst single
+fold. The bar, for a model ``esl`` against ``ff`` and ``ff_ens``:
+
+* wins: shapes where ``esl``'s held-out mean ≤ min(``ff``'s, ``ff_ens``'s);
+* worst-fold ratio: ``esl``'s worst fold / ``ff``'s worst fold, and the shapes where it is ≤ 2.
+
+>>> t = {("e", "A"): {"heldout": {"mean": 1.0}, "heldout_worst": (2.0, 0, 0), "folds_per_seed": 7},
+...      ("f", "A"): {"heldout": {"mean": 3.0}, "heldout_worst": (1.5, 1, 0), "folds_per_seed": 7},
+...      ("g", "A"): {"heldout": {"mean": 2.0}, "heldout_worst": (4.0, 2, 0), "folds_per_seed": 7}}
+>>> s = shape_bar(t, "e", "f", "g")
+>>> s["wins"], s["worst_ratio"]["A"]
+(['A'], 1.3333333333333333)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["shape_bar", "format_shapes_table"]
+
+
+def shape_bar(table: dict[tuple[str, str], dict[str, Any]], esl: str, ff: str, ff_ens: str) -> dict[str, Any]:
+    """Over the shapes where all three models have held-out runs: ``shapes``, ``wins`` (``esl`` ≤
+    min(``ff``, ``ff_ens``)), ``worst_ratio`` ({shape: esl worst / ff worst}), ``ratio_ok`` (≤ 2)."""
+    shapes = sorted(s for (v, s) in table if v == esl and all("heldout" in table.get((m, s), {}) for m in (esl, ff, ff_ens)))
+    mean = {(v, s): table[(v, s)]["heldout"]["mean"] for v in (esl, ff, ff_ens) for s in shapes}
+    wins = [s for s in shapes if mean[(esl, s)] <= min(mean[(ff, s)], mean[(ff_ens, s)])]
+    ratio = {s: table[(esl, s)]["heldout_worst"][0] / table[(ff, s)]["heldout_worst"][0] for s in shapes}
+    return {"shapes": shapes, "wins": wins, "worst_ratio": ratio, "ratio_ok": [s for s in shapes if ratio[s] <= 2.0]}
+
+
+def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str], esl: str = "esl_cv",
+                        ff: str = "ff", ff_ens: str = "ff_ens") -> str:
+    """Markdown: a row per shape (``variant`` cells: held-out mean / worst fold, ``*`` where
+    fewer than 7 folds ran), then the medians and the bar of :func:`shape_bar`."""
+    shapes = sorted({s for (v, s) in table if v in variants and "heldout" in table[(v, s)]}, key=str.lower)
+    lines = ["| shape | " + " | ".join(f"{v} held-out / worst fold" for v in variants) + " |",
+             "|---" * (1 + len(variants)) + "|"]
+    for s in shapes:
+        cells = []
+        for v in variants:
+            row = table.get((v, s), {})
+            if "heldout" not in row:
+                cells.append("-")
+                continue
+            part = "*" if row["folds_per_seed"] < 7 else ""
+            cells.append(f"{row['heldout']['mean']:.2f} / {row['heldout_worst'][0]:.2f}{part}")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    med = []
+    for v in variants:
+        vals = [table[(v, s)]["heldout"]["mean"] for s in shapes if "heldout" in table.get((v, s), {})]
+        med.append(f"{np.median(vals):.2f} / mean {np.mean(vals):.2f} ({len(vals)} shapes)" if vals else "-")
+    lines.append("| **median** | " + " | ".join(med) + " |")
+    bar = shape_bar(table, esl, ff, ff_ens)
+    n = len(bar["shapes"])
+    worst = max(bar["worst_ratio"].items(), key=lambda kv: kv[1]) if n else ("-", float("nan"))
+    lines += ["", f"{esl} ≤ min({ff}, {ff_ens}) held out on {len(bar['wins'])} of {n} shapes; "
+              f"not on: {', '.join(s for s in bar['shapes'] if s not in bar['wins']) or 'none'}.",
+              f"{esl}'s worst fold ≤ 2× {ff}'s on {len(bar['ratio_ok'])} of {n} shapes; "
+              f"largest ratio {worst[1]:.2f} ({worst[0]})."]
+    return "\n".join(lines)

@@ -1,0 +1,58 @@
+"""The held-out references of a shape's demos (no model): best two-demo mixture, nearest demo, mean demo.
+
+    python -m eval.heldout_floor --shapes S,C,L --out docs/data/heldout_floor.json
+    python -m eval.heldout_floor --read docs/data/heldout_floor.json [--against SUMMARY.json... --variant esl_cv]
+
+Computes (or reads back) :mod:`esl_mjx.report.heldout_floor` per shape and prints a Markdown table;
+``--against`` adds a model's held-out Fréchet (``train.sweep`` summaries), its ratio to the oracle and
+what a 20% improvement on it would score.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from esl_mjx.data import lasa
+from esl_mjx.run.atomic_write import write_json
+from esl_mjx.run.cli import run_cli
+from esl_mjx.run.run_files import read_json
+
+__all__ = ["main"]
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m eval.heldout_floor", description=__doc__.splitlines()[0])
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--shapes", help="comma-separated LASA shapes ('all': the 30) to compute")
+    src.add_argument("--read", help="a JSON written by --out: print it")
+    p.add_argument("--out", default=None, help="with --shapes: write the references here (JSON)")
+    p.add_argument("--against", nargs="*", default=(), help="train.sweep summaries: compare a model's held-out score")
+    p.add_argument("--variant", default="esl_cv", help="with --against: the model")
+    a = p.parse_args(argv)
+    if a.read:
+        refs = read_json(a.read)
+    else:
+        names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
+        shapes = [lasa.resolve_name(s.strip()) for s in names if s.strip()]  # every name checked before compute
+        from esl_mjx.report.heldout_floor import shape_references
+
+        refs = {s: shape_references(lasa.load(s).pos) for s in shapes}
+        if a.out:
+            write_json(a.out, refs)
+    model = {}
+    if a.against:
+        from esl_mjx.report.protocols import load_summaries, protocol_table
+
+        model = {s: row["heldout"]["mean"] for (v, s), row in protocol_table(load_summaries(a.against)).items()
+                 if v == a.variant and "heldout" in row}
+    extra = f" {a.variant} held out | ÷ oracle | 0.8 × {a.variant} |" if model else ""
+    print("| shape | best two-demo mixture (oracle) | nearest other demo | mean of the other demos |" + extra)
+    print("|---|---|---|---|" + "---|" * (3 if model else 0))
+    for s, r in refs.items():
+        o = r["pair_mix_oracle"]["mean"]
+        cells = f" {model[s]:.2f} | {model[s] / o:.2f} | {0.8 * model[s]:.2f} |" if s in model else (" - | - | - |" if model else "")
+        print(f"| {s} | {o:.2f} | {r['nearest_other']['mean']:.2f} | {r['mean_of_others']['mean']:.2f} |" + cells)
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_cli(main))

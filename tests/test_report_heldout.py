@@ -1,0 +1,78 @@
+"""The 30-shape held-out table and its bar (esl_mjx.report.shapes_table), the demo-only held-out
+references (esl_mjx.report.heldout_floor), and their command lines."""
+
+import json
+import itertools
+
+import numpy as np
+import pytest
+
+from esl_mjx.data import lasa
+from esl_mjx.data.metrics import frechet
+from esl_mjx.report.heldout_floor import fold_references
+from esl_mjx.report.protocols import protocol_table
+from esl_mjx.report.shapes_table import format_shapes_table, shape_bar
+
+
+def _summary(values):
+    """{variant/shape/fold<k>_seed0: {"frechet_mean": v}} from {(variant, shape): [7 fold values]}."""
+    return {f"{v}/{s}/fold{k}_seed0": {"frechet_mean": float(x)} for (v, s), xs in values.items() for k, x in enumerate(xs)}
+
+
+def test_shape_bar_against_a_hand_count():
+    rng = np.random.default_rng(0)
+    vals = {(v, s): rng.uniform(1, 9, 7) for v in ("esl_cv", "ff", "ff_ens") for s in ("A", "B", "C", "D")}
+    bar = shape_bar(protocol_table(_summary(vals)), "esl_cv", "ff", "ff_ens")
+    wins = [s for s in "ABCD" if vals[("esl_cv", s)].mean() <= min(vals[("ff", s)].mean(), vals[("ff_ens", s)].mean())]
+    assert bar["wins"] == wins
+    for s in "ABCD":
+        assert bar["worst_ratio"][s] == pytest.approx(vals[("esl_cv", s)].max() / vals[("ff", s)].max())
+    assert bar["ratio_ok"] == [s for s in "ABCD" if bar["worst_ratio"][s] <= 2]
+    text = format_shapes_table(protocol_table(_summary(vals)), ["esl_cv", "ff", "ff_ens"])
+    assert f"held out on {len(wins)} of 4 shapes" in text
+    assert f"| A | {vals[('esl_cv', 'A')].mean():.2f} / {vals[('esl_cv', 'A')].max():.2f} |" in text
+
+
+def test_shape_missing_a_model_is_left_out_of_the_bar():
+    vals = {("esl_cv", "A"): [1.0] * 7, ("ff", "A"): [2.0] * 7, ("ff_ens", "A"): [3.0] * 7, ("esl_cv", "B"): [1.0] * 7}
+    assert shape_bar(protocol_table(_summary(vals)), "esl_cv", "ff", "ff_ens")["shapes"] == ["A"]
+
+
+def test_heldout_references_of_a_real_shape_against_a_python_loop():
+    pos = lasa.load("LShape").pos[:4, ::20]  # 4 demos, 50 points: the loop stays cheap
+    ref = fold_references(pos, 3)
+    mixes = [float(frechet(w * pos[i] + (1 - w) * pos[j], pos[3]))
+             for i, j in itertools.combinations(range(3), 2) for w in np.linspace(0, 1, 11)]
+    assert ref["pair_mix_oracle"] == pytest.approx(min(mixes), rel=1e-5)
+    assert ref["nearest_other"] == pytest.approx(min(float(frechet(pos[j], pos[3])) for j in range(3)), rel=1e-5)
+    assert ref["mean_of_others"] == pytest.approx(float(frechet(pos[:3].mean(0), pos[3])), rel=1e-5)
+    assert ref["pair_mix_oracle"] <= ref["nearest_other"]  # w in {0, 1} is a single demo
+
+
+def test_heldout_floor_cli_writes_reads_and_refuses(tmp_path, capsys):
+    from eval.heldout_floor import main
+    from esl_mjx.run.cli import run_cli
+
+    out = tmp_path / "floor.json"
+    assert run_cli(main, ["--shapes", "Omega", "--out", str(out)]) == 2
+    assert not out.exists() and "Omega" in capsys.readouterr().err
+    refs = {"LShape": {k: {"per_fold": [1.0], "mean": m} for k, m in
+                       (("pair_mix_oracle", 2.0), ("nearest_other", 3.0), ("mean_of_others", 4.0))}}
+    out.write_text(json.dumps(refs))
+    summ = tmp_path / "s.json"
+    summ.write_text(json.dumps(_summary({("esl_cv", "LShape"): [3.0] * 7})))
+    main(["--read", str(out), "--against", str(summ)])
+    assert "| LShape | 2.00 | 3.00 | 4.00 | 3.00 | 1.50 | 2.40 |" in capsys.readouterr().out
+
+
+def test_sweep_of_every_shape_is_shape_major_and_light(monkeypatch, tmp_path):
+    import train.sweep as sweep
+
+    seen = {}
+    monkeypatch.setattr(sweep, "run_sweep", lambda runs, wd, jobs=1: seen.update(runs) or {})
+    sweep.main(["--variants", "esl_cv,ff", "--shapes", "all", "--folds", "0,1", "--workdir", str(tmp_path), "--light-eval"])
+    names = list(seen)
+    assert len(names) == 30 * 2 * 2 and {n.split("/")[1] for n in names} == set(lasa.SHAPES)
+    assert names[:4] == [f"{v}/{lasa.SHAPES[0]}/fold{k}_seed0" for k in (0, 1) for v in ("esl_cv", "ff")]
+    cfg = seen[names[0]]
+    assert (cfg.noise_scales, cfg.noise_repeats, cfg.latency_repeats, cfg.protocol, cfg.fold) == ((0.0,), 1, 1, "heldout", 0)
