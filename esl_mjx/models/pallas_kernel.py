@@ -101,17 +101,7 @@ def _spmv(x, idx, val, drive, leak, save_z):
         s = pl.program_id(1)
         rows = pl.program_id(0) * br + jnp.arange(br, dtype=jnp.int32)
         acc = _row_sum(idx_ref, val_ref, lambda ind: plt.load(x_ref.at[s * n + ind]), rows, n, k, bk)
-        out = s * npad + rows
-        if not fused:
-            plt.store(refs[3].at[out], acc)
-            return
-        d_ref, a_ref, y_ref = refs[3:6]
-        here = s * n + jnp.where(rows < n, rows, 0)
-        a = a_ref[0]
-        z = jnp.tanh(plt.load(d_ref.at[here]) + acc)
-        plt.store(y_ref.at[out], (1 - a) * plt.load(x_ref.at[here]) + a * z)
-        if save_z:
-            plt.store(refs[6].at[out], z)
+        _epilogue(refs, acc, s * n + jnp.where(rows < n, rows, 0), s * npad + rows, fused, save_z)
 
     n_out = 1 + (fused and save_z)
     shape = jax.ShapeDtypeStruct((b * npad,), jnp.float32)
@@ -120,6 +110,20 @@ def _spmv(x, idx, val, drive, leak, save_z):
         args += [drive.reshape(-1), leak.reshape(1)]
     outs = _call(kernel, (nb, b), [shape] * n_out, args)
     return [o.reshape(b, npad)[:, :n] for o in outs]
+
+
+def _epilogue(refs, acc, here, out, fused: bool, save_z: bool) -> None:
+    """Stores ``W x`` (the product alone) or the leaky step ``(1 - a) x + a tanh(drive + W x)``
+    (and ``tanh(...)`` for the VJP) at flat ``out``; ``here`` indexes this block's x and drive."""
+    if not fused:
+        plt.store(refs[3].at[out], acc)
+        return
+    x_ref, (d_ref, a_ref, y_ref) = refs[0], refs[3:6]
+    a = a_ref[0]
+    z = jnp.tanh(plt.load(d_ref.at[here]) + acc)
+    plt.store(y_ref.at[out], (1 - a) * plt.load(x_ref.at[here]) + a * z)
+    if save_z:
+        plt.store(refs[6].at[out], z)
 
 
 def _spmm(x, idx, val, drive, leak, save_z):
@@ -139,17 +143,8 @@ def _spmm(x, idx, val, drive, leak, save_z):
         cbs = jnp.where(cb < b, cb, 0)  # padded batch columns read state 0, are sliced off after
         acc = _row_sum(idx_ref, val_ref, lambda ind: plt.load(x_ref.at[ind[:, :, None] * b + cbs[None, None, :]]),
                        rows, n, k, bk)
-        out = rows[:, None] * bpad + cb[None, :]
-        if not fused:
-            plt.store(refs[3].at[out], acc)
-            return
-        d_ref, a_ref, y_ref = refs[3:6]
-        here = jnp.where(rows < n, rows, 0)[:, None] * b + cbs[None, :]
-        a = a_ref[0]
-        z = jnp.tanh(plt.load(d_ref.at[here]) + acc)
-        plt.store(y_ref.at[out], (1 - a) * plt.load(x_ref.at[here]) + a * z)
-        if save_z:
-            plt.store(refs[6].at[out], z)
+        _epilogue(refs, acc, jnp.where(rows < n, rows, 0)[:, None] * b + cbs[None, :],
+                  rows[:, None] * bpad + cb[None, :], fused, save_z)
 
     n_out = 1 + (fused and save_z)
     shape = jax.ShapeDtypeStruct((rpad * bpad,), jnp.float32)
