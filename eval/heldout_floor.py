@@ -52,6 +52,10 @@ def main(argv=None) -> None:
         o = r["pair_mix_oracle"]["mean"]
         cells = f" {model[s]:.2f} | {model[s] / o:.2f} | {0.8 * model[s]:.2f} |" if s in model else (" - | - | - |" if model else "")
         print(f"| {s} | {o:.2f} | {r['nearest_other']['mean']:.2f} | {r['mean_of_others']['mean']:.2f} |" + cells)
+    both = [s for s in refs if s in model]
+    if both:
+        below = [s for s in both if 0.8 * model[s] < refs[s]["pair_mix_oracle"]["mean"]]
+        print(f"\n0.8 × {a.variant} below the oracle on {len(below)} of {len(both)} shapes: {', '.join(below) or 'none'}.")
 
 
 if __name__ == "__main__":
