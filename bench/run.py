@@ -7,7 +7,10 @@ time limit, writes each one's full output to ``--out DIR/<name>.txt`` and prints
 table followed by every benchmark's own table. A benchmark whose requirement is missing here
 (a GPU, ReservoirPy) is listed as skipped, with the reason.
 
-Record the figures in ``docs/benchmarks.md`` with the machine named.
+Record the figures in ``docs/benchmarks.md`` with the machine named. ``--json FILE`` also writes
+every benchmark's status and its Markdown tables as data (``{"machine", "date", "benchmarks":
+[{"name", "status", "seconds", "command", "tables": [{"header", "rows"}]}]}``), and ``--read FILE``
+prints those tables again: the data behind the tables of ``docs/benchmarks.md``.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import sys
 import time
 from typing import NamedTuple
 
-__all__ = ["Benchmark", "BENCHMARKS", "main"]
+__all__ = ["Benchmark", "BENCHMARKS", "markdown_tables", "main"]
 
 
 class Benchmark(NamedTuple):
@@ -69,6 +72,35 @@ def _table_of(output: str, lines: int) -> str:
     return "\n".join(kept[-lines:])
 
 
+def markdown_tables(text: str) -> list[dict]:
+    r"""The Markdown tables in ``text``: runs of ``|``-lines with a ``|---`` separator second.
+
+    >>> markdown_tables("x\n| a | b |\n|---|---|\n| 1 | 2 |\ny")
+    [{'header': ['a', 'b'], 'rows': [['1', '2']]}]
+    """
+    tables, block = [], []
+    for line in text.splitlines() + [""]:
+        if line.startswith("|"):
+            block.append([c.strip() for c in line.strip().strip("|").split("|")])
+            continue
+        if len(block) >= 2 and set("".join(block[1])) <= set("-: "):
+            tables.append({"header": block[0], "rows": block[2:]})
+        block = []
+    return tables
+
+
+def _print_tables(record: dict) -> None:
+    print(f"# bench.run on {record['machine']} ({record['date']})")
+    for b in record["benchmarks"]:
+        print(f"\n== {b['name']} ({b['status']}, {b['seconds']} s): {b['command']}")
+        for t in b["tables"]:
+            print("| " + " | ".join(t["header"]) + " |")
+            print("|---" * len(t["header"]) + "|")
+            for r in t["rows"]:
+                print("| " + " | ".join(r) + " |")
+            print()
+
+
 def main(argv: list[str] | None = None) -> int:
     from esl_mjx.run.cli import run_cli
 
@@ -84,7 +116,14 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="runs/bench", help="folder for each benchmark's full output")
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per benchmark")
     p.add_argument("--tail", type=int, default=14, help="lines of each benchmark's table to print")
+    p.add_argument("--json", default=None, help="also write every benchmark's tables here (JSON)")
+    p.add_argument("--read", default=None, help="print the tables of a --json file (runs nothing)")
     args = p.parse_args(argv)
+    if args.read:
+        from esl_mjx.run.run_files import read_json
+
+        _print_tables(read_json(args.read))
+        return 0
     only = {n for n in args.only.split(",") if n}
     unknown = sorted(only - {b.name for b in BENCHMARKS})
     if unknown or not args.timeout > 0:
@@ -96,7 +135,7 @@ def _main(argv: list[str] | None = None) -> int:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     gpu = _has_gpu()
-    rows, tables = [], []
+    rows, tables, record = [], [], []
     for b in BENCHMARKS:
         if only and b.name not in only:
             continue
@@ -115,6 +154,8 @@ def _main(argv: list[str] | None = None) -> int:
         seconds = time.perf_counter() - t0
         (out / f"{b.name}.txt").write_text(text)
         rows.append((b.name, status, f"{seconds:.0f}", " ".join(cmd[2:])))
+        record.append({"name": b.name, "status": status, "seconds": round(seconds), "command": " ".join(cmd[2:]),
+                       "tables": markdown_tables(text)})
         tables.append(f"== {b.name} ({status})\n{_table_of(text, args.tail)}")
         print(f"[bench.run] {b.name}: {status} in {seconds:.0f} s", file=sys.stderr, flush=True)
     print(f"{'benchmark':<18}{'status':<10}{'seconds':>8}  command / reason")
@@ -122,6 +163,12 @@ def _main(argv: list[str] | None = None) -> int:
         print(f"{name:<18}{status:<10}{sec:>8}  {what}")
     print()
     print("\n\n".join(tables))
+    if args.json:
+        from esl_mjx.learn.evaluation import device_name
+        from esl_mjx.run.atomic_write import write_json
+
+        write_json(args.json, {"machine": device_name(), "date": time.strftime("%Y-%m-%d"),
+                               "gpu": gpu, "benchmarks": record})
     return 0 if all(r[1] in ("ok", "skipped") for r in rows) else 1
 
 
