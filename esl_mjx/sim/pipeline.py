@@ -54,13 +54,14 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
     """Trains (or resumes) ``config`` in ``workdir``, scores it on the arm, writes ``metrics.json``.
 
     ``programs`` (built once by the caller) shares compiled programs between runs; without it one
-    is built on ``writer``, by default :func:`esl_mjx.sim.writer.build_writer` of ``config.model_xml``.
+    is built on ``writer``, by default :func:`esl_mjx.sim.writer.build_writer` of ``config.model_xml`` and
+    ``config.writer_overrides``.
     """
     from esl_mjx.sim.writer import build_writer
 
     maybe_initialize_distributed()
     if programs is None:
-        programs = SimPrograms(writer if writer is not None else build_writer(config.model_xml))
+        programs = SimPrograms(writer if writer is not None else build_writer(config.model_xml, **config.writer_overrides))
     if config.mode == "end_to_end":
         check_batch(config.batch, make_mesh())  # before any compute
     config = resolve_run(config)

@@ -7,7 +7,7 @@ Layout (the files of every pipeline, plus the sim's own)::
     checkpoints/<step>   end_to_end: orbax {"state": TrainState, "norm": Normaliser}
     best_checkpoint/     end_to_end: the selected parameters (load_policy prefers them)
     train_history.json   end_to_end: per-step loss, diverged arms and clip flags, the selection
-    tb/                  end_to_end: TensorBoard scalars
+    tb/                  end_to_end: TensorBoard scalars (kinematic: in lasa/tb, as every LASA run)
     lasa/                kinematic: the LASA run directory of its training (train.lasa's layout)
 
 :func:`esl_mjx.learn.checkpoint.load_policy` reads the policy of either mode from it. Rerunning a
