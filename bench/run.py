@@ -9,8 +9,9 @@ table followed by every benchmark's own table. A benchmark whose requirement is 
 
 Record the figures in ``docs/benchmarks.md`` with the machine named. ``--json FILE`` also writes
 every benchmark's status and its Markdown tables as data (``{"machine", "date", "benchmarks":
-[{"name", "status", "seconds", "command", "tables": [{"header", "rows"}]}]}``), and ``--read FILE``
-prints those tables again: the data behind the tables of ``docs/benchmarks.md``.
+[{"name", "status", "seconds", "command", "tables": [{"header", "rows"}], "tail"}]}``; ``tail``: the
+last ``--tail`` lines, for benchmarks that print plain-text tables), and ``--read FILE`` prints
+them again: the data behind the tables of ``docs/benchmarks.md``.
 """
 
 from __future__ import annotations
@@ -93,6 +94,8 @@ def _print_tables(record: dict) -> None:
     print(f"# bench.run on {record['machine']} ({record['date']})")
     for b in record["benchmarks"]:
         print(f"\n== {b['name']} ({b['status']}, {b['seconds']} s): {b['command']}")
+        if not b["tables"]:
+            print(b.get("tail", ""))
         for t in b["tables"]:
             print("| " + " | ".join(t["header"]) + " |")
             print("|---" * len(t["header"]) + "|")
@@ -155,7 +158,7 @@ def _main(argv: list[str] | None = None) -> int:
         (out / f"{b.name}.txt").write_text(text)
         rows.append((b.name, status, f"{seconds:.0f}", " ".join(cmd[2:])))
         record.append({"name": b.name, "status": status, "seconds": round(seconds), "command": " ".join(cmd[2:]),
-                       "tables": markdown_tables(text)})
+                       "tables": markdown_tables(text), "tail": _table_of(text, args.tail)})
         tables.append(f"== {b.name} ({status})\n{_table_of(text, args.tail)}")
         print(f"[bench.run] {b.name}: {status} in {seconds:.0f} s", file=sys.stderr, flush=True)
     print(f"{'benchmark':<18}{'status':<10}{'seconds':>8}  command / reason")
