@@ -2,6 +2,7 @@
 
     python -m eval.protocols docs/data/protocols/*.json [--shapes S,C,L]
     python -m eval.protocols --per-shape --shapes all --variants esl_cv,esn_cv,ff,ff_ens SUMMARY.json...
+    python -m eval.protocols --per-shape --protocol train --shapes all --variants esl,esn,ff,ff_ens SUMMARY.json...
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
 """
@@ -26,13 +27,15 @@ def main(argv=None) -> None:
     p.add_argument("--per-shape", action="store_true", help="instead: one row per shape (held out), the bar counted")
     p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
+    p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
     a = p.parse_args(argv)
     names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
     shapes = tuple(lasa.resolve_name(s.strip()) for s in names if s.strip())
     runs = load_summaries(a.summaries)
     if a.per_shape:
         table = {k: v for k, v in protocol_table(runs, a.metric).items() if k[1] in shapes}
-        print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl))
+        print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl,
+                                  protocol=a.protocol))
         return
     print(format_warm_start_table(runs, shapes, a.training_demos) if a.warm_start else format_protocol_table(protocol_table(runs, a.metric), shapes))
 

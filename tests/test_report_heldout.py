@@ -76,3 +76,11 @@ def test_sweep_of_every_shape_is_shape_major_and_light(monkeypatch, tmp_path):
     assert names[:4] == [f"{v}/{lasa.SHAPES[0]}/fold{k}_seed0" for k in (0, 1) for v in ("esl_cv", "ff")]
     cfg = seen[names[0]]
     assert (cfg.noise_scales, cfg.noise_repeats, cfg.latency_repeats, cfg.protocol, cfg.fold) == ((0.0,), 1, 1, "heldout", 0)
+
+
+def test_train_protocol_rows_per_shape():
+    runs = {f"{v}/{s}/train_seed{k}": {"frechet_mean": x + k} for v, s, x in (("esl", "A", 1.0), ("ff", "A", 3.0),
+                                                                           ("esl", "B", 2.0)) for k in (0, 1)}
+    text = format_shapes_table(protocol_table(runs), ["esl", "ff"], protocol="train")
+    assert "| A | 1.50 | 3.50 |" in text and "| B | 2.50 | - |" in text
+    assert "| **median** | 2.00 | 3.50 |" in text and "(2 shapes; seeds per cell: 2)" in text

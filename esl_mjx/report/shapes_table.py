@@ -36,9 +36,12 @@ def shape_bar(table: dict[tuple[str, str], dict[str, Any]], esl: str, ff: str, f
 
 
 def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str], esl: str = "esl_cv",
-                        ff: str = "ff", ff_ens: str = "ff_ens") -> str:
+                        ff: str = "ff", ff_ens: str = "ff_ens", protocol: str = "heldout") -> str:
     """Markdown: a row per shape (``variant`` cells: held-out mean / worst fold, ``*`` where
-    fewer than 7 folds ran), then the medians and the bar of :func:`shape_bar`."""
+    fewer than 7 folds ran), then the medians and the bar of :func:`shape_bar`; ``protocol="train"``:
+    the paper's protocol instead (cells: mean over seeds), without the bar."""
+    if protocol == "train":
+        return _train_table(table, variants)
     shapes = sorted({s for (v, s) in table if v in variants and "heldout" in table[(v, s)]}, key=str.lower)
     lines = ["| shape | " + " | ".join(f"{v} held-out / worst fold" for v in variants) + " |",
              "|---" * (1 + len(variants)) + "|"]
@@ -65,3 +68,16 @@ def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: 
               f"{esl}'s worst fold ≤ 2× {ff}'s on {len(bar['ratio_ok'])} of {n} shapes; "
               f"largest ratio {worst[1]:.2f} ({worst[0]})."]
     return "\n".join(lines)
+
+
+def _train_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str]) -> str:
+    shapes = sorted({s for (v, s) in table if v in variants and "train" in table[(v, s)]}, key=str.lower)
+    lines = ["| shape | " + " | ".join(f"{v} train protocol" for v in variants) + " |", "|---" * (1 + len(variants)) + "|"]
+    for s in shapes:
+        cells = [f"{table[(v, s)]['train']['mean']:.2f}" if "train" in table.get((v, s), {}) else "-" for v in variants]
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    seeds = {table[k]["train"]["n"] for k in table if k[0] in variants and "train" in table[k]}
+    med = [f"{np.median([table[(v, s)]['train']['mean'] for s in shapes if 'train' in table.get((v, s), {})]):.2f}"
+           for v in variants]
+    lines.append("| **median** | " + " | ".join(med) + " |")
+    return "\n".join(lines) + f"\n\n({len(shapes)} shapes; seeds per cell: {', '.join(map(str, sorted(seeds)))})"
