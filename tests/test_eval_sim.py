@@ -158,6 +158,7 @@ def _to_old_layout(src, dst):
     old = dict(model=run["model"], shape=run["shape"], seed=run["seed"], lasa_steps=None, n_nodes=None, **sim_cfg)
     (dst / "metrics.json").rename(dst / "sim_metrics.json")
     if (dst / "lasa").is_dir():  # kinematic: the LASA run was the run directory itself
+        shutil.rmtree(dst / "tb", ignore_errors=True)  # then it had the LASA run's TensorBoard only
         for f in (dst / "lasa").iterdir():
             f.rename(dst / f.name)
         (dst / "lasa").rmdir()
