@@ -304,20 +304,32 @@ def _host_matvec(x, idx, val):
                              vmap_method="expand_dims")
 
 
-def _matvec(x, idx, val):
+# Below this many states "auto" keeps the gather on a GPU: the Pallas kernel is slower there (H200,
+# 21 products: 0.58 vs 0.40 ms at batch 1, 2.7x faster at 64; docs/benchmarks.md, issue 20).
+PALLAS_MIN_BATCH = 64
+
+
+def _kernel_for(x: jax.Array) -> str:
+    """The kernel for states ``x`` (..., N): :func:`matvec_backend`, except that ``"auto"`` keeps the
+    gather where it is the faster one for this many states."""
     backend = matvec_backend()
-    if x.dtype != jnp.float32 or val.dtype != jnp.float32:  # the kernels are float32 (x64 mode: the gather)
-        return _gather_matvec(x, idx, val)
-    if backend == "native":
-        return ell_kernel.ell_matvec_native(x, idx, val)
-    if backend == "pallas" and not _gather_is_faster(x):
-        return pallas_kernel.matvec(x, idx, val)
-    if backend == "pallas":
-        return _gather_matvec(x, idx, val)
-    if backend == "host" and _backend == "auto" and math.prod(x.shape[:-1]) == 1:
+    if _backend == "auto":
+        states = math.prod(x.shape[:-1])
         # one state (a batch-1 drawing): the callback's fixed cost per call outweighs SciPy's speed
         # (CPU, unloaded: ESL drawing 18.5 ms host vs 12.4 ms gather, docs/results.md "Speed")
-        backend = "gather"
+        if (backend == "host" and states == 1) or (backend == "pallas" and states < PALLAS_MIN_BATCH):
+            return "gather"
+    return backend
+
+
+def _matvec(x, idx, val):
+    if x.dtype != jnp.float32 or val.dtype != jnp.float32:  # the kernels are float32 (x64 mode: the gather)
+        return _gather_matvec(x, idx, val)
+    backend = _kernel_for(x)
+    if backend == "native":
+        return ell_kernel.ell_matvec_native(x, idx, val)
+    if backend == "pallas":
+        return pallas_kernel.matvec(x, idx, val)
     if backend == "host":
         return _host_matvec(x, idx, val)
     return _gather_matvec(x, idx, val)
@@ -352,20 +364,12 @@ def input_drive(res: Reservoir, u: jax.Array) -> jax.Array:
     return jnp.matmul(u, res.w_in.T, precision=jax.lax.Precision.HIGHEST)
 
 
-# Below this many states "auto" keeps the gather on a GPU: the Pallas kernel is slower there (H200,
-# 21 products: 0.58 vs 0.40 ms at batch 1, 2.7x faster at 64; docs/benchmarks.md, issue 20).
-PALLAS_MIN_BATCH = 64
-
-
-def _gather_is_faster(x: jax.Array) -> bool:
-    return _backend == "auto" and math.prod(x.shape[:-1]) < PALLAS_MIN_BATCH
-
 
 def leaky_step(res: Reservoir, x: jax.Array, drive: jax.Array) -> jax.Array:
     """``(1 - a) x + a tanh(drive + W x)``; x, drive (..., N) (paper, Eqn. 4).
 
     With the ``"pallas"`` backend the whole step is one kernel (its own VJP; equal up to rounding)."""
-    if (matvec_backend() == "pallas" and not _gather_is_faster(x) and x.shape == jnp.shape(drive) and jnp.ndim(res.leak) == 0
+    if (_kernel_for(x) == "pallas" and x.shape == jnp.shape(drive) and jnp.ndim(res.leak) == 0
             and x.dtype == jnp.result_type(drive) == res.w.values.dtype == jnp.float32):
         return pallas_kernel.leaky_step(x, drive, res.leak, *res.w)
     return (1 - res.leak) * x + res.leak * jnp.tanh(drive + ell_matvec(x, res.w))
