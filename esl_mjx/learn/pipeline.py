@@ -32,7 +32,7 @@ from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.ridge_selection import select_ridge
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.config import RunConfig
-from esl_mjx.learn.training import init_train_state, make_schedule, make_train_step
+from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.data.windows import fit_normaliser, normalise
 
@@ -143,7 +143,6 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             write_json(wd / ("warm_start.json" if cfg.warm_start else "ridge.json"), record)
     if cfg.model != "esn":
         step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
-        lr = jax.jit(make_schedule(cfg))  # the rate of update i: one async dispatch per step, read at checkpoints
         start = int(state.step)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
         clipped = read_json(counts)["clipped"][:start] if start and counts.is_file() else []
@@ -152,7 +151,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
         for i in bar:
             state, m = step_fn(state, params["fixed"], win.inputs, win.targets)
             clipped.append(m["clipped"])  # a device scalar: read back only at checkpoints
-            tb.add(i + 1, {**m, "lr": lr(i)})
+            tb.add(i + 1, m)
             if (i + 1) % 50 == 0:
                 bar.set_postfix(loss=f"{float(m['loss']):.2e}")
             if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:  # counts first: a kill between

@@ -135,7 +135,11 @@ def mix_demos(key: jax.Array, inputs: jax.Array, targets: jax.Array) -> tuple[ja
     kj, kw = jax.random.split(key)
     j = (jnp.arange(n) + jax.random.randint(kj, (n,), 1, max(n, 2))) % n
     w = jax.random.uniform(kw, (n,), inputs.dtype)
-    mix = lambda a: w.reshape((n,) + (1,) * (a.ndim - 1)) * a + (1 - w.reshape((n,) + (1,) * (a.ndim - 1))) * a[j]
+
+    def mix(a):
+        wa = w.reshape((n,) + (1,) * (a.ndim - 1))
+        return wa * a + (1 - wa) * a[j]
+
     return jnp.concatenate([inputs, mix(inputs)]), jnp.concatenate([targets, mix(targets)])
 
 
@@ -204,10 +208,11 @@ def teacher_forced_outputs(model: nnx.Module, u: jax.Array) -> jax.Array:
 def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
     """Pure ``(TrainState, fixed, inputs, targets) -> (TrainState, metrics)``; jit or vmap it outside.
 
-    ``metrics``: ``loss`` (before the update), ``grad_norm`` (global norm before clipping) and
-    ``clipped`` (whether ``clip_by_global_norm`` scaled this step's gradient down).
+    ``metrics``: ``loss`` (before the update), ``grad_norm`` (global norm before clipping),
+    ``clipped`` (whether ``clip_by_global_norm`` scaled this step's gradient down) and ``lr`` (the
+    schedule's rate of this update, before any per-module factor).
     """
-    tx = make_optimizer(cfg)
+    tx, schedule = make_optimizer(cfg), make_schedule(cfg)
     noise = cfg.input_noise
 
     def train_step(state: TrainState, fixed, inputs, targets):
@@ -218,7 +223,7 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         grad_norm = optax.global_norm(grads)
-        metrics = {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > cfg.clip_norm}
+        metrics = {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > cfg.clip_norm, "lr": schedule(state.step)}
         return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), metrics
 
     return train_step

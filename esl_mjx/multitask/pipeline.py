@@ -30,7 +30,7 @@ import numpy as np
 from flax import nnx
 
 from esl_mjx.learn.protocol import N_DEMOS, split
-from esl_mjx.learn.training import init_train_state, make_schedule
+from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
@@ -86,12 +86,12 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
         if on_warm_start is not None:
             on_warm_start(graphdef, state.trainable, fixed)
     step_fn = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))
-    lr, t0 = jax.jit(make_schedule(run)), time.time()
+    t0 = time.time()
     for i in range(int(state.step), run.steps):
         state, m = step_fn(state, fixed, data.inputs, data.targets, data.images)
         loss = m["loss"]
         if tb is not None:  # device scalars: read back at checkpoints and log lines only
-            tb.add(i + 1, {**m, "lr": lr(i)}, prefix=tag)
+            tb.add(i + 1, m, prefix=tag)
         if (i + 1) % run.checkpoint_every == 0 or i + 1 == run.steps:
             store.save(i + 1, state)
             if tb is not None:

@@ -30,7 +30,7 @@ from esl_mjx.models.esn import fit_readout, ridge
 from esl_mjx.multitask.model import model_inputs, task_inputs
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
-from esl_mjx.learn.training import make_optimizer
+from esl_mjx.learn.training import make_optimizer, make_schedule
 from esl_mjx.data.windows import Normaliser, fit_normaliser, normalise
 
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "training_demos", "reservoir_scan",
@@ -125,12 +125,13 @@ def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name
 def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: bool = False):
     """Pure ``(state, fixed, inputs, targets, images) -> (state, loss)`` on the single-task train state
     (:func:`esl_mjx.learn.training.init_train_state`); jit it outside. ``with_metrics``: ``(state, metrics)``
-    with ``loss``, ``grad_norm`` (global norm before clipping) and ``clipped``, as the single-task step.
+    with ``loss``, ``grad_norm`` (global norm before clipping), ``clipped`` and ``lr``, as the single-task step.
 
     Each step draws ``cfg.demos_per_step`` of the D training demos of every shape (without
     replacement); all D when ``demos_per_step >= D``.
     """
     tx, run, demos_per_step = make_optimizer(cfg.run), cfg.run, cfg.demos_per_step
+    schedule = make_schedule(run)
 
     def train_step(state, fixed, inputs, targets, images):
         key, k_pick, k_noise = jax.random.split(jax.random.wrap_key_data(state.key), 3)
@@ -143,11 +144,12 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
                                                   targets, images, k_noise, run.input_noise, run.noise_from_window)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
+        lr = schedule(state.step)  # the rate of this update
         state = type(state)(step=state.step + 1, trainable=trainable, opt_state=opt_state, key=jax.random.key_data(key))
         if not with_metrics:
             return state, loss
         grad_norm = optax.global_norm(grads)
-        return state, {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > run.clip_norm}
+        return state, {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > run.clip_norm, "lr": lr}
 
     return train_step
 
