@@ -32,8 +32,7 @@ def main(argv=None) -> None:
     if a.read:
         refs = read_json(a.read)
     else:
-        names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
-        shapes = [lasa.resolve_name(s.strip()) for s in names if s.strip()]  # every name checked before compute
+        shapes = lasa.resolve_shapes(a.shapes.strip())  # every name checked before compute
         from esl_mjx.report.heldout_floor import shape_references
 
         refs = {s: shape_references(lasa.load(s).pos) for s in shapes}

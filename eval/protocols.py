@@ -29,8 +29,7 @@ def main(argv=None) -> None:
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
     a = p.parse_args(argv)
-    names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
-    shapes = tuple(lasa.resolve_name(s.strip()) for s in names if s.strip())
+    shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = load_summaries(a.summaries)
     if a.per_shape:
         table = {k: v for k, v in protocol_table(runs, a.metric).items() if k[1] in shapes}

@@ -3,7 +3,7 @@
     python -m train.sweep --variants esl,ff --shapes S,C,L --protocol heldout --folds 0,3,6 \\
         --seeds 0 --workdir DIR [--jobs N] [--steps N] [--light-eval]
 
-``--shapes all`` is the 30 LASA shapes. ``--light-eval`` scores the clean drawing, start perturbation and
+``--shapes all`` is the 30 LASA shapes (``paper``: the paper's letters). ``--light-eval`` scores the clean drawing, start perturbation and
 convergence only (no feedback-noise sweep, one latency repeat): the same ``frechet_mean``, in about
 half the time, for tables of many shapes.
 
@@ -44,8 +44,7 @@ def main(argv=None) -> None:
     p.add_argument("--workdir", required=True)
     a = p.parse_args(argv)
     folds = _ints(a.folds, "--folds") if a.folds else [None]
-    names = lasa.SHAPES if a.shapes.strip() == "all" else a.shapes.split(",")
-    shapes = [lasa.resolve_name(s.strip()) for s in names if s.strip()]
+    shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = {}
     for shape in shapes:  # shape-major: a sweep cut short still has every variant of its first shapes
         for seed in _ints(a.seeds, "--seeds"):

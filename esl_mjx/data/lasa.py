@@ -21,9 +21,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from esl_mjx.errors import DataPackageMissingError, UnknownShapeError
+from esl_mjx.errors import DataPackageMissingError, InvalidConfigError, UnknownShapeError
 
-__all__ = ["SHAPES", "PAPER_SHAPES", "LasaShape", "load", "load_all", "resolve_name", "dataset_dir"]
+__all__ = ["SHAPES", "PAPER_SHAPES", "SHAPE_SETS", "LasaShape", "load", "load_all", "resolve_name", "resolve_shapes",
+           "dataset_dir"]
 
 # The 30 names exactly as the dataset spells them.
 SHAPES: tuple[str, ...] = (
@@ -79,6 +80,23 @@ def resolve_name(name: str) -> str:
     if not isinstance(name, str) or _normalise(name) not in _ALIASES:
         raise UnknownShapeError(f"unknown LASA shape {name!r}; valid names: {', '.join(SHAPES)}")
     return _ALIASES[_normalise(name)]
+
+
+SHAPE_SETS: dict[str, tuple[str, ...]] = {"paper": PAPER_SHAPES, "all": SHAPES}
+
+
+def resolve_shapes(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """``"paper"``, ``"all"``, ``"S,C,L"`` or a sequence of names -> dataset names, in order."""
+    if isinstance(spec, str):
+        if spec in SHAPE_SETS:
+            return SHAPE_SETS[spec]
+        spec = [s for s in spec.split(",") if s.strip()]
+        if not spec:
+            raise UnknownShapeError(f"empty shape list; valid: {', '.join(SHAPE_SETS)} or names")
+    names = tuple(resolve_name(s.strip()) for s in spec)
+    if len(set(names)) != len(names):
+        raise InvalidConfigError(f"shape list repeats a shape: {names}")
+    return names
 
 
 @functools.cache

@@ -23,27 +23,11 @@ import dataclasses
 from typing import Any
 
 from esl_mjx.data import lasa
-from esl_mjx.errors import InvalidConfigError, UnknownShapeError
+from esl_mjx.data.lasa import SHAPE_SETS, resolve_shapes
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig, config_from_dict
 
 __all__ = ["SHAPE_SETS", "MultiTaskConfig", "resolve_shapes"]
-
-SHAPE_SETS: dict[str, tuple[str, ...]] = {"paper": lasa.PAPER_SHAPES, "all": lasa.SHAPES}
-
-
-def resolve_shapes(spec: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """``"paper"``, ``"all"``, ``"S,C,L"`` or a sequence of names -> dataset names, in order."""
-    if isinstance(spec, str):
-        if spec in SHAPE_SETS:
-            return SHAPE_SETS[spec]
-        spec = [s for s in spec.split(",") if s.strip()]
-        if not spec:
-            raise UnknownShapeError(f"empty shape list; valid: {', '.join(SHAPE_SETS)} or names")
-    names = tuple(lasa.resolve_name(s.strip()) for s in spec)
-    if len(set(names)) != len(names):
-        raise InvalidConfigError(f"shape list repeats a shape: {names}")
-    return names
-
 
 @dataclasses.dataclass(frozen=True)
 class MultiTaskConfig:
