@@ -17,10 +17,11 @@ from typing import Any
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import check_protocol
 
-__all__ = ["MODELS", "FEEDBACK", "RunConfig", "config_from_dict"]
+__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "RunConfig", "config_from_dict"]
 
 MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
 FEEDBACK: tuple[str, ...] = ("teacher", "closed", "rollout")
+OBJECTIVES: tuple[str, ...] = ("demos", "inner_folds")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +60,10 @@ class RunConfig:
     start_noise: float = 0.0  # std (model units) of a random displacement of each training drawing's start
     input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
     mixup: bool = False  # also train on random convex combinations of pairs of training demos
+    # What BPTT descends: "demos", the loss of Alg. 1 on the training demos' windows; "inner_folds",
+    # each training demo drawn closed loop by the ridge readout of the others, only f_θ trained
+    # (variable projection, esl_mjx.learn.inner_folds; needs the ESL's warm start).
+    objective: str = "demos"
     noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
     # Training windows: the paper's are non-overlapping (stride 49, 20 per demo). stride 48 makes a
     # window's last target the next window's input (what the closed loop feeds back); n_windows
@@ -126,6 +131,10 @@ class RunConfig:
             bad("n_windows" if self.n_windows < 0 else "noise_from_window", "must be >= 0")
         if self.readout not in ("mlp", "linear+mlp"):
             bad("readout", "must be 'mlp' or 'linear+mlp'")
+        if self.objective not in OBJECTIVES:
+            bad("objective", f"must be one of {', '.join(OBJECTIVES)}")
+        if self.objective == "inner_folds" and not self.warm_start:
+            bad("objective", "'inner_folds' needs warm_start=True (model='esl', readout='linear+mlp')")
         if self.warm_start and (self.model != "esl" or self.readout != "linear+mlp"):
             bad("warm_start", "needs model='esl' and readout='linear+mlp'")
         if self.ridge_selection not in ("training_demos", "inner_folds"):

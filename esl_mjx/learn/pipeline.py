@@ -142,7 +142,14 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
                     record["heldout_frechet_mean"] = r_s["frechet_mean"]
             write_json(wd / ("warm_start.json" if cfg.warm_start else "ridge.json"), record)
     if cfg.model != "esn":
-        step_fn = jax.jit(make_train_step(graphdef, cfg), donate_argnums=0)
+        step_cfg, project = cfg, (lambda st: st)
+        if cfg.objective == "inner_folds":  # the warm start's λ, and the linear path refitted to each saved drive
+            step_cfg = dataclasses.replace(cfg, ridge=read_json(wd / "warm_start.json")["ridge"])
+
+            def project(st):
+                return st._replace(trainable=fit_esn_readout(step_cfg, graphdef, {**params, "trainable": st.trainable},
+                                                             win.inputs, win.targets))
+        step_fn = jax.jit(make_train_step(graphdef, step_cfg), donate_argnums=0)
         start = int(state.step)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
         clipped = read_json(counts)["clipped"][:start] if start and counts.is_file() else []
@@ -157,6 +164,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:  # counts first: a kill between
                 clipped = [int(c) for c in clipped]                          # the two resumes from the older
                 write_json(counts, {"step": i + 1, "clipped": clipped})    # checkpoint and cuts the list there
+                state = project(state)
                 store.save(i + 1, checkpoint_tree(state, norm))
                 tb.flush()
         if store.latest_step() is None:  # steps == 0: still leave a loadable checkpoint
@@ -174,6 +182,9 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, "protocol": cfg.protocol, "fold": cfg.fold,
                "scored_demos": list(scored_idx), **result,
                "train_seconds": train_s, "steps": int(state.step), "clipped_steps": clipped_steps}
+    if cfg.model != "esn" and cfg.steps:
+        metrics["bptt"] = {"objective": cfg.objective, "steps": int(state.step), "lr_init": cfg.lr_init,
+                           "lr_peak": cfg.lr_peak, "lr_end": cfg.lr_end, "module_lr": [list(m) for m in cfg.module_lr]}
     if cfg.protocol == "heldout":  # the same model on the demos it trained on, beside the held-out one
         on_train, _ = evaluate(policy, params, train_pos, data.dt, noise_scales=(), latency_repeats=1, seed=cfg.seed)
         metrics["heldout_frechet_per_fold"] = [result["frechet_mean"]]

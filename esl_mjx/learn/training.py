@@ -12,6 +12,8 @@ input (gradient stopped through the feedback), which is exactly what it sees whe
 drawing; ``feedback="rollout"`` does the same with the gradient flowing through the fed-back
 point too, so the loss is that of the closed-loop drawing itself (BPTT over all its queries);
 ``input_noise`` adds Gaussian noise to every input, teaching it to correct drift;
+``objective="inner_folds"`` descends a different loss: each training demo drawn by the ridge
+readout of the others, f_θ alone trained (:mod:`esl_mjx.learn.inner_folds`).
 ``mixup`` adds, at every step, one convex combination of two training demos per demo
 (:func:`mix_demos`): drawings from starts between the demos', which is what a held-out demo is.
 """
@@ -30,6 +32,7 @@ from esl_mjx.models.esl import EchoStateLayer
 from esl_mjx.models.feedforward import FeedForward
 from esl_mjx.models.reservoir import input_drive, leaky_step
 from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.inner_folds import inner_fold_loss
 
 __all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "mix_demos", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
@@ -217,9 +220,13 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
 
     def train_step(state: TrainState, fixed, inputs, targets):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
-        loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
-                                                  sub, cfg.feedback, noise, cfg.noise_from_window, cfg.start_noise,
-                                                  cfg.mixup)
+        if cfg.objective == "inner_folds":  # cfg.ridge: the warm start's λ (the pipeline puts it there)
+            loss, grads = jax.value_and_grad(inner_fold_loss)(state.trainable, fixed, graphdef, inputs, targets,
+                                                              sub, cfg.ridge, noise, cfg.noise_from_window)
+        else:
+            loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
+                                                      sub, cfg.feedback, noise, cfg.noise_from_window,
+                                                      cfg.start_noise, cfg.mixup)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         grad_norm = optax.global_norm(grads)

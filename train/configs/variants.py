@@ -11,7 +11,7 @@ import dataclasses
 from esl_mjx.learn.config import RunConfig
 from train.configs import get_config
 
-__all__ = ["VARIANTS", "variant"]
+__all__ = ["INNER_FOLDS", "VARIANTS", "variant"]
 
 
 def _esl(**kw):
@@ -32,6 +32,12 @@ CV_RIDGES = dict(warm_ridges=(0.1, 1.0, 10.0, 100.0, 1000.0), ridge_selection="i
 _BPTT = dict(**CV_RIDGES, feedback="rollout", lr_init=1e-7, lr_peak=1e-4, lr_end=1e-5, steps=300, warmup_steps=10,
              decay_steps=290, module_lr=(("readout.linear", 0.0),))
 
+# Variable projection (esl_mjx.learn.inner_folds): from the inner-fold ridge warm start, f_θ trained by BPTT
+# through each training demo's closed-loop drawing by the ridge readout of the other training demos;
+# the paper's peak 1e-3 and its schedule's shape over 100 steps (the inner loss flattens by then).
+INNER_FOLDS = dict(**CV_RIDGES, objective="inner_folds", lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=100,
+                   warmup_steps=10, decay_steps=90, module_lr=(("readout", 0.0),))
+
 VARIANTS = {
     "esl": lambda shape, seed: get_config("esl", shape, seed),
     "esn": lambda shape, seed: get_config("esn", shape, seed),
@@ -46,6 +52,7 @@ VARIANTS = {
     "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
     "ff_stop": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), n_windows=42),
     "ff_ens_stop": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), n_windows=42),
+    "esl_vp": _esl(**INNER_FOLDS),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, mixup=True),
     "esl_ws_l1": _esl(ridge=1.0, steps=0),
