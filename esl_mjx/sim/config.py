@@ -92,6 +92,9 @@ class SimConfig:
             bad("run", "must be a RunConfig")
         if self.mode not in MODES:
             bad("mode", f"valid: {', '.join(MODES)}")
+        if self.run.protocol == "heldout" and self.run.fold is None:  # one sim run holds one policy
+            raise InvalidConfigError("SimConfig.run.fold=None: a held-out sim run needs a fold (the one demo it "
+                                     "never trains on)")
         if not isinstance(self.select_batch, int) or self.select_batch < 0:
             bad("select_batch", "must be a non-negative integer (0: select on the training batches)")
         for name in ("batch", "points", "checkpoint_every", "eval_repeats", "select_every"):

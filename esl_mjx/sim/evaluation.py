@@ -50,14 +50,16 @@ def _stat(x, fn=None):
 
 
 def evaluate_policy(policy, params, cfg, programs: SimPrograms, demos, dt: float, noise, repeats: int = 1,
-                    points: int = 1000, seed: int = 0) -> dict:
+                    points: int = 1000, seed: int = 0, per_arm: bool = False) -> dict:
     """Scores of one policy on the arm: ``{sigma: {frechet_mean, frechet_std, jerk, dtw_velocity, ...}}``.
 
     demos (D, T, 2); each is drawn ``repeats`` times per sigma (``D * repeats`` arms, one batch), arm ``i``
     with key ``split(fold_in(key(seed), level), D * repeats)[i]``. Scores are over every arm with a finite
     trace, those that left the board included (that is their drawing); when none has one there is no
     score (``None``), not the Fréchet of a placeholder trace. ``frechet_on_board_mean``: the arms that
-    never left the board.
+    never left the board. ``per_arm``: each level also keeps ``per_arm = {frechet, on_board, jerk}``, one entry
+    per arm in arm order, diverged arms included (Fréchet and jerk ``None``, not on board), so that two
+    policies scored with the same ``seed`` pair arm for arm (:mod:`esl_mjx.sim.study`).
     """
     import jax
     import jax.numpy as jnp
@@ -82,6 +84,10 @@ def evaluate_policy(policy, params, cfg, programs: SimPrograms, demos, dt: float
             frechet_std=_stat(fr[drawn], np.std), jerk=_stat(jerk[drawn]), dtw_velocity=_stat(dtwv[drawn]),
             frechet_on_board_mean=_stat(fr[on]), arms=int(len(idx)), diverged_arms=int((~drawn).sum()),
             unreachable_arms=int((drawn & off).sum()))
+        if per_arm:
+            out[f"{float(sigma):g}"]["per_arm"] = dict(
+                frechet=[float(f) if d else None for f, d in zip(fr, drawn)], on_board=on.tolist(),
+                jerk=[float(j) if d else None for j, d in zip(jerk, drawn)])
     return out
 
 

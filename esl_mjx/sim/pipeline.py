@@ -26,6 +26,7 @@ from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.errors import ArchitectureMismatchError, InvalidConfigError
 from esl_mjx.learn.checkpoint import LASA_SUBRUN, checkpoint_tree, load_policy, read_policy_config
+from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, make_schedule, train_only
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.policies import init_policy
@@ -43,8 +44,8 @@ from esl_mjx.sim.selection import Selection
 from esl_mjx.sim.step_log import StepLog
 from esl_mjx.sim.training import NOISE_STREAM, make_batch
 
-__all__ = ["train_and_evaluate", "resolve_run", "train_kinematic", "start_policy", "sim_optimizer", "resume",
-           "stop_now", "train_end_to_end", "run_metrics"]
+__all__ = ["train_and_evaluate", "resolve_run", "demo_split", "train_kinematic", "start_policy", "sim_optimizer",
+           "resume", "stop_now", "train_end_to_end", "run_metrics"]
 
 VALIDATION_STREAM = 99  # fold_in(key(seed), 99): the fixed validation batch of select_batch
 
@@ -69,7 +70,7 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
     out = train_kinematic(config, wd, progress) if config.mode == "kinematic" else \
         train_end_to_end(config, wd, programs, progress)
     data = out["data"]
-    scores = evaluate_policy(out["policy"], out["params"], out["cfg"], programs, data.pos, data.dt,
+    scores = evaluate_policy(out["policy"], out["params"], out["cfg"], programs, demo_split(config, data)[1], data.dt,
                              config.eval_noise, config.eval_repeats, config.eval_len, config.seed)
     metrics = run_metrics(config, out, scores)
     with ScalarLog(wd) as tb:  # eval/frechet_mean (σ = 0) and eval/frechet_mean_noise_<σ>, at the last step
@@ -95,6 +96,14 @@ def resolve_run(config: SimConfig) -> SimConfig:
     return dataclasses.replace(config, run=init)
 
 
+def demo_split(config: SimConfig, data: lasa.LasaShape) -> tuple[np.ndarray, np.ndarray]:
+    """``(training demos, scored demos)`` of a sim run, by its policy's protocol (:mod:`esl_mjx.learn.protocol`):
+    the train protocol trains on and scores all 7; a held-out fold trains, fits its normaliser and selects
+    on the other 6 and is scored on demo ``fold`` alone (the study of issue 19)."""
+    train_idx, scored_idx = split(config.run.protocol, config.run.fold, data.pos.shape[0])
+    return data.pos[list(train_idx)], data.pos[list(scored_idx)]
+
+
 def train_kinematic(config: SimConfig, wd: pathlib.Path, progress: bool) -> dict[str, Any]:
     """The LASA training of ``config.run`` in ``wd/lasa`` (resumable), and its policy."""
     from esl_mjx.learn.pipeline import train_and_evaluate as train_lasa
@@ -112,7 +121,7 @@ def start_policy(config: SimConfig, data: lasa.LasaShape) -> tuple[Policy, Param
     if config.init_run:
         policy, params, _ = load_policy(config.init_run, expect_model=config.model)
         return policy, params
-    policy, params, _ = init_policy(config.run, fit_normaliser(data.pos))
+    policy, params, _ = init_policy(config.run, fit_normaliser(demo_split(config, data)[0]))
     return policy, params
 
 
@@ -149,6 +158,7 @@ def stop_now(config: SimConfig, step: int, start: int, t_loop: float) -> bool:
 def train_end_to_end(config: SimConfig, wd: pathlib.Path, programs: SimPrograms, progress: bool) -> dict[str, Any]:
     """Fine-tunes through the arm for ``config.steps`` steps (resuming in ``wd``); the kept policy."""
     mesh, data = make_mesh(), lasa.load(config.shape)
+    train_pos, _ = demo_split(config, data)  # a held-out demo is never drawn in training or selection
     policy, params = start_policy(config, data)
     tx = sim_optimizer(config, params["trainable"])
     queries = sim_queries(config.points, policy.stride)
@@ -162,7 +172,7 @@ def train_end_to_end(config: SimConfig, wd: pathlib.Path, programs: SimPrograms,
     stride = policy.stride if config.segments else None
     if config.select_batch:  # one fixed batch (its key is the seed's, not the step's) scores every candidate
         val_key = jax.random.fold_in(jax.random.key(config.seed), VALIDATION_STREAM)
-        val_batch = shard_batch(make_batch(data.pos, config.select_batch, config.points, val_key, stride), mesh)
+        val_batch = shard_batch(make_batch(train_pos, config.select_batch, config.points, val_key, stride), mesh)
     start, arm_steps = int(state.step), config.batch * queries * policy.stride
     log = StepLog(wd, f"e2e {config.model} {data.name} seed {config.seed}", start, config.steps, progress)
     lr = make_schedule(_schedule_run(config))  # the base rate of update i (train/lr)
@@ -186,7 +196,7 @@ def train_end_to_end(config: SimConfig, wd: pathlib.Path, programs: SimPrograms,
                 save_all(i)
             break
         key = jax.random.fold_in(jax.random.wrap_key_data(np.asarray(state.key)), i)
-        batch = shard_batch(make_batch(data.pos, config.batch, config.points, key, stride), mesh)
+        batch = shard_batch(make_batch(train_pos, config.batch, config.points, key, stride), mesh)
         # The parameters before this step's update compete; copied, since the step donates the state.
         is_candidate = selection.is_candidate(i)
         before = jax.tree.map(jnp.copy, state.trainable) if is_candidate else None

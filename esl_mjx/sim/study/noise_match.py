@@ -1,0 +1,119 @@
+"""The ``noise_control`` label: the kinematic ESL trained on LASA alone, with the feedback noise the arm causes.
+
+On LASA the ESL is trained closed loop with each fed-back point (its chunk's last point, ``feedback
+"rollout"``) perturbed by Gaussian noise of std ``input_noise`` per coordinate, model units. On the arm
+the policy is fed the pen instead, and after a chunk of ``stride`` waypoints the pen misses that chunk's
+last waypoint by the feedback error ``e_q = pen[q stride] - waypoint[q stride - 1]`` (q = 1..Q). The
+control gets the feedback noise this error amounts to, measured, not guessed: the kinematic policy
+draws the *training* demos on the arm at the end-to-end run's joint noise ``sigma`` and at 0 (the
+same arms and keys), and::
+
+    ms(σ)         = mean over arms and queries of |e_q|²           (LASA units², finite arms only)
+    induced       = sqrt(max(ms(σ) - ms(0), 0) / 2) / scale        # per coordinate, model units
+    input_noise   = sqrt(base² + induced²)
+
+``ms(0)`` is the arm's tracking error without noise (it lags the waypoints), so ``induced`` is the
+part the joint noise causes; ``/ 2``: an isotropic 2-D error of per-coordinate std ``s`` has
+``E|e|² = 2 s²``; ``scale`` is the policy's normaliser (LASA units per model unit); ``base`` the
+kinematic recipe's own input noise, kept (independent noises add in variance).
+
+Equal compute (:func:`control_config`): the control's LASA gradient steps equal the end-to-end
+run's LASA steps plus its sim steps (``metrics.json`` ``steps``, the steps it took, not the planned
+ones), its cosine stretched over them; the ridge warm start, which both share, takes no gradient step.
+Not equal: FLOPs and time (a sim step draws a batch of arms through MJX and costs far more).
+
+>>> r = matched_noise(ms_noisy=25.0, ms_clean=9.0, scale=2.0, base=0.0)
+>>> r["rms_induced"], round(r["induced_std"], 4), round(r["input_noise"], 4)
+(4.0, 1.4142, 1.4142)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.config import RunConfig
+
+__all__ = ["MATCH_STREAM", "feedback_errors", "matched_noise", "measure_feedback_noise", "control_config"]
+
+MATCH_STREAM = 77  # fold_in(key(seed), 77): the measurement's arms (never the evaluation's keys)
+
+
+def feedback_errors(pen: np.ndarray, waypoints: np.ndarray, stride: int) -> np.ndarray:
+    """``|pen[q stride] - waypoint[q stride - 1]|²`` (B, Q) of traces ``pen`` (B, 1 + Q stride, 2), ``waypoints`` (B, Q stride, 2).
+
+    >>> wp = np.zeros((1, 4, 2)); pen = np.zeros((1, 5, 2)); pen[0, 2] = (3.0, 4.0)
+    >>> feedback_errors(pen, wp, 2).tolist()
+    [[25.0, 0.0]]
+    """
+    pen, waypoints = np.asarray(pen, np.float64), np.asarray(waypoints, np.float64)
+    seen, planned = pen[:, stride::stride], waypoints[:, stride - 1::stride]  # (B, Q, 2) each
+    if seen.shape != planned.shape or not seen.shape[1]:
+        raise InvalidConfigError(f"traces of {pen.shape} pen points and {waypoints.shape} waypoints do not hold "
+                                 f"whole chunks of {stride}")
+    return np.sum((seen - planned) ** 2, axis=-1)
+
+
+def matched_noise(ms_noisy: float, ms_clean: float, scale: float, base: float) -> dict[str, float]:
+    """The arithmetic of the module docstring: the measured errors and the ``input_noise`` they give."""
+    if not all(math.isfinite(v) and v >= 0 for v in (ms_noisy, ms_clean, base)) or not scale > 0:
+        raise InvalidConfigError(f"need finite mean squared errors >= 0, base >= 0 and scale > 0, got "
+                                 f"{ms_noisy!r}, {ms_clean!r}, {base!r}, {scale!r}")
+    rms_induced = math.sqrt(max(ms_noisy - ms_clean, 0.0))
+    induced = rms_induced / math.sqrt(2.0) / scale
+    return dict(rms_noisy=math.sqrt(ms_noisy), rms_clean=math.sqrt(ms_clean), rms_induced=rms_induced,
+                scale=float(scale), induced_std=induced, base_input_noise=float(base),
+                input_noise=math.sqrt(base**2 + induced**2))
+
+
+def measure_feedback_noise(policy, params, cfg: RunConfig, programs, demos: np.ndarray, sigma: float,
+                           arms: int, points: int, seed: int) -> dict:
+    """:func:`matched_noise` of ``policy`` drawing ``demos`` (D, T, 2) (the training demos) on ``arms`` arms.
+
+    Arm ``i`` draws demo ``i % D`` from its start for ``points`` pen points, with key
+    ``split(fold_in(key(seed), MATCH_STREAM), arms)[i]``, at joint noise ``sigma`` and at 0; arms
+    that diverged at either are left out of both means.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from esl_mjx.sim.closed_loop import sim_queries
+
+    demos = np.asarray(demos, np.float32)
+    if not 2 <= points <= demos.shape[1] or arms < 1 or not sigma > 0:
+        raise InvalidConfigError(f"need 2 <= points <= {demos.shape[1]}, arms >= 1 and sigma > 0, got "
+                                 f"points={points!r}, arms={arms!r}, sigma={sigma!r}")
+    loop, _ = programs.closed_loop(policy, cfg, sim_queries(points, policy.stride))
+    starts = jnp.asarray(demos[np.arange(arms) % len(demos), 0])
+    keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), MATCH_STREAM), arms)
+    errs, finite = [], np.ones(arms, bool)
+    for s in (sigma, 0.0):
+        tr = loop(params, programs.writer.params(qpos_noise=float(s)), keys, starts)
+        e = feedback_errors(np.asarray(tr.pen), np.asarray(tr.waypoints), policy.stride)  # (B, Q)
+        finite &= np.asarray(tr.drawn) & np.isfinite(e).all(axis=1)
+        errs.append(e)
+    if not finite.any():
+        raise InvalidConfigError(f"every one of the {arms} arms diverged at sigma {sigma} or 0: nothing to measure")
+    noisy, clean = (float(e[finite].mean()) for e in errs)
+    out = matched_noise(noisy, clean, float(np.asarray(params["norm"].scale)), cfg.input_noise)
+    return dict(out, sigma=float(sigma), arms=int(arms), finite_arms=int(finite.sum()), points=int(points),
+                queries=int(errs[0].shape[1]), seed=int(seed))
+
+
+def control_config(kinematic: RunConfig, input_noise: float, sim_steps: int) -> RunConfig:
+    """The control's :class:`RunConfig`: the kinematic one with ``input_noise`` and ``steps + sim_steps``
+    LASA steps, its cosine decaying over all of them (see the module docstring).
+
+    >>> k = RunConfig(model="esl", steps=200, warmup_steps=10, decay_steps=190, input_noise=0.02)
+    >>> c = control_config(k, 0.1, 17)
+    >>> c.steps, c.decay_steps, c.input_noise
+    (217, 207, 0.1)
+    """
+    if not isinstance(sim_steps, int) or sim_steps < 0:
+        raise InvalidConfigError(f"the end-to-end run's steps must be an integer >= 0, got {sim_steps!r}")
+    steps = kinematic.steps + sim_steps
+    return dataclasses.replace(kinematic, input_noise=float(input_noise), steps=steps,
+                               decay_steps=kinematic.decay_steps + sim_steps)

@@ -1,0 +1,36 @@
+"""Configs as code for the sim study of issue 19 (``train.sim_study``): the LASA runs of its labels.
+
+``kinematic``, ``ff`` and ``ff_ens`` are each model's ``train/configs/<model>.py`` default with one demo
+held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep --light-eval``
+(the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
+kinematic run's (:func:`esl_mjx.sim.study.noise_match.control_config`); ``end_to_end`` is ``train.sim``'s.
+
+>>> c = study_config("ff_ens", "Sshape", 3, 0, steps=2)
+>>> c.model, c.seed, c.protocol, c.fold, c.steps, c.noise_scales
+('ff_ens', 3, 'heldout', 0, 2, (0.0,))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.config import RunConfig
+from train.configs import get_config
+
+__all__ = ["LASA_LABELS", "LIGHT_EVAL", "study_config"]
+
+LASA_LABELS = {"kinematic": "esl", "ff": "ff", "ff_ens": "ff_ens"}  # label -> model
+LIGHT_EVAL = dict(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1)  # as train.sweep --light-eval
+
+
+def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None = None) -> RunConfig:
+    """The :class:`RunConfig` of a LASA-trained label of the study (``steps``: override, e.g. a dry run's)."""
+    if label not in LASA_LABELS:
+        raise InvalidConfigError(f"label {label!r} is not trained on LASA alone; those are {', '.join(LASA_LABELS)}")
+    over = dict(protocol="heldout", fold=fold, **LIGHT_EVAL)
+    if steps is not None:
+        run = get_config(LASA_LABELS[label], shape, seed)
+        warm = min(run.warmup_steps, steps)  # a dry run's few steps: the cosine still decays over them
+        over.update(steps=steps, warmup_steps=warm, decay_steps=max(steps - warm, 1))
+    return dataclasses.replace(get_config(LASA_LABELS[label], shape, seed), **over)
