@@ -50,9 +50,13 @@ def dual_ridge(x: jax.Array, y: jax.Array, lam: float) -> tuple[jax.Array, jax.A
     ``‖Xₐ [W; b] - Y‖² + λ ‖[W; b]‖²``, as :func:`esl_mjx.models.esn.ridge` (float64 NumPy) solves it.
     """
     xa = jnp.concatenate([x, jnp.ones((x.shape[0], 1), x.dtype)], axis=1)
-    gram = jnp.matmul(xa, xa.T, precision=_FULL) + lam * jnp.eye(x.shape[0], dtype=x.dtype)
-    alpha = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(gram), y)
-    w = jnp.matmul(xa.T, alpha, precision=_FULL)
+    return _dual_solution(xa, jnp.matmul(xa, xa.T, precision=_FULL), y, lam)
+
+
+def _dual_solution(xa: jax.Array, gram: jax.Array, y: jax.Array, lam: float) -> tuple[jax.Array, jax.Array]:
+    """``(W, b)`` from the rows ``xa`` (bias column included) and their Gram ``xa xaᵀ``."""
+    k = gram + lam * jnp.eye(gram.shape[0], dtype=gram.dtype)
+    w = jnp.matmul(xa.T, jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(k), y), precision=_FULL)
     return w[:-1], w[-1]
 
 
@@ -77,14 +81,20 @@ def inner_fold_loss(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphD
         x = leaky_step(res, x, d)
         return x, x
     _, xs = jax.lax.scan(tf_step, model.initialize_carry(u.shape[:2]), jnp.moveaxis(drive, 2, 0))
-    xs = jnp.moveaxis(xs, 0, 2)  # (C+1, D, W, N)
-    ys = jnp.broadcast_to(targets.reshape(n_demos, n_win, -1)[None], (copies + 1, n_demos, n_win, targets[0, 0].size))
+    xs = jnp.transpose(xs, (2, 1, 0, 3)).reshape(n_demos, -1, xs.shape[-1])  # (W, C+1, D, N) -> (D, (C+1) W, N)
+    xa = jnp.concatenate([xs, jnp.ones((*xs.shape[:2], 1), xs.dtype)], axis=-1)
+    ys = jnp.broadcast_to(targets.reshape(n_demos, 1, n_win, -1), (n_demos, copies + 1, n_win, targets[0, 0].size))
+    ys = ys.reshape(n_demos, xa.shape[1], -1)
+    # One Gram of every row; each fold's dual system is its block without demo j (a sixth of the work).
+    gram = jnp.einsum("amn,bkn->ambk", xa, xa, precision=_FULL)
     draw_noise = noise * jax.random.normal(k_draw, (n_win, targets.shape[-1]), inputs.dtype)
     draw_noise = draw_noise * (jnp.arange(n_win) >= max(noise_from, 1))[:, None]  # the start is exact
 
     def fold_loss(j):
         keep = jnp.arange(n_demos - 1) + (jnp.arange(n_demos - 1) >= j)  # every demo but j
-        w, b = dual_ridge(xs[:, keep].reshape(-1, xs.shape[-1]), ys[:, keep].reshape(-1, ys.shape[-1]), lam)
+        rows = (n_demos - 1) * xa.shape[1]
+        w, b = _dual_solution(xa[keep].reshape(rows, -1), gram[keep][:, :, keep].reshape(rows, rows),
+                              ys[keep].reshape(rows, -1), lam)
 
         def step(c, i):
             x, prev = c
