@@ -22,6 +22,7 @@ from esl_mjx.models.esn import ZeroEmbedding
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import build_reservoir, ell_to_dense
 from esl_mjx.multitask.resnet import ResNet
+from train.configs import multitask as mtc
 from train.configs.multitask import default_config
 
 SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
@@ -190,8 +191,16 @@ def test_default_configs():
         run = default_config(model, "C,L").run
         assert (run.window_stride, run.n_windows, run.input_noise, run.noise_from_window) == (48, 21, 0.02, 1)
         assert (run.latency_repeats, default_config(model).demos_per_step) == (20, 7)
-    d = default_config("esl")  # the multi-task ESL default: random conditioner kept, warm start, no BPTT steps
-    assert (d.zero_conditioner, d.run.warm_start, d.run.steps, d.run.ridge, d.run.lr_peak) == (False, True, 0, 1e-3, 1e-6)
+    # the multi-task ESL: random conditioner kept, ridge warm start (λ by inner folds), then BPTT with the
+    # linear path frozen, its peak rate and steps (<= 600) chosen on a validation demo
+    d = default_config("esl")
+    assert (d.zero_conditioner, d.run.warm_start, d.run.steps, d.run.lr_peak) == (False, True, 600, 1e-3)
+    assert (d.run.warm_ridges, d.run.ridge_selection) == (mtc.ESL_RIDGES, "inner_folds") and 1e-3 in mtc.ESL_RIDGES
+    assert (d.run.module_lr, d.bptt_lrs, d.val_every, d.run.decay_steps) == ((("readout.linear", 0.0),),
+                                                                             mtc.BPTT_LRS, 100, 590)
+    ws = default_config("esl", steps=0)  # the warm start alone: nothing to choose but λ
+    assert (ws.run.steps, ws.bptt_lrs, ws.run.warm_ridges) == (0, (), mtc.ESL_RIDGES)
+    assert default_config("esn").run.warm_ridges == mtc.ESN_RIDGES and default_config("ff").run.warm_ridges == ()
     assert (d.run.readout, d.shapes, d.run.shape) == ("linear+mlp", lasa.PAPER_SHAPES, "CShape")
     ff = default_config("ff", "S", 3, heldout=False)
     assert (ff.run.steps, ff.run.decay_steps, ff.run.seed, ff.heldout, ff.zero_conditioner) == (2010, 2000, 3, False, True)

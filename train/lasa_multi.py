@@ -9,7 +9,8 @@ heldout --fold K`` trains on the other 6 and scores demo K of every shape, no ``
 ``DIR/metrics.json``, ``DIR/rollouts.npz`` (``pred_<shape>``, ``demo_<shape>`` of the scored demos;
 train protocol: also ``heldout_pred_<shape>`` (1009, 2) of the legacy demo-6 model, off with
 ``--no-heldout``) and ``DIR/tb/``; training resumes from the newest checkpoint under
-``DIR/checkpoints`` (legacy held-out model: ``DIR/checkpoints_heldout``). Configs are code
+``DIR/checkpoints`` (legacy held-out model: ``DIR/checkpoints_heldout``); the choices made on the
+training demos (ridge λ, BPTT rate and steps) in ``DIR/choices.json``. Configs are code
 (``train/configs/multitask.py``); the CLI only picks model, shapes, seed, steps, protocol.
 """
 
@@ -31,7 +32,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--shapes", default="paper", help="'paper' (10 letters), 'all' (30) or names, comma-separated")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workdir", required=True)
-    p.add_argument("--steps", type=int, default=None, help="training steps (default: the paper's 2010; ESL: 0)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="training steps (default: the paper's 2010; ESL: at most 600, chosen on a validation demo; "
+                        "ESL 0: its ridge warm start alone)")
     p.add_argument("--no-heldout", action="store_true", help="train protocol: skip the legacy demo-6 model")
     p.add_argument("--protocol", default="train", help="train (the paper's) or heldout (leave one demo out)")
     p.add_argument("--fold", type=int, default=None, help="held-out fold 0..6 (default: all 7)")

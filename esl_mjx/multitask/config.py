@@ -46,13 +46,21 @@ class MultiTaskConfig:
     # run.protocol "train" only: also train on demos 0-5 of every shape and draw demo 6 (the legacy held-out
     # model, kept as it was: its character images show all 7 demos); run.protocol "heldout" is the clean one
     heldout: bool = True
+    # BPTT recipe chosen on an inner validation demo (esl_mjx/multitask/recipe_selection.py): peak rates tried
+    # (the run's whole schedule scaled to each), scored every ``val_every`` steps up to ``run.steps``; empty:
+    # run.lr_peak and run.steps as they are
+    bptt_lrs: tuple[float, ...] = ()
+    val_every: int = 50
 
     def __post_init__(self):
         object.__setattr__(self, "shapes", resolve_shapes(self.shapes))
         object.__setattr__(self, "widths", tuple(self.widths))
+        object.__setattr__(self, "bptt_lrs", tuple(self.bptt_lrs))
         if not isinstance(self.run, RunConfig):
             raise InvalidConfigError(f"run={self.run!r}: must be a RunConfig")
-        for name in ("d_model", "heads", "image_size", "demos_per_step"):
+        if any(not lr > 0 for lr in self.bptt_lrs) or (self.bptt_lrs and self.run.model == "esn"):
+            raise InvalidConfigError(f"bptt_lrs={self.bptt_lrs!r}: rates > 0, for a model trained by gradient steps")
+        for name in ("d_model", "heads", "image_size", "demos_per_step", "val_every"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise InvalidConfigError(f"{name}={value!r}: must be an integer >= 1")

@@ -20,6 +20,7 @@ Every model is then a :class:`~esl_mjx.models.policy.Policy` over params
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
@@ -106,9 +107,16 @@ def model_inputs(model_name: str, u: jax.Array, task: jax.Array) -> tuple[jax.Ar
 
 
 def make_multitask_policy(cfg: MultiTaskConfig, graphdef: nnx.GraphDef) -> Policy:
-    """The closed-loop :class:`Policy` of ``cfg.run.model``; ``params["task"]`` from :func:`task_inputs`."""
-    name = cfg.run.model
+    """The closed-loop :class:`Policy` of ``cfg.run.model``; ``params["task"]`` from :func:`task_inputs`.
 
+    One object per (model, ensembling values, graphdef): the drawing functions compiled for a policy
+    (:mod:`esl_mjx.multitask.evaluation`) are reused by every later call of the same run's model (a
+    warm start scored, the λ and recipe selections, the final model) instead of compiling again."""
+    return _policy(cfg.run.model, cfg.run.ens_period, cfg.run.ens_m, graphdef)
+
+
+@functools.cache
+def _policy(name: str, ens_period: int, ens_m: float, graphdef: nnx.GraphDef) -> Policy:
     def cell_init(params: Params, batch_shape):
         return nnx.merge(graphdef, params["trainable"], params["fixed"]).initialize_carry(tuple(batch_shape))
 
@@ -120,7 +128,7 @@ def make_multitask_policy(cfg: MultiTaskConfig, graphdef: nnx.GraphDef) -> Polic
 
     if name != "ff_ens":
         return Policy(name, cell_init, cell_step, CHUNK)
-    return with_temporal_ensembling(cell_init, cell_step, cfg.run.ens_period, cfg.run.ens_m)
+    return with_temporal_ensembling(cell_init, cell_step, ens_period, ens_m)
 
 
 def init_multitask(cfg: MultiTaskConfig) -> tuple[nnx.GraphDef, nnx.State, nnx.State]:

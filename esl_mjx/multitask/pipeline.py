@@ -14,6 +14,13 @@ also the legacy second model on demos 0-5 that draws demo 6: ``heldout_pred_<sha
 character images and the ESL's warm start from those alone) and scores demo k of every shape
 from its own start; no fold runs all 7 folds in ``folds/<k>/`` (each its own resumable run)
 and reports their mean. Every run also scores the start-perturbation and convergence probes.
+
+Before training, a run makes its choices on its training demos alone (:func:`choose`, kept in
+``choices.json``): the ridge λ of the ESN and of the ESL's warm start by inner leave-one-demo-out
+(:mod:`esl_mjx.multitask.ridge_selection`), and the BPTT peak rate and step count on an inner
+validation demo (:mod:`esl_mjx.multitask.recipe_selection`). ``metrics.json`` records them
+(``ridge``, ``ridge_selection``, ``bptt``, ``bptt_steps``, ``lr_peak``) and, for a warm-started ESL,
+the warm start's score on the scored demos beside the final one (``warm_start_scored_frechet``).
 """
 
 from __future__ import annotations
@@ -36,27 +43,55 @@ from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import (convergence, drawing_latency_ms, evaluate_drawings, make_params,
                                           start_perturbation)
+from esl_mjx.multitask.recipe_selection import select_recipe
+from esl_mjx.multitask.ridge_selection import select_ridge
 from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, adopt_old_checkpoint, prepare_run_dir
 from esl_mjx.run.atomic_write import write_json, write_npz
 from esl_mjx.run.checkpoint_store import CheckpointStore
 from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, read_json
 from esl_mjx.run.tensorboard import ScalarLog
 
-__all__ = ["train_model", "train_and_evaluate", "fold_mean"]
+__all__ = ["choose", "train_model", "train_and_evaluate", "fold_mean"]
 
 Log = Callable[[str], None]
 WARM_START = "warm_start.json"  # the ESL's warm start scored (written once, when it is fitted)
 WARM_START_HELDOUT = "warm_start_heldout.json"  # ... of the legacy held-out model
+CHOICES = "choices.json"  # λ and the BPTT recipe, chosen on the training demos (:func:`choose`)
+CHOICES_HELDOUT = "choices_heldout.json"  # ... of the legacy held-out model
 
 
 def _warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, graphdef, trainable, fixed, log: Log):
-    """Ridge fit of the ESL's linear path g_θ (f_θ = 0 at init or random, ``zero_conditioner``)."""
+    """Ridge fit of the ESL's linear path g_θ (f_θ = 0 at init or random, ``zero_conditioner``) at ``run.ridge``."""
     t = time.time()
     run = cfg.run
     model = mtt.warm_start_esl(nnx.merge(graphdef, trainable, fixed), data, run.ridge, run.input_noise,
                                run.noise_from_window, seed=run.seed)
-    log(f"warm start: ridge fit in {time.time() - t:.0f} s")
+    log(f"warm start: ridge fit (λ {run.ridge:g}) in {time.time() - t:.0f} s")
     return init_train_state(run, nnx.split(model, nnx.Param, ...)[1])
+
+
+def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, log: Log = print
+           ) -> tuple[MultiTaskConfig, dict]:
+    """The run's choices made on its training demos alone, once (kept in ``path``, read back on a rerun):
+    the ridge λ (:func:`~esl_mjx.multitask.ridge_selection.select_ridge`; the ESN, an ESL warm start) and
+    the BPTT recipe (:func:`~esl_mjx.multitask.recipe_selection.select_recipe`). Returns the config
+    that trains with them (one λ, the chosen rates and steps) and the record."""
+    run = cfg.run
+    if path.is_file():
+        rec = read_json(path)
+    else:
+        rec = {}
+        if run.model == "esn" or run.warm_start:
+            rec["ridge"], rec["ridge_selection"] = select_ridge(cfg, *mt.init_multitask(cfg), data, log)
+        else:
+            rec["ridge"] = run.ridge
+        at_ridge = dataclasses.replace(cfg, run=dataclasses.replace(run, ridge=rec["ridge"], warm_ridges=()))
+        rec["bptt"] = select_recipe(at_ridge, data, rec["ridge"], log)[1]
+        write_json(path, rec)
+    b = rec["bptt"]
+    run = dataclasses.replace(run, ridge=rec["ridge"], warm_ridges=(), lr_init=b["lr_init"], lr_peak=b["lr_peak"],
+                              lr_end=b["lr_end"], steps=b["steps"])
+    return dataclasses.replace(cfg, run=run, bptt_lrs=()), rec
 
 
 def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: CheckpointStore, log: Log = print,
@@ -177,17 +212,21 @@ def _mean(values: list):
     return float(np.mean(numbers)) if numbers else None
 
 
-_LABELS = ("model", "shapes", "seed", "steps", "protocol", "device", "latency")
+_LABELS = ("model", "shapes", "seed", "protocol", "device", "latency")
+_PER_FOLD = ("ridge_selection", "bptt", "ridge", "steps", "bptt_steps", "lr_peak")  # kept as lists, one per fold
 
 
 def fold_mean(folds: list[dict]) -> dict:
     """The metrics of the 7 folds of a held-out run: numbers (and dicts of numbers) averaged over the
-    folds, ``frechet_per_demo`` (S, 7) with column k fold k's, latency the median, times summed."""
+    folds, ``frechet_per_demo`` (S, 7) with column k fold k's, latency the median, times summed; each
+    fold's choices (λ and its record, the BPTT recipe and steps) as ``<key>_per_fold`` lists."""
     m0 = folds[0]
     out = {k: m0[k] for k in _LABELS}
     for k, v in m0.items():
-        if k not in out and not isinstance(v, (str, list)) and k not in ("latency_ms", "train_seconds",
-                                                                           "total_seconds"):
+        if k in _PER_FOLD:
+            out[f"{k}_per_fold"] = [m.get(k) for m in folds]
+        elif k not in out and not isinstance(v, (str, list)) and k not in ("latency_ms", "train_seconds",
+                                                                             "total_seconds"):
             out[k] = _mean([m[k] for m in folds])
     out.update(fold=None, scored_demos=[m["fold"] for m in folds],
                frechet_per_demo=np.concatenate([m["frechet_per_demo"] for m in folds], axis=1).tolist(),
@@ -207,8 +246,9 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     fold = run.protocol == "heldout"
     data = mtt.prepare_data(cfg, train_idx=train_idx if fold else None)
     scored = data.demos[:, list(scored_idx)]  # (S, D, T, 2)
-    graphdef, trainable, fixed = _train(cfg, data, wd, CHECKPOINTS, log, tb, "train",
-                                        _score_warm_start(cfg, data, scored if fold else None, wd / WARM_START))
+    fit_cfg, choices = choose(cfg, data, wd / CHOICES, log)
+    graphdef, trainable, fixed = _train(fit_cfg, data, wd, CHECKPOINTS, log, tb, "train",
+                                        _score_warm_start(fit_cfg, data, scored if fold else None, wd / WARM_START))
     train_s = time.time() - t0
     policy = mt.make_multitask_policy(cfg, graphdef)
     params = make_params(run.model, graphdef, trainable, fixed, data.norm, data.images)
@@ -220,13 +260,14 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     held = ev if fold else None  # a fold's scored demo is its held-out one
     if not fold and cfg.heldout:  # legacy: train on demos 0-5, draw demo 6 from its start
         hdata = mtt.prepare_data(cfg, heldout=True)
-        hg, ht, hf = _train(cfg, hdata, wd, HELDOUT_CHECKPOINTS, log, tb, "heldout",
-                            _score_warm_start(cfg, hdata, data.demos[:, 6:7], wd / WARM_START_HELDOUT))
+        hcfg = choose(cfg, hdata, wd / CHOICES_HELDOUT, log)[0]
+        hg, ht, hf = _train(hcfg, hdata, wd, HELDOUT_CHECKPOINTS, log, tb, "heldout",
+                            _score_warm_start(hcfg, hdata, data.demos[:, 6:7], wd / WARM_START_HELDOUT))
         hparams = make_params(run.model, hg, ht, hf, hdata.norm, hdata.images)
         held = evaluate_drawings(mt.make_multitask_policy(cfg, hg), hparams, data.demos[:, 6:7], cfg.shapes)
         arrays.update({f"heldout_pred_{s}": held["pred"][i, 0] for i, s in enumerate(cfg.shapes)})
     metrics = {
-        "model": run.model, "shapes": list(cfg.shapes), "seed": run.seed, "steps": run.steps,
+        "model": run.model, "shapes": list(cfg.shapes), "seed": run.seed, "steps": fit_cfg.run.steps,
         "protocol": run.protocol, "fold": run.fold, "scored_demos": list(scored_idx),
         "frechet_mean": float(ev["frechet"].mean()), "frechet_per_demo": ev["frechet"].tolist(),
         "per_shape": _per_shape(cfg.shapes, ev["frechet"]),
@@ -247,8 +288,12 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
                       (WARM_START_HELDOUT, "heldout_frechet_mean")):
         if (wd / name).is_file() and key in (ws := read_json(wd / name)):
             metrics["warm_start_frechet" if key == "frechet_mean" else "warm_start_heldout_frechet"] = ws[key]
-    metrics.update(train_seconds=train_s, total_seconds=time.time() - t0)
+    if "warm_start_frechet" in metrics:  # the warm start on the demos the final model is scored on
+        metrics["warm_start_scored_frechet"] = metrics["warm_start_heldout_frechet" if fold else "warm_start_frechet"]
+    metrics.update(ridge=choices["ridge"], ridge_selection=choices.get("ridge_selection"), bptt=choices["bptt"],
+                   bptt_steps=fit_cfg.run.steps if run.model != "esn" else 0, lr_peak=fit_cfg.run.lr_peak,
+                   train_seconds=train_s, total_seconds=time.time() - t0)
     for name in ("frechet_mean", "heldout_frechet_mean", "latency_ms"):
         if metrics[name] is not None:
-            tb.write(run.steps, {name: metrics[name]}, prefix="eval")
+            tb.write(fit_cfg.run.steps, {name: metrics[name]}, prefix="eval")
     return metrics, arrays

@@ -26,15 +26,16 @@ import optax
 from flax import nnx
 
 from esl_mjx.data import character_image, lasa
-from esl_mjx.models.esn import fit_readout, ridge
+from esl_mjx.models.esn import ridge
 from esl_mjx.multitask.model import model_inputs, task_inputs
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
-from esl_mjx.learn.training import make_optimizer, make_schedule
+from esl_mjx.learn.training import make_optimizer, make_schedule, scale_by_module
 from esl_mjx.data.windows import Normaliser, fit_normaliser, normalise
 
-__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "training_demos", "reservoir_scan",
-           "chunks_teacher_forced", "loss_fn", "make_train_step", "fit_esn", "warm_start_esl"]
+__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "demo_images", "training_demos", "reservoir_scan",
+           "chunks_teacher_forced", "loss_fn", "make_train_step", "readout_states", "set_linear", "fit_esn",
+           "warm_start_esl"]
 
 
 class MultiTaskData(NamedTuple):
@@ -73,12 +74,18 @@ def prepare_data(cfg: MultiTaskConfig, heldout: bool = False,
     s, d = train.shape[:2]
     w = cfg.run.windows(normalise(jnp.asarray(train.reshape(s * d, *train.shape[2:])), norm))
     if train_idx is None:
-        images = character_image.character_images(cfg.shapes, cfg.image_size)
+        images = character_image.check_images(character_image.character_images(cfg.shapes, cfg.image_size),
+                                              cfg.image_size)
     else:
-        images = np.stack([character_image.rasterise(t.reshape(-1, 2), cfg.image_size) for t in train])[..., None]
-    images = character_image.check_images(images, cfg.image_size)
+        images = demo_images(train, cfg.image_size)
     return MultiTaskData(cfg.shapes, demos, ids, w.inputs.reshape(s, d, *w.inputs.shape[1:]),
                          w.targets.reshape(s, d, *w.targets.shape[1:]), jnp.asarray(images), norm)
+
+
+def demo_images(demos: np.ndarray, size: int) -> np.ndarray:
+    """Character images (S, size, size, 1) drawn from ``demos`` (S, D, T, 2) alone, one per shape."""
+    images = np.stack([character_image.rasterise(t.reshape(-1, 2), size) for t in demos])[..., None]
+    return character_image.check_images(images, size)
 
 
 def training_demos(data: MultiTaskData) -> np.ndarray:
@@ -125,15 +132,20 @@ def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name
 def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: bool = False):
     """Pure ``(state, fixed, inputs, targets, images) -> (state, loss)`` on the single-task train state
     (:func:`esl_mjx.learn.training.init_train_state`); jit it outside. ``with_metrics``: ``(state, metrics)``
-    with ``loss``, ``grad_norm`` (global norm before clipping), ``clipped`` and ``lr``, as the single-task step.
+    with ``loss``, ``grad_norm`` (global norm before clipping, of the trained leaves), ``clipped`` and ``lr``,
+    as the single-task step. A module of ``run.module_lr`` at factor 0 is frozen: its leaves stay bit-identical.
 
     Each step draws ``cfg.demos_per_step`` of the D training demos of every shape (without
-    replacement); all D when ``demos_per_step >= D``.
+    replacement); all D when ``demos_per_step >= D``. ``lr_scale`` (a traced scalar, optional) scales
+    the step's update, i.e. the whole schedule, decay included: candidate rates share one compile.
     """
     tx, run, demos_per_step = make_optimizer(cfg.run), cfg.run, cfg.demos_per_step
     schedule = make_schedule(run)
+    # a frozen module's gradient is zeroed before the optimiser too, so global-norm clipping (and the
+    # grad_norm metric) is over the trained leaves alone; the update's factor 0 then also stops weight decay
+    frozen = scale_by_module({k: 0.0 for k, f in run.module_lr if f == 0.0})
 
-    def train_step(state, fixed, inputs, targets, images):
+    def train_step(state, fixed, inputs, targets, images, lr_scale=None):
         key, k_pick, k_noise = jax.random.split(jax.random.wrap_key_data(state.key), 3)
         s, d = inputs.shape[:2]
         if demos_per_step < d:
@@ -142,9 +154,12 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
             targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, run.model, inputs,
                                                   targets, images, k_noise, run.input_noise, run.noise_from_window)
+        grads = frozen.update(grads, optax.EmptyState())[0]
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
-        trainable = optax.apply_updates(state.trainable, updates)
         lr = schedule(state.step)  # the rate of this update
+        if lr_scale is not None:  # AdamW's update is linear in its rate: the whole schedule scaled, one compile
+            updates, lr = jax.tree.map(lambda u: u * lr_scale, updates), lr * lr_scale
+        trainable = optax.apply_updates(state.trainable, updates)
         state = type(state)(step=state.step + 1, trainable=trainable, opt_state=opt_state, key=jax.random.key_data(key))
         if not with_metrics:
             return state, loss
@@ -164,6 +179,32 @@ def _noisy_copies(inputs, targets, noise: float, noise_from: int, copies: int, s
     return jnp.concatenate([inputs, *noisy]), jnp.concatenate([targets] * (copies + 1))
 
 
+def readout_states(model: nnx.Module, name: str, data: MultiTaskData, noise: float = 0.0, noise_from: int = 0,
+                   copies: int = 8, seed: int = 0) -> tuple[jax.Array, jax.Array]:
+    """What a ridge readout is fitted on: teacher-forced states (B, N) of every training window (and,
+    with ``noise``, of ``copies`` noisy copies of them) and their targets (B, 48·2), B = (copies + 1)·S·D·W.
+
+    The drive is the model's own: ``W_in u + f_θ(u, image)`` for the ESL (whatever its conditioner holds:
+    0 with ``zero_conditioner``, else random image features at init), ``W_in [u, one-hot]`` for the ESN.
+    """
+    s, d, w = data.inputs.shape[:3]
+    pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
+                             noise, noise_from, copies, seed)
+    res = model.reservoir()
+    pos = pos.reshape(-1, s, d, w, 2)  # (copies + 1, S, D, W, 2)
+    u, task = model_inputs(name, pos, task_inputs(name, model, data.images)[:, None])  # task (S, 1, 1, k) or None
+    drive = (input_drive(res, u) + model.embed(u, task)).reshape(-1, w, res.w_in.shape[0])  # (B', W, N)
+    xs = jnp.moveaxis(reservoir_scan(res, jnp.moveaxis(drive, 1, 0)), 0, 1)  # (B', W, N)
+    return xs.reshape(-1, xs.shape[-1]), tgt.reshape(-1, tgt.shape[-2] * tgt.shape[-1])
+
+
+def set_linear(model: nnx.Module, w: np.ndarray, b: np.ndarray) -> nnx.Module:
+    """Writes a ridge solution (W (N, K), b (K,)) into ``model.readout.linear`` (in place)."""
+    model.readout.linear.kernel[...] = jnp.asarray(w, jnp.float32)
+    model.readout.linear.bias[...] = jnp.asarray(b, jnp.float32)
+    return model
+
+
 def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
             copies: int = 8, seed: int = 0) -> nnx.Module:
     """Ridge readout of the multi-task ESN on teacher-forced states of every training window.
@@ -171,12 +212,7 @@ def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0
     The task enters as a one-hot appended to each input: inputs (S·D, W, 2 + S). With ``noise``,
     also on ``copies`` noisy copies of the windows (as the single-task ESN).
     """
-    s, d, w = data.inputs.shape[:3]
-    onehot = jnp.broadcast_to(jnp.eye(s)[:, None, None, :], (s, d, w, s))
-    pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
-                             noise, noise_from, copies, seed)
-    onehot = jnp.concatenate([onehot.reshape(s * d, w, s)] * (pos.shape[0] // (s * d)))
-    return fit_readout(model, jnp.concatenate([pos, onehot], axis=-1), tgt, lam)
+    return set_linear(model, *ridge(*readout_states(model, "esn", data, noise, noise_from, copies, seed), lam))
 
 
 def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
@@ -185,15 +221,4 @@ def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: fl
     teacher-forced states. With ``zero_conditioner`` (the default) the conditioner's contribution is 0
     at init: the ESN of the ESL's own reservoir, driven by ``W_in u`` alone (task-blind); otherwise the
     states carry the randomly initialised conditioner's drive (random features of the image)."""
-    s, d, w = data.inputs.shape[:3]
-    pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
-                             noise, noise_from, copies, seed)
-    res = model.reservoir()
-    pos = pos.reshape(-1, s, d, w, 2)  # (copies + 1, S, D, W, 2)
-    task = task_inputs("esl", model, data.images)[:, None]  # (S, 1, 1, k)
-    drive = (input_drive(res, pos) + model.embed(pos, task)).reshape(-1, w, res.w_in.shape[0])  # (B, W, N)
-    xs = jnp.moveaxis(reservoir_scan(res, jnp.moveaxis(drive, 1, 0)), 0, 1)  # (B, W, N)
-    wl, b = ridge(xs.reshape(-1, xs.shape[-1]), tgt.reshape(-1, tgt.shape[-2] * tgt.shape[-1]), lam)
-    model.readout.linear.kernel[...] = jnp.asarray(wl, jnp.float32)
-    model.readout.linear.bias[...] = jnp.asarray(b, jnp.float32)
-    return model
+    return set_linear(model, *ridge(*readout_states(model, "esl", data, noise, noise_from, copies, seed), lam))

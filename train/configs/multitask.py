@@ -1,18 +1,32 @@
 """Default config of the multi-task runs (paper, Table 2; measured in docs/results_multitask.md).
 
 The paper's App. C run (full batch: all 7 demos of every shape per step), with the single-task
-runs' training data (``TRAINING_DATA``) and, for the ESL, the warm-started readout below.
+runs' training data (``TRAINING_DATA``: input noise on every fed-back window) and, for the ESL, the
+warm-started readout and the BPTT fine-tune below. Every choice a run makes (λ, BPTT rate and steps)
+is made on its training demos alone (``esl_mjx/multitask/{ridge,recipe}_selection.py``).
 """
 
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.multitask.config import MultiTaskConfig, resolve_shapes
 from train.configs import TRAINING_DATA
 
-__all__ = ["ESL_WARM", "default_config"]
+__all__ = ["ESL_RIDGES", "ESN_RIDGES", "ESL_BPTT", "BPTT_LRS", "VAL_EVERY", "default_config"]
 
-# ESL: g_θ's linear path fitted by ridge (λ 1e-3) on the states the random, unzeroed conditioner
-# drives, and no BPTT: every fine-tune tried diverged (docs/results_multitask.md, "Measured on the way").
-ESL_WARM = dict(readout="linear+mlp", warm_start=True, ridge=1e-3, steps=0, lr_peak=1e-6)
+# λ of the ridge fits, chosen by leave-one-demo-out inside the training demos: the ESL warm start's linear
+# path (on the states its random, unzeroed conditioner drives) and the ESN's readout. λ 1e-3 alone (the
+# earlier default, kept in the grid) interpolated the training demos (docs/results_multitask.md).
+ESL_RIDGES = (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1000.0)
+ESN_RIDGES = (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0)
+_CV = dict(ridge_selection="inner_folds")
+# ESL: BPTT from that warm start with the linear path frozen (Adam moves each of its 5000-wide fan-in
+# weights by ~lr, coherently: every unfrozen fine-tune diverged, even at peak 1e-6), the conditioner
+# (ResNet, attention, pen MLP) and the MLP branch trained, teacher forced with the input noise above.
+ESL_BPTT = dict(readout="linear+mlp", warm_start=True, warm_ridges=ESL_RIDGES, **_CV, steps=600, lr_peak=1e-3,
+                module_lr=(("readout.linear", 0.0),))
+# The peak rate and the step count are chosen on an inner validation demo (the last training demo of every
+# shape), step 0 (the warm start) included: the schedule is App. C's shape scaled to each peak.
+BPTT_LRS = (3e-4, 1e-3, 3e-3)
+VAL_EVERY = 100
 PAPER_STEPS = 2010
 LATENCY_REPEATS = 20  # drawings timed per run (median)
 
@@ -20,15 +34,18 @@ LATENCY_REPEATS = 20  # drawings timed per run (median)
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, steps: int | None = None,
                    heldout: bool = True, protocol: str = "train", fold: int | None = None) -> MultiTaskConfig:
     """The run of ``model`` on ``shapes`` (``"paper"``, ``"all"`` or names); ``steps`` ``None``: the
-    model's default (2010, the ESL's 0). A shorter run keeps the schedule's shape: it decays over
-    the steps left after the warmup. ``protocol``, ``fold``: :mod:`esl_mjx.learn.protocol` (refused at
-    construction when bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only."""
+    model's default (2010; the ESL's at most 600, chosen on a validation demo; ``steps=0``: the ESL's
+    warm start alone). A shorter run keeps the schedule's shape: it decays over the steps left after
+    the warmup. ``protocol``, ``fold``: :mod:`esl_mjx.learn.protocol` (refused at construction when
+    bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only."""
     names = resolve_shapes(shapes)
+    extra = ESL_BPTT if model == "esl" else dict(warm_ridges=ESN_RIDGES, **_CV) if model == "esn" else {}
     run = dict(model=model, shape=names[0], seed=seed, latency_repeats=LATENCY_REPEATS, **TRAINING_DATA,
-               **(ESL_WARM if model == "esl" else {}), protocol=protocol, fold=fold)
+               **extra, protocol=protocol, fold=fold)
     run["steps"] = run.get("steps", PAPER_STEPS) if steps is None else steps
     if run["steps"] < PAPER_STEPS:
         run["decay_steps"] = max(1, run["steps"] - RunConfig.warmup_steps)
+    bptt = model == "esl" and run["steps"] > 0
     return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
-                           heldout=heldout and protocol == "train",
-                           zero_conditioner=model != "esl")
+                           heldout=heldout and protocol == "train", zero_conditioner=model != "esl",
+                           bptt_lrs=BPTT_LRS if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY)

@@ -1,0 +1,86 @@
+"""Choosing the BPTT recipe (peak rate, steps) of a multi-task model without the scored demos.
+
+One inner validation demo: the last training demo of every shape is set aside
+(:func:`esl_mjx.multitask.ridge_selection.inner_data`: windows sliced, images drawn from the rest),
+the model is warm-started on the other demos as the run will be (at the λ already chosen), and each
+peak rate of ``cfg.bptt_lrs`` trains it for ``run.steps`` steps with the run's whole schedule scaled
+to that peak (:func:`scaled_run`). Every ``cfg.val_every`` steps it draws the validation demo of
+every shape from its start, closed loop. The recipe is the (rate, step count) of the lowest mean
+Fréchet there, step 0 (the warm start itself) included and fewer steps first among equals: a
+fine-tune that does not help the validation demo is not run. The caller then trains on every
+training demo with that recipe (the candidate's schedule, stopped at its step count).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import nnx
+
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.training import init_train_state
+from esl_mjx.multitask import training as mtt
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
+from esl_mjx.multitask.model import init_multitask, make_multitask_policy
+from esl_mjx.multitask.ridge_selection import inner_data
+
+__all__ = ["scaled_run", "select_recipe"]
+
+
+def scaled_run(run: RunConfig, lr_peak: float) -> RunConfig:
+    """``run`` with its whole schedule (init, peak, end rates) scaled so that the peak is ``lr_peak``."""
+    f = lr_peak / run.lr_peak
+    return dataclasses.replace(run, lr_init=run.lr_init * f, lr_peak=lr_peak, lr_end=run.lr_end * f)
+
+
+def _fixed(run: RunConfig) -> dict:
+    return {"selection": "fixed", "lr_init": run.lr_init, "lr_peak": run.lr_peak, "lr_end": run.lr_end,
+            "steps": run.steps}
+
+
+def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
+                  log: Callable[[str], None] = print) -> tuple[RunConfig, dict]:
+    """``(run of the chosen recipe, record)``; without ``cfg.bptt_lrs`` (or steps) the run as it is.
+
+    The record: ``selection``, the chosen ``lr_init`` / ``lr_peak`` / ``lr_end`` / ``steps``, and for
+    ``"inner_val"`` the validation demo's position, ``val_every`` and per rate ``val_frechet`` (one per
+    ``val_every`` steps from step 0) and ``loss`` (the training loss at those steps).
+    """
+    run = cfg.run
+    if not cfg.bptt_lrs or run.steps == 0:
+        return run, _fixed(run)
+    v = data.train_ids.shape[1] - 1
+    sub, val = inner_data(cfg, data, v), mtt.training_demos(data)[:, v:v + 1]
+    graphdef, trainable, fixed = init_multitask(cfg)
+    model = nnx.merge(graphdef, trainable, fixed)
+    if run.warm_start:
+        mtt.warm_start_esl(model, sub, lam, run.input_noise, run.noise_from_window, seed=run.seed)
+    start = nnx.split(model, nnx.Param, ...)[1]
+    policy = make_multitask_policy(cfg, graphdef)
+
+    def score(tr) -> float:
+        params = make_params(run.model, graphdef, tr, fixed, data.norm, sub.images)
+        return float(evaluate_drawings(policy, params, val, cfg.shapes)["frechet"].mean())
+
+    s0, curves = score(start), {}
+    step = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))  # each rate: the schedule scaled
+    for lr in cfg.bptt_lrs:
+        t, scale = time.time(), jnp.float32(lr / run.lr_peak)
+        state, curve, losses = init_train_state(run, start), [s0], []
+        for i in range(run.steps):
+            state, m = step(state, fixed, sub.inputs, sub.targets, sub.images, scale)
+            if (i + 1) % cfg.val_every == 0:
+                curve.append(score(state.trainable))
+                losses.append(float(m["loss"]))
+        curves[str(lr)] = {"val_frechet": curve, "loss": losses}
+        log(f"recipe selection: peak {lr:g}, {run.steps} steps ({time.time() - t:.0f} s): validation Fréchet "
+            + " ".join(f"{x:.2f}" for x in curve))
+    _, k, lr = min((v_, k_, lr_) for lr_ in cfg.bptt_lrs for k_, v_ in enumerate(curves[str(lr_)]["val_frechet"]))
+    chosen = dataclasses.replace(scaled_run(run, lr), steps=k * cfg.val_every)
+    return chosen, {**_fixed(chosen), "selection": "inner_val", "val_demo": v, "val_every": cfg.val_every,
+                    "lrs": list(cfg.bptt_lrs), "curves": curves, "warm_start_val_frechet": s0}

@@ -1,0 +1,114 @@
+"""Choosing the ridge λ of a multi-task readout without the scored demos: leave one training demo out.
+
+The multi-task form of :mod:`esl_mjx.learn.ridge_selection` (its record layout). For each training
+demo position j (the 6 of a held-out fold, the 7 of the train protocol), demo j of *every* shape is
+set aside (:func:`inner_data`); the readout (the ESN's, or the linear path of the ESL's warm start) is
+fitted on the other demos' teacher-forced states at every λ of ``run.warm_ridges``, and the model
+draws demo j of every shape closed loop from its start. λ's score is the mean Fréchet over the j
+(and over ``run.warm_score_noise``, one noisy drawing per demo each); the lowest wins (the first of
+equals). The scored demos never enter; the caller refits the chosen λ on every training demo.
+
+An inner fold is built as an outer one is (:func:`esl_mjx.multitask.training.prepare_data`): the
+character images are drawn again from the demos it fits, so the demo it draws is not in its image,
+as a scored held-out demo is not in the run's. The normaliser stays the run's (the single-task
+selection keeps it too): the windows are the run's own, sliced. One Gram matrix per inner fold
+serves the whole grid (:func:`ridge_path`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+from flax import nnx
+
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.multitask import training as mtt
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
+from esl_mjx.multitask.model import make_multitask_policy
+
+__all__ = ["ridge_path", "inner_data", "select_ridge"]
+
+
+def ridge_path(x, y, lams: Sequence[float]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`esl_mjx.models.esn.ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))].
+
+    The same float64 normal equations (primal or dual, whichever is smaller, bias column
+    regularised too), formed once: the Gram matrix is the costly part (S·N² for the primal), each
+    λ adds one Cholesky solve of its copy.
+    """
+    if any(not lam >= 0 for lam in lams):
+        raise InvalidConfigError(f"ridge penalties must be >= 0, got {list(lams)!r}")
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
+    dual = xa.shape[0] < xa.shape[1]
+    gram = xa @ xa.T if dual else xa.T @ xa
+    rhs = y if dual else xa.T @ y
+    out = []
+    for lam in lams:
+        w = _solve(gram, lam, rhs)
+        w = xa.T @ w if dual else w
+        out.append((w[:-1], w[-1]))
+    return out
+
+
+def _solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
+    """``(gram + lam I)⁻¹ rhs``, ``gram`` left as it is: Cholesky, LU where it fails (λ = 0, rank-deficient)."""
+    a = gram + lam * np.eye(gram.shape[0])
+    try:
+        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, overwrite_a=True, check_finite=False), rhs,
+                                      check_finite=False)
+    except np.linalg.LinAlgError:  # not positive definite in floating point
+        return np.linalg.solve(gram + lam * np.eye(gram.shape[0]), rhs)
+
+
+def inner_data(cfg: MultiTaskConfig, data: mtt.MultiTaskData, j: int) -> mtt.MultiTaskData:
+    """``data`` without its training demo position ``j`` of every shape: windows sliced, images drawn
+    again from the demos left (module docstring), the normaliser kept."""
+    d = data.train_ids.shape[1]
+    if not 0 <= j < d or d < 2:
+        raise InvalidConfigError(f"inner fold {j}: needs 0 <= j < {d} training demos, and at least 2 of them")
+    keep = [k for k in range(d) if k != j]
+    ids = data.train_ids[:, keep]
+    demos = np.take_along_axis(data.demos, ids[:, :, None, None], axis=1)
+    return data._replace(train_ids=ids, inputs=data.inputs[:, keep], targets=data.targets[:, keep],
+                         images=jnp.asarray(mtt.demo_images(demos, cfg.image_size)))
+
+
+def select_ridge(cfg: MultiTaskConfig, graphdef: nnx.GraphDef, trainable: nnx.State, fixed: nnx.State,
+                 data: mtt.MultiTaskData, log: Callable[[str], None] = print) -> tuple[float, dict]:
+    """``(λ, record)`` for the ridge fit of ``cfg.run.model`` (``"esn"``, or ``"esl"`` with a warm start) whose
+    fresh state is ``(graphdef, trainable, fixed)``. One λ in the grid (or none: ``run.ridge``): that one,
+    record ``{"ridge", "selection": "fixed"}``; else ``{"ridge", "score", "selection": "inner_folds",
+    "grid", "by_ridge": {λ: {"score", "inner_fold_frechet": [...]}}}``."""
+    run = cfg.run
+    grid = tuple(run.warm_ridges) or (run.ridge,)
+    if len(grid) == 1:
+        return grid[0], {"ridge": grid[0], "selection": "fixed"}
+    if run.ridge_selection != "inner_folds":  # scoring a fit on its own demos is the single-task habit only
+        raise InvalidConfigError(f"ridge_selection={run.ridge_selection!r}: a multi-task λ grid is chosen by "
+                                 "'inner_folds'")
+    name = run.model
+    policy = make_multitask_policy(cfg, graphdef)  # one policy object: its drawing compiles once
+    model = nnx.merge(graphdef, trainable, fixed, copy=True)
+    val = mtt.training_demos(data)  # (S, D, T, 2)
+    folds: dict[float, list[float]] = {lam: [] for lam in grid}
+    for j in range(val.shape[1]):
+        t = time.time()
+        sub = inner_data(cfg, data, j)
+        xs, ys = mtt.readout_states(model, name, sub, run.input_noise, run.noise_from_window, seed=run.seed)
+        for lam, (w, b) in zip(grid, ridge_path(xs, ys, grid)):
+            mtt.set_linear(model, w, b)
+            params = make_params(name, graphdef, nnx.split(model, nnx.Param, ...)[1], fixed, data.norm, sub.images)
+            ev = evaluate_drawings(policy, params, val[:, j:j + 1], cfg.shapes, run.warm_score_noise, 1, run.seed)
+            folds[lam].append(float(np.mean(list(ev["noise_sweep"].values()))))
+        log(f"ridge selection: inner fold {j + 1}/{val.shape[1]} ({time.time() - t:.0f} s): "
+            + ", ".join(f"{lam:g} {folds[lam][-1]:.2f}" for lam in grid))
+    scores = {lam: float(np.mean(v)) for lam, v in folds.items()}
+    best = min(grid, key=lambda lam: (scores[lam], grid.index(lam)))
+    return best, {"ridge": best, "score": scores[best], "selection": "inner_folds", "grid": list(grid),
+                  "by_ridge": {str(lam): {"score": scores[lam], "inner_fold_frechet": folds[lam]} for lam in grid}}

@@ -1,0 +1,138 @@
+"""The multi-task run's choices on its training demos alone: the ridge λ by inner leave-one-demo-out
+(against a plain loop of refits), the inner folds built like outer ones, the BPTT recipe's schedule,
+and each fold's choices kept by the 7-fold mean (the fine-tune itself: test_multitask_finetune.py).
+
+References: :func:`esl_mjx.models.esn.ridge` per λ for the shared-Gram ridge path; for the selection a
+loop that rebuilds each inner fold from the demos (normaliser of the run, images of the demos kept) and
+refits by :func:`warm_start_esl` / :func:`fit_esn`, the functions the run itself uses at one λ.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from flax import nnx
+
+from esl_mjx.data import character_image
+from esl_mjx.data.windows import normalise
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.protocol import split
+from esl_mjx.models.esn import ridge
+from esl_mjx.multitask import model as mt
+from esl_mjx.multitask import training as mtt
+from esl_mjx.multitask.config import MultiTaskConfig
+from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
+from esl_mjx.multitask.pipeline import fold_mean
+from esl_mjx.multitask.recipe_selection import scaled_run, select_recipe
+from esl_mjx.multitask.ridge_selection import inner_data, ridge_path, select_ridge
+
+TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
+TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,
+                start_radii=(2.0,), start_angles=2, window_stride=48, n_windows=21, input_noise=0.02,
+                noise_from_window=1, protocol="heldout", fold=2)
+GRID = (1e-4, 1e-1, 1e2)
+LINEAR = ("readout", "linear")
+
+
+def tiny(model: str = "esl", bptt_lrs=(), shapes=("C", "L"), **run) -> MultiTaskConfig:
+    extra = dict(readout="linear+mlp", warm_start=True) if model == "esl" else {}
+    return MultiTaskConfig(shapes=shapes, run=RunConfig(model=model, **{**TINY_RUN, **extra, **run}),
+                           demos_per_step=6, zero_conditioner=False, bptt_lrs=bptt_lrs, val_every=2, **TINY)
+
+
+def _quiet(*_):
+    pass
+
+
+def _data(cfg):
+    return mtt.prepare_data(cfg, train_idx=split(cfg.run.protocol, cfg.run.fold)[0])
+
+
+@pytest.mark.parametrize("rows", [40, 200])  # dual (rows < N + 1) and primal normal equations
+def test_ridge_path_is_ridge_at_every_lambda(rows):
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(size=(rows, 60)).astype(np.float32), rng.normal(size=(rows, 4)).astype(np.float32)
+    for lam, (w, b) in zip(GRID, ridge_path(x, y, GRID)):
+        w_ref, b_ref = ridge(x, y, lam)
+        np.testing.assert_allclose(w, w_ref, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(b, b_ref, rtol=1e-8, atol=1e-10)
+    with pytest.raises(InvalidConfigError, match="ridge penalties"):
+        ridge_path(x, y, (1.0, -1.0))
+
+
+def test_inner_fold_is_built_like_an_outer_one():
+    cfg = tiny()
+    data = _data(cfg)
+    sub = inner_data(cfg, data, 4)
+    keep = [0, 1, 2, 3, 5]
+    np.testing.assert_array_equal(sub.train_ids, data.train_ids[:, keep])  # demos 0, 1, 3, 4, 6 of fold 2
+    np.testing.assert_array_equal(sub.inputs, data.inputs[:, keep])
+    left = mtt.training_demos(sub)
+    for i in range(2):  # the image of the demos fitted, without the one set aside
+        np.testing.assert_array_equal(sub.images[i, ..., 0], character_image.rasterise(left[i].reshape(-1, 2), 16))
+    assert not np.array_equal(sub.images, data.images) and sub.norm is data.norm
+    with pytest.raises(InvalidConfigError, match="inner fold 6"):
+        inner_data(cfg, data, 6)
+
+
+@pytest.mark.parametrize("model", ["esl", pytest.param("esn", marks=pytest.mark.slow)])
+def test_inner_fold_selection_picks_the_lambda_of_the_lowest_inner_score(model):
+    grid = GRID[::2]
+    cfg = tiny(model, shapes=("C",), warm_ridges=grid, ridge_selection="inner_folds")
+    data = _data(cfg)
+    g, tr, fx = mt.init_multitask(cfg)
+    lam, rec = select_ridge(cfg, g, tr, fx, data, log=_quiet)
+    # reference: a loop over (λ, left-out demo) that rebuilds the inner fold from the demos and refits
+    policy, demos, run = mt.make_multitask_policy(cfg, g), mtt.training_demos(data), cfg.run
+    fit = mtt.warm_start_esl if model == "esl" else mtt.fit_esn
+    ref = {}
+    for l in grid:
+        scores = []
+        for j in range(6):
+            rest = np.delete(demos, j, axis=1)  # (S, 5, T, 2)
+            w = run.windows(normalise(rest.reshape(-1, *rest.shape[2:]), data.norm))
+            sub = data._replace(inputs=w.inputs.reshape(1, 5, *w.inputs.shape[1:]),
+                                targets=w.targets.reshape(1, 5, *w.targets.shape[1:]),
+                                images=mtt.demo_images(rest, cfg.image_size))
+            m = fit(nnx.merge(g, tr, fx, copy=True), sub, l, run.input_noise, run.noise_from_window, seed=run.seed)
+            params = make_params(model, g, nnx.split(m, nnx.Param, ...)[1], fx, data.norm, sub.images)
+            scores.append(float(evaluate_drawings(policy, params, demos[:, j:j + 1], cfg.shapes)["frechet"].mean()))
+        ref[l] = scores
+        np.testing.assert_allclose(rec["by_ridge"][str(l)]["inner_fold_frechet"], scores, rtol=2e-3, atol=1e-3)
+        assert rec["by_ridge"][str(l)]["score"] == pytest.approx(np.mean(rec["by_ridge"][str(l)]["inner_fold_frechet"]))
+    means = {l: rec["by_ridge"][str(l)]["score"] for l in grid}
+    assert lam == rec["ridge"] == min(grid, key=means.get) == min(grid, key=lambda l: np.mean(ref[l]))
+    assert (rec["selection"], rec["grid"], rec["score"]) == ("inner_folds", list(grid), means[lam])
+    assert len(set(means.values())) == 2  # the grid's scores differ: the choice is a real one
+    fixed = select_ridge(dataclasses.replace(cfg, run=dataclasses.replace(run, warm_ridges=())), g, tr, fx, data)
+    assert fixed == (run.ridge, {"ridge": run.ridge, "selection": "fixed"})
+    with pytest.raises(InvalidConfigError, match="inner_folds"):
+        select_ridge(dataclasses.replace(cfg, run=dataclasses.replace(run, ridge_selection="training_demos")),
+                     g, tr, fx, data)
+
+
+def test_recipe_rates_scale_the_schedule_and_need_a_trained_model():
+    run = tiny().run
+    scaled = scaled_run(run, 2 * run.lr_peak)
+    assert (scaled.lr_init, scaled.lr_peak, scaled.lr_end) == pytest.approx((2 * run.lr_init, 2 * run.lr_peak,
+                                                                             2 * run.lr_end))
+    assert select_recipe(tiny(steps=4), None, 1.0)[1] == {"selection": "fixed", "lr_init": run.lr_init,
+                                                           "lr_peak": run.lr_peak, "lr_end": run.lr_end, "steps": 4}
+    with pytest.raises(InvalidConfigError, match="bptt_lrs"):
+        tiny("esn", bptt_lrs=(1e-3,))
+    with pytest.raises(InvalidConfigError, match="bptt_lrs"):
+        tiny(bptt_lrs=(0.0,))
+
+
+def test_fold_mean_keeps_each_folds_choices():
+    base = {"model": "esl", "shapes": ["CShape"], "seed": 0, "protocol": "heldout", "device": "cpu", "latency": {},
+            "frechet_per_demo": [[1.0]], "latency_ms": 1.0, "train_seconds": 1.0, "total_seconds": 1.0,
+            "per_shape": {"CShape": 1.0}, "warm_start_scored_frechet": 2.0}
+    folds = [{**base, "fold": k, "frechet_mean": float(k), "ridge": 10.0 ** k, "bptt": {"selection": "inner_val"},
+              "ridge_selection": {"selection": "inner_folds"}, "bptt_steps": 100 * k, "steps": 100 * k,
+              "lr_peak": 1e-3, "frechet_per_demo": [[float(k)]]} for k in range(2)]
+    m = fold_mean(folds)
+    assert m["ridge_per_fold"] == [1.0, 10.0] and m["bptt_steps_per_fold"] == [0, 100]
+    assert m["bptt_per_fold"] == [{"selection": "inner_val"}] * 2 and m["warm_start_scored_frechet"] == 2.0
+    assert m["frechet_mean"] == 0.5 and "bptt" not in m and "ridge" not in m
