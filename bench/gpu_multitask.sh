@@ -7,7 +7,8 @@
 #   (ESL, FF (+ Ens), ESN each). $JOBS train.lasa_multi processes
 #   share the GPU; every 20 s the finished runs are gathered into $OUT/heldout.json and $OUT/train.json (a call
 #   cut at its limit still returns them) and Table 2 on both protocols into $OUT/table.md.
-#   carry: [".whl"]    env: JOBS (10), SEEDS (0,1,2), FOLDS (0..6), SHAPES (paper), LIMIT (s of jobs, 530),
+#   carry: [".whl"]    env: JOBS (10), SEEDS (0,1,2), FOLDS (0..6), SHAPES (paper, or all), LIMIT (s of jobs, 530),
+#   PROTOCOLS (heldout,train: which of the plan's lines run; "train" alone for a second call of more seeds),
 #   MEM (GPU memory fraction per process, 0.08), PRECISION (jax_default_matmul_precision, highest),
 #   STEPS (every run's --steps: a smoke test only; unset: each model's default)
 set -uo pipefail
@@ -19,6 +20,7 @@ export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_
 # every float32 product at full precision: a GPU's default TF32 would round the drive the ridge readout is fitted on
 export JAX_DEFAULT_MATMUL_PRECISION=${PRECISION:-highest}
 export W=/tmp/multitask SHAPES=${SHAPES:-paper} END=$((T0 + ${LIMIT:-530})) STEPS=${STEPS:-}
+SEEDS=${SEEDS:-0,1,2} PROTOCOLS=${PROTOCOLS:-heldout,train} FOLDS=${FOLDS:-0,1,2,3,4,5,6}
 mkdir -p "$W/heldout" "$W/train" "$W/logs" "$OUT"
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/device.txt" 2>&1
 
@@ -41,7 +43,7 @@ job() {  # one line of the plan; "ffpair": FF, then FF + Ens from its checkpoint
 export -f one job
 
 gather() {
-  for p in heldout train; do
+  for p in ${PROTOCOLS//,/ }; do
     python3 -m eval.table_multi --gather "$W/$p" --json "$OUT/$p.json" > /dev/null 2> "$W/gather_$p.err"
   done
   local files; files=$(ls "$OUT/heldout.json" "$OUT/train.json" 2> /dev/null)
@@ -51,15 +53,13 @@ gather() {
 }
 ( while sleep 20; do gather; done ) & GATHERER=$!
 
-FOLDS=${FOLDS:-0,1,2,3,4,5,6}
-SEEDS=${SEEDS:-0,1,2}
 {  # the bar's runs first (held-out ESL, FF), then the paper's protocol for the first seed, held-out ESN, the rest
   for m in esl ffpair; do for f in ${FOLDS//,/ }; do echo "heldout $m 0 $f"; done; done
   for m in esl ffpair; do echo "train $m ${SEEDS%%,*}"; done
   for f in ${FOLDS//,/ }; do echo "heldout esn 0 $f"; done
   echo "train esn ${SEEDS%%,*}"
   for s in $(echo "${SEEDS#*,}" | tr , ' '); do [ "$s" = "$SEEDS" ] || for m in esl ffpair esn; do echo "train $m $s"; done; done
-} > "$W/plan.txt"
+} | grep -E "^(${PROTOCOLS//,/|}) " > "$W/plan.txt"
 xargs -P "${JOBS:-10}" -L 1 bash -c 'job "$@"' _ < "$W/plan.txt"
 kill $GATHERER 2>/dev/null; wait $GATHERER 2>/dev/null
 gather
