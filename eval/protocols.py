@@ -12,7 +12,8 @@ from __future__ import annotations
 import argparse
 
 from esl_mjx.data import lasa
-from esl_mjx.report.protocols import format_protocol_table, format_warm_start_table, load_summaries, protocol_table
+from esl_mjx.report.protocols import (format_protocol_table, format_warm_start_runs, format_warm_start_table,
+                                     load_summaries, protocol_table)
 from esl_mjx.report.shapes_table import format_shapes_table
 from esl_mjx.run.cli import run_cli
 
@@ -24,6 +25,7 @@ def main(argv=None) -> None:
     p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2 or start_r5")
     p.add_argument("--warm-start", action="store_true", help="instead: each warm start vs its final model, held out")
     p.add_argument("--training-demos", action="store_true", help="with --warm-start: on the demos each run trained on")
+    p.add_argument("--per-run", action="store_true", help="with --warm-start: one row per held-out run, both scores")
     p.add_argument("--per-shape", action="store_true", help="instead: one row per shape (held out), the bar counted")
     p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
@@ -35,6 +37,9 @@ def main(argv=None) -> None:
         table = {k: v for k, v in protocol_table(runs, a.metric).items() if k[1] in shapes}
         print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl,
                                   protocol=a.protocol))
+        return
+    if a.warm_start and a.per_run:
+        print(format_warm_start_runs(runs, shapes))
         return
     print(format_warm_start_table(runs, shapes, a.training_demos) if a.warm_start else format_protocol_table(protocol_table(runs, a.metric), shapes))
 

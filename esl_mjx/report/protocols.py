@@ -25,7 +25,8 @@ from esl_mjx.errors import RunFileError
 from esl_mjx.report.table1 import PAPER
 from esl_mjx.run.run_files import read_json
 
-__all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table"]
+__all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table",
+           "format_warm_start_runs"]
 
 
 def load_summaries(paths: Iterable[str | os.PathLike]) -> dict[str, dict[str, Any]]:
@@ -145,4 +146,25 @@ def format_warm_start_table(runs: dict[str, dict[str, Any]], shapes=("Sshape", "
             w, f = (float(np.mean(x)) for x in acc[(v, s)])
             cells.append(f"{w:.2f} -> {f:.2f} ({100 * (f - w) / w:+.0f}%, {len(acc[(v, s)][0])} runs)")
         lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_warm_start_runs(runs: dict[str, dict[str, Any]], shapes=("Sshape", "CShape", "LShape")) -> str:
+    """Markdown, one row per held-out run with a warm start: its warm start -> final model on the
+    held-out demo and on the demos it trained on, each with the relative change.
+
+    >>> r = {"warm_start_heldout_frechet": 4.0, "frechet_mean": 3.0, "warm_start_frechet": 2.0,
+    ...      "training_demos_frechet_mean": 2.5}
+    >>> print(format_warm_start_runs({"v/Sshape/fold0_seed0": r}).splitlines()[-1])
+    | v/Sshape/fold0_seed0 | 4.00 -> 3.00 (-25%) | 2.00 -> 2.50 (+25%) |
+    """
+    def cell(w, f):
+        return f"{w:.2f} -> {f:.2f} ({100 * (f - w) / w:+.0f}%)"
+    lines = ["| run | held out: warm start -> final | training demos: warm start -> final |", "|---|---|---|"]
+    for name in sorted(runs, key=lambda n: (n.split("/")[0], shapes.index(n.split("/")[1]) if n.split("/")[1] in shapes
+                                            else len(shapes), n)):
+        r, (_, shape, tag) = runs[name], name.split("/")
+        if shape in shapes and tag.startswith("fold") and r.get("warm_start_heldout_frechet") is not None:
+            lines.append(f"| {name} | {cell(r['warm_start_heldout_frechet'], r['frechet_mean'])} | "
+                         f"{cell(r['warm_start_frechet'], r['training_demos_frechet_mean'])} |")
     return "\n".join(lines)
