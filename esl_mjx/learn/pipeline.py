@@ -98,12 +98,14 @@ def fold_mean(folds: list[dict[str, Any]]) -> dict[str, Any]:
     out = {k: m0[k] for k in ("model", "shape", "seed", "protocol", "device", "n_queries", "points")}
     out["fold"] = None
     for k, v in m0.items():
-        if k in out or isinstance(v, (str, list)) or k in ("latency_ms", "train_seconds", "steps", "clipped_steps"):
+        if k in out or isinstance(v, (str, list)) or k in ("latency_ms", "train_seconds", "steps", "clipped_steps", "bptt"):
             continue
         out[k] = _mean([m[k] for m in folds])
     out["latency_ms"] = float(np.median([m["latency_ms"] for m in folds]))
     out["train_seconds"] = float(sum(m["train_seconds"] for m in folds))
     out["steps"], out["clipped_steps"] = m0["steps"], int(sum(m["clipped_steps"] for m in folds))
+    if "bptt" in m0:  # one recipe for every fold
+        out["bptt"] = m0["bptt"]
     return out
 
 
