@@ -5,17 +5,15 @@ import pathlib
 import numpy as np
 import pytest
 
-import robots
 from esl_mjx.data import lasa
 from esl_mjx.sim.board import BoardMapping
-from esl_mjx.sim.mink_ik import MinkIK
 from esl_mjx.run.cli import run_cli
 from eval import render as render_cli
 from tasks.board_affine import BoardAffine
-from tasks.physics import compiled_model
 from tasks.rendering import InkRenderer, ink_mask, pen_tips, tile
 from tasks.rollout_video import frame_times
 from tasks.video_file import VideoFile, write_png
+from ik_paths import ik_joint_path
 
 W, H = 160, 120
 
@@ -23,14 +21,7 @@ W, H = 160, 120
 @pytest.fixture(scope="module")
 def s_qpos():
     """Joint positions (34, 7) writing a coarse S: IK solutions of every 30th demo point."""
-    board = BoardAffine.from_mapping(BoardMapping()).to_board(lasa.load("S").pos[0, ::30])
-    ik = MinkIK(compiled_model(visual_meshes=False))
-    q, out = robots.HOME_QPOS, []
-    for target in board:
-        q, err = ik.solve(q, target)
-        assert err < 1e-4
-        out.append(q)
-    return np.array(out)
+    return ik_joint_path(BoardAffine.from_mapping(BoardMapping()).to_board(lasa.load("S").pos[0, ::30]))
 
 
 def _dense(points: np.ndarray, per_segment: int = 20) -> np.ndarray:

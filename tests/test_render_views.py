@@ -6,18 +6,17 @@ import mujoco
 import numpy as np
 import pytest
 
-import robots
 from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.cli import run_cli
-from esl_mjx.sim.mink_ik import MinkIK
 from esl_mjx.sim.point_writer import PointWriter
 from eval import render as render_cli
 from tasks.grid_video import GridArm, grid_rollouts
 from tasks.physics import DEFAULT_VIEW, READABLE_VIEWS, compiled_model
 from tasks.rendering import InkRenderer, ink_mask, project
+from ik_paths import ik_joint_path
 from tasks.rollout_video import BOARD, grid_cols
 
 L_DEMO = np.asarray(lasa.load("LShape").pos[0], np.float64)  # (1000, 2): down the stem, then the foot right
@@ -58,14 +57,8 @@ def test_ink_of_an_l_reads_in_the_default_view():
     """Write a coarse L (IK of every 25th demo point): the ink's top is the stroke's start, its
     right end the foot's end, and every ink pixel lies on the projected pen path."""
     board = BOARD.to_board(L_DEMO[::25])
-    ik = MinkIK(compiled_model(visual_meshes=False))
-    q, qs = robots.HOME_QPOS, []
-    for target in board:
-        q, err = ik.solve(q, target)
-        assert err < 1e-4
-        qs.append(q)
     with InkRenderer(160, 120, DEFAULT_VIEW) as r:
-        frame = r.render(np.array(qs))
+        frame = r.render(ik_joint_path(board))
         pix = r.project(board)
     rows, cols = np.nonzero(ink_mask(frame))
     assert len(rows) > 40, len(rows)
