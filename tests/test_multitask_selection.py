@@ -18,14 +18,14 @@ from esl_mjx.data.windows import normalise
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.protocol import split
-from esl_mjx.models.esn import ridge
+from esl_mjx.models.esn import ridge, ridge_path
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
 from esl_mjx.multitask.pipeline import fold_mean
 from esl_mjx.multitask.recipe_selection import scaled_run, select_recipe
-from esl_mjx.multitask.ridge_selection import inner_data, ridge_path, select_ridge
+from esl_mjx.multitask.ridge_selection import inner_data, select_ridge
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,

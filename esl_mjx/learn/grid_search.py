@@ -27,7 +27,7 @@ from esl_mjx.data import lasa, metrics
 from esl_mjx.data.windows import fit_normaliser, normalise
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.rollout import n_queries, rollout
-from esl_mjx.models.esn import build_esn, harvest_states, ridge
+from esl_mjx.models.esn import build_esn, harvest_states, ridge_path as esn_ridge_path
 from esl_mjx.models.policy import split_model
 from esl_mjx.learn.policies import make_policy
 from esl_mjx.models.reservoir import Reservoir, build_reservoir
@@ -47,7 +47,7 @@ def ridge_path(x: np.ndarray, y: np.ndarray, lams) -> list[tuple[np.ndarray, np.
     xa = np.concatenate([np.asarray(x, np.float64), np.ones((x.shape[0], 1))], axis=1)
     y = np.asarray(y, np.float64)
     if xa.shape[0] >= xa.shape[1]:
-        return [ridge(x, y, lam) for lam in lams]
+        return esn_ridge_path(x, y, lams)
     e, u = np.linalg.eigh(xa @ xa.T)
     uty = u.T @ y
     out = []

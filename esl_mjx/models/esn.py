@@ -19,7 +19,7 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.models.esl import EchoStateLayer, ridge_linear
 from esl_mjx.models.reservoir import Reservoir
 
-__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "fit_readout"]
+__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "ridge_path", "fit_readout"]
 
 
 class ZeroEmbedding(nnx.Module):
@@ -68,14 +68,27 @@ def ridge(x, y, lam: float) -> tuple[np.ndarray, np.ndarray]:
     """
     if lam < 0:
         raise InvalidConfigError(f"ridge penalty must be >= 0, got {lam!r}")
+    return ridge_path(x, y, (lam,))[0]
+
+
+def ridge_path(x, y, lams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))], the same numbers.
+
+    The Gram matrix (the costly part: S·N² for the primal) is formed once; each λ adds one solve.
+    """
+    if any(not lam >= 0 for lam in lams):
+        raise InvalidConfigError(f"ridge penalties must be >= 0, got {list(lams)!r}")
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
-    s, f = xa.shape
-    if s < f:  # dual: W = Xᵀ (X Xᵀ + λ I)⁻¹ Y
-        w = xa.T @ _spd_solve(xa @ xa.T, lam, y)
-    else:
-        w = _spd_solve(xa.T @ xa, lam, xa.T @ y)
-    return w[:-1], w[-1]
+    dual = xa.shape[0] < xa.shape[1]  # dual: W = Xᵀ (X Xᵀ + λ I)⁻¹ Y
+    gram = xa @ xa.T if dual else xa.T @ xa
+    rhs = y if dual else xa.T @ y
+    out = []
+    for i, lam in enumerate(lams):  # the solve overwrites its Gram: the last λ may take the original
+        w = _spd_solve(gram if i == len(lams) - 1 else gram.copy(), lam, rhs)
+        w = xa.T @ w if dual else w
+        out.append((w[:-1], w[-1]))
+    return out
 
 
 def _spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:

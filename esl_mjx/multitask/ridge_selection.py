@@ -12,58 +12,26 @@ An inner fold is built as an outer one is (:func:`esl_mjx.multitask.training.pre
 character images are drawn again from the demos it fits, so the demo it draws is not in its image,
 as a scored held-out demo is not in the run's. The normaliser stays the run's (the single-task
 selection keeps it too): the windows are the run's own, sliced. One Gram matrix per inner fold
-serves the whole grid (:func:`ridge_path`).
+serves the whole grid (:func:`esl_mjx.models.esn.ridge_path`).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import jax.numpy as jnp
 import numpy as np
-import scipy.linalg
 from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
+from esl_mjx.models.esn import ridge_path
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
 from esl_mjx.multitask.model import make_multitask_policy
 
-__all__ = ["ridge_path", "inner_data", "select_ridge"]
-
-
-def ridge_path(x, y, lams: Sequence[float]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """:func:`esl_mjx.models.esn.ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))].
-
-    The same float64 normal equations (primal or dual, whichever is smaller, bias column
-    regularised too), formed once: the Gram matrix is the costly part (S·N² for the primal), each
-    λ adds one Cholesky solve of its copy.
-    """
-    if any(not lam >= 0 for lam in lams):
-        raise InvalidConfigError(f"ridge penalties must be >= 0, got {list(lams)!r}")
-    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-    xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
-    dual = xa.shape[0] < xa.shape[1]
-    gram = xa @ xa.T if dual else xa.T @ xa
-    rhs = y if dual else xa.T @ y
-    out = []
-    for lam in lams:
-        w = _solve(gram, lam, rhs)
-        w = xa.T @ w if dual else w
-        out.append((w[:-1], w[-1]))
-    return out
-
-
-def _solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
-    """``(gram + lam I)⁻¹ rhs``, ``gram`` left as it is: Cholesky, LU where it fails (λ = 0, rank-deficient)."""
-    a = gram + lam * np.eye(gram.shape[0])
-    try:
-        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, overwrite_a=True, check_finite=False), rhs,
-                                      check_finite=False)
-    except np.linalg.LinAlgError:  # not positive definite in floating point
-        return np.linalg.solve(gram + lam * np.eye(gram.shape[0]), rhs)
+__all__ = ["inner_data", "select_ridge"]
 
 
 def inner_data(cfg: MultiTaskConfig, data: mtt.MultiTaskData, j: int) -> mtt.MultiTaskData:
