@@ -17,11 +17,13 @@ from typing import Any
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import check_protocol
 
-__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "RunConfig", "config_from_dict"]
+__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "NOISE_COPIES", "RunConfig", "config_from_dict"]
 
 MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
 FEEDBACK: tuple[str, ...] = ("teacher", "closed", "rollout")
 OBJECTIVES: tuple[str, ...] = ("demos", "inner_folds")
+# Noisy copies of every window in a ridge fit with input_noise (ESN readout, ESL warm start, inner folds).
+NOISE_COPIES = 8
 
 
 @dataclasses.dataclass(frozen=True)

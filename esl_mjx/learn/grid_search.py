@@ -25,7 +25,7 @@ from flax import nnx
 
 from esl_mjx.data import lasa, metrics
 from esl_mjx.data.windows import fit_normaliser, normalise
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import NOISE_COPIES, RunConfig
 from esl_mjx.learn.rollout import n_queries, rollout
 from esl_mjx.models.esn import build_esn, harvest_states, ridge_path as esn_ridge_path
 from esl_mjx.models.policy import split_model
@@ -71,7 +71,7 @@ def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]
     inputs, targets = win.inputs, win.targets
     if base.input_noise > 0:  # the same noisy copies as esl_mjx.learn.pipeline.fit_esn_readout
         mask = (jnp.arange(inputs.shape[1]) >= base.noise_from_window)[None, :, None]
-        keys = jax.random.split(jax.random.key(base.seed), 8)
+        keys = jax.random.split(jax.random.key(base.seed), NOISE_COPIES)
         inputs = jnp.concatenate([inputs] + [inputs + mask * base.input_noise * jax.random.normal(k, inputs.shape)
                                              for k in keys])
         targets = jnp.concatenate([targets] * 9)

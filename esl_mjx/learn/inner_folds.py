@@ -35,11 +35,11 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
+from esl_mjx.learn.config import NOISE_COPIES
 from esl_mjx.models.reservoir import input_drive, leaky_step
 
-__all__ = ["NOISE_COPIES", "dual_ridge", "inner_fold_loss"]
+__all__ = ["dual_ridge", "inner_fold_loss"]
 
-NOISE_COPIES = 8  # noisy copies of every window in each fit, as in the ESN's ridge fit (pipeline)
 _FULL = jax.lax.Precision.HIGHEST  # a TF32 Gram perturbs the solve by its condition number
 
 

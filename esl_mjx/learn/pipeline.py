@@ -31,14 +31,12 @@ from esl_mjx.learn.evaluation import evaluate
 from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.ridge_selection import select_ridge
 from esl_mjx.learn.policies import init_policy
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import NOISE_COPIES, RunConfig
 from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.data.windows import fit_normaliser, normalise
 
 __all__ = ["train_and_evaluate", "fit_esn_readout"]
-
-_ESN_NOISE_COPIES = 8
 
 
 def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.State:
@@ -52,11 +50,11 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
     """
     model = nnx.merge(graphdef, params["trainable"], params["fixed"], copy=True)
     if cfg.input_noise > 0:
-        keys = jax.random.split(jax.random.key(cfg.seed), _ESN_NOISE_COPIES)
+        keys = jax.random.split(jax.random.key(cfg.seed), NOISE_COPIES)
         mask = (jnp.arange(inputs.shape[1]) >= cfg.noise_from_window)[None, :, None]
         noisy = [inputs + mask * cfg.input_noise * jax.random.normal(k, inputs.shape) for k in keys]
         inputs = jnp.concatenate([inputs, *noisy])
-        targets = jnp.concatenate([targets] * (_ESN_NOISE_COPIES + 1))
+        targets = jnp.concatenate([targets] * (NOISE_COPIES + 1))
     fit_readout(model, inputs, targets, cfg.ridge, cfg.washout)
     return nnx.split(model, nnx.Param, ...)[1]
 

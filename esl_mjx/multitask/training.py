@@ -30,6 +30,7 @@ from esl_mjx.models.esn import ridge
 from esl_mjx.multitask.model import model_inputs, task_inputs
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
+from esl_mjx.learn.config import NOISE_COPIES
 from esl_mjx.learn.training import make_optimizer, make_schedule, scale_by_module
 from esl_mjx.data.windows import Normaliser, fit_normaliser, normalise
 
@@ -180,7 +181,7 @@ def _noisy_copies(inputs, targets, noise: float, noise_from: int, copies: int, s
 
 
 def readout_states(model: nnx.Module, name: str, data: MultiTaskData, noise: float = 0.0, noise_from: int = 0,
-                   copies: int = 8, seed: int = 0) -> tuple[jax.Array, jax.Array]:
+                   copies: int = NOISE_COPIES, seed: int = 0) -> tuple[jax.Array, jax.Array]:
     """What a ridge readout is fitted on: teacher-forced states (B, N) of every training window (and,
     with ``noise``, of ``copies`` noisy copies of them) and their targets (B, 48·2), B = (copies + 1)·S·D·W.
 
@@ -206,7 +207,7 @@ def set_linear(model: nnx.Module, w: np.ndarray, b: np.ndarray) -> nnx.Module:
 
 
 def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
-            copies: int = 8, seed: int = 0) -> nnx.Module:
+            copies: int = NOISE_COPIES, seed: int = 0) -> nnx.Module:
     """Ridge readout of the multi-task ESN on teacher-forced states of every training window.
 
     The task enters as a one-hot appended to each input: inputs (S·D, W, 2 + S). With ``noise``,
@@ -216,7 +217,7 @@ def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0
 
 
 def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
-                   copies: int = 8, seed: int = 0) -> nnx.Module:
+                   copies: int = NOISE_COPIES, seed: int = 0) -> nnx.Module:
     """Fits the linear path of an ESL with ``readout="linear+mlp"`` (in place) by ridge regression on its
     teacher-forced states. With ``zero_conditioner`` (the default) the conditioner's contribution is 0
     at init: the ESN of the ESL's own reservoir, driven by ``W_in u`` alone (task-blind); otherwise the
