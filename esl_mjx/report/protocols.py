@@ -160,11 +160,12 @@ def format_warm_start_runs(runs: dict[str, dict[str, Any]], shapes=("Sshape", "C
     """
     def cell(w, f):
         return f"{w:.2f} -> {f:.2f} ({100 * (f - w) / w:+.0f}%)"
-    lines = ["| run | held out: warm start -> final | training demos: warm start -> final |", "|---|---|---|"]
-    for name in sorted(runs, key=lambda n: (n.split("/")[0], shapes.index(n.split("/")[1]) if n.split("/")[1] in shapes
-                                            else len(shapes), n)):
-        r, (_, shape, tag) = runs[name], name.split("/")
+    rows = []  # (variant, shape's place in shapes, tag): variants, then shapes in the given order
+    for name, r in runs.items():
+        variant, shape, tag = name.split("/")
         if shape in shapes and tag.startswith("fold") and r.get("warm_start_heldout_frechet") is not None:
-            lines.append(f"| {name} | {cell(r['warm_start_heldout_frechet'], r['frechet_mean'])} | "
-                         f"{cell(r['warm_start_frechet'], r['training_demos_frechet_mean'])} |")
-    return "\n".join(lines)
+            rows.append(((variant, shapes.index(shape), tag), f"| {name} | "
+                         f"{cell(r['warm_start_heldout_frechet'], r['frechet_mean'])} | "
+                         f"{cell(r['warm_start_frechet'], r['training_demos_frechet_mean'])} |"))
+    header = ["| run | held out: warm start -> final | training demos: warm start -> final |", "|---|---|---|"]
+    return "\n".join(header + [line for _, line in sorted(rows)])
