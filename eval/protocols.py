@@ -31,6 +31,9 @@ def main(argv=None) -> None:
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
     a = p.parse_args(argv)
+    if (a.per_run or a.training_demos) and not a.warm_start:
+        from esl_mjx.errors import InvalidConfigError
+        raise InvalidConfigError(f"{'--per-run' if a.per_run else '--training-demos'} needs --warm-start")
     shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = load_summaries(a.summaries)
     if a.per_shape:

@@ -1,6 +1,7 @@
 """The 30-shape held-out table and its bar (esl_mjx.report.shapes_table), the demo-only held-out
 references (esl_mjx.report.heldout_floor), and their command lines."""
 
+import pathlib
 import json
 import itertools
 
@@ -84,3 +85,18 @@ def test_train_protocol_rows_per_shape():
     text = format_shapes_table(protocol_table(runs), ["esl", "ff"], protocol="train")
     assert "| A | 1.50 | 3.50 |" in text and "| B | 2.50 | - |" in text
     assert "| **median** | 2.00 | 3.50 |" in text and "(2 shapes; seeds per cell: 2)" in text
+
+
+def test_protocols_cli_per_run_table_and_flags_without_warm_start(capsys):
+    """--per-run prints one row per held-out run from a committed summary; --per-run or --training-demos
+    without --warm-start is one line naming the flag, exit 2."""
+    from esl_mjx.run.cli import run_cli
+    from eval.protocols import main
+
+    data = str(pathlib.Path(__file__).resolve().parents[1] / "docs/data/protocols/vp_folds036_seed0_cpu.json")
+    assert run_cli(main, ["--warm-start", "--per-run", data]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| esl_vp/")]
+    assert len(rows) == 9 and rows[0].startswith("| esl_vp/Sshape/fold0_seed0 | 3.05 -> 2.55 (-16%)")
+    for flag in ("--per-run", "--training-demos"):
+        assert run_cli(main, [flag, data]) == 2
+        assert f"{flag} needs --warm-start" in capsys.readouterr().err
