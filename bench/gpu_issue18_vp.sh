@@ -3,7 +3,7 @@
 # protocol (S, C, L: 7 folds x 3 seeds) and the paper's protocol (S, C, L: 3 seeds) side by side, then
 # the other 27 shapes held out (7 folds, seed 0) until the call's deadline (a cut sweep keeps whole
 # shapes: train.sweep is shape-major). Device run: bash bench/gpu_issue18_vp.sh   carry: [".whl"]
-# Env: TOTAL (s, default 560), SCL_SEEDS (default 0,1,2).
+# Env: TOTAL (s, default 560), SCL_SEEDS (default 0,1,2), VARIANTS (default esl_vp_sel; esl_vp: no step selection).
 # Out: vp_heldout_scl.json, vp_train_scl.json, vp_shapes27.json (+ .log), device.txt.
 set -u
 T0=$SECONDS
@@ -16,7 +16,7 @@ sweep() {  # name, jobs, cap (s), train.sweep arguments...
   local name=$1 jobs=$2 cap=$3; shift 3
   local w=/tmp/sweep_$name; mkdir -p "$w"
   ( while sleep 15; do cp "$w/summary.json" "$OUT/$name.json" 2>/dev/null; done ) & local copier=$!
-  timeout "$cap" python3 -m train.sweep --variants esl_vp --jobs "$jobs" --workdir "$w" "$@" > "$OUT/$name.log" 2>&1
+  timeout "$cap" python3 -m train.sweep --variants "${VARIANTS:-esl_vp_sel}" --jobs "$jobs" --workdir "$w" "$@" > "$OUT/$name.log" 2>&1
   kill $copier; cp "$w/summary.json" "$OUT/$name.json" 2>/dev/null
   echo "$name: $(python3 -c "import json,sys; print(len(json.load(open(sys.argv[1]))))" "$w/summary.json" 2>/dev/null) runs at $((SECONDS - T0)) s"
 }

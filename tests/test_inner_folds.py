@@ -131,3 +131,50 @@ def test_pipeline_saves_the_projection_of_its_trained_drive(tmp_path):
                             win.targets)
     np.testing.assert_allclose(tr["readout"]["linear"]["kernel"][...], refit["readout"]["linear"]["kernel"][...],
                                atol=1e-6)
+
+
+def test_step_selection_scores_the_inner_demo_and_keeps_the_best_refitted(tmp_path):
+    """Nested early stopping: step 0's score is recomputed here from a ridge fit on the objective's demos
+    (demo 6 left out), the kept step is the argmin of the history, the saved model is that candidate's
+    f_θ with its linear path refitted on all 6 training demos, and a rerun of the finished run changes nothing."""
+    from esl_mjx.data import lasa
+    from esl_mjx.data.windows import fit_normaliser, normalise
+    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.evaluation import evaluate
+    from esl_mjx.learn.pipeline import fit_esn_readout, train_and_evaluate
+    from esl_mjx.learn.policies import init_policy
+
+    cfg = RunConfig(**{**TINY, "window_stride": 48, "n_windows": 21}, shape="Sshape", objective="inner_folds",
+                    bptt_selection="inner_demo", ridge=1.0, steps=3, warmup_steps=1, decay_steps=2, lr_init=1e-3,
+                    lr_peak=3e-2, lr_end=1e-3, module_lr=(("readout", 0.0),), protocol="heldout", fold=2,
+                    checkpoint_every=2, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=())
+    m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
+    sel = m["bptt"]["selection"]
+    assert sel["validation_demo"] == 6 and [h[0] for h in sel["history"]] == [0, 2, 3]
+    assert sel["best_step"] == min(sel["history"], key=lambda h: h[1])[0] == m["steps"]
+
+    data = lasa.load("Sshape")
+    pos = data.pos[[0, 1, 3, 4, 5, 6]]
+    norm = fit_normaliser(pos)
+    policy, fresh, graphdef = init_policy(cfg, norm)
+    rest = cfg.windows(normalise(jnp.asarray(pos[:-1], jnp.float32), norm))
+    tr0 = fit_esn_readout(cfg, graphdef, fresh, rest.inputs, rest.targets)  # f_θ is 0 at step 0
+    r0, _ = evaluate(policy, {**fresh, "trainable": tr0}, pos[-1:], data.dt, noise_scales=(), latency_repeats=1)
+    assert sel["history"][0][1] == pytest.approx(r0["frechet_mean"], rel=1e-4)
+    assert len({round(h[1], 6) for h in sel["history"]}) == 3  # BPTT moved the candidates
+
+    _, params, _ = load_policy(tmp_path / "run")
+    tr = params["trainable"]
+    every = cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm))
+    refit = fit_esn_readout(cfg, graphdef, {**fresh, "trainable": tr}, every.inputs, every.targets)
+    np.testing.assert_allclose(tr["readout"]["linear"]["kernel"][...], refit["readout"]["linear"]["kernel"][...],
+                               atol=1e-6)
+    again = train_and_evaluate(cfg, tmp_path / "run", progress=False)
+    assert again["frechet_mean"] == m["frechet_mean"] and again["bptt"]["selection"] == sel
+
+
+def test_step_selection_needs_the_inner_fold_objective():
+    with pytest.raises(InvalidConfigError, match="bptt_selection"):
+        RunConfig(bptt_selection="inner_demo")
+    with pytest.raises(InvalidConfigError, match="bptt_selection"):
+        RunConfig(bptt_selection="best")

@@ -66,6 +66,10 @@ class RunConfig:
     # each training demo drawn closed loop by the ridge readout of the others, only f_θ trained
     # (variable projection, esl_mjx.learn.inner_folds; needs the ESL's warm start).
     objective: str = "demos"
+    # Which BPTT step's f_θ is kept (esl_mjx.learn.step_selection): "final", the last; "inner_demo", the
+    # best (step 0 included) every checkpoint_every steps by the closed-loop Fréchet of the last training
+    # demo, which the objective then leaves out (objective="inner_folds" only).
+    bptt_selection: str = "final"
     noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
     # Training windows: the paper's are non-overlapping (stride 49, 20 per demo). stride 48 makes a
     # window's last target the next window's input (what the closed loop feeds back); n_windows
@@ -137,6 +141,10 @@ class RunConfig:
             bad("objective", f"must be one of {', '.join(OBJECTIVES)}")
         if self.objective == "inner_folds" and not self.warm_start:
             bad("objective", "'inner_folds' needs warm_start=True (model='esl', readout='linear+mlp')")
+        if self.bptt_selection not in ("final", "inner_demo"):
+            bad("bptt_selection", "must be 'final' or 'inner_demo'")
+        if self.bptt_selection == "inner_demo" and self.objective != "inner_folds":
+            bad("bptt_selection", "'inner_demo' needs objective='inner_folds'")
         if self.warm_start and (self.model != "esl" or self.readout != "linear+mlp"):
             bad("warm_start", "needs model='esl' and readout='linear+mlp'")
         if self.ridge_selection not in ("training_demos", "inner_folds"):

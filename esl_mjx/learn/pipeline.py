@@ -32,6 +32,7 @@ from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.ridge_selection import select_ridge
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.config import NOISE_COPIES, RunConfig
+from esl_mjx.learn.step_selection import RECORD as SELECTION_RECORD, StepSelection
 from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.data.windows import fit_normaliser, normalise
@@ -73,7 +74,7 @@ def _every_fold(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> d
     folds = [r["metrics"] for r in runs]
     metrics = fold_mean(folds)
     metrics.update(fold=None, frechet_per_demo=[m["frechet_mean"] for m in folds],
-                   heldout_frechet_per_fold=[m["frechet_mean"] for m in folds])
+                   heldout_frechet_per_fold=[m["frechet_mean"] for m in folds], steps_per_fold=[m["steps"] for m in folds])
     write_json(wd / "metrics.json", metrics)
     write_npz(wd / "rollouts.npz", pred=np.concatenate([r["pred"] for r in runs]),
               demo=np.concatenate([r["demo"] for r in runs]))
@@ -151,12 +152,26 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
                                                              win.inputs, win.targets))
         step_fn = jax.jit(make_train_step(graphdef, step_cfg), donate_argnums=0)
         start = int(state.step)
+        fit_win, selection = win, None
+        if cfg.bptt_selection == "inner_demo":  # the last training demo scores candidates; the objective skips it
+            fit_win = cfg.windows(normalise(jnp.asarray(train_pos[:-1], jnp.float32), norm))
+            selection = StepSelection(wd, int(train_idx[-1]), start)
+
+            def consider(st):  # v drawn by the readout of the objective's demos
+                if selection.seen(int(st.step)):
+                    return
+                tr = fit_esn_readout(step_cfg, graphdef, {**params, "trainable": st.trainable}, fit_win.inputs,
+                                     fit_win.targets)
+                r, _ = evaluate(policy, {**params, "trainable": tr}, train_pos[-1:], data.dt, noise_scales=(),
+                                latency_repeats=1, seed=cfg.seed)
+                selection.consider(int(st.step), r["frechet_mean"], st, norm)
+            consider(state)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
         clipped = read_json(counts)["clipped"][:start] if start and counts.is_file() else []
         bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,
                    desc=f"{cfg.model} {cfg.shape} seed {cfg.seed}", dynamic_ncols=True)
         for i in bar:
-            state, m = step_fn(state, params["fixed"], win.inputs, win.targets)
+            state, m = step_fn(state, params["fixed"], fit_win.inputs, fit_win.targets)
             clipped.append(m["clipped"])  # a device scalar: read back only at checkpoints
             tb.add(i + 1, m)
             if (i + 1) % 50 == 0:
@@ -164,12 +179,17 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:  # counts first: a kill between
                 clipped = [int(c) for c in clipped]                          # the two resumes from the older
                 write_json(counts, {"step": i + 1, "clipped": clipped})    # checkpoint and cuts the list there
+                if selection is not None:
+                    consider(state)
                 state = project(state)
                 store.save(i + 1, checkpoint_tree(state, norm))
                 tb.flush()
         if store.latest_step() is None:  # steps == 0: still leave a loadable checkpoint
             store.save(0, checkpoint_tree(state, norm))
         clipped_steps = sum(int(c) for c in clipped)
+        if selection is not None:  # the best candidate's f_θ, its linear path refitted on every training demo
+            state = project(selection.best(state, norm))
+            selection.keep(state, norm)
     store.close()
     train_s = time.perf_counter() - t0
     params = {**params, "trainable": state.trainable}
@@ -185,6 +205,8 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     if cfg.model != "esn" and cfg.steps:
         metrics["bptt"] = {"objective": cfg.objective, "steps": int(state.step), "lr_init": cfg.lr_init,
                            "lr_peak": cfg.lr_peak, "lr_end": cfg.lr_end, "module_lr": [list(m) for m in cfg.module_lr]}
+        if (wd / SELECTION_RECORD).is_file():
+            metrics["bptt"]["selection"] = read_json(wd / SELECTION_RECORD)
     if cfg.protocol == "heldout":  # the same model on the demos it trained on, beside the held-out one
         on_train, _ = evaluate(policy, params, train_pos, data.dt, noise_scales=(), latency_repeats=1, seed=cfg.seed)
         metrics["heldout_frechet_per_fold"] = [result["frechet_mean"]]

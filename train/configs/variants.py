@@ -53,6 +53,9 @@ VARIANTS = {
     "ff_stop": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), n_windows=42),
     "ff_ens_stop": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), n_windows=42),
     "esl_vp": _esl(**INNER_FOLDS),
+    # The same with its steps chosen on an inner demo (esl_mjx.learn.step_selection): every 10 steps and
+    # step 0, by the last training demo's closed-loop Fréchet; the objective runs on the other demos.
+    "esl_vp_sel": _esl(**INNER_FOLDS, bptt_selection="inner_demo", checkpoint_every=10),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, mixup=True),
     "esl_ws_l1": _esl(ridge=1.0, steps=0),
