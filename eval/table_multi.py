@@ -11,15 +11,15 @@ each character's seven demos (grey) under the model's closed-loop drawings (colo
 ``--gather`` keeps a few numbers of every run under DIR (each held-out fold its own record) in one
 JSON; ``--data`` prints Table 2 on both protocols from such files (the ESL warm start's row is each
 ESL run's own warm start, scored on the same demos) and whether the held-out bar is met.
-The tables and the report are :mod:`esl_mjx.report.multitask_table`.
+The tables and the report are :mod:`esl_mjx.report.multitask_table` and :mod:`esl_mjx.report.multitask_protocols`.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from esl_mjx.report.multitask_table import (gather_runs, load_runs, protocols_text, read_gathered, table2_text,
-                                            write_report)
+from esl_mjx.report.multitask_protocols import gather_runs, protocols_text, read_gathered
+from esl_mjx.report.multitask_table import load_runs, table2_text, write_report
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
 

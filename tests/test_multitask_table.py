@@ -7,7 +7,7 @@ import pytest
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.report.multitask_table import gather_runs, protocol_rows, protocols_text, read_gathered
+from esl_mjx.report.multitask_protocols import gather_runs, protocol_rows, protocols_text, read_gathered
 from eval import table_multi
 
 PAPER = list(lasa.PAPER_SHAPES)

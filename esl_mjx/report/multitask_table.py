@@ -5,7 +5,8 @@ Reads every ``<runs>/<shapes>_<model>_s<seed>/metrics.json`` that
 :func:`summarise` per (shape set, model), :func:`format_table2` (Table 2 layout),
 :func:`table2_text` (the paper list and the all-30 list), :func:`overlay_grid` (each
 character's seven demos in grey under the model's drawings) and :func:`write_report`
-(``docs/results_multitask.md`` with its overlays). Run files are read through
+(``docs/results_multitask.md`` with its overlays); Table 2 on both protocols is
+:mod:`esl_mjx.report.multitask_protocols`. Run files are read through
 :mod:`esl_mjx.run.run_files`: a cut or damaged one is a :class:`~esl_mjx.errors.RunFileError`.
 
 >>> print(markdown_table(["a", "b"], [["1", "2"]]))
@@ -21,15 +22,13 @@ import pathlib
 
 import numpy as np
 
-from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run import atomic_write
 from esl_mjx.run.run_files import METRICS, ROLLOUTS, read_json, read_npz
 
 __all__ = ["PAPER_TABLE2", "MODEL_NAMES", "TABLE2_HEADER", "load_runs", "summarise", "table2_rows",
            "markdown_table", "format_table2", "table2_text", "format_latency_table", "overlay_grid",
-           "render_report", "write_report", "RUN_KEYS", "gather_runs", "read_gathered", "protocol_rows",
-           "protocols_text"]
+           "render_report", "write_report"]
 
 # Paper, Table 2: mean Fréchet and drawing latency (ms), multi-task setting.
 PAPER_TABLE2: dict[str, tuple[float, float]] = {"esl": (4.19, 13.88), "esn": (10.52, 10.64),
@@ -231,119 +230,3 @@ def write_report(runs_dir: str | os.PathLike, out: str | os.PathLike, figures: s
     text = render_report(runs, figures, pathlib.Path(out).parent)
     atomic_write.write_text(out, text)
     return text
-
-
-# ---- Table 2 on both protocols, from the per-run records gathered into one small JSON per protocol ----
-
-# what a gathered record keeps of a run's metrics.json (esl_mjx.multitask.pipeline)
-RUN_KEYS = ("model", "seed", "protocol", "fold", "frechet_mean", "training_demos_frechet_mean", "warm_start_frechet",
-            "warm_start_scored_frechet", "ridge", "bptt_steps", "lr_peak", "latency_ms", "train_seconds", "device",
-            "per_shape")
-_ROWS = (("esl", "ESL (warm start + BPTT)"), ("esl_ws", "ESL warm start (0 BPTT steps)"), ("esn", "ESN"),
-         ("ff", "FF"), ("ff_ens", "FF + Ensemble"))
-PROTOCOL_HEADER = ["model", "paper", "train protocol (seeds)", "held-out (runs)", "worst fold",
-                   "held-out runs on their training demos", "BPTT steps (median: held out / train)", "latency (ms)"]
-
-
-def _shape_set(shapes: list[str]) -> str:
-    return {tuple(lasa.PAPER_SHAPES): "paper", tuple(lasa.SHAPES): "all"}.get(tuple(shapes), ",".join(shapes))
-
-
-def gather_runs(runs: str | os.PathLike) -> list[dict]:
-    """One small record (:data:`RUN_KEYS` and ``set``) per run of one training set under ``runs``: a
-    train-protocol run, or one held-out fold (the folds of a 7-fold folder, not their mean)."""
-    runs = pathlib.Path(runs)
-    if not runs.is_dir():
-        raise InvalidConfigError(f"--gather {str(runs)!r} is not a folder")
-    out = []
-    for path in sorted(runs.rglob(METRICS)):
-        m = read_json(path)
-        if m.get("protocol") == "heldout" and m.get("fold") is None:
-            continue  # a 7-fold mean: its folds are gathered one by one
-        out.append({**{k: m.get(k) for k in RUN_KEYS}, "set": _shape_set(m["shapes"]),
-                    "dir": str(path.parent.relative_to(runs))})
-    return out
-
-
-def read_gathered(paths) -> list[dict]:
-    """The records of gathered JSON files (``{"runs": [...]}`` each, or a list)."""
-    out = []
-    for p in paths:
-        d = read_json(pathlib.Path(p))
-        out += d["runs"] if isinstance(d, dict) else d
-    return out
-
-
-def _records(recs: list[dict], key: str, shape_set: str, protocol: str) -> list[tuple[int, float, float | None]]:
-    """(seed, score on the scored demos, on the training demos) of every run of one table row."""
-    model = "esl" if key == "esl_ws" else key
-    out = []
-    for r in recs:
-        if r["model"] != model or r["set"] != shape_set or r["protocol"] != protocol:
-            continue
-        if key == "esl_ws":  # the ESL run's own warm start, scored on the same demos
-            if r.get("warm_start_scored_frechet") is not None:
-                out.append((r["seed"], r["warm_start_scored_frechet"], r.get("warm_start_frechet")))
-        else:
-            on_train = r.get("training_demos_frechet_mean", r["frechet_mean"] if protocol == "train" else None)
-            out.append((r["seed"], r["frechet_mean"], on_train))
-    return out
-
-
-def _by_seed(rs) -> tuple[float, float, int, int]:
-    """Mean over runs; std over the per-seed means (over the runs with one seed); seeds, runs."""
-    seeds = sorted({s for s, _, _ in rs})
-    per_seed = [np.mean([v for s, v, _ in rs if s == seed]) for seed in seeds]
-    vals = [v for _, v, _ in rs]
-    return float(np.mean(vals)), float(np.std(per_seed if len(seeds) > 1 else vals)), len(seeds), len(rs)
-
-
-def protocol_rows(recs: list[dict], shape_set: str = "paper") -> list[list[str]]:
-    """Table 2 rows on both protocols: mean ± std (std over seeds, or over folds with one seed)."""
-    rows = []
-    for key, name in _ROWS:
-        tr, ho = _records(recs, key, shape_set, "train"), _records(recs, key, shape_set, "heldout")
-        cells = [name, f"{PAPER_TABLE2[key][0]:.2f}" if key in PAPER_TABLE2 else "-"]
-        if tr:
-            m, sd, n, _ = _by_seed(tr)
-            cells.append(f"{m:.2f} ± {sd:.2f} ({n})")
-        else:
-            cells.append("not run")
-        if ho:
-            m, sd, n, k = _by_seed(ho)
-            on_train = [t for _, _, t in ho if t is not None]
-            cells += [f"{m:.2f} ± {sd:.2f} ({k} runs, {n} seed{'s' * (n > 1)})", f"{max(v for _, v, _ in ho):.2f}",
-                      f"{np.mean(on_train):.2f}" if on_train else "-"]
-        else:
-            cells += ["not run", "-", "-"]
-        model = "esl" if key == "esl_ws" else key
-        own = [r for r in recs if r["model"] == model and r["set"] == shape_set]
-        steps = [[r["bptt_steps"] for r in own if r["protocol"] == p and r.get("bptt_steps") is not None]
-                 for p in ("heldout", "train")]
-        lat = [r["latency_ms"] for r in own if r.get("latency_ms") is not None]
-        cells.append("0" if key == "esl_ws" else " / ".join(f"{np.median(v):.0f}" if v else "-" for v in steps)
-                     if model == "esl" else "-")
-        cells.append(f"{np.median(lat):.2f}" if lat else "-")
-        rows.append(cells)
-    return rows
-
-
-def _bar(recs: list[dict], shape_set: str) -> str:
-    """The multi-task held-out bar: ESL below FF and below its own warm start."""
-    esl, ws, ff = (_records(recs, k, shape_set, "heldout") for k in ("esl", "esl_ws", "ff"))
-    if not (esl and ws and ff):
-        return "Bar (held-out ESL below held-out FF and below its warm start): not all three held-out rows run."
-    e, w, f = (_by_seed(r)[0] for r in (esl, ws, ff))
-    ok = e < f and e < w
-    return (f"Bar: held-out ESL {e:.2f} vs FF {f:.2f} and its warm start {w:.2f}: "
-            + ("**met**." if ok else f"**not met** (below FF: {e < f}; below its warm start: {e < w})."))
-
-
-def protocols_text(recs: list[dict]) -> str:
-    """Table 2 on both protocols for every shape set in ``recs`` (what ``eval.table_multi --data`` prints)."""
-    parts = []
-    for shape_set in sorted({r["set"] for r in recs}, key=lambda s: (s != "paper", s)):
-        devices = sorted({r["device"] for r in recs if r["set"] == shape_set and r.get("device")})
-        parts.append(f"Table 2, {shape_set} shapes (device: {', '.join(devices) or '?'}; Fréchet, dataset units)\n"
-                     + markdown_table(PROTOCOL_HEADER, protocol_rows(recs, shape_set)) + "\n" + _bar(recs, shape_set))
-    return "\n\n".join(parts)
