@@ -3,6 +3,7 @@ Python loop of per-fold NumPy fits and stepped cells, its gradient against centr
 pipeline's projected checkpoints."""
 
 import dataclasses
+import json
 
 import jax
 import jax.numpy as jnp
@@ -171,6 +172,26 @@ def test_step_selection_scores_the_inner_demo_and_keeps_the_best_refitted(tmp_pa
                                atol=1e-6)
     again = train_and_evaluate(cfg, tmp_path / "run", progress=False)
     assert again["frechet_mean"] == m["frechet_mean"] and again["bptt"]["selection"] == sel
+
+    # Interrupted right after candidate 2 was recorded, before its checkpoint: the rerun resumes from
+    # step 0's checkpoint, drops the orphan record, and ends where the uninterrupted run did.
+    from esl_mjx.learn import step_selection
+
+    original = step_selection.StepSelection.consider
+
+    def consider_then_die(self, step, *a):
+        original(self, step, *a)
+        if step == 2:
+            raise KeyboardInterrupt
+    step_selection.StepSelection.consider = consider_then_die
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train_and_evaluate(cfg, tmp_path / "cut", progress=False)
+    finally:
+        step_selection.StepSelection.consider = original
+    assert [h[0] for h in json.loads((tmp_path / "cut" / step_selection.RECORD).read_text())["history"]] == [0, 2]
+    resumed = train_and_evaluate(cfg, tmp_path / "cut", progress=False)
+    assert resumed["frechet_mean"] == m["frechet_mean"] and resumed["bptt"]["selection"] == sel
 
 
 def test_step_selection_needs_the_inner_fold_objective():
