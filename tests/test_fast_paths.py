@@ -1,5 +1,4 @@
 """Native (C++ FFI) and host (SciPy) matvecs vs the JAX gather, the teacher-forced fast loss, windows options, ridge path, grid."""
-import dataclasses
 
 import jax
 import jax.numpy as jnp

@@ -208,7 +208,7 @@ def _warm_esl_and_esn(noise=0.02):
 
 def test_warm_started_esl_is_the_fitted_esn():
     out, win, tf = _warm_esl_and_esn()
-    (pl, ppl, gl, cfg), (pn, ppn, gn, _) = out["esl"], out["esn"]
+    (pl, ppl, gl, _), (pn, ppn, gn, _) = out["esl"], out["esn"]
     esl_m = nnx.merge(gl, ppl["trainable"], ppl["fixed"])
     esn_m = nnx.merge(gn, ppn["trainable"], ppn["fixed"])
     # the residual branches contribute exactly 0 at init

@@ -91,7 +91,6 @@ def test_lasa_training_counts_clipped_steps(tmp_path):
     assert isinstance(out[1], dict) and bool(out[1]["clipped"])
     assert float(out[1]["grad_norm"]) > 1e-9
     # and train_and_evaluate sums them into metrics.json, across a resume
-    import dataclasses
 
     from esl_mjx.learn.pipeline import train_and_evaluate
     small = dict(model="ff", shape="Sshape", n_nodes=16, hidden=4, steps=4, checkpoint_every=2, noise_scales=(0.0,),

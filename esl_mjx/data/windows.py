@@ -38,6 +38,7 @@ __all__ = [
     "fit_normaliser",
     "normalise",
     "denormalise",
+    "noisy_copies",
 ]
 
 WINDOW: int = 49  # R in the paper: 1 input point + 48 targets.
@@ -129,3 +130,21 @@ def normalise(x: jax.Array, norm: Normaliser) -> jax.Array:
 def denormalise(y: jax.Array, norm: Normaliser) -> jax.Array:
     """Model units -> dataset units; inverse of :func:`normalise`."""
     return y * norm.scale + norm.centre
+
+
+def noisy_copies(inputs: jax.Array, targets: jax.Array, noise: float, noise_from: int, copies: int,
+                 seed: int) -> tuple[jax.Array, jax.Array]:
+    """What every ridge fit with input noise sees: the windows (..., W, d) and ``copies`` copies whose
+    inputs carry Gaussian noise of std ``noise`` on every window from ``noise_from``, stacked on axis 0;
+    the targets repeated to match. ``noise <= 0`` or ``copies <= 0``: the windows alone.
+
+    >>> x, y = noisy_copies(jnp.zeros((2, 3, 2)), jnp.ones((2, 3, 4, 2)), 0.1, 1, 2, seed=0)
+    >>> x.shape, y.shape, bool((x[:2] == 0).all() and (x[:, 0] == 0).all() and (x[2:, 1:] != 0).all())
+    ((6, 3, 2), (6, 3, 4, 2), True)
+    """
+    if noise <= 0 or copies <= 0:
+        return inputs, targets
+    mask = (jnp.arange(inputs.shape[-2]) >= noise_from)[:, None]
+    keys = jax.random.split(jax.random.key(seed), copies)
+    noisy = [inputs + mask * noise * jax.random.normal(k, inputs.shape, inputs.dtype) for k in keys]
+    return jnp.concatenate([inputs, *noisy]), jnp.concatenate([targets] * (copies + 1))

@@ -24,7 +24,7 @@ import numpy as np
 from flax import nnx
 
 from esl_mjx.data import lasa, metrics
-from esl_mjx.data.windows import fit_normaliser, normalise
+from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 from esl_mjx.learn.config import NOISE_COPIES, RunConfig
 from esl_mjx.learn.rollout import n_queries, rollout
 from esl_mjx.models.esn import build_esn, harvest_states, ridge_path as esn_ridge_path
@@ -68,13 +68,8 @@ def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]
     norm = fit_normaliser(data.pos)
     demos = jnp.asarray(data.pos, jnp.float32)
     win = base.windows(normalise(demos, norm))
-    inputs, targets = win.inputs, win.targets
-    if base.input_noise > 0:  # the same noisy copies as esl_mjx.learn.pipeline.fit_esn_readout
-        mask = (jnp.arange(inputs.shape[1]) >= base.noise_from_window)[None, :, None]
-        keys = jax.random.split(jax.random.key(base.seed), NOISE_COPIES)
-        inputs = jnp.concatenate([inputs] + [inputs + mask * base.input_noise * jax.random.normal(k, inputs.shape)
-                                             for k in keys])
-        targets = jnp.concatenate([targets] * 9)
+    inputs, targets = noisy_copies(win.inputs, win.targets, base.input_noise, base.noise_from_window, NOISE_COPIES,
+                                   base.seed)  # the same copies as esl_mjx.learn.pipeline.fit_esn_readout
     lams = tuple(grid["ridge"])
     rows = []
     frechet_b = jax.jit(jax.vmap(jax.vmap(metrics.frechet), in_axes=(0, None)))

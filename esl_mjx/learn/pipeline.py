@@ -35,7 +35,7 @@ from esl_mjx.learn.config import NOISE_COPIES, RunConfig
 from esl_mjx.learn.step_selection import RECORD as SELECTION_RECORD, StepSelection
 from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.run.tensorboard import ScalarLog
-from esl_mjx.data.windows import fit_normaliser, normalise
+from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 
 __all__ = ["train_and_evaluate", "fit_esn_readout"]
 
@@ -50,12 +50,7 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
     in turn would rewrite the earlier results and ``params["trainable"]`` itself).
     """
     model = nnx.merge(graphdef, params["trainable"], params["fixed"], copy=True)
-    if cfg.input_noise > 0:
-        keys = jax.random.split(jax.random.key(cfg.seed), NOISE_COPIES)
-        mask = (jnp.arange(inputs.shape[1]) >= cfg.noise_from_window)[None, :, None]
-        noisy = [inputs + mask * cfg.input_noise * jax.random.normal(k, inputs.shape) for k in keys]
-        inputs = jnp.concatenate([inputs, *noisy])
-        targets = jnp.concatenate([targets] * (NOISE_COPIES + 1))
+    inputs, targets = noisy_copies(inputs, targets, cfg.input_noise, cfg.noise_from_window, NOISE_COPIES, cfg.seed)
     fit_readout(model, inputs, targets, cfg.ridge, cfg.washout)
     return nnx.split(model, nnx.Param, ...)[1]
 

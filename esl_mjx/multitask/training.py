@@ -32,7 +32,7 @@ from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
 from esl_mjx.learn.config import NOISE_COPIES
 from esl_mjx.learn.training import make_optimizer, make_schedule, scale_by_module
-from esl_mjx.data.windows import Normaliser, fit_normaliser, normalise
+from esl_mjx.data.windows import Normaliser, fit_normaliser, noisy_copies, normalise
 
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "demo_images", "training_demos", "reservoir_scan",
            "chunks_teacher_forced", "loss_fn", "make_train_step", "readout_states", "set_linear", "fit_esn",
@@ -170,16 +170,6 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
     return train_step
 
 
-def _noisy_copies(inputs, targets, noise: float, noise_from: int, copies: int, seed: int):
-    """The windows plus ``copies`` copies with input noise (none before window ``noise_from``)."""
-    if noise <= 0 or copies <= 0:
-        return inputs, targets
-    mask = (jnp.arange(inputs.shape[-2]) >= noise_from)[:, None]
-    keys = jax.random.split(jax.random.key(seed), copies)
-    noisy = [inputs + mask * noise * jax.random.normal(k, inputs.shape, inputs.dtype) for k in keys]
-    return jnp.concatenate([inputs, *noisy]), jnp.concatenate([targets] * (copies + 1))
-
-
 def readout_states(model: nnx.Module, name: str, data: MultiTaskData, noise: float = 0.0, noise_from: int = 0,
                    copies: int = NOISE_COPIES, seed: int = 0) -> tuple[jax.Array, jax.Array]:
     """What a ridge readout is fitted on: teacher-forced states (B, N) of every training window (and,
@@ -189,7 +179,7 @@ def readout_states(model: nnx.Module, name: str, data: MultiTaskData, noise: flo
     0 with ``zero_conditioner``, else random image features at init), ``W_in [u, one-hot]`` for the ESN.
     """
     s, d, w = data.inputs.shape[:3]
-    pos, tgt = _noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
+    pos, tgt = noisy_copies(data.inputs.reshape(s * d, w, 2), data.targets.reshape(s * d, *data.targets.shape[2:]),
                              noise, noise_from, copies, seed)
     res = model.reservoir()
     pos = pos.reshape(-1, s, d, w, 2)  # (copies + 1, S, D, W, 2)
