@@ -1,10 +1,14 @@
 """Reservoir hyperparameter grid search (paper, Sec. 4.2.1 and App. C: "a grid search over candidate sets").
 
     python -m train.grid --shape S [--seed 0] [--out runs/grid/esn_S.json] [--small]
+    python -m train.grid --nested --shape S [--folds 0,3,6] --out docs/grid/nested_S.json
 
 Scores every (spectral radius, leak, input scale, ridge λ) of the grid by the closed-loop
 Fréchet distance of the fitted ESN (:mod:`esl_mjx.learn.grid_search`); logs a line per
-reservoir, prints the five best and writes every score to ``--out`` (JSON).
+reservoir, prints the five best and writes every score to ``--out`` (JSON). ``--nested``: the
+held-out protocol's version (:mod:`esl_mjx.learn.nested_grid`), each fold's values chosen by
+leave-one-out inside its six training demos, with the training data of the table's models
+(``train/configs``); ``--out`` is required and written after every fold (a rerun redoes the file).
 """
 
 from __future__ import annotations
@@ -15,11 +19,43 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.data.lasa import resolve_name
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.grid_search import GRID, SMALL_GRID, grid_search_report
 from esl_mjx.run.cli import run_cli
 from train.configs import get_config
 
 __all__ = ["main"]
+
+
+def _folds(text: str) -> tuple[int, ...]:
+    from esl_mjx.learn.protocol import N_DEMOS
+
+    try:
+        folds = tuple(int(f) for f in text.split(","))
+    except ValueError:
+        raise InvalidConfigError(f"--folds {text!r}: comma-separated integers") from None
+    if not folds or any(not 0 <= f < N_DEMOS for f in folds):
+        raise InvalidConfigError(f"--folds {text!r}: each must be in [0, {N_DEMOS})")
+    return folds
+
+
+def _nested(shape: str, seed: int, folds: tuple[int, ...], out: str) -> None:
+    import numpy as np
+
+    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.nested_grid import NESTED_GRID, nested_fold
+    from esl_mjx.run.atomic_write import write_json
+    from train.configs import TRAINING_DATA
+
+    base = RunConfig(model="esn", shape=shape, seed=seed, **TRAINING_DATA)
+    done = []
+    for k in folds:
+        done.append(nested_fold(base, k, NESTED_GRID))
+        write_json(out, {"shape": shape, "seed": seed, "grid": {a: list(v) for a, v in NESTED_GRID.items()},
+                         "training_data": TRAINING_DATA, "folds": done,
+                         "heldout_mean": float(np.mean([f["chosen_heldout"] for f in done]))})
+        print(f"fold {k}: chosen {done[-1]['chosen']}, inner {done[-1]['chosen_inner']:.3f}, "
+              f"held out {done[-1]['chosen_heldout']:.3f}", flush=True)
 
 
 def _main(argv: list[str] | None) -> None:
@@ -28,8 +64,20 @@ def _main(argv: list[str] | None) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)
     p.add_argument("--small", action="store_true", help="2 x 2 x 2 x 3 grid (tests)")
+    p.add_argument("--nested", action="store_true", help="nested in leave-one-demo-out (held-out protocol)")
+    p.add_argument("--folds", default="0,1,2,3,4,5,6", help="outer folds of --nested")
     args = p.parse_args(argv)
-    base = get_config("esn", resolve_name(args.shape), args.seed)
+    shape = resolve_name(args.shape)
+    if args.nested:
+        if args.out is None or args.small:
+            raise InvalidConfigError("--nested needs --out and takes no --small")
+        from esl_mjx.run.cli import writable_dir
+        import pathlib
+
+        writable_dir(str(pathlib.Path(args.out).parent), "--out")
+        _nested(shape, args.seed, _folds(args.folds), args.out)
+        return
+    base = get_config("esn", shape, args.seed)
     rows = grid_search_report(base, SMALL_GRID if args.small else GRID, args.out)
     print("best:", json.dumps(rows[:5], indent=None))
 
