@@ -67,3 +67,21 @@ def test_inner_fold_readouts_from_the_gram_blocks_match_a_fit_of_their_rows():
             np.testing.assert_allclose(kern[f, i], w, rtol=1e-3, atol=1e-5)
             np.testing.assert_allclose(bias[f, i], b, rtol=1e-3, atol=1e-5)
     assert not np.allclose(kern[0, 0], kern[4, 0], atol=1e-3)  # leaving a demo out changes the fit
+
+
+def test_report_compares_the_nested_choice_with_the_fixed_point_on_the_same_fits(tmp_path, capsys):
+    from eval.nested_grid import main
+    from esl_mjx.report.nested_grid import summary_rows
+
+    def fold(k, nested, fixed):  # the nested choice at S 0.5; the fixed point's best λ is 10 by inner score
+        inner = {"0.5,0.75,2,1": 1.0, "0.95,0.75,2,1": 3.0, "0.95,0.75,2,10": 2.0}
+        held = {"0.5,0.75,2,1": nested, "0.95,0.75,2,1": 99.0, "0.95,0.75,2,10": fixed}
+        return {"fold": k, "inner": inner, "heldout": held, "chosen_inner": 1.0, "chosen_heldout": nested,
+                "chosen": {"spectral_radius": 0.5, "leak": 0.75, "input_scale": 2.0, "ridge": 1.0}}
+    data = {"shape": "Sshape", "folds": [fold(0, 2.0, 4.0), fold(1, 5.0, 4.0)]}
+    assert summary_rows([data]) == [["Sshape", "2", "3.50", "4.00", "0.88", "1 of 2"]]
+    path = tmp_path / "nested_S.json"
+    path.write_text(json.dumps(data))
+    assert main([str(path)]) == 0
+    assert "| Sshape | 1 | 0.5 / 0.75 / 2 / 1 | 1.00 | 5.00 | 10 | 2.00 | 4.00 |" in capsys.readouterr().out
+    assert main([str(tmp_path / "missing.json")]) == 2
