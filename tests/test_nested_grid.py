@@ -85,3 +85,15 @@ def test_report_compares_the_nested_choice_with_the_fixed_point_on_the_same_fits
     assert main([str(path)]) == 0
     assert "| Sshape | 1 | 0.5 / 0.75 / 2 / 1 | 1.00 | 5.00 | 10 | 2.00 | 4.00 |" in capsys.readouterr().out
     assert main([str(tmp_path / "missing.json")]) == 2
+
+
+def test_nested_cli_refuses_bad_folds_and_another_searchs_file_before_compute(tmp_path, capsys):
+    from train.grid import main
+
+    assert main(["--nested", "--shape", "S", "--folds", "7", "--out", str(tmp_path / "a.json")]) == 2
+    assert "--folds '7'" in capsys.readouterr().err and not (tmp_path / "a.json").exists()
+    other = tmp_path / "b.json"
+    other.write_text(json.dumps({"shape": "Sshape", "seed": 1, "folds": []}))
+    assert main(["--nested", "--shape", "S", "--folds", "0", "--out", str(other)]) == 2
+    assert "another search" in capsys.readouterr().err
+    assert main(["--nested", "--shape", "S"]) == 2

@@ -8,13 +8,14 @@ Fréchet distance of the fitted ESN (:mod:`esl_mjx.learn.grid_search`); logs a l
 reservoir, prints the five best and writes every score to ``--out`` (JSON). ``--nested``: the
 held-out protocol's version (:mod:`esl_mjx.learn.nested_grid`), each fold's values chosen by
 leave-one-out inside its six training demos, with the training data of the table's models
-(``train/configs``); ``--out`` is required and written after every fold (a rerun redoes the file).
+(``train/configs``); ``--out`` is required and written after every fold; a rerun keeps the folds it holds.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import pathlib
 import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
@@ -45,15 +46,25 @@ def _nested(shape: str, seed: int, folds: tuple[int, ...], out: str) -> None:
     from esl_mjx.learn.config import RunConfig
     from esl_mjx.learn.nested_grid import NESTED_GRID, nested_fold
     from esl_mjx.run.atomic_write import write_json
+    from esl_mjx.run.run_files import read_json
     from train.configs import TRAINING_DATA
 
     base = RunConfig(model="esn", shape=shape, seed=seed, **TRAINING_DATA)
+    head = {"shape": shape, "seed": seed, "grid": {a: list(v) for a, v in NESTED_GRID.items()},
+            "training_data": TRAINING_DATA}
     done = []
+    if pathlib.Path(out).is_file():  # a rerun keeps the folds already there (same search only)
+        old = read_json(out)
+        if {k: old.get(k) for k in head} != json.loads(json.dumps(head)):
+            raise InvalidConfigError(f"--out {out!r} holds another search (shape, seed, grid or training data)")
+        done = old["folds"]
     for k in folds:
+        if any(f["fold"] == k for f in done):
+            print(f"fold {k}: already in {out}", flush=True)
+            continue
         done.append(nested_fold(base, k, NESTED_GRID))
-        write_json(out, {"shape": shape, "seed": seed, "grid": {a: list(v) for a, v in NESTED_GRID.items()},
-                         "training_data": TRAINING_DATA, "folds": done,
-                         "heldout_mean": float(np.mean([f["chosen_heldout"] for f in done]))})
+        done.sort(key=lambda f: f["fold"])
+        write_json(out, {**head, "folds": done, "heldout_mean": float(np.mean([f["chosen_heldout"] for f in done]))})
         print(f"fold {k}: chosen {done[-1]['chosen']}, inner {done[-1]['chosen_inner']:.3f}, "
               f"held out {done[-1]['chosen_heldout']:.3f}", flush=True)
 
@@ -72,7 +83,6 @@ def _main(argv: list[str] | None) -> None:
         if args.out is None or args.small:
             raise InvalidConfigError("--nested needs --out and takes no --small")
         from esl_mjx.run.cli import writable_dir
-        import pathlib
 
         writable_dir(str(pathlib.Path(args.out).parent), "--out")
         _nested(shape, args.seed, _folds(args.folds), args.out)
