@@ -13,6 +13,7 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 import pathlib
+import signal
 import sys
 import time
 from typing import Any
@@ -65,11 +66,25 @@ def run_sweep(runs: dict[str, RunConfig], workdir: str | os.PathLike, jobs: int 
         for name, cfg in runs.items():
             record(name, run_one(cfg, workdir / name))
         return results
-    with cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # a kill of the sweep stops its workers too
+    try:
         futures = {pool.submit(run_one, cfg, workdir / name): name for name, cfg in runs.items()}
         for f in cf.as_completed(futures):
             try:
                 record(futures[f], f.result())
             except Exception as e:  # noqa: BLE001  (one failed run must not lose the others)
                 log(f"{futures[f]}: failed: {type(e).__name__}: {e}")
+    except BaseException:  # interrupted: no worker may go on writing the run directories (they resume on rerun)
+        for proc in list((pool._processes or {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    pool.shutdown()
     return results
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
