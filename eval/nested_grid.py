@@ -24,10 +24,10 @@ def _main(argv: list[str] | None) -> None:
     p = argparse.ArgumentParser(prog="python -m eval.nested_grid", description=__doc__.splitlines()[0])
     p.add_argument("files", nargs="+", help="JSON files of train.grid --nested")
     files = [read_json(f) for f in p.parse_args(argv).files]
-    print(markdown_table(["shape", "fold", "chosen S / α / s / λ", "inner", "held out", "fixed: λ", "fixed: inner",
+    print(markdown_table(["shape", "seed", "fold", "chosen S / α / s / λ", "inner", "held out", "fixed: λ", "fixed: inner",
                           "fixed: held out"], [r for d in files for r in fold_rows(d)]))
     print()
-    print(markdown_table(["shape", "folds", "nested held out (mean)", "fixed values held out (mean)",
+    print(markdown_table(["shape", "seed", "folds", "nested held out (mean)", "fixed values held out (mean)",
                           "nested ÷ fixed", "nested lower"], summary_rows(files)))
 
 

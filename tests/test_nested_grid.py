@@ -79,11 +79,11 @@ def test_report_compares_the_nested_choice_with_the_fixed_point_on_the_same_fits
         return {"fold": k, "inner": inner, "heldout": held, "chosen_inner": 1.0, "chosen_heldout": nested,
                 "chosen": {"spectral_radius": 0.5, "leak": 0.75, "input_scale": 2.0, "ridge": 1.0}}
     data = {"shape": "Sshape", "folds": [fold(0, 2.0, 4.0), fold(1, 5.0, 4.0)]}
-    assert summary_rows([data]) == [["Sshape", "2", "3.50", "4.00", "0.88", "1 of 2"]]
+    assert summary_rows([data]) == [["Sshape", "0", "2", "3.50", "4.00", "0.88", "1 of 2"]]
     path = tmp_path / "nested_S.json"
     path.write_text(json.dumps(data))
     assert main([str(path)]) == 0
-    assert "| Sshape | 1 | 0.5 / 0.75 / 2 / 1 | 1.00 | 5.00 | 10 | 2.00 | 4.00 |" in capsys.readouterr().out
+    assert "| Sshape | 0 | 1 | 0.5 / 0.75 / 2 / 1 | 1.00 | 5.00 | 10 | 2.00 | 4.00 |" in capsys.readouterr().out
     assert main([str(tmp_path / "missing.json")]) == 2
 
 

@@ -35,7 +35,7 @@ def fold_rows(data: dict) -> list[list[str]]:
     for f in data["folds"]:
         c = f["chosen"]
         lam, inner, held = fixed_point_fold(f)
-        rows.append([data["shape"], str(f["fold"]),
+        rows.append([data["shape"], str(data.get("seed", 0)), str(f["fold"]),
                      f"{c['spectral_radius']:g} / {c['leak']:g} / {c['input_scale']:g} / {c['ridge']:g}",
                      f"{f['chosen_inner']:.2f}", f"{f['chosen_heldout']:.2f}", f"{lam:g}", f"{inner:.2f}",
                      f"{held:.2f}"])
@@ -43,11 +43,11 @@ def fold_rows(data: dict) -> list[list[str]]:
 
 
 def summary_rows(files: list[dict]) -> list[list[str]]:
-    """Per shape: the fold means of both, the ratio, and on how many folds the nested choice is lower."""
+    """Per file (a shape and seed): the fold means of both, the ratio, and on how many folds the nested choice is lower."""
     rows = []
     for d in files:
         nested = np.array([f["chosen_heldout"] for f in d["folds"]])
         fixed = np.array([fixed_point_fold(f)[2] for f in d["folds"]])
-        rows.append([d["shape"], str(len(nested)), f"{nested.mean():.2f}", f"{fixed.mean():.2f}",
+        rows.append([d["shape"], str(d.get("seed", 0)), str(len(nested)), f"{nested.mean():.2f}", f"{fixed.mean():.2f}",
                      f"{nested.mean() / fixed.mean():.2f}", f"{int((nested < fixed).sum())} of {len(nested)}"])
     return rows
