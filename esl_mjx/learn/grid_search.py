@@ -32,7 +32,7 @@ from esl_mjx.models.policy import split_model
 from esl_mjx.learn.policies import make_policy
 from esl_mjx.models.reservoir import Reservoir, build_reservoir
 
-__all__ = ["GRID", "SMALL_GRID", "ridge_path", "esn_grid_search", "grid_search_report"]
+__all__ = ["GRID", "SMALL_GRID", "ridge_path", "esn_grid_search", "grid_esns", "with_readout", "grid_search_report"]
 
 # The candidate sets of every axis; SMALL_GRID (2 x 2 x 2 x 3) keeps the command quick in tests.
 GRID = dict(spectral_radius=(0.2, 0.5, 0.8, 0.95), leak=(0.25, 0.5, 0.75, 1.0), input_scale=(0.1, 0.5, 1.0, 2.0),
@@ -73,38 +73,52 @@ def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]
     lams = tuple(grid["ridge"])
     rows = []
     frechet_b = jax.jit(jax.vmap(jax.vmap(metrics.frechet), in_axes=(0, None)))
+    t0 = time.perf_counter()
+    for cfg, graphdef, trainable, fixed in grid_esns(base, grid):
+        sr, leak, s_in = cfg.spectral_radius, cfg.leak, cfg.input_scale
+        policy = make_policy(cfg, graphdef)
+        params = {"trainable": trainable, "fixed": fixed, "norm": norm}
+        model = nnx.merge(graphdef, trainable, fixed)
+        xs = harvest_states(model, inputs)[:, cfg.washout:]
+        ys = targets[:, cfg.washout:].reshape(*xs.shape[:2], -1)
+        fits = ridge_path(np.asarray(xs).reshape(-1, xs.shape[-1]), np.asarray(ys).reshape(-1, ys.shape[-1]), lams)
+        kern = jnp.asarray(np.stack([w for w, _ in fits]), jnp.float32)
+        bias = jnp.asarray(np.stack([b for _, b in fits]), jnp.float32)
+        q = n_queries(demos.shape[1], policy.stride)
+
+        def draw(kern, bias, params=params, policy=policy):
+            return rollout(policy, {**params, "trainable": with_readout(params["trainable"], kern, bias)}, demos[:, 0], q)
+        preds = jax.jit(jax.vmap(draw))(kern, bias)  # (L, D, T', 2): every λ at once
+        fr = np.asarray(frechet_b(preds, demos)).mean(-1)
+        fr = np.where(np.isfinite(fr), fr, np.inf)
+        for lam, f in zip(lams, fr):
+            rows.append(dict(spectral_radius=sr, leak=leak, input_scale=s_in, ridge=lam, frechet=float(f)))
+        best = int(np.argmin(fr))
+        log(f"S={sr} a={leak} s_in={s_in}: best ridge {lams[best]:g} Fréchet {fr[best]:.3f} "
+            f"({time.perf_counter() - t0:.1f} s)")
+        t0 = time.perf_counter()
+    return sorted(rows, key=lambda r: r["frechet"])
+
+
+def grid_esns(base: RunConfig, grid: dict):
+    """Every (S, α, s) of ``grid`` in turn: ``(cfg, graphdef, trainable, fixed)`` of its ESN (``base``
+    with those values). ``W`` depends on (seed, S) only, so it is built once per S; ``W_in`` of scale
+    ``s`` is ``s`` times that of scale 1, the same draw as :func:`build_reservoir` makes at scale ``s``."""
     for sr in grid["spectral_radius"]:
         base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius_=sr, leak=1.0,
                                    input_scale=1.0, weight_range=base.weight_range, topology=base.topology)
         for leak, s_in in itertools.product(grid["leak"], grid["input_scale"]):
-            t0 = time.perf_counter()
             cfg = dataclasses.replace(base, model="esn", spectral_radius=sr, leak=leak, input_scale=s_in)
             res = Reservoir(base_res.w, base_res.w_in * s_in, jnp.asarray(leak, jnp.float32))
-            graphdef, trainable, fixed = split_model(build_esn(res))
-            policy = make_policy(cfg, graphdef)
-            params = {"trainable": trainable, "fixed": fixed, "norm": norm}
-            model = nnx.merge(graphdef, trainable, fixed)
-            xs = harvest_states(model, inputs)[:, cfg.washout:]
-            ys = targets[:, cfg.washout:].reshape(*xs.shape[:2], -1)
-            fits = ridge_path(np.asarray(xs).reshape(-1, xs.shape[-1]), np.asarray(ys).reshape(-1, ys.shape[-1]), lams)
-            kern = jnp.asarray(np.stack([w for w, _ in fits]), jnp.float32)
-            bias = jnp.asarray(np.stack([b for _, b in fits]), jnp.float32)
-            q = n_queries(demos.shape[1], policy.stride)
+            yield (cfg, *split_model(build_esn(res)))
 
-            def draw(kern, bias, params=params, policy=policy):
-                t = jax.tree.map(lambda a: a, params["trainable"])
-                t["readout"]["linear"]["kernel"] = t["readout"]["linear"]["kernel"].replace(kern)
-                t["readout"]["linear"]["bias"] = t["readout"]["linear"]["bias"].replace(bias)
-                return rollout(policy, {**params, "trainable": t}, demos[:, 0], q)
-            preds = jax.jit(jax.vmap(draw))(kern, bias)  # (L, D, T', 2): every λ at once
-            fr = np.asarray(frechet_b(preds, demos)).mean(-1)
-            fr = np.where(np.isfinite(fr), fr, np.inf)
-            for lam, f in zip(lams, fr):
-                rows.append(dict(spectral_radius=sr, leak=leak, input_scale=s_in, ridge=lam, frechet=float(f)))
-            best = int(np.argmin(fr))
-            log(f"S={sr} a={leak} s_in={s_in}: best ridge {lams[best]:g} Fréchet {fr[best]:.3f} "
-                f"({time.perf_counter() - t0:.1f} s)")
-    return sorted(rows, key=lambda r: r["frechet"])
+
+def with_readout(trainable, kern: jax.Array, bias: jax.Array):
+    """A copy of an ESN's trainable state with the linear readout ``(kern, bias)`` (traceable)."""
+    t = jax.tree.map(lambda a: a, trainable)
+    t["readout"]["linear"]["kernel"] = t["readout"]["linear"]["kernel"].replace(kern)
+    t["readout"]["linear"]["bias"] = t["readout"]["linear"]["bias"].replace(bias)
+    return t
 
 
 def grid_search_report(base: RunConfig, grid: dict = GRID, out: str | os.PathLike | None = None,

@@ -18,8 +18,6 @@ grid on all of S's demos. The λ axis is vectorised as in :mod:`esl_mjx.learn.gr
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
 import time
 
 import jax
@@ -30,12 +28,11 @@ from flax import nnx
 from esl_mjx.data import lasa, metrics
 from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 from esl_mjx.learn.config import NOISE_COPIES, RunConfig
+from esl_mjx.learn.grid_search import grid_esns, with_readout
 from esl_mjx.learn.policies import make_policy
 from esl_mjx.learn.protocol import split
 from esl_mjx.learn.rollout import n_queries, rollout
-from esl_mjx.models.esn import build_esn, harvest_states
-from esl_mjx.models.policy import split_model
-from esl_mjx.models.reservoir import Reservoir, build_reservoir
+from esl_mjx.models.esn import harvest_states
 
 __all__ = ["NESTED_GRID", "nested_choice", "nested_fold"]
 
@@ -97,36 +94,28 @@ def nested_fold(base: RunConfig, k: int, grid: dict = NESTED_GRID, log=print) ->
     frechet_b = jax.jit(jax.vmap(jax.vmap(metrics.frechet, in_axes=(0, None)), in_axes=(0, 0)))
     draw = None
     inner, heldout = {}, {}
-    for sr in grid["spectral_radius"]:
-        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius_=sr, leak=1.0,
-                                   input_scale=1.0, weight_range=base.weight_range, topology=base.topology)
-        for leak, s_in in itertools.product(grid["leak"], grid["input_scale"]):
-            t0 = time.perf_counter()
-            cfg = dataclasses.replace(base, model="esn", spectral_radius=sr, leak=leak, input_scale=s_in)
-            res = Reservoir(base_res.w, base_res.w_in * s_in, jnp.asarray(leak, jnp.float32))
-            graphdef, trainable, fixed = split_model(build_esn(res))
-            model = nnx.merge(graphdef, trainable, fixed)
-            if draw is None:  # one compiled drawing for every reservoir: the parameters are its arguments
-                policy = make_policy(cfg, graphdef)
-                q = n_queries(data.pos.shape[1], policy.stride)
+    for cfg, graphdef, trainable, fixed in grid_esns(base, grid):
+        sr, leak, s_in = cfg.spectral_radius, cfg.leak, cfg.input_scale
+        t0 = time.perf_counter()
+        model = nnx.merge(graphdef, trainable, fixed)
+        if draw is None:  # one compiled drawing for every reservoir: the parameters are its arguments
+            policy = make_policy(cfg, graphdef)
+            q = n_queries(data.pos.shape[1], policy.stride)
 
-                def one(params, kern, bias, start):
-                    t = jax.tree.map(lambda a: a, params["trainable"])
-                    t["readout"]["linear"]["kernel"] = t["readout"]["linear"]["kernel"].replace(kern)
-                    t["readout"]["linear"]["bias"] = t["readout"]["linear"]["bias"].replace(bias)
-                    return rollout(policy, {**params, "trainable": t}, start, q)
-                # (F folds, L λ) readouts, one start per fold -> (F, L, T', 2)
-                draw = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0, None)), in_axes=(None, 0, 0, 0)))
-            params = {"trainable": trainable, "fixed": fixed, "norm": norm}
-            kern, bias = _fold_fits(model, cfg, train_pos, norm, lams)  # 6 inner folds, then the outer refit
-            demos = np.concatenate([train_pos, scored])  # demo j for inner fold j, then demo k
-            fr = np.asarray(frechet_b(draw(params, kern, bias, jnp.asarray(demos[:, 0])), jnp.asarray(demos)))
-            fr = np.where(np.isfinite(fr), fr, np.inf)  # (F + 1, L)
-            for i, lam in enumerate(lams):
-                inner[_key(sr, leak, s_in, lam)] = float(fr[:-1, i].mean())
-                heldout[_key(sr, leak, s_in, lam)] = float(fr[-1, i])
-            log(f"fold {k} S={sr:g} a={leak:g} s={s_in:g}: inner best {fr[:-1].mean(0).min():.3f} "
-                f"({time.perf_counter() - t0:.1f} s)")
+            def one(params, kern, bias, start):
+                return rollout(policy, {**params, "trainable": with_readout(params["trainable"], kern, bias)}, start, q)
+            # (F folds, L λ) readouts, one start per fold -> (F, L, T', 2)
+            draw = jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0, 0, None)), in_axes=(None, 0, 0, 0)))
+        params = {"trainable": trainable, "fixed": fixed, "norm": norm}
+        kern, bias = _fold_fits(model, cfg, train_pos, norm, lams)  # 6 inner folds, then the outer refit
+        demos = np.concatenate([train_pos, scored])  # demo j for inner fold j, then demo k
+        fr = np.asarray(frechet_b(draw(params, kern, bias, jnp.asarray(demos[:, 0])), jnp.asarray(demos)))
+        fr = np.where(np.isfinite(fr), fr, np.inf)  # (F + 1, L)
+        for i, lam in enumerate(lams):
+            inner[_key(sr, leak, s_in, lam)] = float(fr[:-1, i].mean())
+            heldout[_key(sr, leak, s_in, lam)] = float(fr[-1, i])
+        log(f"fold {k} S={sr:g} a={leak:g} s={s_in:g}: inner best {fr[:-1].mean(0).min():.3f} "
+            f"({time.perf_counter() - t0:.1f} s)")
     chosen = nested_choice(inner)
     key = _key(*chosen)
     return {"fold": k, "inner": inner, "heldout": heldout, "chosen_inner": inner[key], "chosen_heldout": heldout[key],
