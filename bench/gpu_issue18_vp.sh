@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 18, one lent-GPU call (<= 9.5 min): the variable-projection ESL (variant esl_vp) on the held-out
+# Issue 18, one lent-GPU call (<= 9.5 min): the variable-projection ESL ($VARIANTS, default esl_vp_sel) on the held-out
 # protocol (S, C, L: 7 folds x 3 seeds) and the paper's protocol (S, C, L: 3 seeds) side by side, then
 # the other 27 shapes held out (7 folds, seed 0) until the call's deadline (a cut sweep keeps whole
 # shapes: train.sweep is shape-major). Device run: bash bench/gpu_issue18_vp.sh   carry: [".whl"]
