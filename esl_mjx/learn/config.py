@@ -17,11 +17,12 @@ from typing import Any
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import check_protocol
 
-__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "NOISE_COPIES", "RunConfig", "config_from_dict"]
+__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "BPTT_SELECTIONS", "NOISE_COPIES", "RunConfig", "config_from_dict"]
 
 MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
 FEEDBACK: tuple[str, ...] = ("teacher", "closed", "rollout")
 OBJECTIVES: tuple[str, ...] = ("demos", "inner_folds")
+BPTT_SELECTIONS: tuple[str, ...] = ("final", "inner_demo")  # esl_mjx.learn.step_selection
 # Noisy copies of every window in a ridge fit with input_noise (ESN readout, ESL warm start, inner folds).
 NOISE_COPIES = 8
 
@@ -141,8 +142,8 @@ class RunConfig:
             bad("objective", f"must be one of {', '.join(OBJECTIVES)}")
         if self.objective == "inner_folds" and not self.warm_start:
             bad("objective", "'inner_folds' needs warm_start=True (model='esl', readout='linear+mlp')")
-        if self.bptt_selection not in ("final", "inner_demo"):
-            bad("bptt_selection", "must be 'final' or 'inner_demo'")
+        if self.bptt_selection not in BPTT_SELECTIONS:
+            bad("bptt_selection", f"must be one of {', '.join(BPTT_SELECTIONS)}")
         if self.bptt_selection == "inner_demo" and self.objective != "inner_folds":
             bad("bptt_selection", "'inner_demo' needs objective='inner_folds'")
         if self.warm_start and (self.model != "esl" or self.readout != "linear+mlp"):

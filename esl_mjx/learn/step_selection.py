@@ -34,9 +34,8 @@ from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.checkpoint_store import CheckpointStore
 from esl_mjx.run.run_files import read_json
 
-__all__ = ["SELECTIONS", "RECORD", "CANDIDATES", "best_of", "StepSelection"]
+__all__ = ["RECORD", "CANDIDATES", "best_of", "StepSelection"]
 
-SELECTIONS = ("final", "inner_demo")
 RECORD, CANDIDATES = "bptt_selection.json", "selection"
 
 
