@@ -32,7 +32,7 @@ from esl_mjx.models.policy import split_model
 from esl_mjx.learn.policies import make_policy
 from esl_mjx.models.reservoir import Reservoir, build_reservoir
 
-__all__ = ["GRID", "SMALL_GRID", "ridge_path", "esn_grid_search", "grid_esns", "with_readout", "grid_search_report"]
+__all__ = ["GRID", "SMALL_GRID", "ridge_path", "dual_ridge_path", "esn_grid_search", "grid_esns", "with_readout", "grid_search_report"]
 
 # The candidate sets of every axis; SMALL_GRID (2 x 2 x 2 x 3) keeps the command quick in tests.
 GRID = dict(spectral_radius=(0.2, 0.5, 0.8, 0.95), leak=(0.25, 0.5, 0.75, 1.0), input_scale=(0.1, 0.5, 1.0, 2.0),
@@ -45,16 +45,17 @@ def ridge_path(x: np.ndarray, y: np.ndarray, lams) -> list[tuple[np.ndarray, np.
     eigendecomposition (dual form, samples < features): the same minimisers, ~len(lams)x cheaper.
     """
     xa = np.concatenate([np.asarray(x, np.float64), np.ones((x.shape[0], 1))], axis=1)
-    y = np.asarray(y, np.float64)
     if xa.shape[0] >= xa.shape[1]:
         return esn_ridge_path(x, y, lams)
-    e, u = np.linalg.eigh(xa @ xa.T)
+    return [(w[:-1], w[-1]) for w in dual_ridge_path(xa, xa @ xa.T, np.asarray(y, np.float64), lams)]
+
+
+def dual_ridge_path(xa: np.ndarray, gram: np.ndarray, y: np.ndarray, lams) -> np.ndarray:
+    """``[W; b] = Xₐᵀ (G + λ I)⁻¹ Y`` for every λ from one eigendecomposition of the Gram matrix
+    ``G = Xₐ Xₐᵀ`` of the rows ``xa`` (S, N+1), bias column included: (L, N+1, K), float64."""
+    e, u = np.linalg.eigh(gram)
     uty = u.T @ y
-    out = []
-    for lam in lams:
-        w = xa.T @ (u @ (uty / (np.maximum(e, 0) + lam)[:, None]))
-        out.append((w[:-1], w[-1]))
-    return out
+    return np.stack([xa.T @ (u @ (uty / (np.maximum(e, 0) + lam)[:, None])) for lam in lams])
 
 
 def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]:

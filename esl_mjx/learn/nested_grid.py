@@ -28,7 +28,7 @@ from flax import nnx
 from esl_mjx.data import lasa, metrics
 from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 from esl_mjx.learn.config import NOISE_COPIES, RunConfig
-from esl_mjx.learn.grid_search import grid_esns, with_readout
+from esl_mjx.learn.grid_search import dual_ridge_path, grid_esns, with_readout
 from esl_mjx.learn.policies import make_policy
 from esl_mjx.learn.protocol import split
 from esl_mjx.learn.rollout import n_queries, rollout
@@ -68,14 +68,9 @@ def _fold_fits(model, cfg: RunConfig, demos: np.ndarray, norm, lams) -> tuple[ja
     xa = np.concatenate([xs.reshape(-1, xs.shape[-1]), np.ones((demo.size, 1))], axis=1)
     y = ys.reshape(demo.size, -1)
     gram = xa @ xa.T
-    kern, bias = [], []
-    for j in [*range(len(demos)), None]:
-        keep = demo != j
-        e, u = np.linalg.eigh(gram[np.ix_(keep, keep)])
-        uty = u.T @ y[keep]
-        w = np.stack([xa[keep].T @ (u @ (uty / (np.maximum(e, 0) + lam)[:, None])) for lam in lams])  # (L, N+1, K)
-        kern.append(w[:, :-1]), bias.append(w[:, -1])
-    return jnp.asarray(np.stack(kern), jnp.float32), jnp.asarray(np.stack(bias), jnp.float32)
+    keeps = [demo != j for j in [*range(len(demos)), None]]
+    w = np.stack([dual_ridge_path(xa[k], gram[np.ix_(k, k)], y[k], lams) for k in keeps])  # (F, L, N+1, K)
+    return jnp.asarray(w[..., :-1, :], jnp.float32), jnp.asarray(w[..., -1, :], jnp.float32)
 
 
 def nested_fold(base: RunConfig, k: int, grid: dict = NESTED_GRID, log=print) -> dict:
