@@ -199,3 +199,16 @@ def test_step_selection_needs_the_inner_fold_objective():
         RunConfig(bptt_selection="inner_demo")
     with pytest.raises(InvalidConfigError, match="bptt_selection"):
         RunConfig(bptt_selection="best")
+
+
+def test_fold_mean_keeps_each_folds_step_selection():
+    from esl_mjx.learn.pipeline import fold_mean
+
+    def fold(k, best):
+        sel = {"validation_demo": 6, "history": [[0, 3.0], [10, 2.0 + k]], "best_step": best}
+        return {"model": "esl", "shape": "Sshape", "seed": 0, "protocol": "heldout", "device": "cpu", "n_queries": 21,
+                "points": 1009, "fold": k, "frechet_mean": 2.0 + k, "latency_ms": 1.0, "train_seconds": 5.0,
+                "steps": best, "clipped_steps": 0, "bptt": {"objective": "inner_folds", "steps": best, "selection": sel}}
+    m = fold_mean([fold(0, 10), fold(1, 0)])
+    assert m["frechet_mean"] == 2.5 and "selection" not in m["bptt"]
+    assert [s["best_step"] for s in m["bptt"]["selection_per_fold"]] == [10, 0]

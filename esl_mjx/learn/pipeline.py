@@ -98,8 +98,10 @@ def fold_mean(folds: list[dict[str, Any]]) -> dict[str, Any]:
     out["latency_ms"] = float(np.median([m["latency_ms"] for m in folds]))
     out["train_seconds"] = float(sum(m["train_seconds"] for m in folds))
     out["steps"], out["clipped_steps"] = m0["steps"], int(sum(m["clipped_steps"] for m in folds))
-    if "bptt" in m0:  # one recipe for every fold
-        out["bptt"] = m0["bptt"]
+    if "bptt" in m0:  # one recipe for every fold; a step selection is each fold's own
+        out["bptt"] = {k: v for k, v in m0["bptt"].items() if k != "selection"}
+        if "selection" in m0["bptt"]:
+            out["bptt"]["selection_per_fold"] = [m["bptt"]["selection"] for m in folds]
     return out
 
 
