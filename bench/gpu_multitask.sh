@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # One lent-GPU call (<= 9.5 min, 1 GPU, 16 cores): Table 2's models on the paper's letters on both protocols.
-#   ESL = ridge warm start (λ by inner folds) + BPTT (linear path frozen, recipe chosen on a validation demo);
+#   ESL = ridge warm start (reservoir values and λ by inner folds) + BPTT (linear path frozen, recipe chosen on a
+#   validation demo);
 #   its metrics also score its own warm start on the same demos (the "ESL warm start" row); ESN (λ by inner
-#   folds); FF; FF + Ens (FF's network, its checkpoints copied). Order: held out (7 folds, seed 0) ESL, FF then FF + Ens;
+#   folds, reservoir too); FF; FF + Ens (FF's network, its checkpoints copied). Order: held out (7 folds, seed 0) ESL, FF then FF + Ens;
 #   the paper's protocol ESL, FF (+ Ens) of the first seed; held-out ESN; the first seed's ESN; the other seeds
 #   (ESL, FF (+ Ens), ESN each). $JOBS train.lasa_multi processes
 #   share the GPU; every 20 s the finished runs are gathered into $OUT/heldout.json and $OUT/train.json (a call

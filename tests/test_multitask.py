@@ -110,6 +110,20 @@ def test_reservoir_scan_matches_dense_loop_and_cuts_only_the_w_gradient():
     np.testing.assert_allclose(g_fast, g_cut, atol=1e-5)  # the gradient it means to compute
     cos = float(jnp.sum(g_fast * g_exact) / jnp.linalg.norm(g_fast) / jnp.linalg.norm(g_exact))
     assert 0.99 < cos < 1.0 - 1e-7  # close, and not the exact gradient (the W path is cut)
+    # a reservoir of large αS (the single-task ESL's 0.95 · 0.75) is not cut: there the cut gradient is far off
+    big = build_reservoir(0, 200, 0.05, spectral_radius_=0.95, leak=0.75, input_scale=2.0)
+    g_big = jax.grad(lambda d: jnp.sum(mtt.reservoir_scan(big, d, cut=False) * target))(drive)
+    with jax.default_matmul_precision("highest"):
+        np.testing.assert_allclose(mtt.reservoir_scan(big, drive, cut=False), _dense_scan(big, drive, cut=False),
+                                   atol=1e-5)
+        g_big_exact = jax.grad(lambda d: jnp.sum(_dense_scan(big, d, cut=False) * target))(drive)
+        g_big_cut = jax.grad(lambda d: jnp.sum(_dense_scan(big, d, cut=True) * target))(drive)
+    np.testing.assert_allclose(g_big, g_big_exact, rtol=1e-4, atol=1e-5)
+    cos_big = float(jnp.sum(g_big_cut * g_big_exact) / jnp.linalg.norm(g_big_cut) / jnp.linalg.norm(g_big_exact))
+    assert cos_big < 0.99  # what the cut would lose here
+    run = RunConfig()
+    assert mtt.cuts_w_gradient(run) and not mtt.cuts_w_gradient(dataclasses.replace(run, spectral_radius=0.95,
+                                                                                     leak=0.75))
 
 
 @pytest.mark.skipif(not R.runnable_backends()[0] == "native", reason="native kernel not buildable here")
@@ -201,6 +215,9 @@ def test_default_configs():
     ws = default_config("esl", steps=0)  # the warm start alone: nothing to choose but λ
     assert (ws.run.steps, ws.bptt_lrs, ws.run.warm_ridges) == (0, (), mtc.ESL_RIDGES)
     assert default_config("esn").run.warm_ridges == mtc.ESN_RIDGES and default_config("ff").run.warm_ridges == ()
+    # the ridge fits choose the reservoir with λ: the paper's App. C values or the single-task ESL's
+    assert d.reservoir_grid == default_config("esn").reservoir_grid == ((0.2, 0.25, 0.1), (0.95, 0.75, 2.0))
+    assert default_config("ff").reservoir_grid == default_config("ff_ens").reservoir_grid == ()
     assert (d.run.readout, d.shapes, d.run.shape) == ("linear+mlp", lasa.PAPER_SHAPES, "CShape")
     ff = default_config("ff", "S", 3, heldout=False)
     assert (ff.run.steps, ff.run.decay_steps, ff.run.seed, ff.heldout, ff.zero_conditioner) == (2010, 2000, 3, False, True)

@@ -1,5 +1,6 @@
 """The multi-task run's choices on its training demos alone: the ridge λ by inner leave-one-demo-out
-(against a plain loop of refits), the inner folds built like outer ones, the BPTT recipe's schedule,
+(against a plain loop of refits), the reservoir values with it (against one λ selection per candidate
+built by hand, and the run at the winner against the same run without a grid), the inner folds built like outer ones, the BPTT recipe's schedule,
 and each fold's choices kept by the 7-fold mean (the fine-tune itself: test_multitask_finetune.py).
 
 References: :func:`esl_mjx.models.esn.ridge` per λ for the shared-Gram ridge path; for the selection a
@@ -23,8 +24,10 @@ from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
-from esl_mjx.multitask.pipeline import fold_mean
+from esl_mjx.multitask import pipeline
+from esl_mjx.multitask.pipeline import fold_mean, train_and_evaluate
 from esl_mjx.multitask.recipe_selection import scaled_run, select_recipe
+from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS, select_reservoir
 from esl_mjx.multitask.ridge_selection import inner_data, select_ridge
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
@@ -136,3 +139,54 @@ def test_fold_mean_keeps_each_folds_choices():
     assert m["ridge_per_fold"] == [1.0, 10.0] and m["bptt_steps_per_fold"] == [0, 100]
     assert m["bptt_per_fold"] == [{"selection": "inner_val"}] * 2 and m["warm_start_scored_frechet"] == 2.0
     assert m["frechet_mean"] == 0.5 and "bptt" not in m and "ridge" not in m
+
+
+RESERVOIRS = ((0.2, 0.25, 0.1), (0.9, 0.75, 2.0))
+
+
+def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_grid(tmp_path, monkeypatch):
+    """Each candidate's λ selection is the one of a config built with those values by hand; the winner is
+    the (reservoir, λ) of the lowest inner score; the run trains at it, as the same run without a grid
+    at those values does (same warm start, same scores); a rerun reads the choice back."""
+    cfg = dataclasses.replace(tiny(shapes=("C",), warm_ridges=GRID[::2], ridge_selection="inner_folds", steps=0),
+                              reservoir_grid=RESERVOIRS)
+    data = _data(cfg)
+    values, lam, rec, res = select_reservoir(cfg, data, log=_quiet)
+    by_hand = []
+    for s, a, k in RESERVOIRS:
+        c = dataclasses.replace(cfg, reservoir_grid=(), run=dataclasses.replace(cfg.run, spectral_radius=s, leak=a,
+                                                                              input_scale=k))
+        by_hand.append(select_ridge(c, *mt.init_multitask(c), data, log=_quiet))
+    assert [(r["ridge"], r["score"]) for r in res["grid"]] == [(h[0], h[1]["score"]) for h in by_hand]
+    best = int(np.argmin([h[1]["score"] for h in by_hand]))
+    assert res["chosen"] == best and (lam, rec) == by_hand[best] and res["selection"] == "inner_folds"
+    assert values == dict(zip(RESERVOIR_KEYS, RESERVOIRS[best]))
+    assert abs(by_hand[0][1]["score"] - by_hand[1][1]["score"]) > 1e-3  # the reservoir changes the fits
+
+    m = train_and_evaluate(cfg, tmp_path / "grid", log=_quiet)
+    fixed_cfg = dataclasses.replace(cfg, reservoir_grid=(), run=dataclasses.replace(cfg.run, **values, warm_ridges=(),
+                                                                                    ridge=lam))
+    ref = train_and_evaluate(fixed_cfg, tmp_path / "fixed", log=_quiet)
+    assert m["reservoir"] == values and m["ridge"] == lam and m["reservoir_selection"] == res
+    np.testing.assert_allclose(m["frechet_per_demo"], ref["frechet_per_demo"], rtol=1e-5)
+    assert m["warm_start_scored_frechet"] == pytest.approx(ref["warm_start_scored_frechet"], rel=1e-5)
+
+    def chosen_again(*_):
+        raise AssertionError("a rerun chose again")
+
+    monkeypatch.setattr(pipeline, "select_reservoir", chosen_again)
+    again, _ = pipeline.choose(cfg, None, tmp_path / "grid" / pipeline.CHOICES)
+    assert (again.run.spectral_radius, again.run.leak, again.run.input_scale) == RESERVOIRS[best]
+    assert again.reservoir_grid == () and again.run.warm_ridges == () and again.run.ridge == lam
+
+
+def test_reservoir_grid_is_refused_when_bad():
+    ok = dict(warm_ridges=GRID, ridge_selection="inner_folds")
+    for grid, match in (([(0.2, 0.0, 0.1)], "leak"), ([(0.2, 0.25)], "triples"), ([(-1, 0.5, 1)], "spectral_radius"),
+                        ([(0.2, 0.25, 0.1)] * 2, "twice")):
+        with pytest.raises(InvalidConfigError, match=match):
+            dataclasses.replace(tiny(**ok), reservoir_grid=grid)
+    with pytest.raises(InvalidConfigError, match="warm_ridges"):  # chosen with λ: needs a λ grid
+        dataclasses.replace(tiny(), reservoir_grid=RESERVOIRS)
+    from_json = dataclasses.replace(tiny(**ok), reservoir_grid=[list(r) for r in RESERVOIRS])
+    assert from_json.reservoir_grid == RESERVOIRS

@@ -51,11 +51,16 @@ class MultiTaskConfig:
     # run.lr_peak and run.steps as they are
     bptt_lrs: tuple[float, ...] = ()
     val_every: int = 50
+    # Reservoir values (spectral radius, leak, input scale) chosen with λ by inner leave-one-demo-out
+    # (esl_mjx/multitask/reservoir_selection.py) for the models fitted by ridge (the ESN, the ESL's warm
+    # start); empty: ``run``'s values as they are
+    reservoir_grid: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, "shapes", resolve_shapes(self.shapes))
         object.__setattr__(self, "widths", tuple(self.widths))
         object.__setattr__(self, "bptt_lrs", tuple(self.bptt_lrs))
+        object.__setattr__(self, "reservoir_grid", _reservoir_grid(self.reservoir_grid))
         if not isinstance(self.run, RunConfig):
             raise InvalidConfigError(f"run={self.run!r}: must be a RunConfig")
         if any(not lr > 0 for lr in self.bptt_lrs) or (self.bptt_lrs and self.run.model == "esn"):
@@ -69,6 +74,10 @@ class MultiTaskConfig:
         if self.d_model % self.heads:
             raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of heads={self.heads}")
 
+        if self.reservoir_grid and not (len(self.run.warm_ridges) > 1 and self.run.ridge_selection == "inner_folds"):
+            raise InvalidConfigError(f"reservoir_grid={self.reservoir_grid!r}: is chosen with λ by inner folds, "
+                                     "so it needs run.warm_ridges (several) and run.ridge_selection='inner_folds'")
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)  # ``run`` nested as its own dict
 
@@ -80,6 +89,22 @@ class MultiTaskConfig:
             d = _from_flat(d)
         run = d["run"] if isinstance(d["run"], RunConfig) else RunConfig.from_dict(d["run"])
         return config_from_dict(cls, {**d, "run": run})
+
+
+def _reservoir_grid(grid) -> tuple[tuple[float, float, float], ...]:
+    """``grid`` as a tuple of ``(spectral_radius, leak, input_scale)`` triples (a JSON file's lists
+    included); each with radius > 0, 0 < leak <= 1, scale > 0, no triple twice."""
+    try:
+        out = tuple((float(s), float(a), float(k)) for s, a, k in grid)
+    except (TypeError, ValueError):
+        raise InvalidConfigError(f"reservoir_grid={grid!r}: must be (spectral_radius, leak, input_scale) triples")
+    for s, a, k in out:
+        if not (s > 0 and 0 < a <= 1 and k > 0):
+            raise InvalidConfigError(f"reservoir_grid entry {(s, a, k)!r}: needs spectral_radius > 0, "
+                                     "0 < leak <= 1 and input_scale > 0")
+    if len(set(out)) != len(out):
+        raise InvalidConfigError(f"reservoir_grid={grid!r}: a triple given twice")
+    return out
 
 
 # The flat layout (before the run values were nested): these keys were RunConfig fields declared

@@ -44,6 +44,7 @@ from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import (convergence, drawing_latency_ms, evaluate_drawings, make_params,
                                           start_perturbation)
 from esl_mjx.multitask.recipe_selection import select_recipe
+from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS, select_reservoir, with_reservoir
 from esl_mjx.multitask.ridge_selection import select_ridge
 from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, adopt_old_checkpoint, prepare_run_dir
 from esl_mjx.run.atomic_write import write_json, write_npz
@@ -76,22 +77,31 @@ def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, lo
     the ridge λ (:func:`~esl_mjx.multitask.ridge_selection.select_ridge`; the ESN, an ESL warm start) and
     the BPTT recipe (:func:`~esl_mjx.multitask.recipe_selection.select_recipe`). Returns the config
     that trains with them (one λ, the chosen rates and steps) and the record."""
-    run = cfg.run
     if path.is_file():
         rec = read_json(path)
     else:
         rec = {}
-        if run.model == "esn" or run.warm_start:
+        ridge_fit = cfg.run.model == "esn" or cfg.run.warm_start
+        if ridge_fit and cfg.reservoir_grid:
+            rec["reservoir"], rec["ridge"], rec["ridge_selection"], rec["reservoir_selection"] = select_reservoir(
+                cfg, data, log)
+        elif ridge_fit:
             rec["ridge"], rec["ridge_selection"] = select_ridge(cfg, *mt.init_multitask(cfg), data, log)
         else:
-            rec["ridge"] = run.ridge
-        at_ridge = dataclasses.replace(cfg, run=dataclasses.replace(run, ridge=rec["ridge"], warm_ridges=()))
+            rec["ridge"] = cfg.run.ridge
+        at_ridge = _chosen(cfg, rec)
         rec["bptt"] = select_recipe(at_ridge, data, rec["ridge"], log)[1]
         write_json(path, rec)
     b = rec["bptt"]
-    run = dataclasses.replace(run, ridge=rec["ridge"], warm_ridges=(), lr_init=b["lr_init"], lr_peak=b["lr_peak"],
-                              lr_end=b["lr_end"], steps=b["steps"])
+    cfg = _chosen(cfg, rec)
+    run = dataclasses.replace(cfg.run, lr_init=b["lr_init"], lr_peak=b["lr_peak"], lr_end=b["lr_end"], steps=b["steps"])
     return dataclasses.replace(cfg, run=run, bptt_lrs=()), rec
+
+
+def _chosen(cfg: MultiTaskConfig, rec: dict) -> MultiTaskConfig:
+    """``cfg`` at the chosen λ (and reservoir values, where they were chosen), with nothing left to choose."""
+    cfg = with_reservoir(cfg, rec.get("reservoir", {}))
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, ridge=rec["ridge"], warm_ridges=()))
 
 
 def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: CheckpointStore, log: Log = print,
@@ -213,7 +223,7 @@ def _mean(values: list):
 
 
 _LABELS = ("model", "shapes", "seed", "protocol", "device", "latency")
-_PER_FOLD = ("ridge_selection", "bptt", "ridge", "steps", "bptt_steps", "lr_peak")  # kept as lists, one per fold
+_PER_FOLD = ("ridge_selection", "bptt", "ridge", "steps", "bptt_steps", "lr_peak", "reservoir", "reservoir_selection")  # kept as lists, one per fold
 
 
 def fold_mean(folds: list[dict]) -> dict:
@@ -291,6 +301,8 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     if "warm_start_frechet" in metrics:  # the warm start on the demos the final model is scored on
         metrics["warm_start_scored_frechet"] = metrics["warm_start_heldout_frechet" if fold else "warm_start_frechet"]
     metrics.update(ridge=choices["ridge"], ridge_selection=choices.get("ridge_selection"), bptt=choices["bptt"],
+                   reservoir=None if run.model in ("ff", "ff_ens") else {k: getattr(fit_cfg.run, k) for k in RESERVOIR_KEYS},
+                   reservoir_selection=choices.get("reservoir_selection"),
                    bptt_steps=fit_cfg.run.steps if run.model != "esn" else 0, lr_peak=fit_cfg.run.lr_peak,
                    train_seconds=train_s, total_seconds=time.time() - t0)
     for name in ("frechet_mean", "heldout_frechet_mean", "latency_ms"):

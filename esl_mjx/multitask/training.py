@@ -7,10 +7,11 @@ shape, so a batch is (S, D) sequences of W windows. Two things make it cheap on 
    once per shape, and with teacher forcing the drive ``W_in u + f_θ(u, T)`` of all
    (S, D, W) windows in one batched call, since it does not depend on the state.
 2. The time loop holds the reservoir alone: :func:`~esl_mjx.models.reservoir.leaky_step`,
-   the same step (and matvec kernel: native on the CPU) as every other path. BPTT keeps the
-   leak path ``(1 - α) x(t-1)`` and the tanh but stops the gradient through ``W x(t-1)`` (its
-   Jacobian is ~αS = 0.05 of the leak's 0.75): no backward gather. The forward pass is exact;
-   ``tests/test_multitask.py`` bounds the gradient error.
+   the same step (and matvec kernel: native on the CPU) as every other path. With the paper's
+   reservoir BPTT keeps the leak path ``(1 - α) x(t-1)`` and the tanh but stops the gradient through
+   ``W x(t-1)`` (its Jacobian is ~αS = 0.05 of the leak's 0.75): no backward gather. The forward pass
+   is exact; ``tests/test_multitask.py`` bounds the gradient error. Where αS is not small
+   (:func:`cuts_w_gradient`: αS > 0.1, e.g. the single-task ESL's 0.95 · 0.75) the gradient is exact.
 
 The optimiser and train state are the single-task ones (:mod:`esl_mjx.learn.training`).
 """
@@ -34,7 +35,8 @@ from esl_mjx.learn.config import NOISE_COPIES
 from esl_mjx.learn.training import make_optimizer, make_schedule, scale_by_module
 from esl_mjx.data.windows import Normaliser, fit_normaliser, noisy_copies, normalise
 
-__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "demo_images", "training_demos", "reservoir_scan",
+__all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "demo_images", "training_demos", "CUT_MAX_LEAK_RADIUS",
+           "cuts_w_gradient", "reservoir_scan",
            "chunks_teacher_forced", "loss_fn", "make_train_step", "readout_states", "set_linear", "fit_esn",
            "warm_start_esl"]
 
@@ -94,11 +96,28 @@ def training_demos(data: MultiTaskData) -> np.ndarray:
     return np.take_along_axis(data.demos, data.train_ids[:, :, None, None], axis=1)
 
 
-def reservoir_scan(res: Reservoir, drive: jax.Array) -> jax.Array:
-    """States x(1..W) (W, ..., N) from x(0) = 0 for drives (W, ..., N): :func:`leaky_step` with the
-    gradient through ``W x(t-1)`` stopped (module docstring)."""
+CUT_MAX_LEAK_RADIUS = 0.1  # αS at or below which the gradient through W x(t-1) is dropped (module docstring)
+
+
+def cuts_w_gradient(run) -> bool:
+    """Whether BPTT of a run (a :class:`~esl_mjx.learn.config.RunConfig`) drops the gradient through
+    ``W x(t-1)``: its Jacobian's scale αS is small beside the leak path's 1 - α.
+
+    >>> from esl_mjx.learn.config import RunConfig
+    >>> cuts_w_gradient(RunConfig()), cuts_w_gradient(RunConfig(spectral_radius=0.95, leak=0.75))
+    (True, False)
+    """
+    return run.leak * run.spectral_radius <= CUT_MAX_LEAK_RADIUS
+
+
+def reservoir_scan(res: Reservoir, drive: jax.Array, cut: bool = True) -> jax.Array:
+    """States x(1..W) (W, ..., N) from x(0) = 0 for drives (W, ..., N): :func:`leaky_step`; with ``cut``
+    the gradient through ``W x(t-1)`` is stopped (module docstring), else it is the exact one."""
 
     def step(x, d):
+        if not cut:
+            x = leaky_step(res, x, d)
+            return x, x
         held = jax.lax.stop_gradient(x)
         # value: leaky_step(res, x, d) exactly (x - held is 0); gradient: the leak path alone
         x = leaky_step(res, held, d) + (1 - res.leak) * (x - held)
@@ -107,27 +126,31 @@ def reservoir_scan(res: Reservoir, drive: jax.Array) -> jax.Array:
     return jax.lax.scan(step, jnp.zeros(drive.shape[1:], drive.dtype), drive)[1]
 
 
-def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, images: jax.Array) -> jax.Array:
-    """Predicted chunks (S, D, W, 48, 2) for window inputs (S, D, W, 2), model units."""
+def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, images: jax.Array,
+                          cut: bool = True) -> jax.Array:
+    """Predicted chunks (S, D, W, 48, 2) for window inputs (S, D, W, 2), model units; ``cut``:
+    :func:`reservoir_scan`'s."""
     task = task_inputs(name, model, images)[:, None]  # (S, 1, 1, k): one encoding per shape
     if name in ("ff", "ff_ens"):
         return model.readout(jnp.tanh(model.embed(inputs, task)))
     res = model.reservoir()
     u, t = model_inputs(name, inputs, task)
     drive = input_drive(res, u) + model.embed(u, t)  # (S, D, W, N), all windows in one call
-    xs = reservoir_scan(res, jnp.moveaxis(drive, 2, 0))  # (W, S, D, N)
+    xs = reservoir_scan(res, jnp.moveaxis(drive, 2, 0), cut)  # (W, S, D, N)
     return model.readout(jnp.moveaxis(xs, 0, 2))
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name: str, inputs: jax.Array,
-            targets: jax.Array, images: jax.Array, key: jax.Array, noise: float, noise_from: int = 0) -> jax.Array:
+            targets: jax.Array, images: jax.Array, key: jax.Array, noise: float, noise_from: int = 0,
+            cut: bool = True) -> jax.Array:
     """Mean squared error over all windows of all (shape, demo) sequences, model units.
 
-    Input noise skips the first ``noise_from`` windows (window axis 2 of inputs (S, D, W, 2))."""
+    Input noise skips the first ``noise_from`` windows (window axis 2 of inputs (S, D, W, 2)); ``cut``:
+    :func:`reservoir_scan`'s."""
     model = nnx.merge(graphdef, trainable, fixed)
     mask = (jnp.arange(inputs.shape[2]) >= noise_from)[:, None]
     inputs = inputs + mask * noise * jax.random.normal(key, inputs.shape, inputs.dtype)
-    return jnp.mean((chunks_teacher_forced(model, name, inputs, images) - targets) ** 2)
+    return jnp.mean((chunks_teacher_forced(model, name, inputs, images, cut) - targets) ** 2)
 
 
 def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: bool = False):
@@ -141,6 +164,7 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
     the step's update, i.e. the whole schedule, decay included: candidate rates share one compile.
     """
     tx, run, demos_per_step = make_optimizer(cfg.run), cfg.run, cfg.demos_per_step
+    cut = cuts_w_gradient(run)
     schedule = make_schedule(run)
     # a frozen module's gradient is zeroed before the optimiser too, so global-norm clipping (and the
     # grad_norm metric) is over the trained leaves alone; the update's factor 0 then also stops weight decay
@@ -154,7 +178,8 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
             inputs = jnp.take_along_axis(inputs, pick[:, :, None, None], axis=1)
             targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, run.model, inputs,
-                                                  targets, images, k_noise, run.input_noise, run.noise_from_window)
+                                                  targets, images, k_noise, run.input_noise, run.noise_from_window,
+                                                  cut)
         grads = frozen.update(grads, optax.EmptyState())[0]
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         lr = schedule(state.step)  # the rate of this update

@@ -144,12 +144,15 @@ Produced by one command (training, then this report):
 64 × 64 Gaussian-splatted image of the character (`esl_mjx/data/character_image.py`) → ResNet token
 (3 pre-activation residual stages 16/32/64, GroupNorm, global mean pool); the two tokens (+ a
 learnt token-type embedding) → 2 pre-LN self-attention blocks (4 heads, d = 64) → concatenated →
-Linear → added to `W_in u` → Echo State Layer (App. C multi-task table: 5000 nodes, p 0.01,
-inputs ±0.1, dynamics ±0.5, S 0.2, α 0.25) → readout MLP (5000 → 48 → 96) → 48-point chunk.
+Linear → added to `W_in u` → Echo State Layer (5000 nodes, p 0.01, dynamics ±0.5; spectral radius,
+leak and input range chosen with the ridge λ by inner leave-one-demo-out between App. C's multi-task
+values S 0.2, α 0.25, inputs ±0.1 and the single-task ESL's S 0.95, α 0.75, inputs ±2:
+`esl_mjx/multitask/reservoir_selection.py`) → readout MLP (5000 → 48 → 96) → 48-point chunk.
 FF and FF + Ensemble use the same conditioner and readout without the reservoir (ensembling:
 ACT weights exp(−0.01 i), a query every 24 points). The **ESN** has no learnable input map, so
 the task enters as a one-hot of the shape appended to the pen position (`W_in` is 5000 × (2 + S),
-same ±0.1 range) and the readout is ridge regression (λ 1e-6) on teacher-forced states.
+same input range) and the readout is ridge regression on teacher-forced states (reservoir and λ chosen
+the same way).
 Training: Alg. 1 with teacher forcing, all 7 demos of every shape per step (full batch), AdamW
 wd 1e-4, clip 1.0, warmup-cosine 1e-7 → 1e-3 → 1e-5 over 10 + 2000 steps (App. C). Metrics:
 every demo of every shape drawn closed-loop from its start point (21 chunks, 1009 points),
@@ -159,9 +162,10 @@ trained on demos 1–6 of every shape and draws demo 7 from its start point (fir
 
 _NOTES = """## Deviations and notes
 
-- BPTT through the reservoir keeps the leak path and the tanh but stops the gradient through
-  `W x(t−1)` (its Jacobian is ≈ αS = 0.05 of the leak's 0.75): the forward pass is exact and
-  `tests/test_multitask.py` bounds the gradient's deviation. It removes the backward gather.
+- With App. C's reservoir, BPTT through it keeps the leak path and the tanh but stops the gradient
+  through `W x(t−1)` (its Jacobian is ≈ αS = 0.05 of the leak's 0.75): the forward pass is exact and
+  `tests/test_multitask.py` bounds the gradient's deviation. It removes the backward gather. With the
+  single-task values (αS = 0.71) the gradient is the exact one (`esl_mjx.multitask.training.cuts_w_gradient`).
 - The conditioner runs once per step outside the time loop (the image token once per shape;
   with teacher forcing the drive of every window in one batched call).
 - FF + Ensemble has the FF network of the same seed (ensembling changes only the rollout), so

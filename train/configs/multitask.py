@@ -9,8 +9,9 @@ is made on its training demos alone (``esl_mjx/multitask/{ridge,recipe}_selectio
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.multitask.config import MultiTaskConfig, resolve_shapes
 from train.configs import TRAINING_DATA
+from train.configs.esl import ESL_RESERVOIR
 
-__all__ = ["ESL_RIDGES", "ESN_RIDGES", "ESL_BPTT", "BPTT_LRS", "VAL_EVERY", "default_config"]
+__all__ = ["ESL_RIDGES", "ESN_RIDGES", "RESERVOIR_GRID", "ESL_BPTT", "BPTT_LRS", "VAL_EVERY", "default_config"]
 
 # λ of the ridge fits, chosen by leave-one-demo-out inside the training demos: the ESL warm start's linear
 # path (on the states its random, unzeroed conditioner drives) and the ESN's readout. λ 1e-3 alone (the
@@ -18,6 +19,11 @@ __all__ = ["ESL_RIDGES", "ESN_RIDGES", "ESL_BPTT", "BPTT_LRS", "VAL_EVERY", "def
 ESL_RIDGES = (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1000.0)
 ESN_RIDGES = (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0)
 _CV = dict(ridge_selection="inner_folds")
+# The reservoir values of the ridge fits (ESN, ESL warm start), chosen with λ on the same inner folds
+# (esl_mjx/multitask/reservoir_selection.py): the paper's App. C multi-task values (RunConfig's defaults)
+# and the single-task ESL's (train/configs/esl.py), as (spectral radius, leak, input scale).
+RESERVOIR_GRID = ((RunConfig.spectral_radius, RunConfig.leak, RunConfig.input_scale),
+                  tuple(ESL_RESERVOIR[k] for k in ("spectral_radius", "leak", "input_scale")))
 # ESL: BPTT from that warm start with the linear path frozen (Adam moves each of its 5000-wide fan-in
 # weights by ~lr, coherently: every unfrozen fine-tune diverged, even at peak 1e-6), the conditioner
 # (ResNet, attention, pen MLP) and the MLP branch trained, teacher forced with the input noise above.
@@ -47,5 +53,6 @@ def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, ste
         run["decay_steps"] = max(1, run["steps"] - RunConfig.warmup_steps)
     bptt = model == "esl" and run["steps"] > 0
     return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
+                           reservoir_grid=RESERVOIR_GRID if model in ("esl", "esn") else (),
                            heldout=heldout and protocol == "train", zero_conditioner=model != "esl",
                            bptt_lrs=BPTT_LRS if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY)
