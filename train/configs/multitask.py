@@ -2,8 +2,9 @@
 
 The paper's App. C run (full batch: all 7 demos of every shape per step), with the single-task
 runs' training data (``TRAINING_DATA``: input noise on every fed-back window) and, for the ESL, the
-warm-started readout and the BPTT fine-tune below. Every choice a run makes (λ, BPTT rate and steps)
-is made on its training demos alone (``esl_mjx/multitask/{ridge,recipe}_selection.py``).
+warm-started readout and the BPTT fine-tune below. Every choice a run makes (reservoir values and λ
+of the ridge fits, BPTT rate and steps) is made on its training demos alone
+(``esl_mjx/multitask/{reservoir,ridge,recipe}_selection.py``).
 """
 
 from esl_mjx.learn.config import RunConfig
