@@ -1,7 +1,8 @@
 """The multi-task run's choices on its training demos alone: the ridge λ by inner leave-one-demo-out
 (against a plain loop of refits), the reservoir values with it (against one λ selection per candidate
-built by hand, and the run at the winner against the same run without a grid), the inner folds built like outer ones, the BPTT recipe's schedule,
-and each fold's choices kept by the 7-fold mean (the fine-tune itself: test_multitask_finetune.py).
+built by hand, and the run at the winner against the same run without a grid), the inner folds built
+like outer ones, the BPTT recipe's schedule, and each fold's choices kept by the 7-fold mean (the
+fine-tune itself: test_multitask_finetune.py).
 
 References: :func:`esl_mjx.models.esn.ridge` per λ for the shared-Gram ridge path; for the selection a
 loop that rebuilds each inner fold from the demos (normaliser of the run, images of the demos kept) and

@@ -73,7 +73,6 @@ class MultiTaskConfig:
             raise InvalidConfigError(f"run.latency_repeats={self.run.latency_repeats!r}: must be >= 1")
         if self.d_model % self.heads:
             raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of heads={self.heads}")
-
         if self.reservoir_grid and not (len(self.run.warm_ridges) > 1 and self.run.ridge_selection == "inner_folds"):
             raise InvalidConfigError(f"reservoir_grid={self.reservoir_grid!r}: is chosen with λ by inner folds, "
                                      "so it needs run.warm_ridges (several) and run.ridge_selection='inner_folds'")

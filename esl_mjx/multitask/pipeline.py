@@ -74,9 +74,10 @@ def _warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, graphdef, trainab
 def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, log: Log = print
            ) -> tuple[MultiTaskConfig, dict]:
     """The run's choices made on its training demos alone, once (kept in ``path``, read back on a rerun):
-    the ridge λ (:func:`~esl_mjx.multitask.ridge_selection.select_ridge`; the ESN, an ESL warm start) and
-    the BPTT recipe (:func:`~esl_mjx.multitask.recipe_selection.select_recipe`). Returns the config
-    that trains with them (one λ, the chosen rates and steps) and the record."""
+    the ridge λ (:func:`~esl_mjx.multitask.ridge_selection.select_ridge`; the ESN, an ESL warm start), with
+    ``cfg.reservoir_grid`` the reservoir values too (:func:`~esl_mjx.multitask.reservoir_selection.select_reservoir`),
+    and the BPTT recipe (:func:`~esl_mjx.multitask.recipe_selection.select_recipe`). Returns the config
+    that trains with them (one reservoir, one λ, the chosen rates and steps) and the record."""
     if path.is_file():
         rec = read_json(path)
     else:
@@ -223,7 +224,8 @@ def _mean(values: list):
 
 
 _LABELS = ("model", "shapes", "seed", "protocol", "device", "latency")
-_PER_FOLD = ("ridge_selection", "bptt", "ridge", "steps", "bptt_steps", "lr_peak", "reservoir", "reservoir_selection")  # kept as lists, one per fold
+# kept as lists, one per fold
+_PER_FOLD = ("ridge_selection", "bptt", "ridge", "steps", "bptt_steps", "lr_peak", "reservoir", "reservoir_selection")
 
 
 def fold_mean(folds: list[dict]) -> dict:
@@ -301,7 +303,8 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     if "warm_start_frechet" in metrics:  # the warm start on the demos the final model is scored on
         metrics["warm_start_scored_frechet"] = metrics["warm_start_heldout_frechet" if fold else "warm_start_frechet"]
     metrics.update(ridge=choices["ridge"], ridge_selection=choices.get("ridge_selection"), bptt=choices["bptt"],
-                   reservoir=None if run.model in ("ff", "ff_ens") else {k: getattr(fit_cfg.run, k) for k in RESERVOIR_KEYS},
+                   reservoir=None if run.model in ("ff", "ff_ens") else {k: getattr(fit_cfg.run, k)
+                                                                         for k in RESERVOIR_KEYS},
                    reservoir_selection=choices.get("reservoir_selection"),
                    bptt_steps=fit_cfg.run.steps if run.model != "esn" else 0, lr_peak=fit_cfg.run.lr_peak,
                    train_seconds=train_s, total_seconds=time.time() - t0)

@@ -9,6 +9,7 @@ of the ridge fits, BPTT rate and steps) is made on its training demos alone
 
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.multitask.config import MultiTaskConfig, resolve_shapes
+from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS
 from train.configs import TRAINING_DATA
 from train.configs.esl import ESL_RESERVOIR
 
@@ -23,8 +24,7 @@ _CV = dict(ridge_selection="inner_folds")
 # The reservoir values of the ridge fits (ESN, ESL warm start), chosen with λ on the same inner folds
 # (esl_mjx/multitask/reservoir_selection.py): the paper's App. C multi-task values (RunConfig's defaults)
 # and the single-task ESL's (train/configs/esl.py), as (spectral radius, leak, input scale).
-RESERVOIR_GRID = ((RunConfig.spectral_radius, RunConfig.leak, RunConfig.input_scale),
-                  tuple(ESL_RESERVOIR[k] for k in ("spectral_radius", "leak", "input_scale")))
+RESERVOIR_GRID = (tuple(getattr(RunConfig, k) for k in RESERVOIR_KEYS), tuple(ESL_RESERVOIR[k] for k in RESERVOIR_KEYS))
 # ESL: BPTT from that warm start with the linear path frozen (Adam moves each of its 5000-wide fan-in
 # weights by ~lr, coherently: every unfrozen fine-tune diverged, even at peak 1e-6), the conditioner
 # (ResNet, attention, pen MLP) and the MLP branch trained, teacher forced with the input noise above.
