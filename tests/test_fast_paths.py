@@ -69,7 +69,9 @@ def test_auto_backend_is_native_on_the_cpu(gather_then_host):
             assert "ffi_call" in jaxpr and "gather" not in jaxpr
         else:
             assert "gather" in jaxpr
-    expected = ["native", "host", "gather"] if jax.default_backend() == "cpu" else ["gather"]
+    # a GPU: Pallas where it compiles, kept off below PALLAS_MIN_BATCH states (the gather above)
+    gpu_first = ["pallas"] if jax.default_backend() == "gpu" and R.pallas_kernel.available() else []
+    expected = ["native", "host", "gather"] if jax.default_backend() == "cpu" else gpu_first + ["gather"]
     assert R.runnable_backends() == expected and R.matvec_backend() == expected[0]
     x = jax.random.normal(jax.random.key(1), (7, 200))
     np.testing.assert_allclose(R.ell_matvec(x[:1], res.w), R.ell_matvec(x, res.w)[:1], atol=1e-5)

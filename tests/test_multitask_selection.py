@@ -183,8 +183,8 @@ def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_g
 
 def test_reservoir_grid_is_refused_when_bad():
     ok = dict(warm_ridges=GRID, ridge_selection="inner_folds")
-    for grid, match in (([(0.2, 0.0, 0.1)], "leak"), ([(0.2, 0.25)], "triples"), ([(-1, 0.5, 1)], "spectral_radius"),
-                        ([(0.2, 0.25, 0.1)] * 2, "twice")):
+    for grid, match in (([(0.2, 0.0, 0.1)], "leak"), ([(0.2, 0.25)], "triples"), ([(-1, 0.5, 1)], "spectral radius"),
+                        ([(0.2, 0.25, -0.1)], "input scale"), ([(0.2, 0.25, 0.1)] * 2, "twice")):
         with pytest.raises(InvalidConfigError, match=match):
             dataclasses.replace(tiny(**ok), reservoir_grid=grid)
     with pytest.raises(InvalidConfigError, match="warm_ridges"):  # chosen with λ: needs a λ grid

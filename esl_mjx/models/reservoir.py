@@ -58,6 +58,7 @@ __all__ = [
     "input_drive",
     "EchoStatePropertyWarning",
     "check_hyperparameters",
+    "check_reservoir_values",
     "sample_matrix",
     "spectral_radius",
     "ell_from_csr",
@@ -134,6 +135,20 @@ def check_hyperparameters(n: int, p: float, leak: float, spectral_radius: float,
         raise InvalidConfigError(f"reservoir size must be an integer >= 2, got {n!r}")
     if not 0 < p <= 1:
         raise InvalidConfigError(f"connection probability p must be in (0, 1], got {p!r}")
+    check_reservoir_values(leak, spectral_radius, input_scale, stacklevel=4)
+
+
+def check_reservoir_values(leak: float, spectral_radius: float, input_scale: float, *, stacklevel: int = 3) -> None:
+    """The bounds of the values a reservoir grid varies: ``0 < α <= 1``, ``S > 0``, ``input_scale >= 0``
+    (0: a reservoir driven by ``f_θ`` alone). Raises :class:`InvalidConfigError` naming the first bad
+    value; warns for ``S >= 1`` (the echo state property may fail).
+
+    >>> check_reservoir_values(0.75, 0.95, 2.0)
+    >>> check_reservoir_values(0.0, 0.95, 2.0)
+    Traceback (most recent call last):
+    ...
+    esl_mjx.errors.InvalidConfigError: leak rate alpha must be in (0, 1], got 0.0
+    """
     if not 0 < leak <= 1:
         raise InvalidConfigError(f"leak rate alpha must be in (0, 1], got {leak!r}")
     if not spectral_radius > 0:
@@ -142,7 +157,7 @@ def check_hyperparameters(n: int, p: float, leak: float, spectral_radius: float,
         raise InvalidConfigError(f"input scale must be >= 0, got {input_scale!r}")
     if spectral_radius >= 1:
         warnings.warn(f"spectral radius S={spectral_radius} >= 1: the echo state property may fail",
-                      EchoStatePropertyWarning, stacklevel=3)
+                      EchoStatePropertyWarning, stacklevel=stacklevel)
 
 
 def sample_matrix(rng: np.random.Generator, n: int, p: float, weight_range=(-0.5, 0.5),

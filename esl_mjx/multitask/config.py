@@ -92,15 +92,19 @@ class MultiTaskConfig:
 
 def _reservoir_grid(grid) -> tuple[tuple[float, float, float], ...]:
     """``grid`` as a tuple of ``(spectral_radius, leak, input_scale)`` triples (a JSON file's lists
-    included); each with radius > 0, 0 < leak <= 1, scale > 0, no triple twice."""
+    included); each within a run's own reservoir bounds (:func:`~esl_mjx.models.reservoir.check_reservoir_values`),
+    no triple twice."""
+    from esl_mjx.models.reservoir import check_reservoir_values  # lazy: this module imports without jax
+
     try:
         out = tuple((float(s), float(a), float(k)) for s, a, k in grid)
     except (TypeError, ValueError):
         raise InvalidConfigError(f"reservoir_grid={grid!r}: must be (spectral_radius, leak, input_scale) triples")
     for s, a, k in out:
-        if not (s > 0 and 0 < a <= 1 and k > 0):
-            raise InvalidConfigError(f"reservoir_grid entry {(s, a, k)!r}: needs spectral_radius > 0, "
-                                     "0 < leak <= 1 and input_scale > 0")
+        try:
+            check_reservoir_values(a, s, k, stacklevel=5)
+        except InvalidConfigError as e:
+            raise InvalidConfigError(f"reservoir_grid entry {(s, a, k)!r}: {e}") from None
     if len(set(out)) != len(out):
         raise InvalidConfigError(f"reservoir_grid={grid!r}: a triple given twice")
     return out
