@@ -56,6 +56,9 @@ VARIANTS = {
     # The same with its steps chosen on an inner demo (esl_mjx.learn.step_selection): every 10 steps and
     # step 0, by the last training demo's closed-loop Fréchet; the objective runs on the other demos.
     "esl_vp_sel": _esl(**INNER_FOLDS, bptt_selection="inner_demo", checkpoint_every=10),
+    # The same with f_θ's hidden layer 8 wide instead of 48 (45 k weights instead of 245 k): fewer weights to
+    # fit six inner folds with (docs/results.md: "Not tried: fewer weights in f_θ").
+    "esl_vp_h8": _esl(**INNER_FOLDS, hidden=8),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, mixup=True),
     "esl_ws_l1": _esl(ridge=1.0, steps=0),
