@@ -19,7 +19,8 @@ __all__ = ["ESL_RIDGES", "ESN_RIDGES", "RESERVOIR_GRID", "ESL_BPTT", "BPTT_LRS",
 # path (on the states its random, unzeroed conditioner drives) and the ESN's readout. λ 1e-3 alone (the
 # earlier default, kept in the grid) interpolated the training demos (docs/results_multitask.md).
 ESL_RIDGES = (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1000.0)
-ESN_RIDGES = (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0)
+# The ESN's grid reaches 1e4: at 1e-8 … 100 its inner folds chose the largest λ, 100, on every probe fold.
+ESN_RIDGES = (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0, 1e3, 1e4)
 _CV = dict(ridge_selection="inner_folds")
 # The reservoir values of the ridge fits (ESN, ESL warm start), chosen with λ on the same inner folds
 # (esl_mjx/multitask/reservoir_selection.py): the paper's App. C multi-task values (RunConfig's defaults)
