@@ -83,8 +83,11 @@ def test_train_protocol_rows_per_shape():
     runs = {f"{v}/{s}/train_seed{k}": {"frechet_mean": x + k} for v, s, x in (("esl", "A", 1.0), ("ff", "A", 3.0),
                                                                            ("esl", "B", 2.0)) for k in (0, 1)}
     text = format_shapes_table(protocol_table(runs), ["esl", "ff"], protocol="train")
-    assert "| A | 1.50 | 3.50 |" in text and "| B | 2.50 | - |" in text
-    assert "| **median** | 2.00 | 3.50 |" in text and "(2 shapes; seeds per cell: 2)" in text
+    assert "| A | 1.50 ± 0.71 | 3.50 ± 0.71 |" in text and "| B | 2.50 ± 0.71 | - |" in text  # std ddof 1
+    assert "| **median** | 2.00 | 3.50 |" in text and "| **mean over shapes** | 2.00 | 3.50 |" in text
+    assert "| **lowest on (of 1 shapes)** | 1 | 0 |" in text and "(2 shapes; seeds per cell: 2)" in text
+    one = format_shapes_table(protocol_table({"esl/A/train_seed0": {"frechet_mean": 1.0}}), ["esl"], protocol="train")
+    assert "| A | 1.00 |" in one  # one seed: no std
 
 
 def test_protocols_cli_per_run_table_and_flags_without_warm_start(capsys):

@@ -71,13 +71,24 @@ def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: 
 
 
 def _train_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str]) -> str:
+    """Cells: mean ± std over seeds (the mean alone for one seed); then the median and mean over
+    shapes, and on how many shapes (of those every variant ran) each variant is the lowest."""
     shapes = sorted({s for (v, s) in table if v in variants and "train" in table[(v, s)]}, key=str.lower)
     lines = ["| shape | " + " | ".join(f"{v} train protocol" for v in variants) + " |", "|---" * (1 + len(variants)) + "|"]
+
+    def cell(v, s):
+        st = table.get((v, s), {}).get("train")
+        if st is None:
+            return "-"
+        return f"{st['mean']:.2f}" + (f" ± {st['std']:.2f}" if st["std"] is not None else "")
+
     for s in shapes:
-        cells = [f"{table[(v, s)]['train']['mean']:.2f}" if "train" in table.get((v, s), {}) else "-" for v in variants]
-        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+        lines.append(f"| {s} | " + " | ".join(cell(v, s) for v in variants) + " |")
     seeds = {table[k]["train"]["n"] for k in table if k[0] in variants and "train" in table[k]}
-    med = [f"{np.median([table[(v, s)]['train']['mean'] for s in shapes if 'train' in table.get((v, s), {})]):.2f}"
-           for v in variants]
-    lines.append("| **median** | " + " | ".join(med) + " |")
+    means = {v: [table[(v, s)]["train"]["mean"] for s in shapes if "train" in table.get((v, s), {})] for v in variants}
+    full = [s for s in shapes if all("train" in table.get((v, s), {}) for v in variants)]
+    best = [min(variants, key=lambda v: table[(v, s)]["train"]["mean"]) for s in full]
+    lines.append("| **median** | " + " | ".join(f"{np.median(means[v]):.2f}" for v in variants) + " |")
+    lines.append("| **mean over shapes** | " + " | ".join(f"{np.mean(means[v]):.2f}" for v in variants) + " |")
+    lines.append(f"| **lowest on (of {len(full)} shapes)** | " + " | ".join(str(best.count(v)) for v in variants) + " |")
     return "\n".join(lines) + f"\n\n({len(shapes)} shapes; seeds per cell: {', '.join(map(str, sorted(seeds)))})"
