@@ -27,10 +27,11 @@ from esl_mjx.run.run_files import METRICS, read_json
 
 __all__ = ["RUN_KEYS", "PROTOCOL_HEADER", "gather_runs", "read_gathered", "protocol_rows", "protocols_text"]
 
-# what a gathered record keeps of a run's metrics.json (esl_mjx.multitask.pipeline)
+# what a gathered record keeps of a run's metrics.json (esl_mjx.multitask.pipeline): the choices with their
+# scores (ridge_selection: every λ per inner fold, for the chosen reservoir) as well as the results
 RUN_KEYS = ("model", "seed", "protocol", "fold", "frechet_mean", "training_demos_frechet_mean", "warm_start_frechet",
-            "warm_start_scored_frechet", "ridge", "reservoir", "reservoir_selection", "bptt", "bptt_steps", "lr_peak",
-            "latency_ms", "train_seconds", "device", "per_shape")
+            "warm_start_scored_frechet", "ridge", "ridge_selection", "reservoir", "reservoir_selection", "bptt",
+            "bptt_steps", "lr_peak", "latency_ms", "train_seconds", "device", "per_shape")
 _ROWS = (("esl", "ESL (warm start + BPTT)"), ("esl_ws", "ESL warm start (0 BPTT steps)"), ("esn", "ESN"),
          ("ff", "FF"), ("ff_ens", "FF + Ensemble"))
 PROTOCOL_HEADER = ["model", "paper", "train protocol (seeds)", "held-out (runs)", "worst fold",
