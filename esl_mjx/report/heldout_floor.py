@@ -7,6 +7,17 @@ references per leave-one-out fold, computed from the demos alone (no model):
 * ``nearest_other``: the closest single training demo (w ∈ {0, 1} of the above, so ≥ the oracle);
 * ``mean_of_others``: the mean of the 6 training demos, the no-parameter predictor.
 
+And three predictors that, like every model, see only the held-out demo's start ``s_k`` (its
+first point) besides the training demos, so they are baselines rather than references
+(``s_i`` the start of demo ``i``, ``T`` points, ``τ = t / (T − 1)``):
+
+* ``start_pair``: the mixture ``w·demo_i + (1 − w)·demo_j`` of the pair whose segment
+  ``w s_i + (1 − w) s_j`` passes nearest ``s_k``, with
+  ``w = clip(((s_k − s_j)·(s_i − s_j)) / |s_i − s_j|², 0, 1)``;
+* ``shifted_mean``: the mean demo ``m`` moved onto the start, the shift fading out toward the
+  goal: ``m(t) + (1 − τ)(s_k − m(0))``;
+* ``shifted_nearest``: the same for the demo whose start is nearest ``s_k``.
+
 A model scoring near ``pair_mix_oracle`` has little left to gain by learning to interpolate
 between the demonstrations; the rest of its held-out error is the variation of the unseen demo.
 
@@ -16,6 +27,8 @@ between the demonstrations; the rest of its held-out error is the variation of t
 >>> f = fold_references(demos, 2)
 >>> round(f["pair_mix_oracle"], 6), round(f["nearest_other"], 6), round(f["mean_of_others"], 6)
 (0.0, 1.0, 0.0)
+>>> round(f["start_pair"], 6), round(f["shifted_mean"], 6), round(f["shifted_nearest"], 6)  # these lines share no goal
+(0.0, 0.0, 1.0)
 """
 
 from __future__ import annotations
@@ -29,21 +42,47 @@ import numpy as np
 
 from esl_mjx.data.metrics import frechet
 
-__all__ = ["WEIGHTS", "fold_references", "shape_references"]
+__all__ = ["WEIGHTS", "fold_references", "start_predictions", "shape_references"]
 
 WEIGHTS = np.linspace(0.0, 1.0, 11)
 
 _against = jax.jit(jax.vmap(frechet, in_axes=(0, None)))
 
 
+def start_predictions(rest: np.ndarray, start: np.ndarray) -> dict[str, np.ndarray]:
+    """The three start-conditioned drawings (module docstring) of training demos ``rest`` (D, T, 2)
+    for a drawing that starts at ``start`` (2,): ``{name: (T, 2)}``.
+
+    >>> rest = np.stack([np.zeros((3, 2)), np.full((3, 2), 2.0)])
+    >>> {k: v[0].tolist() for k, v in start_predictions(rest, np.array([0.5, 0.5])).items()}
+    {'start_pair': [0.5, 0.5], 'shifted_mean': [0.5, 0.5], 'shifted_nearest': [0.5, 0.5]}
+    """
+    s = rest[:, 0]
+    best = None
+    for i, j in itertools.combinations(range(rest.shape[0]), 2):
+        d = s[i] - s[j]
+        w = float(np.clip((start - s[j]) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
+        r = float(np.linalg.norm(w * s[i] + (1 - w) * s[j] - start))
+        if best is None or r < best[0]:
+            best = (r, w * rest[i] + (1 - w) * rest[j])
+    fade = (1.0 - np.linspace(0.0, 1.0, rest.shape[1]))[:, None]
+    mean = rest.mean(0)
+    near = rest[int(np.argmin(np.linalg.norm(s - start, axis=1)))]
+    return {"start_pair": best[1], "shifted_mean": mean + fade * (start - mean[0]),
+            "shifted_nearest": near + fade * (start - near[0])}
+
+
 def fold_references(pos: np.ndarray, k: int, weights: np.ndarray = WEIGHTS) -> dict[str, float]:
-    """The three references for held-out demo ``k`` of demos ``pos`` (D, T, 2)."""
+    """The three references and three start predictors for held-out demo ``k`` of demos ``pos`` (D, T, 2)."""
     rest = [j for j in range(pos.shape[0]) if j != k]
     mixes = np.stack([w * pos[i] + (1 - w) * pos[j] for i, j in itertools.combinations(rest, 2) for w in weights])
     target = jnp.asarray(pos[k], jnp.float32)
+    preds = start_predictions(pos[rest], pos[k, 0])
+    scores = _against(jnp.asarray(np.stack(list(preds.values())), jnp.float32), target)
     return {"pair_mix_oracle": float(_against(jnp.asarray(mixes, jnp.float32), target).min()),
             "nearest_other": float(_against(jnp.asarray(pos[rest], jnp.float32), target).min()),
-            "mean_of_others": float(_against(jnp.asarray(pos[rest].mean(0, keepdims=True), jnp.float32), target)[0])}
+            "mean_of_others": float(_against(jnp.asarray(pos[rest].mean(0, keepdims=True), jnp.float32), target)[0]),
+            **{name: float(v) for name, v in zip(preds, scores)}}
 
 
 def shape_references(pos: np.ndarray) -> dict[str, Any]:
