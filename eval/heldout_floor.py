@@ -3,9 +3,11 @@
     python -m eval.heldout_floor --shapes S,C,L --out docs/data/heldout_floor.json
     python -m eval.heldout_floor --read docs/data/heldout_floor.json [--against SUMMARY.json... --variant esl_cv]
 
-Computes (or reads back) :mod:`esl_mjx.report.heldout_floor` per shape and prints a Markdown table;
-``--against`` adds a model's held-out Fréchet (``train.sweep`` summaries), its ratio to the oracle and
-what a 20% improvement on it would score.
+Computes (or reads back) :mod:`esl_mjx.report.heldout_floor` per shape and prints a Markdown table:
+the three references, then (in files written since session 12) the three start-conditioned
+predictors, which see only the held-out demo's start. ``--against`` adds a model's held-out Fréchet
+(``train.sweep`` summaries), its ratio to the oracle, what a 20% improvement on it would score, and
+on how many shapes each predictor is below it.
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from esl_mjx.run.cli import run_cli
 from esl_mjx.run.run_files import read_json
 
 __all__ = ["main"]
+
+START_PREDICTORS = {"start_pair": "start-matched pair (no model)", "shifted_mean": "mean moved to the start (no model)",
+                    "shifted_nearest": "nearest start, moved (no model)"}
 
 
 def main(argv=None) -> None:
@@ -44,17 +49,24 @@ def main(argv=None) -> None:
 
         model = {s: row["heldout"]["mean"] for (v, s), row in protocol_table(load_summaries(a.against)).items()
                  if v == a.variant and "heldout" in row}
+    starts = [k for k in START_PREDICTORS if any(k in r for r in refs.values())]  # files before session 12 lack them
+    head = "".join(f" {START_PREDICTORS[k]} |" for k in starts)
     extra = f" {a.variant} held out | ÷ oracle | 0.8 × {a.variant} |" if model else ""
-    print("| shape | best two-demo mixture (oracle) | nearest other demo | mean of the other demos |" + extra)
-    print("|---|---|---|---|" + "---|" * (3 if model else 0))
+    print("| shape | best two-demo mixture (oracle) | nearest other demo | mean of the other demos |" + head + extra)
+    print("|---|---|---|---|" + "---|" * (len(starts) + (3 if model else 0)))
     for s, r in refs.items():
         o = r["pair_mix_oracle"]["mean"]
+        pred = "".join(f" {r[k]['mean']:.2f} |" if k in r else " - |" for k in starts)
         cells = f" {model[s]:.2f} | {model[s] / o:.2f} | {0.8 * model[s]:.2f} |" if s in model else (" - | - | - |" if model else "")
-        print(f"| {s} | {o:.2f} | {r['nearest_other']['mean']:.2f} | {r['mean_of_others']['mean']:.2f} |" + cells)
+        print(f"| {s} | {o:.2f} | {r['nearest_other']['mean']:.2f} | {r['mean_of_others']['mean']:.2f} |" + pred + cells)
     both = [s for s in refs if s in model]
     if both:
         below = [s for s in both if 0.8 * model[s] < refs[s]["pair_mix_oracle"]["mean"]]
         print(f"\n0.8 × {a.variant} below the oracle on {len(below)} of {len(both)} shapes: {', '.join(below) or 'none'}.")
+        for k in starts:
+            have = [s for s in both if k in refs[s]]
+            wins = [s for s in have if refs[s][k]["mean"] < model[s]]
+            print(f"{START_PREDICTORS[k]} below {a.variant} on {len(wins)} of {len(have)} shapes: {', '.join(wins) or 'none'}.")
 
 
 if __name__ == "__main__":

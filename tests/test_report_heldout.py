@@ -50,6 +50,26 @@ def test_heldout_references_of_a_real_shape_against_a_python_loop():
     assert ref["pair_mix_oracle"] <= ref["nearest_other"]  # w in {0, 1} is a single demo
 
 
+def test_start_predictors_against_a_search_over_the_segment():
+    """The closed-form pair and weight against a dense search of w, the shifts against their formula."""
+    pos = lasa.load("CShape").pos[:, ::20]  # 7 demos, 50 points
+    k, rest = 2, [0, 1, 3, 4, 5, 6]
+    s = pos[k, 0]
+    ws = np.linspace(0, 1, 20001)
+    dist = {(i, j): np.linalg.norm(ws[:, None] * pos[i, 0] + (1 - ws[:, None]) * pos[j, 0] - s, axis=1)
+            for i, j in itertools.combinations(rest, 2)}
+    (i, j), d = min(dist.items(), key=lambda kv: kv[1].min())
+    w = ws[d.argmin()]
+    ref = fold_references(pos, k)
+    assert ref["start_pair"] == pytest.approx(float(frechet(w * pos[i] + (1 - w) * pos[j], pos[k])), rel=1e-3)
+    tau = np.arange(50)[:, None] / 49
+    mean = pos[rest].mean(0)
+    assert ref["shifted_mean"] == pytest.approx(float(frechet(mean + (1 - tau) * (s - mean[0]), pos[k])), rel=1e-5)
+    n = rest[int(np.argmin([np.linalg.norm(pos[r, 0] - s) for r in rest]))]
+    assert ref["shifted_nearest"] == pytest.approx(float(frechet(pos[n] + (1 - tau) * (s - pos[n, 0]), pos[k])), rel=1e-5)
+    assert ref["shifted_mean"] != pytest.approx(ref["mean_of_others"], rel=1e-3)  # the shift does something here
+
+
 def test_heldout_floor_cli_writes_reads_and_refuses(tmp_path, capsys):
     from eval.heldout_floor import main
     from esl_mjx.run.cli import run_cli

@@ -63,6 +63,9 @@ class RunConfig:
     start_noise: float = 0.0  # std (model units) of a random displacement of each training drawing's start
     input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
     mixup: bool = False  # also train on random convex combinations of pairs of training demos
+    # Also train on every training demo moved onto every other's start, the move fading out toward the
+    # goal (esl_mjx.data.transplant): D demos become D²; inner folds transplant only their own demos.
+    start_transplants: bool = False
     # What BPTT descends: "demos", the loss of Alg. 1 on the training demos' windows; "inner_folds",
     # each training demo drawn closed loop by the ridge readout of the others, only f_θ trained
     # (variable projection, esl_mjx.learn.inner_folds; needs the ESL's warm start).
@@ -142,6 +145,8 @@ class RunConfig:
             bad("objective", f"must be one of {', '.join(OBJECTIVES)}")
         if self.objective == "inner_folds" and not self.warm_start:
             bad("objective", "'inner_folds' needs warm_start=True (model='esl', readout='linear+mlp')")
+        if self.start_transplants and self.objective == "inner_folds":  # a transplant of the left-out demo is that demo's shape
+            bad("start_transplants", "does not combine with objective='inner_folds'")
         if self.bptt_selection not in BPTT_SELECTIONS:
             bad("bptt_selection", f"must be one of {', '.join(BPTT_SELECTIONS)}")
         if self.bptt_selection == "inner_demo" and self.objective != "inner_folds":
@@ -168,8 +173,12 @@ class RunConfig:
             check_hyperparameters(self.n_nodes, self.connectivity, self.leak, self.spectral_radius, self.input_scale)
 
     def windows(self, pos):
-        """The training windows of normalised demos ``pos`` (D, T, 2) under this config."""
+        """The training windows of normalised demos ``pos`` (D, T, 2) under this config (with
+        ``start_transplants``, of the D² demos :func:`~esl_mjx.data.transplant.transplant_starts` makes)."""
+        from esl_mjx.data.transplant import transplant_starts
         from esl_mjx.data.windows import WINDOW, make_windows
+        if self.start_transplants:
+            pos = transplant_starts(pos)
         return make_windows(pos, WINDOW, stride=self.window_stride, n_windows=self.n_windows or None)
 
     def to_dict(self) -> dict[str, Any]:

@@ -69,6 +69,8 @@ class MultiTaskConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise InvalidConfigError(f"{name}={value!r}: must be an integer >= 1")
+        if self.run.start_transplants:  # the windows of every shape are made in one batch: transplants would mix shapes
+            raise InvalidConfigError("run.start_transplants=True: single-task only")
         if self.run.latency_repeats < 1:
             raise InvalidConfigError(f"run.latency_repeats={self.run.latency_repeats!r}: must be >= 1")
         if self.d_model % self.heads:

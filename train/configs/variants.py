@@ -52,6 +52,12 @@ VARIANTS = {
     "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
     "ff_stop": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), n_windows=42),
     "ff_ens_stop": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), n_windows=42),
+    # Every training demo also moved onto every other's start, the move fading out toward the goal
+    # (esl_mjx.data.transplant; 6 demos -> 36): the prior of the no-model "shifted mean" baseline, from
+    # the training demos only. Registered, with the FF pair, before any run (docs/results.md).
+    "esl_cv_tp": _esl(**CV_RIDGES, steps=0, start_transplants=True),
+    "ff_tp": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), start_transplants=True),
+    "ff_ens_tp": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), start_transplants=True),
     "esl_vp": _esl(**INNER_FOLDS),
     # The same with its steps chosen on an inner demo (esl_mjx.learn.step_selection): every 10 steps and
     # step 0, by the last training demo's closed-loop Fréchet; the objective runs on the other demos.
