@@ -2,10 +2,10 @@
 toward the goal.
 
 LASA demos of one shape start apart and meet at a common goal. A held-out demo starts somewhere
-else again, and the no-model predictor "the mean demo moved onto the start, the shift fading out"
-(:mod:`esl_mjx.report.heldout_floor`, ``shifted_mean``) draws it about as well as the ridge ESL on
-14 of the 30 shapes (docs/results.md). The transplants teach that prior from the training demos
-alone: for demos ``d_i`` with starts ``s_i = d_i(0)``, ``T`` points and ``τ = t / (T − 1)``,
+else again; the no-model predictor "the mean demo moved onto the start, the shift fading out"
+(``shifted_mean`` of :mod:`esl_mjx.report.heldout_floor`; docs/results.md compares it with the
+models) is that prior. The transplants make it training data, from the training demos alone: for
+demos ``d_i`` with starts ``s_i = d_i(0)``, ``T`` points and ``τ = t / (T − 1)``,
 
     d_{i→j}(t) = d_i(t) + (1 − τ) (s_j − s_i),      i ≠ j,
 
