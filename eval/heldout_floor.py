@@ -15,14 +15,15 @@ from __future__ import annotations
 import argparse
 
 from esl_mjx.data import lasa
+from esl_mjx.report import heldout_floor
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
 from esl_mjx.run.run_files import read_json
 
 __all__ = ["main"]
 
-START_PREDICTORS = {"start_pair": "start-matched pair (no model)", "shifted_mean": "mean moved to the start (no model)",
-                    "shifted_nearest": "nearest start, moved (no model)"}
+START_PREDICTORS = dict(zip(heldout_floor.START_PREDICTORS, ("start-matched pair (no model)", "mean moved to the start (no model)",
+                                                            "nearest start, moved (no model)")))
 
 
 def main(argv=None) -> None:

@@ -3,8 +3,11 @@
     python -m eval.protocols docs/data/protocols/*.json [--shapes S,C,L]
     python -m eval.protocols --per-shape --shapes all --variants esl_cv,esn_cv,ff,ff_ens SUMMARY.json...
     python -m eval.protocols --per-shape --protocol train --shapes all --variants esl,esn,ff,ff_ens SUMMARY.json...
+    python -m eval.protocols --per-shape --shapes all --floor docs/data/heldout_floor.json --variants esl_cv,ff,shifted_mean SUMMARY.json...
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
+``--floor`` adds the no-model start predictors of ``eval.heldout_floor`` (``start_pair``,
+``shifted_mean``, ``shifted_nearest``) as held-out columns that ``--variants`` can name.
 """
 
 from __future__ import annotations
@@ -30,14 +33,24 @@ def main(argv=None) -> None:
     p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
+    p.add_argument("--floor", default=None, help="with --per-shape: eval.heldout_floor's JSON, its start predictors as columns")
     a = p.parse_args(argv)
     if (a.per_run or a.training_demos) and not a.warm_start:
         from esl_mjx.errors import InvalidConfigError
         raise InvalidConfigError(f"{'--per-run' if a.per_run else '--training-demos'} needs --warm-start")
+    if a.floor and not a.per_shape:
+        from esl_mjx.errors import InvalidConfigError
+        raise InvalidConfigError(f"--floor {a.floor!r} needs --per-shape")
     shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = load_summaries(a.summaries)
     if a.per_shape:
-        table = {k: v for k, v in protocol_table(runs, a.metric).items() if k[1] in shapes}
+        table = protocol_table(runs, a.metric)
+        if a.floor:
+            from esl_mjx.report.heldout_floor import as_table_rows
+            from esl_mjx.run.run_files import read_json
+
+            table |= as_table_rows(read_json(a.floor))
+        table = {k: v for k, v in table.items() if k[1] in shapes}
         print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl,
                                   protocol=a.protocol))
         return

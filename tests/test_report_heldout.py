@@ -123,3 +123,19 @@ def test_protocols_cli_per_run_table_and_flags_without_warm_start(capsys):
     for flag in ("--per-run", "--training-demos"):
         assert run_cli(main, [flag, data]) == 2
         assert f"{flag} needs --warm-start" in capsys.readouterr().err
+
+
+def test_per_shape_table_takes_the_start_predictors_as_columns(tmp_path, capsys):
+    from eval.protocols import main
+    from esl_mjx.run.cli import run_cli
+
+    floor = tmp_path / "floor.json"
+    floor.write_text(json.dumps({"LShape": {"pair_mix_oracle": {"per_fold": [1.0] * 7, "mean": 1.0},
+                                            "shifted_mean": {"per_fold": [1, 2, 3, 4, 5, 6, 7.5], "mean": 4.07}}}))
+    summ = tmp_path / "s.json"
+    summ.write_text(json.dumps(_summary({(v, "LShape"): [x] * 7 for v, x in (("esl_cv", 3.0), ("ff", 5.0), ("ff_ens", 6.0))})))
+    main(["--per-shape", "--shapes", "L", "--floor", str(floor), "--variants", "esl_cv,ff,shifted_mean", str(summ)])
+    out = capsys.readouterr().out
+    assert f"| LShape | 3.00 / 3.00 | 5.00 / 5.00 | {np.mean([1, 2, 3, 4, 5, 6, 7.5]):.2f} / 7.50 |" in out
+    assert run_cli(main, ["--floor", str(floor), str(summ)]) == 2  # --floor needs --per-shape
+    assert "--floor" in capsys.readouterr().err

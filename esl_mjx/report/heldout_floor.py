@@ -42,9 +42,11 @@ import numpy as np
 
 from esl_mjx.data.metrics import frechet
 
-__all__ = ["WEIGHTS", "fold_references", "start_predictions", "shape_references"]
+__all__ = ["WEIGHTS", "START_PREDICTORS", "fold_references", "start_predictions", "shape_references", "as_table_rows"]
 
 WEIGHTS = np.linspace(0.0, 1.0, 11)
+
+START_PREDICTORS = ("start_pair", "shifted_mean", "shifted_nearest")  # baselines, unlike the three references
 
 _against = jax.jit(jax.vmap(frechet, in_axes=(0, None)))
 
@@ -90,3 +92,23 @@ def shape_references(pos: np.ndarray) -> dict[str, Any]:
     folds = [fold_references(pos, k) for k in range(pos.shape[0])]
     return {name: {"per_fold": [f[name] for f in folds], "mean": float(np.mean([f[name] for f in folds]))}
             for name in folds[0]}
+
+
+def as_table_rows(refs: dict[str, dict[str, Any]], names=START_PREDICTORS) -> dict[tuple[str, str], dict[str, Any]]:
+    """Rows of :func:`esl_mjx.report.protocols.protocol_table` for the predictors ``names`` of
+    ``refs`` (``{shape: shape_references(...)}``), one seed of every fold: each is a held-out
+    column of the per-shape table, beside the models.
+
+    >>> rows = as_table_rows({"A": {"shifted_mean": {"per_fold": [1.0, 3.0], "mean": 2.0}}})
+    >>> rows[("shifted_mean", "A")]["heldout"]["mean"], rows[("shifted_mean", "A")]["heldout_worst"]
+    (2.0, (3.0, 1, 0))
+    """
+    rows = {}
+    for shape, r in refs.items():
+        for name in names:
+            if name in r:
+                folds = r[name]["per_fold"]
+                k = int(np.argmax(folds))
+                rows[(name, shape)] = {"heldout": {"mean": float(np.mean(folds))}, "heldout_worst": (float(folds[k]), k, 0),
+                                       "folds_per_seed": len(folds)}
+    return rows
