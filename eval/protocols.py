@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 
 from esl_mjx.data import lasa
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.protocols import (format_protocol_table, format_warm_start_runs, format_warm_start_table,
                                      load_summaries, protocol_table)
 from esl_mjx.report.shapes_table import format_shapes_table
@@ -36,10 +37,8 @@ def main(argv=None) -> None:
     p.add_argument("--floor", default=None, help="with --per-shape: eval.heldout_floor's JSON, its start predictors as columns")
     a = p.parse_args(argv)
     if (a.per_run or a.training_demos) and not a.warm_start:
-        from esl_mjx.errors import InvalidConfigError
         raise InvalidConfigError(f"{'--per-run' if a.per_run else '--training-demos'} needs --warm-start")
     if a.floor and not a.per_shape:
-        from esl_mjx.errors import InvalidConfigError
         raise InvalidConfigError(f"--floor {a.floor!r} needs --per-shape")
     shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = load_summaries(a.summaries)

@@ -28,14 +28,25 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["transplant_starts"]
+__all__ = ["move_start", "transplant_starts"]
+
+
+def move_start(demo, start):
+    """``demo`` (T, d) moved onto ``start`` (d,), the shift fading out toward its end:
+    ``demo(t) + (1 − τ)(start − demo(0))``; NumPy or JAX, as ``demo``.
+
+    >>> move_start(np.array([[0.0], [1.0], [2.0]]), np.array([2.0])).ravel().tolist()
+    [2.0, 2.0, 2.0]
+    """
+    xp = np if isinstance(demo, np.ndarray) else jnp
+    fade = (1.0 - xp.linspace(0.0, 1.0, demo.shape[0], dtype=demo.dtype))[:, None]
+    return demo + fade * (start - demo[0])
 
 
 def transplant_starts(pos):
     """The demos ``pos`` (D, T, d) followed by their D (D − 1) transplants ``d_{i→j}``, i-major
     (``i = 0, j = 1, 2, …``): (D², T, d), same array type (NumPy or JAX) as ``pos``."""
     xp = np if isinstance(pos, np.ndarray) else jnp
-    n, t = pos.shape[0], pos.shape[1]
-    fade = (1.0 - xp.linspace(0.0, 1.0, t, dtype=pos.dtype))[:, None]
-    moved = [pos[i] + fade * (pos[j, 0] - pos[i, 0]) for i in range(n) for j in range(n) if j != i]
+    n = pos.shape[0]
+    moved = [move_start(pos[i], pos[j, 0]) for i in range(n) for j in range(n) if j != i]
     return xp.concatenate([pos, xp.stack(moved)]) if moved else pos

@@ -15,7 +15,7 @@ first point) besides the training demos, so they are baselines rather than refer
   ``w s_i + (1 − w) s_j`` passes nearest ``s_k``, with
   ``w = clip(((s_k − s_j)·(s_i − s_j)) / |s_i − s_j|², 0, 1)``;
 * ``shifted_mean``: the mean demo ``m`` moved onto the start, the shift fading out toward the
-  goal: ``m(t) + (1 − τ)(s_k − m(0))``;
+  goal: ``m(t) + (1 − τ)(s_k − m(0))`` (:func:`esl_mjx.data.transplant.move_start`);
 * ``shifted_nearest``: the same for the demo whose start is nearest ``s_k``.
 
 A model scoring near ``pair_mix_oracle`` has little left to gain by learning to interpolate
@@ -41,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from esl_mjx.data.metrics import frechet
+from esl_mjx.data.transplant import move_start
 
 __all__ = ["WEIGHTS", "START_PREDICTORS", "fold_references", "start_predictions", "shape_references", "as_table_rows"]
 
@@ -67,11 +68,9 @@ def start_predictions(rest: np.ndarray, start: np.ndarray) -> dict[str, np.ndarr
         r = float(np.linalg.norm(w * s[i] + (1 - w) * s[j] - start))
         if best is None or r < best[0]:
             best = (r, w * rest[i] + (1 - w) * rest[j])
-    fade = (1.0 - np.linspace(0.0, 1.0, rest.shape[1]))[:, None]
-    mean = rest.mean(0)
     near = rest[int(np.argmin(np.linalg.norm(s - start, axis=1)))]
-    return {"start_pair": best[1], "shifted_mean": mean + fade * (start - mean[0]),
-            "shifted_nearest": near + fade * (start - near[0])}
+    return {"start_pair": best[1], "shifted_mean": move_start(rest.mean(0), start),
+            "shifted_nearest": move_start(near, start)}
 
 
 def fold_references(pos: np.ndarray, k: int, weights: np.ndarray = WEIGHTS) -> dict[str, float]:

@@ -14,8 +14,13 @@ from train.configs import get_config
 __all__ = ["INNER_FOLDS", "VARIANTS", "variant"]
 
 
+def _of(model, **kw):
+    """The variant ``(shape, seed) -> RunConfig``: ``train/configs``' ``model`` config with ``kw`` changed."""
+    return lambda shape, seed: dataclasses.replace(get_config(model, shape, seed), **kw)
+
+
 def _esl(**kw):
-    return lambda shape, seed: dataclasses.replace(get_config("esl", shape, seed), **kw)
+    return _of("esl", **kw)
 
 
 # BPTT of the residual branches on the closed-loop drawing: the ridge-fitted linear path frozen
@@ -45,19 +50,18 @@ VARIANTS = {
     "ff_ens": lambda shape, seed: get_config("ff_ens", shape, seed),
     "paper": lambda shape, seed: RunConfig(model="esl", shape=shape, seed=seed),  # Alg. 1 with App. C's values
     "esl_cv": _esl(**CV_RIDGES, steps=0),
-    "esn_cv": lambda shape, seed: dataclasses.replace(
-        get_config("esn", shape, seed), warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds"),
+    "esn_cv": _of("esn", warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds"),
     # The demo's end point held for a second drawing's length (42 windows, not 21): trains the stop
     # the paper says its model lacks (docs/results.md, convergence).
     "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
-    "ff_stop": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), n_windows=42),
-    "ff_ens_stop": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), n_windows=42),
+    "ff_stop": _of("ff", n_windows=42),
+    "ff_ens_stop": _of("ff_ens", n_windows=42),
     # Every training demo also moved onto every other's start, the move fading out toward the goal
     # (esl_mjx.data.transplant; 6 demos -> 36): the prior of the no-model "shifted mean" baseline, from
     # the training demos only. Registered, with the FF pair, before any run (docs/results.md).
     "esl_cv_tp": _esl(**CV_RIDGES, steps=0, start_transplants=True),
-    "ff_tp": lambda shape, seed: dataclasses.replace(get_config("ff", shape, seed), start_transplants=True),
-    "ff_ens_tp": lambda shape, seed: dataclasses.replace(get_config("ff_ens", shape, seed), start_transplants=True),
+    "ff_tp": _of("ff", start_transplants=True),
+    "ff_ens_tp": _of("ff_ens", start_transplants=True),
     "esl_vp": _esl(**INNER_FOLDS),
     # The same with its steps chosen on an inner demo (esl_mjx.learn.step_selection): every 10 steps and
     # step 0, by the last training demo's closed-loop Fréchet; the objective runs on the other demos.
