@@ -48,8 +48,9 @@ def test_dual_ridge_matches_float64_numpy_on_correlated_states():
         assert np.abs(x @ w64 + b64).max() > 0.1  # a fit that predicts something
 
 
-def _loop_loss(graphdef, trainable, fixed, win, lam):
-    """The loss without noise by a loop: per fold a float64 NumPy fit on the others' states, the cell stepped."""
+def _loop_drawings(graphdef, trainable, fixed, win, lam):
+    """Without noise, by a loop: per fold a float64 NumPy fit on the others' states, the cell stepped;
+    each demo's drawn chunks (D, W, chunk, d)."""
     model = nnx.merge(graphdef, trainable, fixed)
     xs = np.asarray(harvest_states(model, win.inputs), np.float64)  # (D, W, N)
     ys = np.asarray(win.targets, np.float64).reshape(*xs.shape[:2], -1)
@@ -58,14 +59,18 @@ def _loop_loss(graphdef, trainable, fixed, win, lam):
     for j in range(d):
         keep = [i for i in range(d) if i != j]
         w, b = ridge(np.concatenate([xs[i] for i in keep]), np.concatenate([ys[i] for i in keep]), lam)
-        x, u, errs = model.initialize_carry(), win.inputs[j, 0], []
+        x, u, chunks = model.initialize_carry(), win.inputs[j, 0], []
         for i in range(xs.shape[1]):
             x, _ = model(x, u)
-            chunk = (np.asarray(x, np.float64) @ w + b).reshape(win.targets.shape[2:])
-            errs.append(np.sum((chunk - np.asarray(win.targets[j, i])) ** 2, -1))
-            u = jnp.asarray(chunk[-1], jnp.float32)
-        out.append(np.mean(errs))
-    return float(np.mean(out))
+            chunks.append((np.asarray(x, np.float64) @ w + b).reshape(win.targets.shape[2:]))
+            u = jnp.asarray(chunks[-1][-1], jnp.float32)
+        out.append(np.stack(chunks))
+    return np.stack(out)
+
+
+def _loop_loss(graphdef, trainable, fixed, win, lam):
+    drawn = _loop_drawings(graphdef, trainable, fixed, win, lam)
+    return float(np.mean(np.sum((drawn - np.asarray(win.targets, np.float64)) ** 2, -1)))
 
 
 def test_loss_matches_a_loop_of_numpy_fits_and_stepped_cells():

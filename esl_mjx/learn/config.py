@@ -17,11 +17,12 @@ from typing import Any
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import check_protocol
 
-__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "BPTT_SELECTIONS", "NOISE_COPIES", "RunConfig", "config_from_dict"]
+__all__ = ["MODELS", "FEEDBACK", "OBJECTIVES", "INNER_LOSSES", "BPTT_SELECTIONS", "NOISE_COPIES", "RunConfig", "config_from_dict"]
 
 MODELS: tuple[str, ...] = ("esl", "esn", "ff", "ff_ens")
 FEEDBACK: tuple[str, ...] = ("teacher", "closed", "rollout")
 OBJECTIVES: tuple[str, ...] = ("demos", "inner_folds")
+INNER_LOSSES: tuple[str, ...] = ("chunks", "soft_dtw")  # esl_mjx.learn.inner_folds
 BPTT_SELECTIONS: tuple[str, ...] = ("final", "inner_demo")  # esl_mjx.learn.step_selection
 # Noisy copies of every window in a ridge fit with input_noise (ESN readout, ESL warm start, inner folds).
 NOISE_COPIES = 8
@@ -70,6 +71,11 @@ class RunConfig:
     # each training demo drawn closed loop by the ridge readout of the others, only f_θ trained
     # (variable projection, esl_mjx.learn.inner_folds; needs the ESL's warm start).
     objective: str = "demos"
+    # How each inner-fold drawing is scored (objective="inner_folds" only): "chunks", the squared error of the
+    # i-th drawn against the i-th demo point; "soft_dtw", the soft-DTW divergence of the two paths (timing
+    # not charged, as by the Fréchet distance), smoothing soft_dtw_gamma in model units².
+    inner_loss: str = "chunks"
+    soft_dtw_gamma: float = 1e-3
     # Which BPTT step's f_θ is kept (esl_mjx.learn.step_selection): "final", the last; "inner_demo", the
     # best (step 0 included) every checkpoint_every steps by the closed-loop Fréchet of the last training
     # demo, which the objective then leaves out (objective="inner_folds" only).
@@ -145,6 +151,12 @@ class RunConfig:
             bad("objective", f"must be one of {', '.join(OBJECTIVES)}")
         if self.objective == "inner_folds" and not self.warm_start:
             bad("objective", "'inner_folds' needs warm_start=True (model='esl', readout='linear+mlp')")
+        if self.inner_loss not in INNER_LOSSES:
+            bad("inner_loss", f"must be one of {', '.join(INNER_LOSSES)}")
+        if self.inner_loss != "chunks" and self.objective != "inner_folds":
+            bad("inner_loss", "applies to objective='inner_folds' only")
+        if not self.soft_dtw_gamma > 0:
+            bad("soft_dtw_gamma", "must be > 0")
         if self.start_transplants and self.objective == "inner_folds":  # a transplant of the left-out demo is that demo's shape
             bad("start_transplants", "does not combine with objective='inner_folds'")
         if self.bptt_selection not in BPTT_SELECTIONS:

@@ -13,6 +13,9 @@ Demo j is then drawn closed loop from its start with ``W_{-j}``: ``x_i = (1-α) 
 
     L(θ) = (1/D) Σ_j mean_{i,k} ‖c_{i,k} - y_{j,i,k}‖²,
 
+or, with ``loss="soft_dtw"``, the soft-DTW divergence of the drawn path (every chunk's points in order)
+and demo j's, per drawn point: ``(1/D) Σ_j D_γ(c_j, y_j) / (W K)`` (:mod:`esl_mjx.learn.soft_dtw`),
+which, like the Fréchet distance the drawings are scored by, does not charge a drawing for its timing;
 whose gradient flows through the drawing, the solve and the states into θ. Every term scores a
 demo its readout was not fitted on, so descending L is learning to generalise across demos, not
 to interpolate them; and the linear path stays at its optimum, which Adam's coherent ~lr steps
@@ -36,6 +39,7 @@ import jax.numpy as jnp
 from flax import nnx
 
 from esl_mjx.learn.config import NOISE_COPIES
+from esl_mjx.learn.soft_dtw import soft_dtw_divergence
 from esl_mjx.models.reservoir import input_drive, leaky_step
 
 __all__ = ["dual_ridge", "inner_fold_loss"]
@@ -62,11 +66,12 @@ def _dual_solution(xa: jax.Array, gram: jax.Array, y: jax.Array, lam: float) -> 
 
 def inner_fold_loss(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, inputs: jax.Array,
                     targets: jax.Array, key: jax.Array, lam: float, noise: float, noise_from: int = 0,
-                    copies: int = NOISE_COPIES) -> jax.Array:
+                    copies: int = NOISE_COPIES, loss: str = "chunks", gamma: float = 1e-3) -> jax.Array:
     """L(θ) of the module docstring, model units: inputs (D, W, d), targets (D, W, chunk, d), D ≥ 2.
 
     The fits see the windows and ``copies`` copies with Gaussian noise of std ``noise`` on every
-    window from ``noise_from``; each drawing gets the same noise on its fed-back points.
+    window from ``noise_from``; each drawing gets the same noise on its fed-back points. ``loss``:
+    "chunks" (time-aligned squared error) or "soft_dtw" (smoothing ``gamma``, model units²).
     """
     model = nnx.merge(graphdef, trainable, fixed)
     res = model.reservoir()
@@ -90,7 +95,7 @@ def inner_fold_loss(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphD
     draw_noise = noise * jax.random.normal(k_draw, (n_win, targets.shape[-1]), inputs.dtype)
     draw_noise = draw_noise * (jnp.arange(n_win) >= max(noise_from, 1))[:, None]  # the start is exact
 
-    def fold_loss(j):
+    def fold_drawing(j):
         keep = jnp.arange(n_demos - 1) + (jnp.arange(n_demos - 1) >= j)  # every demo but j
         rows = (n_demos - 1) * xa.shape[1]
         w, b = _dual_solution(xa[keep].reshape(rows, -1), gram[keep][:, :, keep].reshape(rows, rows),
@@ -103,6 +108,10 @@ def inner_fold_loss(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphD
             chunk = (jnp.matmul(x, w, precision=_FULL) + b).reshape(targets.shape[2:])
             return (x, chunk[-1]), chunk
         _, chunks = jax.lax.scan(step, (model.initialize_carry(), inputs[j, 0]), jnp.arange(n_win))
-        return jnp.mean(jnp.sum((chunks - targets[j]) ** 2, axis=-1))
+        return chunks
 
-    return jnp.mean(jax.lax.map(fold_loss, jnp.arange(n_demos)))
+    drawn = jax.lax.map(fold_drawing, jnp.arange(n_demos))  # (D, W, chunk, d): demo j by the others' readout
+    if loss == "chunks":
+        return jnp.mean(jnp.sum((drawn - targets) ** 2, axis=-1))
+    paths, demos = (a.reshape(n_demos, -1, a.shape[-1]) for a in (drawn, targets))
+    return jnp.mean(jax.vmap(lambda p, q: soft_dtw_divergence(p, q, gamma))(paths, demos)) / paths.shape[1]

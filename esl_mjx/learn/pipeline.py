@@ -200,7 +200,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
                "scored_demos": list(scored_idx), **result,
                "train_seconds": train_s, "steps": int(state.step), "clipped_steps": clipped_steps}
     if cfg.model != "esn" and cfg.steps:
-        metrics["bptt"] = {"objective": cfg.objective, "steps": int(state.step), "lr_init": cfg.lr_init,
+        metrics["bptt"] = {"objective": cfg.objective, "inner_loss": cfg.inner_loss, "steps": int(state.step), "lr_init": cfg.lr_init,
                            "lr_peak": cfg.lr_peak, "lr_end": cfg.lr_end, "module_lr": [list(m) for m in cfg.module_lr]}
         if (wd / SELECTION_RECORD).is_file():
             metrics["bptt"]["selection"] = read_json(wd / SELECTION_RECORD)

@@ -222,7 +222,8 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
         if cfg.objective == "inner_folds":  # cfg.ridge: the warm start's λ (the pipeline puts it there)
             loss, grads = jax.value_and_grad(inner_fold_loss)(state.trainable, fixed, graphdef, inputs, targets,
-                                                              sub, cfg.ridge, noise, cfg.noise_from_window)
+                                                              sub, cfg.ridge, noise, cfg.noise_from_window,
+                                                              loss=cfg.inner_loss, gamma=cfg.soft_dtw_gamma)
         else:
             loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
                                                       sub, cfg.feedback, noise, cfg.noise_from_window,

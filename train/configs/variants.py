@@ -69,6 +69,10 @@ VARIANTS = {
     # The same with f_θ's hidden layer 8 wide instead of 48 (45 k weights instead of 245 k): fewer weights to
     # fit six inner folds with (docs/results.md: "Not tried: fewer weights in f_θ").
     "esl_vp_h8": _esl(**INNER_FOLDS, hidden=8),
+    # The same with each inner-fold drawing scored by the soft-DTW divergence of its path (timing not
+    # charged, as by the Fréchet score; esl_mjx.learn.soft_dtw), γ 1e-3 model units² (a ~0.03-unit
+    # misalignment, about 0.7 LASA units) fixed before any run (docs/results.md).
+    "esl_vp_sdtw": _esl(**INNER_FOLDS, inner_loss="soft_dtw", soft_dtw_gamma=1e-3),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, mixup=True),
     "esl_ws_l1": _esl(ridge=1.0, steps=0),
