@@ -7,7 +7,8 @@
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
 ``--floor`` adds the no-model start predictors of ``eval.heldout_floor`` (``start_pair``,
-``shifted_mean``, ``shifted_nearest``) as held-out columns that ``--variants`` can name.
+``shifted_mean``, ``shifted_nearest``) as held-out columns that ``--variants`` can name, and counts
+the shapes where the ESL is at or below the best of them.
 """
 
 from __future__ import annotations
@@ -44,14 +45,16 @@ def main(argv=None) -> None:
     runs = load_summaries(a.summaries)
     if a.per_shape:
         table = protocol_table(runs, a.metric)
+        priors = ()
         if a.floor:
-            from esl_mjx.report.heldout_floor import as_table_rows
+            from esl_mjx.report.heldout_floor import START_PREDICTORS, as_table_rows
             from esl_mjx.run.run_files import read_json
 
             table |= as_table_rows(read_json(a.floor))
+            priors = START_PREDICTORS
         table = {k: v for k, v in table.items() if k[1] in shapes}
         print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl,
-                                  protocol=a.protocol))
+                                  protocol=a.protocol, priors=priors))
         return
     if a.warm_start and a.per_run:
         print(format_warm_start_runs(runs, shapes))

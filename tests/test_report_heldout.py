@@ -130,12 +130,15 @@ def test_per_shape_table_takes_the_start_predictors_as_columns(tmp_path, capsys)
     from esl_mjx.run.cli import run_cli
 
     floor = tmp_path / "floor.json"
+    preds = {"shifted_mean": [1, 2, 3, 4, 5, 6, 7.5], "start_pair": [2.9] * 7, "shifted_nearest": [9.0] * 7}
     floor.write_text(json.dumps({"LShape": {"pair_mix_oracle": {"per_fold": [1.0] * 7, "mean": 1.0},
-                                            "shifted_mean": {"per_fold": [1, 2, 3, 4, 5, 6, 7.5], "mean": 4.07}}}))
+                                            **{k: {"per_fold": v, "mean": float(np.mean(v))} for k, v in preds.items()}}}))
     summ = tmp_path / "s.json"
     summ.write_text(json.dumps(_summary({(v, "LShape"): [x] * 7 for v, x in (("esl_cv", 3.0), ("ff", 5.0), ("ff_ens", 6.0))})))
     main(["--per-shape", "--shapes", "L", "--floor", str(floor), "--variants", "esl_cv,ff,shifted_mean", str(summ)])
     out = capsys.readouterr().out
     assert f"| LShape | 3.00 / 3.00 | 5.00 / 5.00 | {np.mean([1, 2, 3, 4, 5, 6, 7.5]):.2f} / 7.50 |" in out
+    # start_pair's 2.9 is the best prior, below the ESL's 3.0 (the shifted mean's 4.07 is not)
+    assert "esl_cv ≤ the best of start_pair, shifted_mean, shifted_nearest held out on 0 of 1 shapes; not on: LShape." in out
     assert run_cli(main, ["--floor", str(floor), str(summ)]) == 2  # --floor needs --per-shape
     assert "--floor" in capsys.readouterr().err

@@ -6,7 +6,9 @@ the held-out Fréchet (mean over seeds of each seed's mean over its folds) and t
 fold. The bar, for a model ``esl`` against ``ff`` and ``ff_ens``:
 
 * wins: shapes where ``esl``'s held-out mean ≤ min(``ff``'s, ``ff_ens``'s);
-* worst-fold ratio: ``esl``'s worst fold / ``ff``'s worst fold, and the shapes where it is ≤ 2.
+* worst-fold ratio: ``esl``'s worst fold / ``ff``'s worst fold, and the shapes where it is ≤ 2;
+* with ``priors`` (the no-model start predictors of :mod:`esl_mjx.report.heldout_floor`): the shapes
+  where ``esl`` ≤ the best of them, a bar no parameter-free guess from the start meets.
 
 >>> t = {("e", "A"): {"heldout": {"mean": 1.0}, "heldout_worst": (2.0, 0, 0), "folds_per_seed": 7},
 ...      ("f", "A"): {"heldout": {"mean": 3.0}, "heldout_worst": (1.5, 1, 0), "folds_per_seed": 7},
@@ -36,10 +38,12 @@ def shape_bar(table: dict[tuple[str, str], dict[str, Any]], esl: str, ff: str, f
 
 
 def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str], esl: str = "esl_cv",
-                        ff: str = "ff", ff_ens: str = "ff_ens", protocol: str = "heldout") -> str:
+                        ff: str = "ff", ff_ens: str = "ff_ens", protocol: str = "heldout",
+                        priors: tuple[str, ...] = ()) -> str:
     """Markdown: a row per shape (``variant`` cells: held-out mean / worst fold, ``*`` where
-    fewer than 7 folds ran), then the medians and the bar of :func:`shape_bar`; ``protocol="train"``:
-    the paper's protocol instead (cells: mean over seeds), without the bar."""
+    fewer than 7 folds ran), then the medians and the bar of :func:`shape_bar` (and ``esl`` against
+    the best of ``priors`` on each shape where they all ran); ``protocol="train"``: the paper's
+    protocol instead (cells: mean over seeds), without the bar."""
     if protocol == "train":
         return _train_table(table, variants)
     shapes = sorted({s for (v, s) in table if v in variants and "heldout" in table[(v, s)]}, key=str.lower)
@@ -67,6 +71,12 @@ def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: 
               f"not on: {', '.join(s for s in bar['shapes'] if s not in bar['wins']) or 'none'}.",
               f"{esl}'s worst fold ≤ 2× {ff}'s on {len(bar['ratio_ok'])} of {n} shapes; "
               f"largest ratio {worst[1]:.2f} ({worst[0]})."]
+    both = [s for s in bar["shapes"] if priors and all("heldout" in table.get((v, s), {}) for v in priors)]
+    if both:
+        best = {s: min(table[(v, s)]["heldout"]["mean"] for v in priors) for s in both}
+        below = [s for s in both if table[(esl, s)]["heldout"]["mean"] <= best[s]]
+        lines.append(f"{esl} ≤ the best of {', '.join(priors)} held out on {len(below)} of {len(both)} shapes; "
+                     f"not on: {', '.join(s for s in both if s not in below) or 'none'}.")
     return "\n".join(lines)
 
 
