@@ -85,6 +85,10 @@ def test_inner_fold_loss_scored_by_soft_dtw_matches_a_loop():
 
 
 def test_inner_loss_is_validated():
+    from tests.test_inner_folds import _setup
+    graphdef, trainable, fixed, win = _setup()
+    with pytest.raises(InvalidConfigError, match="loss='dtw'"):
+        inner_fold_loss(trainable, fixed, graphdef, win.inputs, win.targets, jax.random.key(0), 0.1, 0.0, loss="dtw")
     with pytest.raises(InvalidConfigError, match="inner_loss='dtw'"):
         RunConfig(inner_loss="dtw")
     with pytest.raises(InvalidConfigError, match="inner_loss"):  # the loss of inner folds only

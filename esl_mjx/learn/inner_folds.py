@@ -38,7 +38,8 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
-from esl_mjx.learn.config import NOISE_COPIES
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.config import INNER_LOSSES, NOISE_COPIES
 from esl_mjx.learn.soft_dtw import soft_dtw_divergence
 from esl_mjx.models.reservoir import input_drive, leaky_step
 
@@ -73,6 +74,8 @@ def inner_fold_loss(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphD
     window from ``noise_from``; each drawing gets the same noise on its fed-back points. ``loss``:
     "chunks" (time-aligned squared error) or "soft_dtw" (smoothing ``gamma``, model units²).
     """
+    if loss not in INNER_LOSSES:
+        raise InvalidConfigError(f"loss={loss!r}: must be one of {', '.join(INNER_LOSSES)}")
     model = nnx.merge(graphdef, trainable, fixed)
     res = model.reservoir()
     n_demos, n_win = inputs.shape[:2]

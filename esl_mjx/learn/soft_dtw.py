@@ -30,7 +30,6 @@ import jax.numpy as jnp
 
 __all__ = ["soft_dtw", "soft_dtw_divergence"]
 
-_FULL = jax.lax.Precision.HIGHEST
 _OFF = 1e10  # a cell outside the grid: finite, so exp(-_OFF / γ) underflows to 0 without inf - inf in a gradient
 
 
