@@ -5,7 +5,8 @@
 
 Computes (or reads back) :mod:`esl_mjx.report.heldout_floor` per shape and prints a Markdown table:
 the three references, then (in files written since session 12) the three start-conditioned
-predictors, which see only the held-out demo's start. ``--against`` adds a model's held-out Fréchet
+predictors, which see only the held-out demo's start, and (since session 13) the one of them chosen
+by inner folds. ``--against`` adds a model's held-out Fréchet
 (``train.sweep`` summaries), its ratio to the oracle, what a 20% improvement on it would score, and
 on how many shapes each predictor is below it.
 """
@@ -22,8 +23,9 @@ from esl_mjx.run.run_files import read_json
 
 __all__ = ["main"]
 
-START_PREDICTORS = dict(zip(heldout_floor.START_PREDICTORS, ("start-matched pair (no model)", "mean moved to the start (no model)",
-                                                            "nearest start, moved (no model)")))
+START_PREDICTORS = dict(zip((*heldout_floor.START_PREDICTORS, heldout_floor.INNER_PRIOR),
+                            ("start-matched pair (no model)", "mean moved to the start (no model)",
+                             "nearest start, moved (no model)", "one of the three, chosen by inner folds (no model)")))
 
 
 def main(argv=None) -> None:

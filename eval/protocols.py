@@ -7,8 +7,9 @@
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
 ``--floor`` adds the no-model start predictors of ``eval.heldout_floor`` (``start_pair``,
-``shifted_mean``, ``shifted_nearest``) as held-out columns that ``--variants`` can name, and counts
-the shapes where the ESL is at or below the best of them.
+``shifted_mean``, ``shifted_nearest``, and ``inner_prior``, the one of them chosen by inner folds) as
+held-out columns that ``--variants`` can name, and counts the shapes where the ESL is at or below the
+best of the three (chosen knowing the scores) and at or below ``inner_prior``.
 """
 
 from __future__ import annotations
@@ -45,16 +46,16 @@ def main(argv=None) -> None:
     runs = load_summaries(a.summaries)
     if a.per_shape:
         table = protocol_table(runs, a.metric)
-        priors = ()
+        priors = baselines = ()
         if a.floor:
-            from esl_mjx.report.heldout_floor import START_PREDICTORS, as_table_rows
+            from esl_mjx.report.heldout_floor import INNER_PRIOR, START_PREDICTORS, as_table_rows
             from esl_mjx.run.run_files import read_json
 
             table |= as_table_rows(read_json(a.floor))
-            priors = START_PREDICTORS
+            priors, baselines = START_PREDICTORS, (INNER_PRIOR,)
         table = {k: v for k, v in table.items() if k[1] in shapes}
         print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl,
-                                  protocol=a.protocol, priors=priors))
+                                  protocol=a.protocol, priors=priors, baselines=baselines))
         return
     if a.warm_start and a.per_run:
         print(format_warm_start_runs(runs, shapes))

@@ -130,7 +130,8 @@ def test_per_shape_table_takes_the_start_predictors_as_columns(tmp_path, capsys)
     from esl_mjx.run.cli import run_cli
 
     floor = tmp_path / "floor.json"
-    preds = {"shifted_mean": [1, 2, 3, 4, 5, 6, 7.5], "start_pair": [2.9] * 7, "shifted_nearest": [9.0] * 7}
+    preds = {"shifted_mean": [1, 2, 3, 4, 5, 6, 7.5], "start_pair": [2.9] * 7, "shifted_nearest": [9.0] * 7,
+             "inner_prior": [3.5] * 7}
     floor.write_text(json.dumps({"LShape": {"pair_mix_oracle": {"per_fold": [1.0] * 7, "mean": 1.0},
                                             **{k: {"per_fold": v, "mean": float(np.mean(v))} for k, v in preds.items()}}}))
     summ = tmp_path / "s.json"
@@ -140,5 +141,22 @@ def test_per_shape_table_takes_the_start_predictors_as_columns(tmp_path, capsys)
     assert f"| LShape | 3.00 / 3.00 | 5.00 / 5.00 | {np.mean([1, 2, 3, 4, 5, 6, 7.5]):.2f} / 7.50 |" in out
     # start_pair's 2.9 is the best prior, below the ESL's 3.0 (the shifted mean's 4.07 is not)
     assert "esl_cv ≤ the best of start_pair, shifted_mean, shifted_nearest held out on 0 of 1 shapes; not on: LShape." in out
+    assert "esl_cv ≤ inner_prior held out on 1 of 1 shapes; not on: none." in out  # 3.0 against the chosen 3.5
     assert run_cli(main, ["--floor", str(floor), str(summ)]) == 2  # --floor needs --per-shape
     assert "--floor" in capsys.readouterr().err
+
+
+def test_inner_prior_is_the_predictor_a_loop_over_inner_folds_picks():
+    """choose_start_predictor against a loop over the training demos, each drawn from the others; and
+    fold_references' inner_prior is the chosen predictor's held-out score."""
+    from esl_mjx.report.heldout_floor import START_PREDICTORS, choose_start_predictor, start_predictions
+    pos = lasa.load("Multi_Models_1").pos[:, ::20]  # 7 demos of different strokes: the mean is a poor guess there
+    k = 4
+    train = np.delete(pos, k, axis=0)
+    inner = {name: np.mean([float(frechet(start_predictions(np.delete(train, i, axis=0), train[i, 0])[name], train[i]))
+                            for i in range(len(train))]) for name in START_PREDICTORS}
+    want = min(inner, key=inner.get)
+    assert sorted(inner.values())[1] > 1.2 * inner[want]  # a clear choice, not a tie
+    assert want != START_PREDICTORS[0] and choose_start_predictor(train) == want
+    ref = fold_references(pos, k)
+    assert ref["inner_prior"] == ref[want]

@@ -16,7 +16,11 @@ first point) besides the training demos, so they are baselines rather than refer
   ``w = clip(((s_k − s_j)·(s_i − s_j)) / |s_i − s_j|², 0, 1)``;
 * ``shifted_mean``: the mean demo ``m`` moved onto the start, the shift fading out toward the
   goal: ``m(t) + (1 − τ)(s_k − m(0))`` (:func:`esl_mjx.data.transplant.move_start`);
-* ``shifted_nearest``: the same for the demo whose start is nearest ``s_k``.
+* ``shifted_nearest``: the same for the demo whose start is nearest ``s_k``;
+* ``inner_prior``: the one of these three chosen, per fold, by leave-one-out inside the training
+  demos (each drawn by each predictor from the others and its own start; the lowest mean Fréchet
+  wins): the deployable no-model baseline, where the best of the three per shape is chosen knowing
+  the held-out scores.
 
 A model scoring near ``pair_mix_oracle`` has little left to gain by learning to interpolate
 between the demonstrations; the rest of its held-out error is the variation of the unseen demo.
@@ -29,6 +33,8 @@ between the demonstrations; the rest of its held-out error is the variation of t
 (0.0, 1.0, 0.0)
 >>> round(f["start_pair"], 6), round(f["shifted_mean"], 6), round(f["shifted_nearest"], 6)  # these lines share no goal
 (0.0, 0.0, 1.0)
+>>> choose_start_predictor(demos[:2]), round(f["inner_prior"], 6)  # one other demo each: all three tie, the first wins
+('start_pair', 0.0)
 """
 
 from __future__ import annotations
@@ -43,11 +49,13 @@ import numpy as np
 from esl_mjx.data.metrics import frechet
 from esl_mjx.data.transplant import move_start
 
-__all__ = ["WEIGHTS", "START_PREDICTORS", "fold_references", "start_predictions", "shape_references", "as_table_rows"]
+__all__ = ["WEIGHTS", "START_PREDICTORS", "INNER_PRIOR", "fold_references", "start_predictions", "choose_start_predictor",
+           "shape_references", "as_table_rows"]
 
 WEIGHTS = np.linspace(0.0, 1.0, 11)
 
 START_PREDICTORS = ("start_pair", "shifted_mean", "shifted_nearest")  # baselines, unlike the three references
+INNER_PRIOR = "inner_prior"  # the one of START_PREDICTORS chosen by inner folds
 
 _against = jax.jit(jax.vmap(frechet, in_axes=(0, None)))
 
@@ -61,7 +69,7 @@ def start_predictions(rest: np.ndarray, start: np.ndarray) -> dict[str, np.ndarr
     {'start_pair': [0.5, 0.5], 'shifted_mean': [0.5, 0.5], 'shifted_nearest': [0.5, 0.5]}
     """
     s = rest[:, 0]
-    best = None
+    best = None if rest.shape[0] > 1 else (0.0, rest[0])  # one demo: the "pair" is that demo
     for i, j in itertools.combinations(range(rest.shape[0]), 2):
         d = s[i] - s[j]
         w = float(np.clip((start - s[j]) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
@@ -73,17 +81,28 @@ def start_predictions(rest: np.ndarray, start: np.ndarray) -> dict[str, np.ndarr
             "shifted_nearest": move_start(near, start)}
 
 
+def choose_start_predictor(train: np.ndarray) -> str:
+    """The name in :data:`START_PREDICTORS` whose drawings of each of ``train`` (D ≥ 2, T, 2) from
+    its own start, made from the other D − 1 demos, have the lowest mean Fréchet (ties: the first)."""
+    scores = np.zeros(len(START_PREDICTORS))
+    for i in range(train.shape[0]):
+        preds = start_predictions(np.delete(train, i, axis=0), train[i, 0])
+        drawn = jnp.asarray(np.stack([preds[name] for name in START_PREDICTORS]), jnp.float32)
+        scores += np.asarray(_against(drawn, jnp.asarray(train[i], jnp.float32)))
+    return START_PREDICTORS[int(np.argmin(scores))]
+
+
 def fold_references(pos: np.ndarray, k: int, weights: np.ndarray = WEIGHTS) -> dict[str, float]:
     """The three references and three start predictors for held-out demo ``k`` of demos ``pos`` (D, T, 2)."""
     rest = [j for j in range(pos.shape[0]) if j != k]
     mixes = np.stack([w * pos[i] + (1 - w) * pos[j] for i, j in itertools.combinations(rest, 2) for w in weights])
     target = jnp.asarray(pos[k], jnp.float32)
     preds = start_predictions(pos[rest], pos[k, 0])
-    scores = _against(jnp.asarray(np.stack(list(preds.values())), jnp.float32), target)
+    scores = {name: float(v) for name, v in zip(preds, _against(jnp.asarray(np.stack(list(preds.values())), jnp.float32), target))}
     return {"pair_mix_oracle": float(_against(jnp.asarray(mixes, jnp.float32), target).min()),
             "nearest_other": float(_against(jnp.asarray(pos[rest], jnp.float32), target).min()),
             "mean_of_others": float(_against(jnp.asarray(pos[rest].mean(0, keepdims=True), jnp.float32), target)[0]),
-            **{name: float(v) for name, v in zip(preds, scores)}}
+            **scores, INNER_PRIOR: scores[choose_start_predictor(pos[rest])]}
 
 
 def shape_references(pos: np.ndarray) -> dict[str, Any]:
@@ -93,7 +112,7 @@ def shape_references(pos: np.ndarray) -> dict[str, Any]:
             for name in folds[0]}
 
 
-def as_table_rows(refs: dict[str, dict[str, Any]], names=START_PREDICTORS) -> dict[tuple[str, str], dict[str, Any]]:
+def as_table_rows(refs: dict[str, dict[str, Any]], names=(*START_PREDICTORS, INNER_PRIOR)) -> dict[tuple[str, str], dict[str, Any]]:
     """Rows of :func:`esl_mjx.report.protocols.protocol_table` for the predictors ``names`` of
     ``refs`` (``{shape: shape_references(...)}``), one seed of every fold: each is a held-out
     column of the per-shape table, beside the models.

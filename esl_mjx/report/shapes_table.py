@@ -8,7 +8,8 @@ fold. The bar, for a model ``esl`` against ``ff`` and ``ff_ens``:
 * wins: shapes where ``esl``'s held-out mean ≤ min(``ff``'s, ``ff_ens``'s);
 * worst-fold ratio: ``esl``'s worst fold / ``ff``'s worst fold, and the shapes where it is ≤ 2;
 * with ``priors`` (the no-model start predictors of :mod:`esl_mjx.report.heldout_floor`): the shapes
-  where ``esl`` ≤ the best of them, a bar no parameter-free guess from the start meets.
+  where ``esl`` ≤ the best of them, a bar no parameter-free guess from the start meets; with
+  ``baselines``: for each, the shapes where ``esl`` ≤ it.
 
 >>> t = {("e", "A"): {"heldout": {"mean": 1.0}, "heldout_worst": (2.0, 0, 0), "folds_per_seed": 7},
 ...      ("f", "A"): {"heldout": {"mean": 3.0}, "heldout_worst": (1.5, 1, 0), "folds_per_seed": 7},
@@ -39,7 +40,7 @@ def shape_bar(table: dict[tuple[str, str], dict[str, Any]], esl: str, ff: str, f
 
 def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str], esl: str = "esl_cv",
                         ff: str = "ff", ff_ens: str = "ff_ens", protocol: str = "heldout",
-                        priors: tuple[str, ...] = ()) -> str:
+                        priors: tuple[str, ...] = (), baselines: tuple[str, ...] = ()) -> str:
     """Markdown: a row per shape (``variant`` cells: held-out mean / worst fold, ``*`` where
     fewer than 7 folds ran), then the medians and the bar of :func:`shape_bar` (and ``esl`` against
     the best of ``priors`` on each shape where they all ran); ``protocol="train"``: the paper's
@@ -77,6 +78,12 @@ def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: 
         below = [s for s in both if table[(esl, s)]["heldout"]["mean"] <= best[s]]
         lines.append(f"{esl} ≤ the best of {', '.join(priors)} held out on {len(below)} of {len(both)} shapes; "
                      f"not on: {', '.join(s for s in both if s not in below) or 'none'}.")
+    for b in baselines:
+        have = [s for s in bar["shapes"] if "heldout" in table.get((b, s), {})]
+        below = [s for s in have if table[(esl, s)]["heldout"]["mean"] <= table[(b, s)]["heldout"]["mean"]]
+        if have:
+            lines.append(f"{esl} ≤ {b} held out on {len(below)} of {len(have)} shapes; "
+                         f"not on: {', '.join(s for s in have if s not in below) or 'none'}.")
     return "\n".join(lines)
 
 
