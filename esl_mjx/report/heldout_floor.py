@@ -93,7 +93,7 @@ def choose_start_predictor(train: np.ndarray) -> str:
 
 
 def fold_references(pos: np.ndarray, k: int, weights: np.ndarray = WEIGHTS) -> dict[str, float]:
-    """The three references and three start predictors for held-out demo ``k`` of demos ``pos`` (D, T, 2)."""
+    """The three references, three start predictors and ``inner_prior`` for held-out demo ``k`` of demos ``pos`` (D, T, 2)."""
     rest = [j for j in range(pos.shape[0]) if j != k]
     mixes = np.stack([w * pos[i] + (1 - w) * pos[j] for i, j in itertools.combinations(rest, 2) for w in weights])
     target = jnp.asarray(pos[k], jnp.float32)

@@ -68,23 +68,23 @@ def format_shapes_table(table: dict[tuple[str, str], dict[str, Any]], variants: 
     bar = shape_bar(table, esl, ff, ff_ens)
     n = len(bar["shapes"])
     worst = max(bar["worst_ratio"].items(), key=lambda kv: kv[1]) if n else ("-", float("nan"))
-    lines += ["", f"{esl} ≤ min({ff}, {ff_ens}) held out on {len(bar['wins'])} of {n} shapes; "
-              f"not on: {', '.join(s for s in bar['shapes'] if s not in bar['wins']) or 'none'}.",
+    lines += ["", _count_line(esl, f"min({ff}, {ff_ens})", bar["shapes"], bar["wins"]),
               f"{esl}'s worst fold ≤ 2× {ff}'s on {len(bar['ratio_ok'])} of {n} shapes; "
               f"largest ratio {worst[1]:.2f} ({worst[0]})."]
-    both = [s for s in bar["shapes"] if priors and all("heldout" in table.get((v, s), {}) for v in priors)]
-    if both:
-        best = {s: min(table[(v, s)]["heldout"]["mean"] for v in priors) for s in both}
-        below = [s for s in both if table[(esl, s)]["heldout"]["mean"] <= best[s]]
-        lines.append(f"{esl} ≤ the best of {', '.join(priors)} held out on {len(below)} of {len(both)} shapes; "
-                     f"not on: {', '.join(s for s in both if s not in below) or 'none'}.")
-    for b in baselines:
-        have = [s for s in bar["shapes"] if "heldout" in table.get((b, s), {})]
-        below = [s for s in have if table[(esl, s)]["heldout"]["mean"] <= table[(b, s)]["heldout"]["mean"]]
-        if have:
-            lines.append(f"{esl} ≤ {b} held out on {len(below)} of {len(have)} shapes; "
-                         f"not on: {', '.join(s for s in have if s not in below) or 'none'}.")
+    mean = {k: row["heldout"]["mean"] for k, row in table.items() if "heldout" in row}
+    refs = [(f"the best of {', '.join(priors)}", {s: min(mean[(v, s)] for v in priors) for s in bar["shapes"]
+                                                 if priors and all((v, s) in mean for v in priors)})]
+    refs += [(b, {s: mean[(b, s)] for s in bar["shapes"] if (b, s) in mean}) for b in baselines]
+    for label, ref in refs:
+        if ref:
+            lines.append(_count_line(esl, label, list(ref), [s for s in ref if mean[(esl, s)] <= ref[s]]))
     return "\n".join(lines)
+
+
+def _count_line(esl: str, label: str, shapes: list[str], below: list[str]) -> str:
+    """One count of the bar: ``esl`` ≤ ``label`` on ``below`` of ``shapes``, and the shapes where not."""
+    return (f"{esl} ≤ {label} held out on {len(below)} of {len(shapes)} shapes; "
+            f"not on: {', '.join(s for s in shapes if s not in below) or 'none'}.")
 
 
 def _train_table(table: dict[tuple[str, str], dict[str, Any]], variants: list[str]) -> str:
