@@ -2,6 +2,7 @@
 
     python -m eval.table_multi --runs DIR [--out docs/results_multitask.md] [--figures docs/multitask]
     python -m eval.table_multi --data docs/data/multitask/*.json      # Table 2 on both protocols
+    python -m eval.table_multi --data FILE... --floor docs/data/heldout_floor.json   # + no-model rows held out
     python -m eval.table_multi --gather DIR --json FILE               # DIR's runs -> one small JSON
 
 ``--runs`` reads every ``DIR/<shapes>_<model>_s<seed>/metrics.json`` written by
@@ -17,11 +18,14 @@ The tables and the report are :mod:`esl_mjx.report.multitask_table` and :mod:`es
 from __future__ import annotations
 
 import argparse
+import pathlib
 
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.multitask_protocols import gather_runs, protocols_text, read_gathered
 from esl_mjx.report.multitask_table import load_runs, table2_text, write_report
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
+from esl_mjx.run.run_files import read_json
 
 __all__ = ["main"]
 
@@ -32,9 +36,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results_multitask.md)")
     p.add_argument("--figures", default="docs/multitask", help="folder of the overlay PNGs")
     p.add_argument("--data", nargs="+", default=None, help="gathered JSON files: Table 2 on both protocols")
+    p.add_argument("--floor", default=None, help="with --data: an eval.heldout_floor file; adds the no-model rows")
     p.add_argument("--gather", default=None, help="a folder of runs to gather into --json")
     p.add_argument("--json", default=None, help="where --gather writes")
     a = p.parse_args(argv)
+    if a.floor is not None and a.data is None:
+        raise InvalidConfigError(f"--floor {a.floor!r} needs --data")
     if a.gather is not None:
         recs = gather_runs(a.gather)
         if a.json:
@@ -42,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
         print(protocols_text(recs) if recs else f"no finished runs under {a.gather}")
         return
     if a.data is not None:
-        print(protocols_text(read_gathered(a.data)))
+        print(protocols_text(read_gathered(a.data), None if a.floor is None else read_json(pathlib.Path(a.floor))))
         return
     print(table2_text(load_runs(a.runs)))
     if a.out:

@@ -7,7 +7,8 @@ import pytest
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.report.multitask_protocols import gather_runs, protocol_rows, protocols_text, read_gathered
+from esl_mjx.report.heldout_floor import INNER_PRIOR
+from esl_mjx.report.multitask_protocols import gather_runs, prior_rows, protocol_rows, protocols_text, read_gathered
 from eval import table_multi
 
 PAPER = list(lasa.PAPER_SHAPES)
@@ -53,6 +54,40 @@ def test_bar_line_and_cli(data_file, capsys):
     assert "**not met** (below FF: False; below its warm start: True)" in protocols_text(worse)
     table_multi.main(["--data", str(data_file)])
     assert "| ESL (warm start + BPTT) | 4.19 | 2.00 ± 0.82 (3) |" in capsys.readouterr().out
+
+
+def _floor():
+    """Fold k of shape i scores i + k for every predictor; the inner prior 10 x that on the last shape."""
+    floor = {s: {n: {"per_fold": [float(i + k) for k in range(7)]} for n in (INNER_PRIOR, "shifted_mean")}
+             for i, s in enumerate(PAPER)}
+    floor[PAPER[-1]][INNER_PRIOR]["per_fold"] = [10.0 * (len(PAPER) - 1 + k) for k in range(7)]
+    return floor
+
+
+def test_prior_rows_average_shapes_then_folds():
+    n = len(PAPER)
+    rows = prior_rows(_floor(), "paper", [1, 3])
+    # shifted mean: fold k is the mean of i + k over shapes i = (n - 1) / 2 + k; folds 1, 3
+    mean = (n - 1) / 2
+    assert rows[1][3] == f"{mean + 2:.2f} ± 1.00 (2 folds, no seed)" and rows[1][4] == f"{mean + 3:.2f}"
+    # inner prior: the last shape 10 x, so fold k's mean is ((n - 2)(n - 1) / 2 + (n - 1) k + 10 (n - 1 + k)) / n
+    fold = [((n - 2) * (n - 1) / 2 + (n - 1) * k + 10 * (n - 1 + k)) / n for k in (1, 3)]
+    assert rows[0][3].startswith(f"{sum(fold) / 2:.2f} ± {abs(fold[1] - fold[0]) / 2:.2f}")
+    with pytest.raises(InvalidConfigError, match="no shape 'Sshape'"):
+        prior_rows({s: v for s, v in _floor().items() if s != "Sshape"}, "paper", [0])
+
+
+def test_floor_rows_and_line_in_the_cli(data_file, tmp_path, capsys):
+    floor = tmp_path / "floor.json"
+    floor.write_text(json.dumps(_floor()))
+    table_multi.main(["--data", str(data_file), "--floor", str(floor)])
+    out = capsys.readouterr().out
+    assert "| no model: start predictor chosen by inner folds | - | - |" in out
+    # the ESL's folds 0..6 score 1..7; the inner prior's per-fold means are far above: lower on all 7
+    assert "on the ESL's 7 folds: ESL lower on 7 of 7." in out
+    assert "no model" not in protocols_text(read_gathered([data_file]))  # without a floor: no such row
+    with pytest.raises(InvalidConfigError, match="needs --data"):
+        table_multi.main(["--floor", str(floor)])
 
 
 def test_gather_keeps_each_fold_and_skips_the_fold_mean(tmp_path):

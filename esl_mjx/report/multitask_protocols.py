@@ -5,7 +5,10 @@ small per-run records.
 fold each) to :data:`RUN_KEYS`; the gathered JSON files are committed under ``docs/data/multitask/``
 and :func:`protocols_text` prints the table from them (``eval.table_multi --data``): each model on
 the train protocol (mean ± std over seeds), held out (mean over folds, std over seeds), its worst
-fold, the held-out runs on their own training demos, the BPTT steps, and the multi-task bar.
+fold, the held-out runs on their own training demos, the BPTT steps, and the multi-task bar. With a
+floor file (``eval.heldout_floor --out``) the held-out table also has the no-model start predictors
+of :mod:`esl_mjx.report.heldout_floor` on the same folds (:func:`prior_rows`): a multi-task fold's
+score is the mean over its shapes of each shape's held-out demo, and so is theirs.
 
 >>> recs = [{"model": "ff", "seed": 0, "protocol": "heldout", "fold": k, "frechet_mean": v, "set": "paper"}
 ...         for k, v in enumerate((3.0, 5.0))]
@@ -22,10 +25,12 @@ import numpy as np
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
+from esl_mjx.report.heldout_floor import INNER_PRIOR
 from esl_mjx.report.multitask_table import PAPER_TABLE2, markdown_table
 from esl_mjx.run.run_files import METRICS, read_json
 
-__all__ = ["RUN_KEYS", "PROTOCOL_HEADER", "gather_runs", "read_gathered", "protocol_rows", "protocols_text"]
+__all__ = ["RUN_KEYS", "PROTOCOL_HEADER", "PRIOR_ROWS", "gather_runs", "read_gathered", "protocol_rows", "prior_rows",
+           "protocols_text"]
 
 # what a gathered record keeps of a run's metrics.json (esl_mjx.multitask.pipeline): the choices with their
 # scores (ridge_selection: every λ per inner fold, for the chosen reservoir) as well as the results
@@ -34,12 +39,19 @@ RUN_KEYS = ("model", "seed", "protocol", "fold", "frechet_mean", "training_demos
             "bptt_steps", "lr_peak", "latency_ms", "train_seconds", "device", "per_shape")
 _ROWS = (("esl", "ESL (warm start + BPTT)"), ("esl_ws", "ESL warm start (0 BPTT steps)"), ("esn", "ESN"),
          ("ff", "FF"), ("ff_ens", "FF + Ensemble"))
+# the no-model rows a floor file adds (esl_mjx.report.heldout_floor's names)
+PRIOR_ROWS = ((INNER_PRIOR, "no model: start predictor chosen by inner folds"),
+              ("shifted_mean", "no model: mean demo moved to the start"))
 PROTOCOL_HEADER = ["model", "paper", "train protocol (seeds)", "held-out (runs)", "worst fold",
                    "held-out runs on their training demos", "BPTT steps (median: held out / train)", "latency (ms)"]
 
 
 def _shape_set(shapes: list[str]) -> str:
     return {tuple(lasa.PAPER_SHAPES): "paper", tuple(lasa.SHAPES): "all"}.get(tuple(shapes), ",".join(shapes))
+
+
+def _set_shapes(shape_set: str) -> list[str]:
+    return {"paper": list(lasa.PAPER_SHAPES), "all": list(lasa.SHAPES)}.get(shape_set) or shape_set.split(",")
 
 
 def gather_runs(runs: str | os.PathLike) -> list[dict]:
@@ -121,6 +133,31 @@ def protocol_rows(recs: list[dict], shape_set: str = "paper") -> list[list[str]]
     return rows
 
 
+def _heldout_folds(recs: list[dict], shape_set: str) -> list[int]:
+    return sorted({r["fold"] for r in recs if r["set"] == shape_set and r["protocol"] == "heldout"})
+
+
+def prior_rows(floor: dict, shape_set: str, folds: list[int]) -> list[list[str]]:
+    """Held-out rows of the no-model predictors :data:`PRIOR_ROWS` on ``folds``: per fold the mean over
+    the set's shapes of ``floor[shape][name]["per_fold"][fold]``, then the mean and the worst over folds.
+
+    >>> floor = {s: {n: {"per_fold": [1.0, 2.0, 3.0]} for n, _ in PRIOR_ROWS} for s in ("A", "B")}
+    >>> floor["B"][INNER_PRIOR]["per_fold"] = [3.0, 4.0, 5.0]
+    >>> prior_rows(floor, "A,B", [0, 2])[0][3:5]  # folds 0 and 2: (1 + 3) / 2 = 2, (3 + 5) / 2 = 4
+    ['3.00 ± 1.00 (2 folds, no seed)', '4.00']
+    """
+    shapes = _set_shapes(shape_set)
+    missing = [s for s in shapes if s not in floor]
+    if missing:
+        raise InvalidConfigError(f"--floor has no shape {missing[0]!r} (of the set {shape_set!r})")
+    rows = []
+    for name, label in PRIOR_ROWS:
+        per_fold = [float(np.mean([floor[s][name]["per_fold"][k] for s in shapes])) for k in folds]
+        rows.append([label, "-", "-", f"{np.mean(per_fold):.2f} ± {np.std(per_fold):.2f} ({len(folds)} folds, no seed)",
+                     f"{max(per_fold):.2f}", "-", "-", "-"])
+    return rows
+
+
 def _bar(recs: list[dict], shape_set: str) -> str:
     """The multi-task held-out bar: ESL below FF and below its own warm start."""
     esl, ws, ff = (_records(recs, k, shape_set, "heldout") for k in ("esl", "esl_ws", "ff"))
@@ -132,11 +169,30 @@ def _bar(recs: list[dict], shape_set: str) -> str:
             + ("**met**." if ok else f"**not met** (below FF: {e < f}; below its warm start: {e < w})."))
 
 
-def protocols_text(recs: list[dict]) -> str:
-    """Table 2 on both protocols for every shape set in ``recs`` (what ``eval.table_multi --data`` prints)."""
+def _prior_line(recs: list[dict], shape_set: str, floor: dict) -> str:
+    """The held-out ESL (per fold, the mean over its seeds) against the deployable no-model predictor."""
+    runs = [r for r in recs if r["model"] == "esl" and r["set"] == shape_set and r["protocol"] == "heldout"]
+    if not runs:
+        return ""
+    shapes = _set_shapes(shape_set)
+    folds = sorted({r["fold"] for r in runs})
+    esl = [float(np.mean([r["frechet_mean"] for r in runs if r["fold"] == k])) for k in folds]
+    prior = [float(np.mean([floor[s][INNER_PRIOR]["per_fold"][k] for s in shapes])) for k in folds]
+    below = sum(e < p for e, p in zip(esl, prior))
+    return (f"\nHeld-out ESL {np.mean(esl):.2f} vs {INNER_PRIOR} (no model) {np.mean(prior):.2f} on the ESL's "
+            f"{len(folds)} folds: ESL lower on {below} of {len(folds)}.")
+
+
+def protocols_text(recs: list[dict], floor: dict | None = None) -> str:
+    """Table 2 on both protocols for every shape set in ``recs`` (what ``eval.table_multi --data`` prints);
+    with ``floor`` (an ``eval.heldout_floor`` file) the no-model rows on the held-out folds as well."""
     parts = []
     for shape_set in sorted({r["set"] for r in recs}, key=lambda s: (s != "paper", s)):
         devices = sorted({r["device"] for r in recs if r["set"] == shape_set and r.get("device")})
+        rows, folds, line = protocol_rows(recs, shape_set), _heldout_folds(recs, shape_set), ""
+        if floor is not None and folds:
+            rows += prior_rows(floor, shape_set, folds)
+            line = _prior_line(recs, shape_set, floor)
         parts.append(f"Table 2, {shape_set} shapes (device: {', '.join(devices) or '?'}; Fréchet, dataset units)\n"
-                     + markdown_table(PROTOCOL_HEADER, protocol_rows(recs, shape_set)) + "\n" + _bar(recs, shape_set))
+                     + markdown_table(PROTOCOL_HEADER, rows) + "\n" + _bar(recs, shape_set) + line)
     return "\n\n".join(parts)
