@@ -18,7 +18,6 @@ The tables and the report are :mod:`esl_mjx.report.multitask_table` and :mod:`es
 from __future__ import annotations
 
 import argparse
-import pathlib
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.multitask_protocols import gather_runs, protocols_text, read_gathered
@@ -49,7 +48,7 @@ def main(argv: list[str] | None = None) -> None:
         print(protocols_text(recs) if recs else f"no finished runs under {a.gather}")
         return
     if a.data is not None:
-        print(protocols_text(read_gathered(a.data), None if a.floor is None else read_json(pathlib.Path(a.floor))))
+        print(protocols_text(read_gathered(a.data), None if a.floor is None else read_json(a.floor)))
         return
     print(table2_text(load_runs(a.runs)))
     if a.out:

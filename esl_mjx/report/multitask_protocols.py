@@ -50,10 +50,6 @@ def _shape_set(shapes: list[str]) -> str:
     return {tuple(lasa.PAPER_SHAPES): "paper", tuple(lasa.SHAPES): "all"}.get(tuple(shapes), ",".join(shapes))
 
 
-def _set_shapes(shape_set: str) -> list[str]:
-    return {"paper": list(lasa.PAPER_SHAPES), "all": list(lasa.SHAPES)}.get(shape_set) or shape_set.split(",")
-
-
 def gather_runs(runs: str | os.PathLike) -> list[dict]:
     """One small record (:data:`RUN_KEYS` and ``set``) per run of one training set under ``runs``: a
     train-protocol run, or one held-out fold (the folds of a 7-fold folder, not their mean)."""
@@ -137,22 +133,27 @@ def _heldout_folds(recs: list[dict], shape_set: str) -> list[int]:
     return sorted({r["fold"] for r in recs if r["set"] == shape_set and r["protocol"] == "heldout"})
 
 
+def _fold_means(floor: dict, shapes, name: str, folds: list[int]) -> list[float]:
+    """Per fold, the mean over ``shapes`` of predictor ``name``'s held-out score in ``floor``."""
+    return [float(np.mean([floor[s][name]["per_fold"][k] for s in shapes])) for k in folds]
+
+
 def prior_rows(floor: dict, shape_set: str, folds: list[int]) -> list[list[str]]:
     """Held-out rows of the no-model predictors :data:`PRIOR_ROWS` on ``folds``: per fold the mean over
     the set's shapes of ``floor[shape][name]["per_fold"][fold]``, then the mean and the worst over folds.
 
-    >>> floor = {s: {n: {"per_fold": [1.0, 2.0, 3.0]} for n, _ in PRIOR_ROWS} for s in ("A", "B")}
-    >>> floor["B"][INNER_PRIOR]["per_fold"] = [3.0, 4.0, 5.0]
-    >>> prior_rows(floor, "A,B", [0, 2])[0][3:5]  # folds 0 and 2: (1 + 3) / 2 = 2, (3 + 5) / 2 = 4
+    >>> floor = {s: {n: {"per_fold": [1.0, 2.0, 3.0]} for n, _ in PRIOR_ROWS} for s in ("CShape", "LShape")}
+    >>> floor["LShape"][INNER_PRIOR]["per_fold"] = [3.0, 4.0, 5.0]
+    >>> prior_rows(floor, "CShape,LShape", [0, 2])[0][3:5]  # folds 0 and 2: (1 + 3) / 2 = 2, (3 + 5) / 2 = 4
     ['3.00 ± 1.00 (2 folds, no seed)', '4.00']
     """
-    shapes = _set_shapes(shape_set)
+    shapes = lasa.resolve_shapes(shape_set)
     missing = [s for s in shapes if s not in floor]
     if missing:
         raise InvalidConfigError(f"--floor has no shape {missing[0]!r} (of the set {shape_set!r})")
     rows = []
     for name, label in PRIOR_ROWS:
-        per_fold = [float(np.mean([floor[s][name]["per_fold"][k] for s in shapes])) for k in folds]
+        per_fold = _fold_means(floor, shapes, name, folds)
         rows.append([label, "-", "-", f"{np.mean(per_fold):.2f} ± {np.std(per_fold):.2f} ({len(folds)} folds, no seed)",
                      f"{max(per_fold):.2f}", "-", "-", "-"])
     return rows
@@ -174,10 +175,9 @@ def _prior_line(recs: list[dict], shape_set: str, floor: dict) -> str:
     runs = [r for r in recs if r["model"] == "esl" and r["set"] == shape_set and r["protocol"] == "heldout"]
     if not runs:
         return ""
-    shapes = _set_shapes(shape_set)
     folds = sorted({r["fold"] for r in runs})
     esl = [float(np.mean([r["frechet_mean"] for r in runs if r["fold"] == k])) for k in folds]
-    prior = [float(np.mean([floor[s][INNER_PRIOR]["per_fold"][k] for s in shapes])) for k in folds]
+    prior = _fold_means(floor, lasa.resolve_shapes(shape_set), INNER_PRIOR, folds)
     below = sum(e < p for e, p in zip(esl, prior))
     return (f"\nHeld-out ESL {np.mean(esl):.2f} vs {INNER_PRIOR} (no model) {np.mean(prior):.2f} on the ESL's "
             f"{len(folds)} folds: ESL lower on {below} of {len(folds)}.")
