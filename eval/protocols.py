@@ -4,6 +4,7 @@
     python -m eval.protocols --per-shape --shapes all --variants esl_cv,esn_cv,ff,ff_ens SUMMARY.json...
     python -m eval.protocols --per-shape --protocol train --shapes all --variants esl,esn,ff,ff_ens SUMMARY.json...
     python -m eval.protocols --per-shape --shapes all --floor docs/data/heldout_floor.json --variants esl_cv,ff,shifted_mean SUMMARY.json...
+    python -m eval.protocols --metric latency_ms docs/data/protocols/table1_train_cpu.json   # Table 1's latency
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
 ``--floor`` adds the no-model start predictors of ``eval.heldout_floor`` (``start_pair``,
@@ -28,7 +29,7 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m eval.protocols", description=__doc__.splitlines()[0])
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
     p.add_argument("--shapes", default="S,C,L")
-    p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2 or start_r5")
+    p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2, start_r5 or latency_ms")
     p.add_argument("--warm-start", action="store_true", help="instead: each warm start vs its final model, held out")
     p.add_argument("--training-demos", action="store_true", help="with --warm-start: on the demos each run trained on")
     p.add_argument("--per-run", action="store_true", help="with --warm-start: one row per held-out run, both scores")
@@ -60,7 +61,8 @@ def main(argv=None) -> None:
     if a.warm_start and a.per_run:
         print(format_warm_start_runs(runs, shapes))
         return
-    print(format_warm_start_table(runs, shapes, a.training_demos) if a.warm_start else format_protocol_table(protocol_table(runs, a.metric), shapes))
+    print(format_warm_start_table(runs, shapes, a.training_demos) if a.warm_start
+          else format_protocol_table(protocol_table(runs, a.metric), shapes, a.metric))
 
 
 if __name__ == "__main__":

@@ -56,14 +56,18 @@ def seed_stats(values: list[float]) -> dict[str, Any]:
 
 METRICS = {"frechet": lambda r: r["frechet_mean"],
            "final_distance": lambda r: r["convergence"]["final_distance_mean"],
-           "start_r2": lambda r: r["start_perturbation"]["2.0"], "start_r5": lambda r: r["start_perturbation"]["5.0"]}
+           "start_r2": lambda r: r["start_perturbation"]["2.0"], "start_r5": lambda r: r["start_perturbation"]["5.0"],
+           "latency_ms": lambda r: r["latency_ms"]}
+# Which entry of the paper's (Fréchet, latency ms) pair of :data:`~esl_mjx.report.table1.PAPER` a metric is.
+_PAPER_INDEX = {"frechet": 0, "latency_ms": 1}
 
 
 def protocol_table(runs: dict[str, dict[str, Any]], metric: str = "frechet") -> dict[tuple[str, str], dict[str, Any]]:
     """``{(variant, shape): {"heldout": stats, "heldout_worst": (value, fold, seed), "train": stats,
     "folds_per_seed": n}}`` of one of :data:`METRICS` (Fréchet by default; ``final_distance``: the
     convergence probe's distance of the last point to the demo's end after twice its length;
-    ``start_r2`` / ``start_r5``: Fréchet from starts displaced by 2 / 5 units) from :func:`load_summaries`."""
+    ``start_r2`` / ``start_r5``: Fréchet from starts displaced by 2 / 5 units; ``latency_ms``: the
+    run's drawing latency) from :func:`load_summaries`."""
     if metric not in METRICS:
         from esl_mjx.errors import InvalidConfigError
 
@@ -101,9 +105,12 @@ def _cell(st: dict[str, Any] | None) -> str:
     return f"{st['mean']:.2f} ± {st['std']:.2f} [{lo:.2f}, {hi:.2f}]"
 
 
-def format_protocol_table(table: dict[tuple[str, str], dict[str, Any]], shapes=("Sshape", "CShape", "LShape")) -> str:
-    """Markdown: one row per variant, per shape the held-out and train-protocol Fréchet, the paper's
-    Table 1 value beside the train protocol where the variant is one of its models."""
+def format_protocol_table(table: dict[tuple[str, str], dict[str, Any]], shapes=("Sshape", "CShape", "LShape"),
+                          metric: str = "frechet") -> str:
+    """Markdown: one row per variant, per shape the held-out and train-protocol values of ``metric``
+    (the one :func:`protocol_table` was given), the paper's Table 1 value beside the train protocol
+    where the variant is one of its models and the paper reports the metric (Fréchet, latency)."""
+    index = _PAPER_INDEX.get(metric)
     variants = sorted({v for v, _ in table}, key=lambda v: (v not in PAPER, v))
     head = "| variant | " + " | ".join(f"{s} held-out (fold mean) | {s} worst fold | {s} train protocol" for s in shapes)
     lines = [head + " |", "|---" * (1 + 3 * len(shapes)) + "|"]
@@ -113,7 +120,8 @@ def format_protocol_table(table: dict[tuple[str, str], dict[str, Any]], shapes=(
             row = table.get((v, s), {})
             worst = row.get("heldout_worst")
             paper = PAPER.get(v, {}).get(s)
-            tr = _cell(row.get("train")) + (f" (paper {paper[0]})" if paper and "train" in row else "")
+            shown = paper and index is not None and "train" in row
+            tr = _cell(row.get("train")) + (f" (paper {paper[index]})" if shown else "")
             folds = row.get("folds_per_seed")
             held = _cell(row.get("heldout")) + (f" ({folds} folds)" if folds not in (None, 7) else "")
             cells += [held, "-" if worst is None else f"{worst[0]:.2f} (fold {worst[1]}, seed {worst[2]})", tr]
