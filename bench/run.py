@@ -11,7 +11,9 @@ Record the figures in ``docs/benchmarks.md`` with the machine named. ``--json FI
 every benchmark's status and its Markdown tables as data (``{"machine", "date", "benchmarks":
 [{"name", "status", "seconds", "command", "tables": [{"header", "rows"}], "tail"}]}``; ``tail``: the
 last ``--tail`` lines, for benchmarks that print plain-text tables), and ``--read FILE`` prints
-them again: the data behind the tables of ``docs/benchmarks.md``.
+them again: the data behind the tables of ``docs/benchmarks.md``. Each record keeps the 1-minute load
+average before each benchmark (``load``: a shared machine's times are upper bounds; read the ratios).
+``--only NAME --args "..."`` runs that one benchmark with these arguments instead of its own.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import argparse
 import importlib.util
 import os
 import pathlib
+import shlex
 import subprocess
 import sys
 import time
@@ -39,6 +42,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("metrics", ("--oracle-pairs", "5"), (), ("similaritymeasures",)),
     Benchmark("matvec", ("--quick",), ()),
     Benchmark("latency", ("--quick",), ()),
+    Benchmark("bandwidth", ("--quick",), ()),
     Benchmark("train_step", ("--quick",), ()),
     Benchmark("latency_multi", ("--repeats", "5"), ()),
     Benchmark("esn_reservoirpy", ("--quick",), (), ("reservoirpy",)),
@@ -90,10 +94,18 @@ def markdown_tables(text: str) -> list[dict]:
     return tables
 
 
+def _load() -> float | None:
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
+
+
 def _print_tables(record: dict) -> None:
     print(f"# bench.run on {record['machine']} ({record['date']})")
     for b in record["benchmarks"]:
-        print(f"\n== {b['name']} ({b['status']}, {b['seconds']} s): {b['command']}")
+        load = f", load {b['load']}" if b.get("load") is not None else ""
+        print(f"\n== {b['name']} ({b['status']}, {b['seconds']} s{load}): {b['command']}")
         if not b["tables"]:
             print(b.get("tail", ""))
         for t in b["tables"]:
@@ -121,6 +133,7 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--tail", type=int, default=14, help="lines of each benchmark's table to print")
     p.add_argument("--json", default=None, help="also write every benchmark's tables here (JSON)")
     p.add_argument("--read", default=None, help="print the tables of a --json file (runs nothing)")
+    p.add_argument("--args", default=None, help="with --only NAME: this benchmark's arguments instead of its own")
     args = p.parse_args(argv)
     if args.read:
         from esl_mjx.run.run_files import read_json
@@ -129,12 +142,13 @@ def _main(argv: list[str] | None = None) -> int:
         return 0
     only = {n for n in args.only.split(",") if n}
     unknown = sorted(only - {b.name for b in BENCHMARKS})
-    if unknown or not args.timeout > 0:
+    if unknown or not args.timeout > 0 or (args.args is not None and len(only) != 1):
         from esl_mjx.errors import InvalidConfigError
 
         raise InvalidConfigError(f"--only: unknown benchmark {', '.join(unknown)}; valid: "
                                  f"{', '.join(b.name for b in BENCHMARKS)}" if unknown
-                                 else f"--timeout must be > 0, got {args.timeout}")
+                                 else f"--timeout must be > 0, got {args.timeout}" if not args.timeout > 0
+                                 else "--args needs exactly one benchmark in --only")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     gpu = _has_gpu()
@@ -146,7 +160,9 @@ def _main(argv: list[str] | None = None) -> int:
         if reason:
             rows.append((b.name, "skipped", "", reason))
             continue
-        cmd = [sys.executable, "-m", f"bench.{b.name}", *(b.quick if args.quick else b.full)]
+        own = shlex.split(args.args) if args.args is not None else b.quick if args.quick else b.full
+        cmd = [sys.executable, "-m", f"bench.{b.name}", *own]
+        load = _load()
         t0 = time.perf_counter()
         try:
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, env=os.environ.copy())
@@ -157,7 +173,8 @@ def _main(argv: list[str] | None = None) -> int:
         seconds = time.perf_counter() - t0
         (out / f"{b.name}.txt").write_text(text)
         rows.append((b.name, status, f"{seconds:.0f}", " ".join(cmd[2:])))
-        record.append({"name": b.name, "status": status, "seconds": round(seconds), "command": " ".join(cmd[2:]),
+        record.append({"name": b.name, "status": status, "seconds": round(seconds), "load": load,
+                       "command": " ".join(cmd[2:]),
                        "tables": markdown_tables(text), "tail": _table_of(text, args.tail)})
         tables.append(f"== {b.name} ({status})\n{_table_of(text, args.tail)}")
         print(f"[bench.run] {b.name}: {status} in {seconds:.0f} s", file=sys.stderr, flush=True)
