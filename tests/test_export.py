@@ -1,7 +1,6 @@
 """eval.export (esl_mjx.learn.export): the jax.export artifact of a run's query step redraws the run's
 own drawings (rollouts.npz) with jax and numpy alone; a run without a checkpoint is refused, nothing written."""
 
-import importlib.util
 import json
 import pathlib
 import subprocess
@@ -15,20 +14,14 @@ from esl_mjx.learn.checkpoint import load_policy, prepare_workdir
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.pipeline import train_and_evaluate
 from esl_mjx.models.reservoir import set_matvec_backend
+from eval import export_check
 from eval.export import main
+from eval.export_check import load_example as _example  # examples/redraw_exported.py, by path
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY = dict(n_nodes=64, connectivity=0.1, hidden=8, steps=2, checkpoint_every=2, noise_scales=(0.0,),
             noise_repeats=1, latency_repeats=1, start_radii=())
 RUNS = {"esl": dict(model="esl", readout="linear+mlp", warm_start=True, ridge=1e-3), "ff_ens": dict(model="ff_ens")}
-
-
-def _example():
-    """examples/redraw_exported.py, imported by path (it is a script, not a package module)."""
-    spec = importlib.util.spec_from_file_location("redraw_exported", ROOT / "examples" / "redraw_exported.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture(scope="module")
@@ -104,3 +97,18 @@ def test_run_without_checkpoint_is_refused_and_nothing_written(tmp_path, capsys)
     assert main(["--run", str(tmp_path / "nowhere"), "--out", str(out)]) == 2  # no config.json at all
     assert "nowhere" in capsys.readouterr().err and not out.exists()
     json.loads((wd / "config.json").read_text())  # untouched
+
+
+def test_export_check_records_what_the_example_redraws(runs, tmp_path, capsys):
+    wd, rec = runs["esl"], tmp_path / "check.json"
+    assert export_check.main(["--runs", str(wd), "--batches", "7", "--json", str(rec)]) == 0
+    printed = capsys.readouterr().out
+    (r,) = json.loads(rec.read_text())["records"]
+    assert (r["model"], r["shape"], r["protocol"], r["batch"], r["drawings"]) == ("esl", "Sshape", "train", 7, 7)
+    assert r["max_diff"] <= 1e-5  # the same rounding as the run's own drawing (the first test above)
+    assert export_check.main(["--data", str(rec)]) == 0 and capsys.readouterr().out == printed
+    # bad input: one line naming the value, exit 2, nothing written
+    for argv, needle in ((["--runs", str(wd), "--batches", "0"], "'0'"), (["--runs", str(tmp_path)], str(tmp_path))):
+        assert export_check.main([*argv, "--json", str(tmp_path / "no.json")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and not (tmp_path / "no.json").exists()
