@@ -3,4 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/venv.sh
-exec .venv/bin/python -m pytest -q -m "not slow" --durations=15 "$@"
+# Two workers, one test file each at a time (module fixtures stay in one process): most of the suite
+# is XLA compilation, one core per compile. PYTEST_WORKERS=0 runs it in this process.
+exec .venv/bin/python -m pytest -q -m "not slow" -n "${PYTEST_WORKERS:-2}" --dist loadfile --durations=15 "$@"
