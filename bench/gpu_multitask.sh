@@ -11,7 +11,10 @@
 #   carry: [".whl"]    env: JOBS (10), SEEDS (0,1,2), FOLDS (0..6), SHAPES (paper, or all), LIMIT (s of jobs, 530),
 #   PROTOCOLS (heldout,train: which of the plan's lines run; "train" alone for a second call of more seeds),
 #   MEM (GPU memory fraction per process, 0.08), PRECISION (jax_default_matmul_precision, highest),
-#   STEPS (every run's --steps: a smoke test only; unset: each model's default)
+#   STEPS (every run's --steps: a smoke test only; unset: each model's default),
+#   MODELS (which of esl, ffpair, esn the plan holds; default all three). One call of the default plan finished
+#   FF only: every multi-task ESL fold needs more than the call (its 12 inner ridge fits took the 527 s on an H200
+#   with 10 processes), so spend calls on it alone, e.g. MODELS=esl FOLDS=0,1,2 JOBS=3 PROTOCOLS=heldout.
 set -uo pipefail
 T0=$(date +%s)
 source bench/gpu_setup.sh || exit 1
@@ -21,7 +24,7 @@ export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_
 # every float32 product at full precision: a GPU's default TF32 would round the drive the ridge readout is fitted on
 export JAX_DEFAULT_MATMUL_PRECISION=${PRECISION:-highest}
 export W=/tmp/multitask SHAPES=${SHAPES:-paper} END=$((T0 + ${LIMIT:-530})) STEPS=${STEPS:-}
-SEEDS=${SEEDS:-0,1,2} PROTOCOLS=${PROTOCOLS:-heldout,train} FOLDS=${FOLDS:-0,1,2,3,4,5,6}
+SEEDS=${SEEDS:-0,1,2} PROTOCOLS=${PROTOCOLS:-heldout,train} FOLDS=${FOLDS:-0,1,2,3,4,5,6} MODELS=${MODELS:-esl,ffpair,esn}
 mkdir -p "$W/heldout" "$W/train" "$W/logs" "$OUT"
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/device.txt" 2>&1
 
@@ -60,7 +63,7 @@ gather() {
   for f in ${FOLDS//,/ }; do echo "heldout esn 0 $f"; done
   echo "train esn ${SEEDS%%,*}"
   for s in $(echo "${SEEDS#*,}" | tr , ' '); do [ "$s" = "$SEEDS" ] || for m in esl ffpair esn; do echo "train $m $s"; done; done
-} | grep -E "^(${PROTOCOLS//,/|}) " > "$W/plan.txt"
+} | grep -E "^(${PROTOCOLS//,/|}) (${MODELS//,/|}) " > "$W/plan.txt"
 xargs -P "${JOBS:-10}" -L 1 bash -c 'job "$@"' _ < "$W/plan.txt"
 kill $GATHERER 2>/dev/null; wait $GATHERER 2>/dev/null
 gather
