@@ -24,6 +24,7 @@ __all__ = ["main"]
 
 def _main(argv=None) -> None:
     from esl_mjx.report import sim_eval
+    from esl_mjx.sim.paired import read_results
 
     p = argparse.ArgumentParser(prog="python -m eval.sim_tables", description=__doc__.split("\n")[0])
     p.add_argument("files", nargs="+", metavar="SIM_EVAL_JSON")
@@ -37,7 +38,7 @@ def _main(argv=None) -> None:
         raise InvalidConfigError("give both --base and --other, or neither")
     if args.resamples < 100:
         raise InvalidConfigError(f"--resamples must be >= 100, got {args.resamples}")
-    results = [sim_eval.read_results(f) for f in args.files]
+    results = [read_results(f) for f in args.files]
     if args.base is None:
         print(sim_eval.format_pooled(sim_eval.pooled_rows(results)))
         return

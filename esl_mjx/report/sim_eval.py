@@ -17,27 +17,13 @@ means pooled over those files and how many seeds ``other`` is lower on.
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 
-from esl_mjx.errors import InvalidConfigError, RunFileError
-from esl_mjx.run.run_files import read_json
-from esl_mjx.sim.paired import paired_difference
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.sim.paired import entry_levels, paired_difference
 
-__all__ = ["read_results", "pooled_rows", "paired_rows", "format_pooled", "format_paired"]
-
-
-def read_results(path: str | os.PathLike) -> dict:
-    """The ``results`` (label -> entry) of a ``sim_eval.json``."""
-    try:
-        return read_json(path)["results"]
-    except (RunFileError, KeyError, TypeError) as e:
-        raise InvalidConfigError(f"cannot read sim_eval results from {str(path)!r}: {e}") from None
-
-
-def _levels(entry: dict) -> list[str]:
-    return [k for k, v in entry.items() if isinstance(v, dict)]
+__all__ = ["pooled_rows", "paired_rows", "format_pooled", "format_paired"]
 
 
 def _seed_arms(entry: dict, lv: dict, what: str) -> list[tuple[int, np.ndarray]]:
@@ -66,7 +52,7 @@ def pooled_rows(results: list[dict]) -> list[dict]:
     parts: dict[tuple[str, str], list[tuple[dict, dict]]] = {}
     for res in results:
         for label, entry in res.items():
-            for sigma in _levels(entry):
+            for sigma in entry_levels(entry):
                 parts.setdefault((label, sigma), []).append((entry, entry[sigma]))
     rows = []
     for (label, sigma), ps in parts.items():
@@ -95,7 +81,7 @@ def paired_rows(results: list[dict], base: str, other: str, sigmas: list[str] | 
             if label not in res:
                 raise InvalidConfigError(f"file {i + 1} has no model {label!r}; it has {sorted(res)}")
     if sigmas is None:
-        sigmas = list(dict.fromkeys(s for res in results for s in _levels(res[base])))
+        sigmas = list(dict.fromkeys(s for res in results for s in entry_levels(res[base])))
     rows = []
     for sigma in sigmas:
         a, b, oa, ob, seeds, used = [], [], [], [], {}, 0

@@ -17,7 +17,7 @@ import numpy as np
 from esl_mjx.errors import InvalidConfigError, RunFileError
 from esl_mjx.run.run_files import read_json
 
-__all__ = ["paired_difference", "load_pairs", "levels", "format_row", "HEADER"]
+__all__ = ["paired_difference", "read_results", "entry_levels", "load_pairs", "levels", "format_row", "HEADER"]
 
 HEADER = (f"{'sigma':>7} {'arms':>5} {'base':>8} {'other':>8} {'diff':>8}  95% CI            other better  "
           "seed means (base -> other)")
@@ -47,19 +47,25 @@ def paired_difference(base, other, resamples: int = 20000, seed: int = 0, level:
                 other_better=int((d < 0).sum()), median_diff=float(np.median(d)))
 
 
-def _results(path: str | os.PathLike) -> dict:
+def read_results(path: str | os.PathLike) -> dict:
+    """The ``results`` (model label -> entry) of a ``sim_eval.json``; a typed error naming it if unreadable."""
     try:
         return read_json(path)["results"]
-    except (RunFileError, KeyError) as e:
+    except (RunFileError, KeyError, TypeError) as e:
         raise InvalidConfigError(f"cannot read sim_eval results from {str(path)!r}: {e}") from None
 
 
+def entry_levels(entry: dict) -> list[str]:
+    """The noise levels (``"0.005"``, ...) of one model's entry of :func:`read_results`."""
+    return [k for k, v in entry.items() if isinstance(v, dict)]
+
+
 def levels(path: str | os.PathLike, label: str) -> list[str]:
-    """The noise levels (``"0.005"``, ...) of model ``label`` in a ``sim_eval.json``."""
-    res = _results(path)
+    """The noise levels of model ``label`` in a ``sim_eval.json``."""
+    res = read_results(path)
     if label not in res:
         raise InvalidConfigError(f"{str(path)!r} has no model {label!r}; it has {sorted(res)}")
-    return [k for k, v in res[label].items() if isinstance(v, dict)]
+    return entry_levels(res[label])
 
 
 def load_pairs(paths, base: str, other: str, sigma: str) -> tuple[np.ndarray, np.ndarray, list, list]:
@@ -67,7 +73,7 @@ def load_pairs(paths, base: str, other: str, sigma: str) -> tuple[np.ndarray, np
     per-file seed means ``[(base, other), ...]`` of each file's runs."""
     a, b, seeds_a, seeds_b = [], [], [], []
     for path in paths:
-        res = _results(path)
+        res = read_results(path)
         for label in (base, other):
             if label not in res:
                 raise InvalidConfigError(f"{str(path)!r} has no model {label!r}; it has {sorted(res)}")
