@@ -12,14 +12,15 @@
 #   PROTOCOLS (heldout,train: which of the plan's lines run; "train" alone for a second call of more seeds),
 #   MEM (GPU memory fraction per process, 0.08), PRECISION (jax_default_matmul_precision, highest),
 #   STEPS (every run's --steps: a smoke test only; unset: each model's default),
-#   MODELS (which of esl, ffpair, esn the plan holds; default all three). One call of the default plan finished
+#   MODELS (which of esl, ffpair, esn the plan holds; default all three), THREADS (host BLAS threads per process, 2). One call of the default plan finished
 #   FF only: every multi-task ESL fold needs more than the call (its 12 inner ridge fits took the 527 s on an H200
 #   with 10 processes), so spend calls on it alone, e.g. MODELS=esl FOLDS=0,1,2 JOBS=3 PROTOCOLS=heldout.
 set -uo pipefail
 T0=$(date +%s)
 source bench/gpu_setup.sh || exit 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM:-0.08}
-export OMP_NUM_THREADS=2 OPENBLAS_NUM_THREADS=2 MKL_NUM_THREADS=2  # the float64 ridge Gram matrices, per process
+# the float64 ridge Gram matrices and solves run on the host, per process: JOBS x THREADS <= the 16 cores
+export OMP_NUM_THREADS=${THREADS:-2} OPENBLAS_NUM_THREADS=${THREADS:-2} MKL_NUM_THREADS=${THREADS:-2}
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 # every float32 product at full precision: a GPU's default TF32 would round the drive the ridge readout is fitted on
 export JAX_DEFAULT_MATMUL_PRECISION=${PRECISION:-highest}

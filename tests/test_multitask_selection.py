@@ -10,6 +10,7 @@ refits by :func:`warm_start_esl` / :func:`fit_esn`, the functions the run itself
 """
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -30,6 +31,7 @@ from esl_mjx.multitask.pipeline import fold_mean, train_and_evaluate
 from esl_mjx.multitask.recipe_selection import scaled_run, select_recipe
 from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS, select_reservoir
 from esl_mjx.multitask.ridge_selection import inner_data, select_ridge
+from esl_mjx.run.stage_memo import StageMemo
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,
@@ -146,13 +148,19 @@ RESERVOIRS = ((0.2, 0.25, 0.1), (0.9, 0.75, 2.0))
 
 
 def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_grid(tmp_path, monkeypatch):
-    """Each candidate's λ selection is the one of a config built with those values by hand; the winner is
+    """Each candidate's λ selection (cut after 8 of the 12 inner folds and resumed) is the one of a
+    config built with those values by hand; the winner is
     the (reservoir, λ) of the lowest inner score; the run trains at it, as the same run without a grid
     at those values does (same warm start, same scores); a rerun reads the choice back."""
     cfg = dataclasses.replace(tiny(shapes=("C",), warm_ridges=GRID[::2], ridge_selection="inner_folds", steps=0),
                               reservoir_grid=RESERVOIRS)
     data = _data(cfg)
-    values, lam, rec, res = select_reservoir(cfg, data, log=_quiet)
+    with pytest.raises(_Cut):  # cut after 8 of its 12 inner folds: a rerun fits the other 4 only
+        select_reservoir(cfg, data, log=_cut_at("ridge selection", 8, []), memo=StageMemo(tmp_path / "memo.json"))
+    lines: list[str] = []
+    values, lam, rec, res = select_reservoir(cfg, data, log=lines.append, memo=StageMemo(tmp_path / "memo.json"))
+    kept = ["(kept)" in x for x in lines if x.startswith("ridge selection")]
+    assert kept == [True] * 8 + [False] * 4  # each candidate under its own keys: shared ones would fail below
     by_hand = []
     for s, a, k in RESERVOIRS:
         c = dataclasses.replace(cfg, reservoir_grid=(), run=dataclasses.replace(cfg.run, spectral_radius=s, leak=a,
@@ -191,3 +199,38 @@ def test_reservoir_grid_is_refused_when_bad():
         dataclasses.replace(tiny(), reservoir_grid=RESERVOIRS)
     from_json = dataclasses.replace(tiny(**ok), reservoir_grid=[list(r) for r in RESERVOIRS])
     assert from_json.reservoir_grid == RESERVOIRS
+
+
+
+class _Cut(Exception):
+    """Stands for a kill: raised by a log line, after the stage it reports was kept."""
+
+
+def _cut_at(prefix: str, n: int, lines: list):
+    def log(line: str):
+        lines.append(line)
+        if sum(x.startswith(prefix) for x in lines) == n:
+            raise _Cut(line)
+    return log
+
+
+def test_an_interrupted_recipe_choice_resumes_at_the_rate_it_was_in(tmp_path):
+    """``choose`` cut after the first of its two fine-tunes keeps the warm start's score and that curve
+    in ``choices_progress.json``; the rerun reads them back, trains only the second rate, makes the
+    choice of one uninterrupted call and removes the file. (The ridge folds:
+    test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_grid.)"""
+    cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3, 1e-2))
+    data = _data(cfg)
+    whole = tmp_path / "whole" / pipeline.CHOICES
+    pipeline.choose(cfg, data, whole, log=_quiet)
+    path = tmp_path / "cut" / pipeline.CHOICES
+    progress = path.with_name("choices_progress.json")
+    with pytest.raises(_Cut):
+        pipeline.choose(cfg, data, path, log=_cut_at("recipe selection", 1, []))
+    assert not path.exists() and sorted(StageMemo(progress).keys()) == ["recipe/lr0.001_steps2", "recipe/warm_start"]
+    lines: list[str] = []
+    pipeline.choose(cfg, data, path, log=lines.append)
+    assert len(lines) == 2 and "(kept)" in lines[0] and "(kept)" not in lines[1]
+    rec = json.loads(path.read_text())
+    assert rec == json.loads(whole.read_text()) and not progress.exists()
+    assert len(set(rec["bptt"]["curves"]["0.01"]["val_frechet"])) > 1  # the rates trained: curves move

@@ -18,7 +18,10 @@ and reports their mean. Every run also scores the start-perturbation and converg
 Before training, a run makes its choices on its training demos alone (:func:`choose`, kept in
 ``choices.json``): the ridge λ of the ESN and of the ESL's warm start by inner leave-one-demo-out
 (:mod:`esl_mjx.multitask.ridge_selection`), and the BPTT peak rate and step count on an inner
-validation demo (:mod:`esl_mjx.multitask.recipe_selection`). ``metrics.json`` records them
+validation demo (:mod:`esl_mjx.multitask.recipe_selection`). Until they are all made, each finished
+stage (an inner fold of a λ grid, a rate's fine-tune) is kept in ``choices_progress.json``
+(:class:`~esl_mjx.run.stage_memo.StageMemo`), so an interrupted run resumes its choice where it
+stopped, as it resumes training from its last checkpoint. ``metrics.json`` records them
 (``ridge``, ``ridge_selection``, ``bptt``, ``bptt_steps``, ``lr_peak``) and, for a warm-started ESL,
 the warm start's score on the scored demos beside the final one (``warm_start_scored_frechet``).
 """
@@ -50,6 +53,7 @@ from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, adopt_old_checkpoint,
 from esl_mjx.run.atomic_write import write_json, write_npz
 from esl_mjx.run.checkpoint_store import CheckpointStore
 from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, read_json
+from esl_mjx.run.stage_memo import StageMemo
 from esl_mjx.run.tensorboard import ScalarLog
 
 __all__ = ["choose", "train_model", "train_and_evaluate", "fold_mean"]
@@ -77,22 +81,26 @@ def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, lo
     the ridge λ (:func:`~esl_mjx.multitask.ridge_selection.select_ridge`; the ESN, an ESL warm start), with
     ``cfg.reservoir_grid`` the reservoir values too (:func:`~esl_mjx.multitask.reservoir_selection.select_reservoir`),
     and the BPTT recipe (:func:`~esl_mjx.multitask.recipe_selection.select_recipe`). Returns the config
-    that trains with them (one reservoir, one λ, the chosen rates and steps) and the record."""
+    that trains with them (one reservoir, one λ, the chosen rates and steps) and the record. The stages
+    finished before an interruption are read from ``<path stem>_progress.json`` (removed once ``path``
+    is written)."""
     if path.is_file():
         rec = read_json(path)
     else:
-        rec = {}
+        rec, memo = {}, StageMemo(path.with_name(f"{path.stem}_progress.json"))
         ridge_fit = cfg.run.model == "esn" or cfg.run.warm_start
         if ridge_fit and cfg.reservoir_grid:
             rec["reservoir"], rec["ridge"], rec["ridge_selection"], rec["reservoir_selection"] = select_reservoir(
-                cfg, data, log)
+                cfg, data, log, memo.scope("ridge/"))
         elif ridge_fit:
-            rec["ridge"], rec["ridge_selection"] = select_ridge(cfg, *mt.init_multitask(cfg), data, log)
+            rec["ridge"], rec["ridge_selection"] = select_ridge(cfg, *mt.init_multitask(cfg), data, log,
+                                                                memo.scope("ridge/"))
         else:
             rec["ridge"] = cfg.run.ridge
         at_ridge = _chosen(cfg, rec)
-        rec["bptt"] = select_recipe(at_ridge, data, rec["ridge"], log)[1]
+        rec["bptt"] = select_recipe(at_ridge, data, rec["ridge"], log, memo.scope("recipe/"))[1]
         write_json(path, rec)
+        memo.clear()
     b = rec["bptt"]
     cfg = _chosen(cfg, rec)
     run = dataclasses.replace(cfg.run, lr_init=b["lr_init"], lr_peak=b["lr_peak"], lr_end=b["lr_end"], steps=b["steps"])

@@ -8,7 +8,9 @@ to that peak (:func:`scaled_run`). Every ``cfg.val_every`` steps it draws the va
 every shape from its start, closed loop. The recipe is the (rate, step count) of the lowest mean
 Fréchet there, step 0 (the warm start itself) included and fewer steps first among equals: a
 fine-tune that does not help the validation demo is not run. The caller then trains on every
-training demo with that recipe (the candidate's schedule, stopped at its step count).
+training demo with that recipe (the candidate's schedule, stopped at its step count). With a ``memo``
+(:class:`~esl_mjx.run.stage_memo.StageMemo`) each rate's curve is kept as its fine-tune ends, so an
+interrupted run trains only the rates it had not finished.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
 from esl_mjx.multitask.model import init_multitask, make_multitask_policy
 from esl_mjx.multitask.ridge_selection import inner_data
+from esl_mjx.run.stage_memo import StageMemo
 
 __all__ = ["scaled_run", "select_recipe"]
 
@@ -44,42 +47,53 @@ def _fixed(run: RunConfig) -> dict:
 
 
 def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
-                  log: Callable[[str], None] = print) -> tuple[RunConfig, dict]:
+                  log: Callable[[str], None] = print, memo: StageMemo | None = None) -> tuple[RunConfig, dict]:
     """``(run of the chosen recipe, record)``; without ``cfg.bptt_lrs`` (or steps) the run as it is.
 
     The record: ``selection``, the chosen ``lr_init`` / ``lr_peak`` / ``lr_end`` / ``steps``, and for
     ``"inner_val"`` the validation demo's position, ``val_every`` and per rate ``val_frechet`` (one per
-    ``val_every`` steps from step 0) and ``loss`` (the training loss at those steps).
+    ``val_every`` steps from step 0) and ``loss`` (the training loss at those steps). ``memo``: the
+    warm start's validation score (``warm_start``) and each finished rate's curve (``lr<rate>_steps<steps>``).
     """
     run = cfg.run
     if not cfg.bptt_lrs or run.steps == 0:
         return run, _fixed(run)
-    v = data.train_ids.shape[1] - 1
+    v, memo = data.train_ids.shape[1] - 1, memo or StageMemo()
     sub, val = inner_data(cfg, data, v), mtt.training_demos(data)[:, v:v + 1]
     graphdef, trainable, fixed = init_multitask(cfg)
-    model = nnx.merge(graphdef, trainable, fixed)
-    if run.warm_start:
-        mtt.warm_start_esl(model, sub, lam, run.input_noise, run.noise_from_window, seed=run.seed)
-    start = nnx.split(model, nnx.Param, ...)[1]
     policy = make_multitask_policy(cfg, graphdef)
+    warm: list = []  # the warm start on the inner demos, fitted once and only if a stage needs it
+
+    def start():
+        if not warm:
+            model = nnx.merge(graphdef, trainable, fixed)
+            if run.warm_start:
+                mtt.warm_start_esl(model, sub, lam, run.input_noise, run.noise_from_window, seed=run.seed)
+            warm.append(nnx.split(model, nnx.Param, ...)[1])
+        return warm[0]
 
     def score(tr) -> float:
         params = make_params(run.model, graphdef, tr, fixed, data.norm, sub.images)
         return float(evaluate_drawings(policy, params, val, cfg.shapes)["frechet"].mean())
 
-    s0, curves = score(start), {}
-    step = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))  # each rate: the schedule scaled
-    for lr in cfg.bptt_lrs:
-        t, scale = time.time(), jnp.float32(lr / run.lr_peak)
-        state, curve, losses = init_train_state(run, start), [s0], []
+    def fine_tune(lr: float, s0: float) -> dict:  # the schedule scaled to peak lr; validation every val_every
+        scale = jnp.float32(lr / run.lr_peak)
+        state, curve, losses = init_train_state(run, start()), [s0], []
         for i in range(run.steps):
             state, m = step(state, fixed, sub.inputs, sub.targets, sub.images, scale)
             if (i + 1) % cfg.val_every == 0:
                 curve.append(score(state.trainable))
                 losses.append(float(m["loss"]))
-        curves[str(lr)] = {"val_frechet": curve, "loss": losses}
-        log(f"recipe selection: peak {lr:g}, {run.steps} steps ({time.time() - t:.0f} s): validation Fréchet "
-            + " ".join(f"{x:.2f}" for x in curve))
+        return {"val_frechet": curve, "loss": losses}
+
+    s0, curves = memo("warm_start", lambda: score(start())), {}
+    step = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))
+    for lr in cfg.bptt_lrs:
+        key = f"lr{lr!r}_steps{run.steps}"  # a rerun may train longer (run_dir.MAY_DIFFER): its own curve
+        t, kept = time.time(), key in memo
+        curves[str(lr)] = memo(key, lambda: fine_tune(lr, s0))
+        log(f"recipe selection: peak {lr:g}, {run.steps} steps ({'kept' if kept else f'{time.time() - t:.0f} s'}): "
+            "validation Fréchet " + " ".join(f"{x:.2f}" for x in curves[str(lr)]["val_frechet"]))
     _, k, lr = min((v_, k_, lr_) for lr_ in cfg.bptt_lrs for k_, v_ in enumerate(curves[str(lr_)]["val_frechet"]))
     chosen = dataclasses.replace(scaled_run(run, lr), steps=k * cfg.val_every)
     return chosen, {**_fixed(chosen), "selection": "inner_val", "val_demo": v, "val_every": cfg.val_every,

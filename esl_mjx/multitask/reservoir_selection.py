@@ -21,6 +21,7 @@ from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.model import init_multitask
 from esl_mjx.multitask.ridge_selection import select_ridge
+from esl_mjx.run.stage_memo import StageMemo
 
 __all__ = ["RESERVOIR_KEYS", "with_reservoir", "select_reservoir"]
 
@@ -32,18 +33,19 @@ def with_reservoir(cfg: MultiTaskConfig, values: dict[str, float]) -> MultiTaskC
     return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **values), reservoir_grid=())
 
 
-def select_reservoir(cfg: MultiTaskConfig, data: mtt.MultiTaskData, log: Callable[[str], None] = print
-                     ) -> tuple[dict[str, float], float, dict, dict]:
+def select_reservoir(cfg: MultiTaskConfig, data: mtt.MultiTaskData, log: Callable[[str], None] = print,
+                     memo: StageMemo | None = None) -> tuple[dict[str, float], float, dict, dict]:
     """``(reservoir values, λ, λ record of that reservoir, reservoir record)`` over ``cfg.reservoir_grid``
     (module docstring). The reservoir record: ``{"selection": "inner_folds", "grid": [{values..., "ridge",
-    "score"}, ...], "chosen": index}``."""
-    rows, records = [], []
+    "score"}, ...], "chosen": index}``. ``memo``: each candidate's finished inner folds (under
+    ``reservoir<i>/``), read back instead of refitted."""
+    rows, records, memo = [], [], memo or StageMemo()
     for i, triple in enumerate(cfg.reservoir_grid):
         values = dict(zip(RESERVOIR_KEYS, triple))
         log(f"reservoir selection: candidate {i + 1}/{len(cfg.reservoir_grid)} "
             + ", ".join(f"{k} {v:g}" for k, v in values.items()))
         c = with_reservoir(cfg, values)
-        lam, rec = select_ridge(c, *init_multitask(c), data, log)
+        lam, rec = select_ridge(c, *init_multitask(c), data, log, memo.scope(f"reservoir{i}/"))
         rows.append({**values, "ridge": lam, "score": rec["score"]})
         records.append(rec)
     best = min(range(len(rows)), key=lambda i: (rows[i]["score"], i))

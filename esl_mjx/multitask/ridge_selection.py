@@ -12,7 +12,9 @@ An inner fold is built as an outer one is (:func:`esl_mjx.multitask.training.pre
 character images are drawn again from the demos it fits, so the demo it draws is not in its image,
 as a scored held-out demo is not in the run's. The normaliser stays the run's (the single-task
 selection keeps it too): the windows are the run's own, sliced. One Gram matrix per inner fold
-serves the whole grid (:func:`esl_mjx.models.esn.ridge_path`).
+serves the whole grid (:func:`esl_mjx.models.esn.ridge_path`). With a ``memo``
+(:class:`~esl_mjx.run.stage_memo.StageMemo`) each inner fold's scores are kept as it ends, so an
+interrupted run fits only the folds it had not finished.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.evaluation import evaluate_drawings, make_params
 from esl_mjx.multitask.model import make_multitask_policy
+from esl_mjx.run.stage_memo import StageMemo
 
 __all__ = ["inner_data", "select_ridge"]
 
@@ -48,11 +51,13 @@ def inner_data(cfg: MultiTaskConfig, data: mtt.MultiTaskData, j: int) -> mtt.Mul
 
 
 def select_ridge(cfg: MultiTaskConfig, graphdef: nnx.GraphDef, trainable: nnx.State, fixed: nnx.State,
-                 data: mtt.MultiTaskData, log: Callable[[str], None] = print) -> tuple[float, dict]:
+                 data: mtt.MultiTaskData, log: Callable[[str], None] = print, memo: StageMemo | None = None
+                 ) -> tuple[float, dict]:
     """``(λ, record)`` for the ridge fit of ``cfg.run.model`` (``"esn"``, or ``"esl"`` with a warm start) whose
     fresh state is ``(graphdef, trainable, fixed)``. One λ in the grid (or none: ``run.ridge``): that one,
     record ``{"ridge", "selection": "fixed"}``; else ``{"ridge", "score", "selection": "inner_folds",
-    "grid", "by_ridge": {λ: {"score", "inner_fold_frechet": [...]}}}``."""
+    "grid", "by_ridge": {λ: {"score", "inner_fold_frechet": [...]}}}``. ``memo``: the finished inner folds
+    (keys ``inner_fold<j>``: one score per λ of the grid), read back instead of refitted."""
     run = cfg.run
     grid = tuple(run.warm_ridges) or (run.ridge,)
     if len(grid) == 1:
@@ -60,21 +65,28 @@ def select_ridge(cfg: MultiTaskConfig, graphdef: nnx.GraphDef, trainable: nnx.St
     if run.ridge_selection != "inner_folds":  # scoring a fit on its own demos is the single-task habit only
         raise InvalidConfigError(f"ridge_selection={run.ridge_selection!r}: a multi-task λ grid is chosen by "
                                  "'inner_folds'")
-    name = run.model
+    name, memo = run.model, memo or StageMemo()
     policy = make_multitask_policy(cfg, graphdef)  # one policy object: its drawing compiles once
     model = nnx.merge(graphdef, trainable, fixed, copy=True)
     val = mtt.training_demos(data)  # (S, D, T, 2)
-    folds: dict[float, list[float]] = {lam: [] for lam in grid}
-    for j in range(val.shape[1]):
-        t = time.time()
+
+    def inner_fold(j: int) -> list[float]:  # one score per λ: fit on the demos but j, draw demo j
         sub = inner_data(cfg, data, j)
         xs, ys = mtt.readout_states(model, name, sub, run.input_noise, run.noise_from_window, seed=run.seed)
-        for lam, (w, b) in zip(grid, ridge_path(xs, ys, grid)):
+        out = []
+        for w, b in ridge_path(xs, ys, grid):
             mtt.set_linear(model, w, b)
             params = make_params(name, graphdef, nnx.split(model, nnx.Param, ...)[1], fixed, data.norm, sub.images)
             ev = evaluate_drawings(policy, params, val[:, j:j + 1], cfg.shapes, run.warm_score_noise, 1, run.seed)
-            folds[lam].append(float(np.mean(list(ev["noise_sweep"].values()))))
-        log(f"ridge selection: inner fold {j + 1}/{val.shape[1]} ({time.time() - t:.0f} s): "
+            out.append(float(np.mean(list(ev["noise_sweep"].values()))))
+        return out
+
+    folds: dict[float, list[float]] = {lam: [] for lam in grid}
+    for j in range(val.shape[1]):
+        t, kept = time.time(), f"inner_fold{j}" in memo
+        for lam, score in zip(grid, memo(f"inner_fold{j}", lambda: inner_fold(j))):
+            folds[lam].append(score)
+        log(f"ridge selection: inner fold {j + 1}/{val.shape[1]} ({'kept' if kept else f'{time.time() - t:.0f} s'}): "
             + ", ".join(f"{lam:g} {folds[lam][-1]:.2f}" for lam in grid))
     scores = {lam: float(np.mean(v)) for lam, v in folds.items()}
     best = min(grid, key=lambda lam: (scores[lam], grid.index(lam)))
