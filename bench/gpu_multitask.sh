@@ -12,7 +12,10 @@
 #   PROTOCOLS (heldout,train: which of the plan's lines run; "train" alone for a second call of more seeds),
 #   MEM (GPU memory fraction per process, 0.08), PRECISION (jax_default_matmul_precision, highest),
 #   STEPS (every run's --steps: a smoke test only; unset: each model's default),
-#   MODELS (which of esl, ffpair, esn the plan holds; default all three), THREADS (host BLAS threads per process, 2). One call of the default plan finished
+#   MODELS (which of esl, ffpair, esn the plan holds; default all three), THREADS (host BLAS threads per process, 2),
+#   RESUME (a folder of an earlier call's $OUT/progress, carried: each run's config and the choices it had
+#   finished, choices_progress.json, so a run cut at a call's limit goes on from its last finished stage).
+#   Every gather also copies those small files of each run to $OUT/progress/<protocol>/<run>/. One call of the default plan finished
 #   FF only: every multi-task ESL fold needs more than the call (its 12 inner ridge fits took the 527 s on an H200
 #   with 10 processes), so spend calls on it alone, e.g. MODELS=esl FOLDS=0,1,2 JOBS=3 PROTOCOLS=heldout.
 set -uo pipefail
@@ -27,6 +30,7 @@ export JAX_DEFAULT_MATMUL_PRECISION=${PRECISION:-highest}
 export W=/tmp/multitask SHAPES=${SHAPES:-paper} END=$((T0 + ${LIMIT:-530})) STEPS=${STEPS:-}
 SEEDS=${SEEDS:-0,1,2} PROTOCOLS=${PROTOCOLS:-heldout,train} FOLDS=${FOLDS:-0,1,2,3,4,5,6} MODELS=${MODELS:-esl,ffpair,esn}
 mkdir -p "$W/heldout" "$W/train" "$W/logs" "$OUT"
+[ -n "${RESUME:-}" ] && cp -r "$RESUME"/. "$W"/
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/device.txt" 2>&1
 
 one() {  # PROTOCOL MODEL SEED [FOLD]: one train.lasa_multi run, killed at the deadline
@@ -55,6 +59,11 @@ gather() {
   { [ -n "$files" ] && python3 -m eval.table_multi --data $files 2>&1
     echo; echo "wall $(( $(date +%s) - T0 )) s"; } > "$OUT/table.md.tmp" && mv "$OUT/table.md.tmp" "$OUT/table.md"
   tail -n 4 "$W"/logs/*.log > "$OUT/log.txt" 2>/dev/null
+  for d in "$W"/heldout/*/ "$W"/train/*/; do  # what a later call needs to resume each run's choices
+    [ -f "$d/config.json" ] || continue
+    local to="$OUT/progress/$(basename "$(dirname "$d")")/$(basename "$d")"; mkdir -p "$to"
+    cp "$d"/config.json "$d"/choices*.json "$d"/warm_start.json "$to"/ 2>/dev/null
+  done
 }
 ( while sleep 20; do gather; done ) & GATHERER=$!
 

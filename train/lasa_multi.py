@@ -38,9 +38,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--no-heldout", action="store_true", help="train protocol: skip the legacy demo-6 model")
     p.add_argument("--protocol", default="train", help="train (the paper's) or heldout (leave one demo out)")
     p.add_argument("--fold", type=int, default=None, help="held-out fold 0..6 (default: all 7)")
+    p.add_argument("--refit-every", type=int, default=0,
+                   help="ESL: refit its frozen linear path by ridge every N BPTT steps (default 0: never)")
     a = p.parse_args(argv)
     cfg = default_config(a.model, a.shapes, a.seed, a.steps, heldout=not a.no_heldout,  # validates first
-                         protocol=a.protocol, fold=a.fold)
+                         protocol=a.protocol, fold=a.fold, refit_every=a.refit_every)
     train_and_evaluate(cfg, writable_dir(a.workdir, "--workdir"))  # prints progress and the result line
 
 

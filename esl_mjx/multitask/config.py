@@ -55,6 +55,10 @@ class MultiTaskConfig:
     # (esl_mjx/multitask/reservoir_selection.py) for the models fitted by ridge (the ESN, the ESL's warm
     # start); empty: ``run``'s values as they are
     reservoir_grid: tuple[tuple[float, float, float], ...] = ()
+    # ESL with a frozen linear path: every ``refit_every`` BPTT steps (in the recipe's fine-tunes and the run's)
+    # the linear path is refitted by ridge, at the run's λ, on the states the trained conditioner now drives
+    # (esl_mjx.multitask.training.refit_linear); 0: never (the path stays the warm start's)
+    refit_every: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "shapes", resolve_shapes(self.shapes))
@@ -69,6 +73,11 @@ class MultiTaskConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise InvalidConfigError(f"{name}={value!r}: must be an integer >= 1")
+        if not isinstance(self.refit_every, int) or isinstance(self.refit_every, bool) or self.refit_every < 0:
+            raise InvalidConfigError(f"refit_every={self.refit_every!r}: must be an integer >= 0")
+        if self.refit_every and not (self.run.warm_start and self.run.model == "esl"):
+            raise InvalidConfigError(f"refit_every={self.refit_every}: refits the linear path of a warm-started ESL "
+                                     f"(run.model={self.run.model!r}, run.warm_start={self.run.warm_start})")
         if self.run.start_transplants:  # the windows of every shape are made in one batch: transplants would mix shapes
             raise InvalidConfigError("run.start_transplants=True: single-task only")
         if self.run.latency_repeats < 1:

@@ -144,6 +144,8 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
     for i in range(int(state.step), run.steps):
         state, m = step_fn(state, fixed, data.inputs, data.targets, data.images)
         loss = m["loss"]
+        if cfg.refit_every and (i + 1) % cfg.refit_every == 0:  # before the checkpoint: a resume starts refitted
+            state = mtt.refit_state(state, graphdef, fixed, cfg, data, run.ridge)
         if tb is not None:  # device scalars: read back at checkpoints and log lines only
             tb.add(i + 1, m, prefix=tag)
         if (i + 1) % run.checkpoint_every == 0 or i + 1 == run.steps:

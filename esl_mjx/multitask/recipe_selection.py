@@ -81,6 +81,8 @@ def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
         state, curve, losses = init_train_state(run, start()), [s0], []
         for i in range(run.steps):
             state, m = step(state, fixed, sub.inputs, sub.targets, sub.images, scale)
+            if cfg.refit_every and (i + 1) % cfg.refit_every == 0:  # as the run will (pipeline.train_model)
+                state = mtt.refit_state(state, graphdef, fixed, cfg, sub, lam)
             if (i + 1) % cfg.val_every == 0:
                 curve.append(score(state.trainable))
                 losses.append(float(m["loss"]))

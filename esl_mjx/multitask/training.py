@@ -38,7 +38,7 @@ from esl_mjx.data.windows import Normaliser, fit_normaliser, noisy_copies, norma
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "demo_images", "training_demos", "CUT_MAX_LEAK_RADIUS",
            "cuts_w_gradient", "reservoir_scan",
            "chunks_teacher_forced", "loss_fn", "make_train_step", "readout_states", "set_linear", "fit_esn",
-           "warm_start_esl"]
+           "warm_start_esl", "refit_linear", "refit_state"]
 
 
 class MultiTaskData(NamedTuple):
@@ -238,3 +238,30 @@ def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: fl
     at init: the ESN of the ESL's own reservoir, driven by ``W_in u`` alone (task-blind); otherwise the
     states carry the randomly initialised conditioner's drive (random features of the image)."""
     return set_linear(model, *ridge(*readout_states(model, "esl", data, noise, noise_from, copies, seed), lam))
+
+
+def refit_linear(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
+                 copies: int = NOISE_COPIES, seed: int = 0) -> nnx.Module:
+    """Refits the linear path of a fine-tuned ``"linear+mlp"`` ESL (in place) on the states its current
+    conditioner drives, with the MLP branch held:
+
+        (W, b) = argmin  ‖X W + b − (Y − MLP(X))‖² + λ (‖W‖² + ‖b‖²)
+
+    X the teacher-forced states and Y the chunk targets of :func:`readout_states` (the bias regularised as
+    in :func:`~esl_mjx.models.esn.ridge`). At the warm start
+    (MLP branch 0) it is :func:`warm_start_esl`; after BPTT of the conditioner it puts the frozen linear
+    path back at its optimum for the drive BPTT has moved (a block step of variable projection).
+    """
+    xs, ys = readout_states(model, "esl", data, noise, noise_from, copies, seed)
+    resid = np.asarray(ys, np.float64) - np.asarray(model.readout.mlp(xs), np.float64)
+    return set_linear(model, *ridge(xs, resid, lam))
+
+
+def refit_state(state, graphdef: nnx.GraphDef, fixed: nnx.State, cfg: MultiTaskConfig, data: MultiTaskData,
+                lam: float):
+    """``state`` (a :class:`~esl_mjx.learn.training.TrainState`) with its linear path refitted
+    (:func:`refit_linear`, the run's training-data noise); the optimiser state is kept (the path is frozen)."""
+    run = cfg.run
+    model = nnx.merge(graphdef, state.trainable, fixed, copy=True)
+    refit_linear(model, data, lam, run.input_noise, run.noise_from_window, seed=run.seed)
+    return state._replace(trainable=nnx.split(model, nnx.Param, ...)[1])

@@ -40,12 +40,15 @@ LATENCY_REPEATS = 20  # drawings timed per run (median)
 
 
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, steps: int | None = None,
-                   heldout: bool = True, protocol: str = "train", fold: int | None = None) -> MultiTaskConfig:
+                   heldout: bool = True, protocol: str = "train", fold: int | None = None,
+                   refit_every: int = 0) -> MultiTaskConfig:
     """The run of ``model`` on ``shapes`` (``"paper"``, ``"all"`` or names); ``steps`` ``None``: the
     model's default (2010; the ESL's at most 600, chosen on a validation demo; ``steps=0``: the ESL's
     warm start alone). A shorter run keeps the schedule's shape: it decays over the steps left after
     the warmup. ``protocol``, ``fold``: :mod:`esl_mjx.learn.protocol` (refused at construction when
-    bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only."""
+    bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only. ``refit_every`` (ESL):
+    refit its frozen linear path every that many BPTT steps (:attr:`MultiTaskConfig.refit_every`; 0, the
+    default: never)."""
     names = resolve_shapes(shapes)
     extra = ESL_BPTT if model == "esl" else dict(warm_ridges=ESN_RIDGES, **_CV) if model == "esn" else {}
     run = dict(model=model, shape=names[0], seed=seed, latency_repeats=LATENCY_REPEATS, **TRAINING_DATA,
@@ -57,4 +60,5 @@ def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, ste
     return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
                            reservoir_grid=RESERVOIR_GRID if model in ("esl", "esn") else (),
                            heldout=heldout and protocol == "train", zero_conditioner=model != "esl",
-                           bptt_lrs=BPTT_LRS if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY)
+                           bptt_lrs=BPTT_LRS if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY,
+                           refit_every=refit_every)
