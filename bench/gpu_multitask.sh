@@ -15,6 +15,7 @@
 #   MODELS (which of esl, ffpair, esn the plan holds; default all three), THREADS (host BLAS threads per process, 2),
 #   RESUME (a folder of an earlier call's $OUT/progress, carried: each run's config and the choices it had
 #   finished, choices_progress.json, so a run cut at a call's limit goes on from its last finished stage).
+#   ESL_ARGS (more train.lasa_multi arguments of the ESL runs, e.g. "--refit-every 100"), W (work folder).
 #   Every gather also copies those small files of each run to $OUT/progress/<protocol>/<run>/. One call of the default plan finished
 #   FF only: every multi-task ESL fold needs more than the call (its 12 inner ridge fits took the 527 s on an H200
 #   with 10 processes), so spend calls on it alone, e.g. MODELS=esl FOLDS=0,1,2 JOBS=3 PROTOCOLS=heldout.
@@ -27,7 +28,7 @@ export OMP_NUM_THREADS=${THREADS:-2} OPENBLAS_NUM_THREADS=${THREADS:-2} MKL_NUM_
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 # every float32 product at full precision: a GPU's default TF32 would round the drive the ridge readout is fitted on
 export JAX_DEFAULT_MATMUL_PRECISION=${PRECISION:-highest}
-export W=/tmp/multitask SHAPES=${SHAPES:-paper} END=$((T0 + ${LIMIT:-530})) STEPS=${STEPS:-}
+export W=${W:-/tmp/multitask} SHAPES=${SHAPES:-paper} END=$((T0 + ${LIMIT:-530})) STEPS=${STEPS:-}
 SEEDS=${SEEDS:-0,1,2} PROTOCOLS=${PROTOCOLS:-heldout,train} FOLDS=${FOLDS:-0,1,2,3,4,5,6} MODELS=${MODELS:-esl,ffpair,esn}
 mkdir -p "$W/heldout" "$W/train" "$W/logs" "$OUT"
 [ -n "${RESUME:-}" ] && cp -r "$RESUME"/. "$W"/
@@ -39,6 +40,7 @@ one() {  # PROTOCOL MODEL SEED [FOLD]: one train.lasa_multi run, killed at the d
   [ "$left" -gt 60 ] || { echo "skipped (deadline)" > "$W/logs/${p}_$name.log"; return 1; }
   args=(--model "$m" --shapes "$SHAPES" --seed "$s" --workdir "$W/$p/$name" --protocol "$p" --no-heldout ${STEPS:+--steps $STEPS})
   [ -n "$f" ] && args+=(--fold "$f")
+  [ "$m" = esl ] && args+=(${ESL_ARGS:-})
   if [ "$m" = ff_ens ]; then  # the FF network of the same seed and fold: ensembling changes only the drawing
     mkdir -p "$W/$p/$name" && cp -r "$W/$p/ff_s${s}${f:+_f$f}/checkpoints" "$W/$p/$name/" || return 1
   fi
