@@ -16,7 +16,7 @@ import os
 import sys
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import parse_floats, parse_ints, run_cli
 
 __all__ = ["main"]
 
@@ -33,14 +33,12 @@ def _args(argv):
 
 
 def _check(args) -> list[int]:
-    batches = parse_floats(args.batches, "--batches")
-    if any(b < 1 or b != int(b) for b in batches):
-        raise InvalidConfigError(f"--batches needs positive integers, got {args.batches!r}")
+    batches = parse_ints(args.batches, "--batches", lo=1)
     parse_floats(str(args.noise), "--noise")
     for flag, v in (("--steps", args.steps), ("--repeats", args.repeats)):
         if v < 1:
             raise InvalidConfigError(f"{flag} must be >= 1, got {v}")
-    return [int(b) for b in batches]
+    return batches
 
 
 def _main(argv: list[str] | None = None) -> None:

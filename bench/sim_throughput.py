@@ -40,19 +40,12 @@ import traceback
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import parse_floats, parse_ints, run_cli
 
 __all__ = ["main", "grid", "markdown"]
 
 DRAWING = 1000  # points of every LASA demo
 KNOBS = ("batch", "points", "remat", "ik_iterations", "timestep", "unroll")
-
-
-def _ints(text: str, flag: str, lo: int, hi: int | None = None) -> list[int]:
-    vals = parse_floats(text, flag)
-    if any(v != int(v) or v < lo or (hi is not None and v > hi) for v in vals):
-        raise InvalidConfigError(f"{flag} needs integers in [{lo}, {hi if hi is not None else 'inf'}], got {text!r}")
-    return [int(v) for v in vals]
 
 
 def _onoff(text: str, flag: str) -> list[bool]:
@@ -73,8 +66,9 @@ def _timesteps(text: str) -> list[float]:
 
 def grid(args) -> list[dict]:
     """The rows to measure (validated before any compute): every combination of the lists."""
-    axes = dict(batch=_ints(args.batches, "--batches", 1), points=_ints(args.points, "--points", 2, DRAWING),
-                remat=_onoff(args.remat, "--remat"), ik_iterations=_ints(args.ik_iterations, "--ik-iterations", 1),
+    axes = dict(batch=parse_ints(args.batches, "--batches", lo=1),
+                points=parse_ints(args.points, "--points", lo=2, hi=DRAWING), remat=_onoff(args.remat, "--remat"),
+                ik_iterations=parse_ints(args.ik_iterations, "--ik-iterations", lo=1),
                 timestep=_timesteps(args.timesteps), unroll=_onoff(args.unroll, "--unroll"))
     if args.steps < 1 or (args.n_nodes is not None and args.n_nodes < 2):
         raise InvalidConfigError(f"need --steps >= 1 and --n-nodes >= 2, got {args.steps}, {args.n_nodes}")

@@ -17,7 +17,7 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.checkpoint import read_policy_config
 from esl_mjx.report.export_check import check_run, format_table
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parse_ints, run_cli
 from esl_mjx.run.run_files import read_json
 
 __all__ = ["load_example", "main"]
@@ -33,16 +33,6 @@ def load_example():
     return mod
 
 
-def _batches(text: str) -> tuple[int, ...]:
-    try:
-        out = tuple(int(b) for b in text.split(","))
-    except ValueError:
-        out = ()
-    if not out or min(out) < 1:
-        raise InvalidConfigError(f"--batches {text!r}: a comma-separated list of positive integers")
-    return out
-
-
 def _main(argv: list[str] | None) -> None:
     p = argparse.ArgumentParser(prog="python -m eval.export_check", description=__doc__.splitlines()[0])
     p.add_argument("--runs", nargs="+", default=None, help="trained LASA run directories")
@@ -55,7 +45,7 @@ def _main(argv: list[str] | None) -> None:
     if a.data is not None:
         print(format_table(read_json(a.data)["records"]))
         return
-    batches = _batches(a.batches)
+    batches = tuple(parse_ints(a.batches, "--batches", lo=1))
     for d in a.runs:  # every run readable and drawn before any compute
         read_policy_config(d)
         if not (pathlib.Path(d) / "rollouts.npz").is_file():

@@ -18,17 +18,8 @@ import dataclasses
 
 from esl_mjx.data import lasa
 from esl_mjx.learn.sweep import run_sweep
-from esl_mjx.run.cli import run_cli, writable_dir
+from esl_mjx.run.cli import parse_ints, run_cli, writable_dir
 from train.configs.variants import variant
-
-
-def _ints(text: str, flag: str) -> list[int]:
-    from esl_mjx.errors import InvalidConfigError
-
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise InvalidConfigError(f"{flag} must be comma-separated integers, got {text!r}") from None
 
 
 def main(argv=None) -> None:
@@ -43,11 +34,11 @@ def main(argv=None) -> None:
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--workdir", required=True)
     a = p.parse_args(argv)
-    folds = _ints(a.folds, "--folds") if a.folds else [None]
+    folds = parse_ints(a.folds, "--folds") if a.folds else [None]
     shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = {}
     for shape in shapes:  # shape-major: a sweep cut short still has every variant of its first shapes
-        for seed in _ints(a.seeds, "--seeds"):
+        for seed in parse_ints(a.seeds, "--seeds"):
             for fold in folds if a.protocol == "heldout" else [None]:
                 for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
                     cfg = dataclasses.replace(variant(name, shape, seed), protocol=a.protocol, fold=fold)

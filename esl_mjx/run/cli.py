@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 from esl_mjx.errors import EslMjxError, InvalidConfigError
 
-__all__ = ["run_cli", "writable_dir", "parse_floats"]
+__all__ = ["run_cli", "writable_dir", "parse_floats", "parse_ints"]
 
 
 def run_cli(fn: Callable[[list[str] | None], None], argv: list[str] | None = None) -> int:
@@ -53,4 +53,25 @@ def parse_floats(text: str, flag: str, *, nonnegative: bool = True) -> list[floa
     for v in values:
         if not math.isfinite(v) or (nonnegative and v < 0):
             raise InvalidConfigError(f"{flag} value {v} must be finite{' and ≥ 0' if nonnegative else ''}")
+    return values
+
+
+def parse_ints(text: str, flag: str, *, lo: int | None = None, hi: int | None = None) -> list[int]:
+    """Parses ``"0,3,6"``; refuses a non-integer, an empty list and values outside ``[lo, hi]``.
+
+    >>> parse_ints("0, 3,6", "--folds", lo=0, hi=6)
+    [0, 3, 6]
+    >>> parse_ints("1,2.5", "--batches", lo=1)
+    Traceback (most recent call last):
+    ...
+    esl_mjx.errors.InvalidConfigError: --batches must be comma-separated integers in [1, inf), got '1,2.5'
+    """
+    bounds = f" in [{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]" if (lo, hi) != (None, None) else ""
+    bounds = bounds.replace("inf]", "inf)").replace("[-inf", "(-inf")
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        values = None
+    if not values or any((lo is not None and v < lo) or (hi is not None and v > hi) for v in values):
+        raise InvalidConfigError(f"{flag} must be comma-separated integers{bounds}, got {text!r}")
     return values
