@@ -23,12 +23,13 @@ import importlib.util
 import os
 import pathlib
 import shlex
+import signal
 import subprocess
 import sys
 import time
 from typing import NamedTuple
 
-__all__ = ["Benchmark", "BENCHMARKS", "markdown_tables", "main"]
+__all__ = ["Benchmark", "BENCHMARKS", "markdown_tables", "run_group", "main"]
 
 
 class Benchmark(NamedTuple):
@@ -116,6 +117,23 @@ def _print_tables(record: dict) -> None:
             print()
 
 
+def run_group(cmd: list[str], timeout: float) -> tuple[int | None, str]:
+    """``(exit code, stdout + stderr)`` of ``cmd``; code ``None`` past ``timeout`` seconds.
+
+    The command runs in its own process group and the whole group is killed at the limit: a
+    benchmark's own children (a worker pool) would otherwise run on beside the next benchmarks.
+    """
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
+                         start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=timeout)
+        return p.returncode, out + err
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        out, err = p.communicate()
+        return None, (out or "") + (err or "")
+
+
 def main(argv: list[str] | None = None) -> int:
     from esl_mjx.run.cli import run_cli
 
@@ -164,12 +182,8 @@ def _main(argv: list[str] | None = None) -> int:
         cmd = [sys.executable, "-m", f"bench.{b.name}", *own]
         load = _load()
         t0 = time.perf_counter()
-        try:
-            r = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, env=os.environ.copy())
-            status, text = ("ok" if r.returncode == 0 else f"exit {r.returncode}"), r.stdout + r.stderr
-        except subprocess.TimeoutExpired as e:
-            status = "timeout"
-            text = (e.stdout or b"").decode() if isinstance(e.stdout, bytes) else (e.stdout or "")
+        code, text = run_group(cmd, args.timeout)
+        status = "timeout" if code is None else "ok" if code == 0 else f"exit {code}"
         seconds = time.perf_counter() - t0
         (out / f"{b.name}.txt").write_text(text)
         rows.append((b.name, status, f"{seconds:.0f}", " ".join(cmd[2:])))

@@ -35,3 +35,36 @@ def test_read_prints_the_tables_it_was_given(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "== matvec (ok, 3 s): --quick" in out and "| pallas | 1 | 0.58 |" in out
     assert markdown_tables(out)[0] == markdown_tables(TEXT)[0]  # the printed table parses back the same
+
+
+
+def test_a_timeout_kills_the_benchmarks_children_too(tmp_path):
+    """A benchmark whose child outlives it (a worker pool) is stopped at the limit with its output so
+    far, and the child is gone too (``subprocess.run``'s timeout kills the direct child only: the
+    grandchild ran on, holding a core, for the rest of the benchmarks)."""
+    import os
+    import sys
+    import time
+
+    from bench.run import run_group
+
+    pid_file = tmp_path / "pid"
+    child = f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(60)"
+    code = (f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {child!r}]); "
+            "print('started', flush=True); time.sleep(60)")
+    t0 = time.perf_counter()
+    rc, text = run_group([sys.executable, "-c", code], timeout=3.0)
+    assert rc is None and "started" in text and time.perf_counter() - t0 < 20
+    pid = int(pid_file.read_text())
+    for _ in range(50):  # killed: gone once its new parent reaps it
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        with open(f"/proc/{pid}/stat") as f:
+            if f.read().split(")")[-1].split()[0] == "Z":  # a zombie is dead, awaiting its reaper
+                break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"the benchmark's child {pid} outlived the timeout")
+    assert run_group([sys.executable, "-c", "import sys; print('out'); sys.exit(3)"], 20.0) == (3, "out\n")
