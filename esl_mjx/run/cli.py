@@ -66,8 +66,8 @@ def parse_ints(text: str, flag: str, *, lo: int | None = None, hi: int | None = 
     ...
     esl_mjx.errors.InvalidConfigError: --batches must be comma-separated integers in [1, inf), got '1,2.5'
     """
-    bounds = f" in [{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]" if (lo, hi) != (None, None) else ""
-    bounds = bounds.replace("inf]", "inf)").replace("[-inf", "(-inf")
+    low, high = "(-inf" if lo is None else f"[{lo}", "inf)" if hi is None else f"{hi}]"
+    bounds = "" if lo is None and hi is None else f" in {low}, {high}"
     try:
         values = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
