@@ -70,13 +70,12 @@ def test_paired_table_pools_seeds_over_the_files_that_have_the_level(two_files, 
 def test_bench_run_args_are_recorded_and_read_back(tmp_path, monkeypatch, capsys):
     table = "| topology | batch | ms |\n|---|---|---|\n| bernoulli | 1 | 3.50 |\n"
 
-    def fake_run(cmd, **kw):
-        if cmd[0] == "nvidia-smi":
-            return subprocess.CompletedProcess(cmd, 1, "", "")
-        assert cmd[1:] == ["-m", "bench.matvec", "--batch", "1", "--repeats", "3"]
-        return subprocess.CompletedProcess(cmd, 0, "compiling\n" + table, "")
+    def fake_benchmark(cmd, timeout):
+        assert cmd[1:] == ["-m", "bench.matvec", "--batch", "1", "--repeats", "3"] and timeout == 900.0
+        return 0, "compiling\n" + table
 
-    monkeypatch.setattr(bench_run.subprocess, "run", fake_run)
+    monkeypatch.setattr(bench_run.subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, 1, "", ""))
+    monkeypatch.setattr(bench_run, "run_group", fake_benchmark)  # no benchmark runs: its output is given
     monkeypatch.setattr(bench_run.os, "getloadavg", lambda: (4.25, 3.0, 2.0))
     out = tmp_path / "b.json"
     assert bench_run.main(["--only", "matvec", "--args=--batch 1 --repeats 3", "--out", str(tmp_path / "o"),
