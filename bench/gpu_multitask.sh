@@ -63,7 +63,7 @@ gather() {
   tail -n 4 "$W"/logs/*.log > "$OUT/log.txt" 2>/dev/null
   for d in "$W"/heldout/*/ "$W"/train/*/; do  # what a later call needs to resume each run's choices
     [ -f "$d/config.json" ] || continue
-    local to="$OUT/progress/$(basename "$(dirname "$d")")/$(basename "$d")"; mkdir -p "$to"
+    local to="$OUT/progress/$(basename "$(dirname "$d")")/$(basename "$d")"; rm -rf "$to"; mkdir -p "$to"
     cp "$d"/config.json "$d"/choices*.json "$d"/warm_start.json "$to"/ 2>/dev/null
   done
 }
