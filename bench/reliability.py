@@ -1,6 +1,7 @@
 """Fault injection: SIGKILL runs at random points, resume them, compare with an uninterrupted run.
 
-    python -m bench.reliability [--kills 5] [--seed 0] [--out docs/reliability.md]
+    python -m bench.reliability [--kills 5] [--seed 0] [--json docs/data/reliability.json] [--out docs/reliability.md]
+    python -m bench.reliability --from docs/data/reliability.json [--out docs/reliability.md]   # print only
     python -m bench.reliability worker {lasa,sim,multi} --workdir DIR [--progress]   # what gets killed
 
 Each ``worker`` is one tiny training run (64 reservoir nodes, checkpoints every few steps) through
@@ -10,14 +11,16 @@ the real code path: the single-task, the sim (end to end, with the fast point wr
 checks the final metrics against an uninterrupted run (bitwise for ``lasa`` and ``multi``, to float
 tolerance for ``sim``); it damages the newest checkpoint (truncated data file, deleted metadata) and
 checks the run falls back to the previous one; it kills output writers (``eval.dataset``) and checks
-that no partial file is left under its final name (:mod:`esl_mjx.run.fault_injection`). The
-Markdown report is written atomically.
+that no partial file is left under its final name (:mod:`esl_mjx.run.fault_injection`). What it
+measured is a JSON record (:func:`measure`); the Markdown report is printed from it (:func:`render`),
+both written atomically.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import pathlib
 import random
@@ -37,7 +40,7 @@ CKPT_EVERY = {"lasa": 5, "sim": 2, "multi": 5}
 STEPS = {"lasa": 30, "sim": 8, "multi": 20}
 
 __all__ = ["KINDS", "CKPT_EVERY", "STEPS", "worker_cmd", "ckpt_dir", "ckpt_steps", "same_metrics", "kill_and_resume",
-           "corrupt", "report", "main"]
+           "corrupt", "measure", "render", "main"]
 
 
 def _run_worker(kind: str, workdir: str, progress: bool) -> dict:
@@ -105,14 +108,14 @@ def corrupt(kind: str, workdir: pathlib.Path, how: str) -> int:
     return fi.corrupt_newest(ckpt_dir(kind, workdir), how)
 
 
-def _kills(kind: str, base: pathlib.Path, rng: random.Random, kills: int) -> tuple[list[str], list[tuple]]:
-    """Table rows of ``kills`` SIGKILLs of the ``kind`` worker, and (lost <= 1 interval, same metrics) per kill."""
+def _kills(kind: str, base: pathlib.Path, rng: random.Random, kills: int) -> list[dict]:
+    """``kills`` SIGKILLs of the ``kind`` worker, each resumed: one record per fault."""
     t0 = time.monotonic()
     subprocess.run(worker_cmd(kind, base / f"{kind}_ref"), cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL)
     ref_s = time.monotonic() - t0  # the random kill moments span the whole run
     ref = read_json(_metrics_file(kind, base / f"{kind}_ref"))
-    lines, summary = [], []
+    rows = []
     for i in range(kills):
         if i % 2 == 0:  # right after a checkpoint lands (orbax may still be finalising)
             plan = [("ckpt", CKPT_EVERY[kind] * rng.randint(1, STEPS[kind] // CKPT_EVERY[kind] - 1))]
@@ -120,17 +123,14 @@ def _kills(kind: str, base: pathlib.Path, rng: random.Random, kills: int) -> tup
             plan = [("delay", round(rng.uniform(0.3, ref_s), 2))]
         out = kill_and_resume(kind, base / f"{kind}_{i}", plan)
         same, worst = same_metrics(ref, out["metrics"], 1e-5 if kind == "sim" else 0.0)
-        verdict = "bitwise equal" if worst == 0 and same else f"equal to {worst:.1e}" if same else f"DIFFERENT ({worst:.1e})"
-        for r in out["records"]:
-            lost = "-" if r["lost"] is None else r["lost"]
-            lines.append(f"| {kind} | {r['fault']} | {'yes' if r['killed'] else 'no (had finished)'} | "
-                         f"{'-' if r['reached'] is None else r['reached']} | {r['resume_from']} | {lost} | "
-                         f"{CKPT_EVERY[kind]} | {verdict} |")
-            summary.append(((r["lost"] or 0) <= CKPT_EVERY[kind], same))
-    return lines, summary
+        rows += [{"run": kind, "fault": r["fault"], "killed": bool(r["killed"]), "reached": r["reached"],
+                  "resume_from": r["resume_from"], "lost": r["lost"], "ckpt_every": CKPT_EVERY[kind],
+                  "same_metrics": bool(same), "worst_difference": float(worst)} for r in out["records"]]
+    return rows
 
 
-def _damage(kind: str, base: pathlib.Path, how: str) -> str:
+def _damage(kind: str, base: pathlib.Path, how: str) -> dict:
+    """The ``kind`` reference run with its newest checkpoint damaged (``how``), rerun: what it did."""
     wd = base / f"{kind}_dmg_{how}"
     shutil.copytree(base / f"{kind}_ref", wd)
     for name in (METRICS, "sim_metrics.json", "rollouts.npz"):  # sim_metrics.json: the sim's old name, still written
@@ -138,47 +138,68 @@ def _damage(kind: str, base: pathlib.Path, how: str) -> str:
     step = corrupt(kind, wd, how)
     p = subprocess.run(worker_cmd(kind, wd), cwd=ROOT, capture_output=True, text=True, timeout=300)
     warn = [ln for ln in p.stderr.splitlines() if "unreadable" in ln]
-    if p.returncode == 0 and warn:
-        outcome = f"reported (`{warn[0][:90]}…`), resumed from the previous checkpoint; lost {CKPT_EVERY[kind]} steps"
-    elif p.returncode == 0:
-        outcome = "not detected (restored without error)"
-    else:
-        last = [ln for ln in p.stderr.splitlines() if ln.strip()][-1:]
-        outcome = f"**not handled**: exit {p.returncode}, traceback (`{(last or [''])[0][:90]}`)"
-    return f"| {kind} | {how} the largest file of checkpoint {step} | {outcome} |"
+    last = [ln for ln in p.stderr.splitlines() if ln.strip()][-1:]
+    return {"run": kind, "damage": how, "step": step, "rc": p.returncode, "warning": warn[0] if warn else None,
+            "last_stderr_line": (last or [""])[0], "lost": CKPT_EVERY[kind]}
 
 
-def report(kills: int, seed: int, base: pathlib.Path) -> str:
-    """The Markdown report of every fault (see the module docstring), run in folder ``base``."""
+def measure(kills: int, seed: int, base: pathlib.Path) -> dict:
+    """Every fault of the module docstring, run in folder ``base``: the record :func:`render` prints."""
     rng = random.Random(seed)
+    kill_rows = [row for kind in KINDS for row in _kills(kind, base, rng, kills)]
+    damage = [_damage(kind, base, how) for kind in KINDS for how in ("truncate", "delete")]
+    writers = []
+    for i in range(kills):  # eval.dataset takes ~2-7 s here: kill it mid-write
+        out = base / f"dataset_{i}"
+        r = fi.kill_writer([sys.executable, "-m", "eval.dataset", "--out", str(out)], out, rng.uniform(0.5, 4.0), ROOT)
+        writers.append({k: r[k] for k in ("delay", "rc", "files", "partial")})
+    return {"command": f"python -m bench.reliability --kills {kills} --seed {seed}", "date": time.strftime("%Y-%m-%d"),
+            "machine": f"{os.cpu_count()}-core CPU", "kills": kill_rows, "damage": damage, "writers": writers}
+
+
+def _dash(v) -> str:
+    return "-" if v is None else str(v)
+
+
+def render(record: dict) -> str:
+    """The Markdown report of a :func:`measure` record (``docs/reliability.md`` from
+    ``docs/data/reliability.json``)."""
     lines = ["# Reliability: faults injected and what was lost", "",
-             f"Produced by `python -m bench.reliability --kills {kills} --seed {seed}` "
-             f"({time.strftime('%Y-%m-%d')}, {os.cpu_count()}-core CPU). Each run is a tiny training "
-             "(64 reservoir nodes) through the real code path; see the module docstring of "
+             f"Produced by `{record['command']}` ({record['date']}, {record['machine']}; the record: "
+             "`docs/data/reliability.json`, printed by `python -m bench.reliability --from docs/data/reliability.json`). "
+             "Each run is a tiny training (64 reservoir nodes) through the real code path; see the module docstring of "
              "`bench/reliability.py`. The tests (`tests/test_fault_injection.py`) run a subset of the same faults.", "",
              "## SIGKILL during training, then rerun of the same command", "",
              "| run | fault | killed | step reached | resumed from | steps lost | ckpt every | final metrics |",
              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    summary = []
-    for kind in KINDS:
-        rows, s = _kills(kind, base, rng, kills)
-        lines += rows
-        summary += s
-    lines += ["", f"{len(summary)} kills: {sum(a for a, _ in summary)} lost at most one checkpoint interval, "
-              f"{sum(b for _, b in summary)} ended with the uninterrupted run's metrics. \"Steps lost\" is the last "
-              "step the progress output showed minus the checkpoint resumed from (the progress output lags, so it "
-              "is a lower bound within one interval).", "", "## Damaged newest checkpoint", "",
+    for r in record["kills"]:
+        worst, same = r["worst_difference"], r["same_metrics"]
+        verdict = "bitwise equal" if worst == 0 and same else f"equal to {worst:.1e}" if same else f"DIFFERENT ({worst:.1e})"
+        lines.append(f"| {r['run']} | {r['fault']} | {'yes' if r['killed'] else 'no (had finished)'} | "
+                     f"{_dash(r['reached'])} | {r['resume_from']} | {_dash(r['lost'])} | {r['ckpt_every']} | {verdict} |")
+    kills = record["kills"]
+    within = sum((r["lost"] or 0) <= r["ckpt_every"] for r in kills)
+    lines += ["", f"{len(kills)} kills: {within} lost at most one checkpoint interval, "
+              f"{sum(r['same_metrics'] for r in kills)} ended with the uninterrupted run's metrics. \"Steps lost\" is "
+              "the last step the progress output showed minus the checkpoint resumed from (the progress output lags, "
+              "so it is a lower bound within one interval).", "", "## Damaged newest checkpoint", "",
               "| run | damage | outcome |", "|---|---|---|"]  # fmt: skip
-    lines += [_damage(kind, base, how) for kind in KINDS for how in ("truncate", "delete")]
+    for d in record["damage"]:
+        if d["rc"] == 0 and d["warning"]:
+            outcome = (f"reported (`{d['warning'][:90]}…`), resumed from the previous checkpoint; "
+                       f"lost {d['lost']} steps")
+        elif d["rc"] == 0:
+            outcome = "not detected (restored without error)"
+        else:
+            outcome = f"**not handled**: exit {d['rc']}, traceback (`{d['last_stderr_line'][:90]}`)"
+        lines.append(f"| {d['run']} | {d['damage']} the largest file of checkpoint {d['step']} | {outcome} |")
     lines += ["", "Every run kind restores through `CheckpointStore.restore_newest_valid` "
               "(`esl_mjx.run.checkpoint_store`): a damaged checkpoint is reported in one line, moved to "
               "`corrupt_checkpoints/`, and the previous one is used.", "",
               "## SIGKILL of an output writer (`eval.dataset`)", "",
               "| killed after (s) | exit | files under final names | partial files |", "|---|---|---|---|"]
-    for i in range(kills):  # eval.dataset takes ~2-7 s here: kill it mid-write
-        out = base / f"dataset_{i}"
-        r = fi.kill_writer([sys.executable, "-m", "eval.dataset", "--out", str(out)], out, rng.uniform(0.5, 4.0), ROOT)
-        lines.append(f"| {r['delay']} | {r['rc']} | {', '.join(r['files']) or '-'} | {', '.join(r['partial']) or 'none'} |")
+    for w in record["writers"]:
+        lines.append(f"| {w['delay']} | {w['rc']} | {', '.join(w['files']) or '-'} | {', '.join(w['partial']) or 'none'} |")
     lines += ["", "Every output goes through `esl_mjx.run.atomic_write.atomic_path` (temporary name, fsync, rename), so a "
               "killed writer leaves either the complete file or none; it can leave a hidden `.NAME.tmp.*` file, "
               "which no reader opens.", ""]
@@ -194,19 +215,40 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--progress", action="store_true")
     p.add_argument("--kills", type=int, default=5, help="SIGKILLs per run kind")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=str(ROOT / "docs" / "data" / "reliability.json"), help="the record written")
+    p.add_argument("--from", dest="record", help="print the report of this record instead of measuring")
     p.add_argument("--out", default=str(ROOT / "docs" / "reliability.md"))
     args = p.parse_args(argv)
     if args.cmd == "worker":
         _run_worker(args.kind, args.workdir, args.progress)
         return 0
-    if args.kills < 1:
-        p.error(f"--kills must be >= 1, got {args.kills}")
     from esl_mjx.run.atomic_write import write_text
 
+    if args.record:
+        record = _read_record(args.record)
+        if record is None:
+            print(f"error: --from {args.record!r} is not a bench.reliability record", file=sys.stderr)
+            return 2
+        write_text(args.out, render(record))
+        print(f"wrote {args.out}")
+        return 0
+    if args.kills < 1:
+        p.error(f"--kills must be >= 1, got {args.kills}")
     with tempfile.TemporaryDirectory(prefix="reliability_") as base:
-        write_text(args.out, report(args.kills, args.seed, pathlib.Path(base)))
-    print(f"wrote {args.out}")
+        record = measure(args.kills, args.seed, pathlib.Path(base))
+    write_text(args.json, json.dumps(record, indent=1) + "\n")
+    write_text(args.out, render(record))
+    print(f"wrote {args.json}, {args.out}")
     return 0
+
+
+def _read_record(path: str) -> dict | None:
+    """A record written by :func:`measure`, or None (missing, not JSON, or without its keys)."""
+    try:
+        record = json.loads(pathlib.Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and {"command", "kills", "damage", "writers"} <= set(record) else None
 
 
 if __name__ == "__main__":

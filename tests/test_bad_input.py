@@ -85,6 +85,8 @@ CASES = [
     ("bench-metrics", "bench.metrics", ["--repeats", "-1"], "-1", False),
     ("bench-run", "bench.run", ["--only", "bogus"], "bogus", False),
     ("bench-reliability", "bench.reliability", ["--kills", "0"], "0", True),
+    ("bench-reliability-from", "bench.reliability", ["--from", "{tmp}/garbage_run/config.json", "--out",
+                                                     "{tmp}/rel.md"], "garbage_run/config.json", False),
     # damaged run files: a typed error naming the file, nothing written (NOT_WRITTEN)
     ("lasa-cut-config", "train.lasa", ["--model", "ff", "--shape", "S", "--workdir", "{tmp}/cut_lasa", "--steps", "0",
                                        "--no-progress"], "cut_lasa/config.json is not valid JSON", False),
@@ -101,7 +103,7 @@ CASES = [
 # What each damaged-input case must leave unwritten (paths under the fixture's folder).
 NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.json"], "table-cut-metrics": ["fig_m"],
                "table-cut-rollouts": ["fig_r"], "render-garbage-config": ["g.png"], "render-cut-qpos": ["c.mp4"],
-               "policy-garbage-config": ["p.json"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
+               "policy-garbage-config": ["p.json"], "bench-reliability-from": ["rel.md"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
                "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check

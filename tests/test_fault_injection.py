@@ -160,3 +160,36 @@ def test_killed_render_leaves_no_partial_video(tmp_path):
     p.send_signal(signal.SIGKILL)
     p.wait()
     assert not out.exists()
+
+
+def _record(kills, damage, writers):
+    return {"command": "python -m bench.reliability --kills 1 --seed 0", "date": "2026-12-17", "machine": "2-core CPU",
+            "kills": kills, "damage": damage, "writers": writers}
+
+
+def test_report_is_printed_from_its_record():
+    # Hand-written record: each verdict, the summary counts, a damage outcome of each kind.
+    kill = dict(run="lasa", fault="SIGKILL at 1 s", killed=True, reached=12, resume_from=10, lost=2, ckpt_every=5,
+                same_metrics=True, worst_difference=0.0)
+    kills = [kill, kill | {"run": "sim", "worst_difference": 3e-7, "lost": None, "reached": None},
+             kill | {"lost": 9, "same_metrics": False, "worst_difference": 0.5, "killed": False}]
+    damage = [dict(run="sim", damage="truncate", step=8, rc=0, warning="warning: checkpoint 8 is unreadable", lost=2,
+                   last_stderr_line=""),
+              dict(run="multi", damage="delete", step=20, rc=1, warning=None, lost=5, last_stderr_line="KeyError: 'x'")]
+    md = rel.render(_record(kills, damage, [dict(delay=1.5, rc=0, files=["a.png"], partial=[])]))
+    rows = [ln for ln in md.splitlines() if ln.startswith("| lasa") or ln.startswith("| sim") or ln.startswith("| multi")]
+    assert rows[0] == "| lasa | SIGKILL at 1 s | yes | 12 | 10 | 2 | 5 | bitwise equal |"
+    assert rows[1] == "| sim | SIGKILL at 1 s | yes | - | 10 | - | 5 | equal to 3.0e-07 |"
+    assert rows[2] == "| lasa | SIGKILL at 1 s | no (had finished) | 12 | 10 | 9 | 5 | DIFFERENT (5.0e-01) |"
+    assert "3 kills: 2 lost at most one checkpoint interval, 2 ended with the uninterrupted run's metrics." in md
+    assert rows[3].startswith("| sim | truncate the largest file of checkpoint 8 | reported (`warning: checkpoint 8")
+    assert rows[3].endswith("lost 2 steps |")
+    assert rows[4] == "| multi | delete the largest file of checkpoint 20 | **not handled**: exit 1, traceback (`KeyError: 'x'`) |"
+    assert "| 1.5 | 0 | a.png | none |" in md
+
+
+def test_committed_report_is_the_one_its_record_prints():
+    # docs/reliability.md is printed from docs/data/reliability.json, not edited by hand.
+    root = rel.ROOT
+    record = json.loads((root / "docs" / "data" / "reliability.json").read_text())
+    assert (root / "docs" / "reliability.md").read_text() == rel.render(record)
