@@ -42,6 +42,7 @@ class Benchmark(NamedTuple):
 BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("metrics", ("--oracle-pairs", "5"), (), ("similaritymeasures",)),
     Benchmark("matvec", ("--quick",), ()),
+    Benchmark("ridge", ("--quick",), ()),
     Benchmark("latency", ("--quick",), ()),
     Benchmark("bandwidth", ("--quick",), ()),
     Benchmark("train_step", ("--quick",), ()),

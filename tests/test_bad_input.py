@@ -81,6 +81,7 @@ CASES = [
     ("bench-sim-grad", "bench.sim_grad", ["--batch", "0"], "batch", False),
     ("bench-train-step", "bench.train_step", ["--steps", "0"], "0", False),
     ("bench-matvec", "bench.matvec", ["--batch", "0"], "0", False),
+    ("bench-ridge", "bench.ridge", ["--rows", "0"], "0", False),
     ("bench-latency-unroll", "bench.latency", ["--unroll", "0"], "0", True),
     ("bench-metrics", "bench.metrics", ["--repeats", "-1"], "-1", False),
     ("bench-run", "bench.run", ["--only", "bogus"], "bogus", False),

@@ -19,7 +19,8 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.models.esl import EchoStateLayer, ridge_linear
 from esl_mjx.models.reservoir import Reservoir
 
-__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "ridge_path", "fit_readout"]
+__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "ridge_path", "fit_readout",
+           "ROW_CHUNK"]
 
 
 class ZeroEmbedding(nnx.Module):
@@ -71,13 +72,17 @@ def ridge(x, y, lam: float) -> tuple[np.ndarray, np.ndarray]:
     return ridge_path(x, y, (lam,))[0]
 
 
-def ridge_path(x, y, lams) -> list[tuple[np.ndarray, np.ndarray]]:
+def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))], the same numbers.
 
     The Gram matrix (the costly part: S·N² for the primal) is formed once; each λ adds one solve.
+    ``on_device`` (default: when JAX's backend is not the CPU) forms it and solves on the accelerator
+    in float64 (:func:`_ridge_path_on_device`); otherwise float64 NumPy / LAPACK on the host.
     """
     if any(not lam >= 0 for lam in lams):
         raise InvalidConfigError(f"ridge penalties must be >= 0, got {list(lams)!r}")
+    if on_device if on_device is not None else jax.default_backend() != "cpu":
+        return _ridge_path_on_device(x, y, lams)
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
     dual = xa.shape[0] < xa.shape[1]  # dual: W = Xᵀ (X Xᵀ + λ I)⁻¹ Y
@@ -88,6 +93,58 @@ def ridge_path(x, y, lams) -> list[tuple[np.ndarray, np.ndarray]]:
         w = _spd_solve(gram if i == len(lams) - 1 else gram.copy(), lam, rhs)
         w = xa.T @ w if dual else w
         out.append((w[:-1], w[-1]))
+    return out
+
+
+ROW_CHUNK = 8192  # rows of X per accumulated Gram block on the device: 8192 × 5001 float64 is 330 MB
+
+
+def _augment(x: jax.Array) -> jax.Array:
+    return jnp.concatenate([x.astype(jnp.float64), jnp.ones((x.shape[0], 1), jnp.float64)], axis=1)
+
+
+@jax.jit
+def _accumulate(gram: jax.Array, rhs: jax.Array, x: jax.Array, y: jax.Array) -> tuple[jax.Array, jax.Array]:
+    xa = _augment(x)
+    return gram + xa.T @ xa, rhs + xa.T @ y.astype(jnp.float64)
+
+
+@jax.jit
+def _device_solve(gram: jax.Array, lam: jax.Array, rhs: jax.Array) -> jax.Array:
+    a = gram + lam * jnp.eye(gram.shape[0], dtype=gram.dtype)
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), rhs)
+
+
+def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`ridge_path` computed by JAX in float64 (``jax.enable_x64``) where ``x`` lives.
+
+    The primal Gram ``Σ_c Xₐ,cᵀ Xₐ,c`` is accumulated over blocks of ``rows`` rows (default
+    :data:`ROW_CHUNK`: the states never exist in float64 whole), the dual one is ``Xₐ Xₐᵀ``; one
+    Cholesky solve per λ. Float64 products take no TF32 shortcut, so the fit is the host's to
+    rounding (``tests/test_precision.py``). Where Cholesky fails (not positive definite in floating
+    point: ``λ = 0``, rank-deficient) that λ is solved on the host by LU. Why: a multi-task inner fold
+    fits ~10⁵ states of 5000 nodes, 2.5·10¹² flops for the host's float64 Gram, which a GPU's float64
+    units form without the host (``bench/ridge.py`` measures both)."""
+    rows = rows or ROW_CHUNK
+    with jax.enable_x64(True):
+        x, y = jnp.asarray(x), jnp.asarray(y)
+        s, n = x.shape
+        dual = s < n + 1
+        if dual:
+            xa = _augment(x)
+            gram, rhs = xa @ xa.T, y.astype(jnp.float64)
+        else:
+            gram = jnp.zeros((n + 1, n + 1), jnp.float64)
+            rhs = jnp.zeros((n + 1, y.shape[1]), jnp.float64)
+            for i in range(0, s, rows):
+                gram, rhs = _accumulate(gram, rhs, x[i:i + rows], y[i:i + rows])
+        out = []
+        for lam in lams:
+            w = _device_solve(gram, jnp.float64(lam), rhs)
+            if not bool(jnp.isfinite(w).all()):  # Cholesky failed: LU on the host, as the NumPy path does
+                w = jnp.asarray(np.linalg.solve(np.asarray(gram) + lam * np.eye(gram.shape[0]), np.asarray(rhs)))
+            w = np.asarray(xa.T @ w if dual else w)
+            out.append((w[:-1], w[-1]))
     return out
 
 
