@@ -9,6 +9,8 @@ of every window of every demo, after dropping ``washout`` leading windows per de
 
 from __future__ import annotations
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -76,12 +78,16 @@ def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarr
     """:func:`ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))], the same numbers.
 
     The Gram matrix (the costly part: S·N² for the primal) is formed once; each λ adds one solve.
-    ``on_device`` (default: when JAX's backend is not the CPU) forms it and solves on the accelerator
-    in float64 (:func:`_ridge_path_on_device`); otherwise float64 NumPy / LAPACK on the host.
+    ``on_device`` (default: ``ESL_MJX_RIDGE_ON_DEVICE`` = 1 / 0 if set, else when JAX's backend is not
+    the CPU) forms it and solves on the accelerator in float64 (:func:`_ridge_path_on_device`);
+    otherwise float64 NumPy / LAPACK on the host.
     """
     if any(not lam >= 0 for lam in lams):
         raise InvalidConfigError(f"ridge penalties must be >= 0, got {list(lams)!r}")
-    if on_device if on_device is not None else jax.default_backend() != "cpu":
+    if on_device is None:
+        env = os.environ.get("ESL_MJX_RIDGE_ON_DEVICE", "")
+        on_device = env == "1" if env in ("0", "1") else jax.default_backend() != "cpu"
+    if on_device:
         return _ridge_path_on_device(x, y, lams)
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
