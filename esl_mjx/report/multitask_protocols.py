@@ -67,11 +67,31 @@ def gather_runs(runs: str | os.PathLike) -> list[dict]:
 
 
 def read_gathered(paths) -> list[dict]:
-    """The records of gathered JSON files (``{"runs": [...]}`` each, or a list)."""
-    out = []
+    """The records of gathered JSON files (``{"runs": [...]}`` each, or a list). The same run (model,
+    shapes, protocol, fold, seed) in two files is refused: a table would count it twice (the same
+    training on two devices, say), so the caller passes files that do not overlap.
+
+    >>> import json, tempfile
+    >>> rec = {"model": "ff", "set": "paper", "protocol": "heldout", "fold": 0, "seed": 0}
+    >>> d = tempfile.mkdtemp()
+    >>> for name in ("a", "b"):
+    ...     _ = pathlib.Path(d, name + ".json").write_text(json.dumps({"runs": [rec]}))
+    >>> read_gathered([pathlib.Path(d, "a.json"), pathlib.Path(d, "b.json")])
+    Traceback (most recent call last):
+    ...
+    esl_mjx.errors.InvalidConfigError: run ff paper heldout fold 0 seed 0 is in both ...a.json and ...b.json
+    """
+    out, seen = [], {}
     for p in paths:
         d = read_json(pathlib.Path(p))
-        out += d["runs"] if isinstance(d, dict) else d
+        for r in d["runs"] if isinstance(d, dict) else d:
+            key = (r["model"], r["set"], r["protocol"], r.get("fold"), r["seed"])
+            if key in seen:
+                model, shapes, protocol, fold, seed = key
+                raise InvalidConfigError(f"run {model} {shapes} {protocol}{'' if fold is None else f' fold {fold}'} "
+                                         f"seed {seed} is in both {seen[key]} and {p}")
+            seen[key] = str(p)
+            out.append(r)
     return out
 
 
