@@ -30,6 +30,7 @@ import sys
 import tempfile
 import time
 
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run import fault_injection as fi
 from esl_mjx.run.fault_injection import same_metrics
 from esl_mjx.run.run_files import CHECKPOINTS, METRICS, read_json
@@ -207,6 +208,12 @@ def render(record: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from esl_mjx.run.cli import run_cli
+
+    return run_cli(_main, argv)
+
+
+def _main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m bench.reliability", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
     w = sub.add_parser("worker")
@@ -221,17 +228,16 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.cmd == "worker":
         _run_worker(args.kind, args.workdir, args.progress)
-        return 0
+        return
     from esl_mjx.run.atomic_write import write_text
 
     if args.record:
-        record = _read_record(args.record)
-        if record is None:
-            print(f"error: --from {args.record!r} is not a bench.reliability record", file=sys.stderr)
-            return 2
+        record = read_json(args.record)  # a typed error naming the file: missing, cut, not an object
+        if not {"command", "kills", "damage", "writers"} <= set(record):
+            raise InvalidConfigError(f"--from {args.record!r} is not a bench.reliability record")
         write_text(args.out, render(record))
         print(f"wrote {args.out}")
-        return 0
+        return
     if args.kills < 1:
         p.error(f"--kills must be >= 1, got {args.kills}")
     with tempfile.TemporaryDirectory(prefix="reliability_") as base:
@@ -239,16 +245,6 @@ def main(argv: list[str] | None = None) -> int:
     write_text(args.json, json.dumps(record, indent=1) + "\n")
     write_text(args.out, render(record))
     print(f"wrote {args.json}, {args.out}")
-    return 0
-
-
-def _read_record(path: str) -> dict | None:
-    """A record written by :func:`measure`, or None (missing, not JSON, or without its keys)."""
-    try:
-        record = json.loads(pathlib.Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-    return record if isinstance(record, dict) and {"command", "kills", "damage", "writers"} <= set(record) else None
 
 
 if __name__ == "__main__":

@@ -128,7 +128,7 @@ def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.
     :data:`ROW_CHUNK`: the states never exist in float64 whole), the dual one is ``Xₐ Xₐᵀ``; one
     Cholesky solve per λ. Float64 products take no TF32 shortcut, so the fit is the host's to
     rounding (``tests/test_precision.py``). Where Cholesky fails (not positive definite in floating
-    point: ``λ = 0``, rank-deficient) that λ is solved on the host by LU. Why: a multi-task inner fold
+    point: ``λ = 0``, rank-deficient) that λ is solved on the host (:func:`_spd_solve`). Why: a multi-task inner fold
     fits ~10⁵ states of 5000 nodes, 2.5·10¹² flops for the host's float64 Gram, which a GPU's float64
     units form without the host (``bench/ridge.py`` measures both)."""
     rows = rows or ROW_CHUNK
@@ -147,8 +147,8 @@ def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.
         out = []
         for lam in lams:
             w = _device_solve(gram, jnp.float64(lam), rhs)
-            if not bool(jnp.isfinite(w).all()):  # Cholesky failed: LU on the host, as the NumPy path does
-                w = jnp.asarray(np.linalg.solve(np.asarray(gram) + lam * np.eye(gram.shape[0]), np.asarray(rhs)))
+            if not bool(jnp.isfinite(w).all()):  # Cholesky failed: the host's solve, LU where Cholesky fails there too
+                w = jnp.asarray(_spd_solve(np.array(gram), lam, np.asarray(rhs)))
             w = np.asarray(xa.T @ w if dual else w)
             out.append((w[:-1], w[-1]))
     return out
