@@ -13,10 +13,12 @@
 #   MEM (GPU memory fraction per process, 0.08), PRECISION (jax_default_matmul_precision, highest),
 #   STEPS (every run's --steps: a smoke test only; unset: each model's default),
 #   MODELS (which of esl, ffpair, esn the plan holds; default all three), THREADS (host BLAS threads per process, 2),
-#   RESUME (a folder of an earlier call's $OUT/progress, carried: each run's config and the choices it had
-#   finished, choices_progress.json, so a run cut at a call's limit goes on from its last finished stage).
+#   RESUME (an earlier call's $OUT/progress.tgz, or a folder it was unpacked into, carried: each run's config and
+#   the choices it had finished, choices_progress.json, so a run cut at a call's limit goes on from its last
+#   finished stage).
 #   ESL_ARGS (more train.lasa_multi arguments of the ESL runs, e.g. "--refit-every 100"), W (work folder).
-#   Every gather also copies those small files of each run to $OUT/progress/<protocol>/<run>/. One call of the default plan finished
+#   Every gather also packs those small files of each run, <protocol>/<run>/, into $OUT/progress.tgz (one file:
+#   the device returns no file more than two folders below $OUT). One call of the default plan finished
 #   FF only: every multi-task ESL fold needs more than the call (its 12 inner ridge fits took the 527 s on an H200
 #   with 10 processes), so spend calls on it alone, e.g. MODELS=esl FOLDS=0,1,2 JOBS=3 PROTOCOLS=heldout.
 set -uo pipefail
@@ -31,7 +33,7 @@ export JAX_DEFAULT_MATMUL_PRECISION=${PRECISION:-highest}
 export W=${W:-/tmp/multitask} SHAPES=${SHAPES:-paper} END=$((T0 + ${LIMIT:-530})) STEPS=${STEPS:-}
 SEEDS=${SEEDS:-0,1,2} PROTOCOLS=${PROTOCOLS:-heldout,train} FOLDS=${FOLDS:-0,1,2,3,4,5,6} MODELS=${MODELS:-esl,ffpair,esn}
 mkdir -p "$W/heldout" "$W/train" "$W/logs" "$OUT"
-[ -n "${RESUME:-}" ] && cp -r "$RESUME"/. "$W"/
+if [ -f "${RESUME:-}" ]; then tar -xzf "$RESUME" -C "$W"; elif [ -n "${RESUME:-}" ]; then cp -r "$RESUME"/. "$W"/; fi
 nvidia-smi --query-gpu=name --format=csv,noheader > "$OUT/device.txt" 2>&1
 
 one() {  # PROTOCOL MODEL SEED [FOLD]: one train.lasa_multi run, killed at the deadline
@@ -61,11 +63,13 @@ gather() {
   { [ -n "$files" ] && python3 -m eval.table_multi --data $files 2>&1
     echo; echo "wall $(( $(date +%s) - T0 )) s"; } > "$OUT/table.md.tmp" && mv "$OUT/table.md.tmp" "$OUT/table.md"
   tail -n 4 "$W"/logs/*.log > "$OUT/log.txt" 2>/dev/null
+  rm -rf "$W/progress"
   for d in "$W"/heldout/*/ "$W"/train/*/; do  # what a later call needs to resume each run's choices
     [ -f "$d/config.json" ] || continue
-    local to="$OUT/progress/$(basename "$(dirname "$d")")/$(basename "$d")"; rm -rf "$to"; mkdir -p "$to"
+    local to="$W/progress/$(basename "$(dirname "$d")")/$(basename "$d")"; mkdir -p "$to"
     cp "$d"/config.json "$d"/choices*.json "$d"/warm_start.json "$to"/ 2>/dev/null
   done
+  [ -d "$W/progress" ] && tar -czf "$OUT/progress.tgz.tmp" -C "$W/progress" . && mv "$OUT/progress.tgz.tmp" "$OUT/progress.tgz"
 }
 ( while sleep 20; do gather; done ) & GATHERER=$!
 
