@@ -3,6 +3,7 @@
     python -m eval.table_multi --runs DIR [--out docs/results_multitask.md] [--figures docs/multitask]
     python -m eval.table_multi --data docs/data/multitask/*.json      # Table 2 on both protocols
     python -m eval.table_multi --data FILE... --floor docs/data/heldout_floor.json   # + no-model rows held out
+    python -m eval.table_multi --data A.json:esl,esn B.json       # only the ESL's and ESN's runs of A.json
     python -m eval.table_multi --gather DIR --json FILE               # DIR's runs -> one small JSON
 
 ``--runs`` reads every ``DIR/<shapes>_<model>_s<seed>/metrics.json`` written by
@@ -34,7 +35,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--runs", default="runs/multi")
     p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results_multitask.md)")
     p.add_argument("--figures", default="docs/multitask", help="folder of the overlay PNGs")
-    p.add_argument("--data", nargs="+", default=None, help="gathered JSON files: Table 2 on both protocols")
+    p.add_argument("--data", nargs="+", default=None, help="gathered JSON files (FILE:esl,esn: only those models' runs of FILE): Table 2 on both protocols")
     p.add_argument("--floor", default=None, help="with --data: an eval.heldout_floor file; adds the no-model rows")
     p.add_argument("--gather", default=None, help="a folder of runs to gather into --json")
     p.add_argument("--json", default=None, help="where --gather writes")
@@ -43,6 +44,9 @@ def main(argv: list[str] | None = None) -> None:
         raise InvalidConfigError(f"--floor {a.floor!r} needs --data")
     if a.gather is not None:
         recs = gather_runs(a.gather)
+        if a.json and not recs:  # an empty record would read as "nothing run" in every table made from it
+            raise InvalidConfigError(f"--gather {a.gather!r} holds no finished run (no metrics.json below it, "
+                                     f"symbolic links not followed); nothing written to {a.json!r}")
         if a.json:
             write_json(a.json, {"runs": recs})
         print(protocols_text(recs) if recs else f"no finished runs under {a.gather}")

@@ -60,6 +60,8 @@ CASES = [
     ("story-nodes", "train.story", ["--nodes", "1", "--workdir", "{tmp}/st"], "1", False),
     ("dataset-out", "eval.dataset", ["--out", BAD_DIR], BAD_DIR, False),
     ("table-runs", "eval.table", ["--runs", "/nonexistent/run"], "/nonexistent/run", False),
+    ("table-multi-gather-empty", "eval.table_multi", ["--gather", "{tmp}/empty_gather", "--json", "{tmp}/g.json"],
+     "empty_gather' holds no finished run", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
@@ -104,7 +106,8 @@ CASES = [
 # What each damaged-input case must leave unwritten (paths under the fixture's folder).
 NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.json"], "table-cut-metrics": ["fig_m"],
                "table-cut-rollouts": ["fig_r"], "render-garbage-config": ["g.png"], "render-cut-qpos": ["c.mp4"],
-               "policy-garbage-config": ["p.json"], "bench-reliability-from": ["rel.md"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
+               "policy-garbage-config": ["p.json"], "bench-reliability-from": ["rel.md"],
+               "table-multi-gather-empty": ["g.json"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
                "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
@@ -129,6 +132,7 @@ def results(tmp_path_factory, pytestconfig):
     (tmp / "other_sim" / "sim_config.json").write_text(json.dumps(
         {"model": "esl", "shape": "Sshape", "seed": 0, "mode": "end_to_end", "batch": 8, "points": 97}))
     (tmp / "other_lasa").mkdir()
+    (tmp / "empty_gather").mkdir()
     from train.configs import get_config
 
     other = get_config("esl", "Sshape", 0).to_dict() | {"n_nodes": 77}

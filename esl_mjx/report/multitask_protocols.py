@@ -67,24 +67,39 @@ def gather_runs(runs: str | os.PathLike) -> list[dict]:
 
 
 def read_gathered(paths) -> list[dict]:
-    """The records of gathered JSON files (``{"runs": [...]}`` each, or a list). The same run (model,
-    shapes, protocol, fold, seed) in two files is refused: a table would count it twice (the same
-    training on two devices, say), so the caller passes files that do not overlap.
+    """The records of gathered JSON files (``{"runs": [...]}`` each, or a list). ``FILE:esl,esn`` keeps only
+    those models' runs of ``FILE``, so that files which overlap in some models can still be combined (the
+    same folds run on two devices, say). The same run (model, shapes, protocol, fold, seed) in two files
+    is refused: a table would count it twice.
 
     >>> import json, tempfile
     >>> rec = {"model": "ff", "set": "paper", "protocol": "heldout", "fold": 0, "seed": 0}
     >>> d = tempfile.mkdtemp()
-    >>> for name in ("a", "b"):
-    ...     _ = pathlib.Path(d, name + ".json").write_text(json.dumps({"runs": [rec]}))
+    >>> for name, runs in (("a", [rec, {**rec, "model": "esl"}]), ("b", [rec])):
+    ...     _ = pathlib.Path(d, name + ".json").write_text(json.dumps({"runs": runs}))
     >>> read_gathered([pathlib.Path(d, "a.json"), pathlib.Path(d, "b.json")])
     Traceback (most recent call last):
     ...
     esl_mjx.errors.InvalidConfigError: run ff paper heldout fold 0 seed 0 is in both ...a.json and ...b.json
+    >>> [r["model"] for r in read_gathered([f"{d}/a.json:esl", f"{d}/b.json"])]
+    ['esl', 'ff']
+    >>> read_gathered([f"{d}/a.json:esn"])
+    Traceback (most recent call last):
+    ...
+    esl_mjx.errors.InvalidConfigError: ...a.json:esn: the file holds no run of esn (it holds esl, ff)
     """
     out, seen = [], {}
-    for p in paths:
-        d = read_json(pathlib.Path(p))
-        for r in d["runs"] if isinstance(d, dict) else d:
+    for spec in paths:
+        p, models = _file_and_models(spec)
+        d = read_json(p)
+        runs = d["runs"] if isinstance(d, dict) else d
+        if models is not None:
+            held = sorted({r["model"] for r in runs})
+            if not set(models) & set(held):
+                raise InvalidConfigError(f"{spec}: the file holds no run of {','.join(models)} "
+                                         f"(it holds {', '.join(held)})")
+            runs = [r for r in runs if r["model"] in models]
+        for r in runs:
             key = (r["model"], r["set"], r["protocol"], r.get("fold"), r["seed"])
             if key in seen:
                 model, shapes, protocol, fold, seed = key
@@ -93,6 +108,15 @@ def read_gathered(paths) -> list[dict]:
             seen[key] = str(p)
             out.append(r)
     return out
+
+
+def _file_and_models(spec) -> tuple[pathlib.Path, tuple[str, ...] | None]:
+    """``FILE`` or ``FILE:model,model``: the path and the models kept (None: all)."""
+    s = str(spec)
+    if pathlib.Path(s).exists() or ":" not in s:
+        return pathlib.Path(s), None
+    path, models = s.rsplit(":", 1)
+    return pathlib.Path(path), tuple(m for m in models.split(",") if m)
 
 
 def _records(recs: list[dict], key: str, shape_set: str, protocol: str) -> list[tuple[int, float, float | None]]:
