@@ -95,8 +95,9 @@ def read_gathered(paths) -> list[dict]:
         runs = d["runs"] if isinstance(d, dict) else d
         if models is not None:
             held = sorted({r["model"] for r in runs})
-            if not set(models) & set(held):
-                raise InvalidConfigError(f"{spec}: the file holds no run of {','.join(models)} "
+            missing = [m for m in models if m not in held]  # a misspelt model would drop its rows silently
+            if missing or not models:
+                raise InvalidConfigError(f"{spec}: the file holds no run of {','.join(missing) or 'no model'} "
                                          f"(it holds {', '.join(held)})")
             runs = [r for r in runs if r["model"] in models]
         for r in runs:
