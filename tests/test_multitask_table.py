@@ -45,6 +45,9 @@ def test_rows_are_the_hand_computed_means(data_file):
     assert ws[2:6] == ["3.00 ± 0.00 (3)", "5.00 ± 2.00 (7 runs, 1 seed)", "8.00", "4.00"] and ws[6] == "0"
     assert rows["FF"][2:6] == ["not run", "5.00 ± 0.00 (7 runs, 1 seed)", "5.00", "3.00"]
     assert rows["ESN"][2:4] == ["9.00 ± 0.00 (1)", "not run"] and rows["FF + Ensemble"][2] == "not run"
+    # the paper's column is its 10 letters' Table 2: none for another shape set
+    other = {r[0]: r for r in protocol_rows([{**r, "set": "all"} for r in _records()], "all")}
+    assert other["ESN"][1:3] == ["-", "9.00 ± 0.00 (1)"] and rows["ESN"][1] == "10.52"
 
 
 def test_bar_line_and_cli(data_file, capsys):

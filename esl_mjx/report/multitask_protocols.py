@@ -145,11 +145,12 @@ def _by_seed(rs) -> tuple[float, float, int, int]:
 
 
 def protocol_rows(recs: list[dict], shape_set: str = "paper") -> list[list[str]]:
-    """Table 2 rows on both protocols: mean ± std (std over seeds, or over folds with one seed)."""
+    """Table 2 rows on both protocols: mean ± std (std over seeds, or over folds with one seed). The paper's
+    column is its Table 2, on its 10 letters: "-" for any other shape set."""
     rows = []
     for key, name in _ROWS:
         tr, ho = _records(recs, key, shape_set, "train"), _records(recs, key, shape_set, "heldout")
-        cells = [name, f"{PAPER_TABLE2[key][0]:.2f}" if key in PAPER_TABLE2 else "-"]
+        cells = [name, f"{PAPER_TABLE2[key][0]:.2f}" if key in PAPER_TABLE2 and shape_set == "paper" else "-"]
         if tr:
             m, sd, n, _ = _by_seed(tr)
             cells.append(f"{m:.2f} ± {sd:.2f} ({n})")
