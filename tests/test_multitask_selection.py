@@ -234,3 +234,36 @@ def test_an_interrupted_recipe_choice_resumes_at_the_rate_it_was_in(tmp_path):
     rec = json.loads(path.read_text())
     assert rec == json.loads(whole.read_text()) and not progress.exists()
     assert len(set(rec["bptt"]["curves"]["0.01"]["val_frechet"])) > 1  # the rates trained: curves move
+
+
+def test_two_validation_demos_choose_on_the_mean_of_their_curves(tmp_path):
+    """``val_demos=2``: the last demo's curves are those of the one-demo choice (same keys, same
+    numbers), the second-to-last's are its own inner fold's (a warm start on the other demos), and the
+    recipe is the argmin of their step-by-step mean; a cut after the second demo's first rate resumes there."""
+    cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3, 1e-1))
+    data = _data(cfg)
+    one = select_recipe(cfg, data, 1.0, log=_quiet)[1]
+    two_cfg = dataclasses.replace(cfg, val_demos=2)
+    memo = tmp_path / "memo.json"
+    with pytest.raises(_Cut):
+        select_recipe(two_cfg, data, 1.0, log=_cut_at("recipe selection", 3, []), memo=StageMemo(memo))
+    assert sorted(StageMemo(memo).keys()) == ["lr0.001_steps2", "lr0.1_steps2", "val4/lr0.001_steps2",
+                                              "val4/warm_start", "warm_start"]
+    lines: list[str] = []
+    run, rec = select_recipe(two_cfg, data, 1.0, log=lines.append, memo=StageMemo(memo))
+    assert ["(kept)" in x for x in lines] == [True, True, True, False]
+    assert "validation demo 4" in lines[-1] and rec["val_demos"] == [5, 4] and rec["val_demo"] == 5
+    assert rec["curves_per_demo"]["5"] == one["curves"]
+    other = rec["curves_per_demo"]["4"]
+    assert other["0.001"]["val_frechet"][0] != one["curves"]["0.001"]["val_frechet"][0]  # another warm start
+    mean = {lr: [(a + b) / 2 for a, b in zip(one["curves"][lr]["val_frechet"], other[lr]["val_frechet"])]
+            for lr in one["curves"]}
+    assert set(rec["curves"]) == set(mean)
+    for lr, c in mean.items():
+        assert rec["curves"][lr]["val_frechet"] == pytest.approx(c)
+    best = min((v, k, float(lr)) for lr, c in mean.items() for k, v in enumerate(c))
+    assert (rec["steps"], run.steps) == (best[1] * cfg.val_every, best[1] * cfg.val_every)
+    assert best[1] == 0 or rec["lr_peak"] == best[2]
+    assert rec["warm_start_val_frechet"] == pytest.approx((mean["0.001"][0]))
+    with pytest.raises(InvalidConfigError, match="val_demos=6"):
+        dataclasses.replace(cfg, val_demos=6)

@@ -1,7 +1,8 @@
 """Train and evaluate one multi-task model (paper, Table 2) on a list of LASA shapes.
 
     python -m train.lasa_multi --model {esl,esn,ff,ff_ens} --shapes {paper,all,S,C,...} \\
-        --seed N --workdir DIR [--steps N] [--no-heldout] [--protocol {train,heldout}] [--fold K]
+        --seed N --workdir DIR [--steps N] [--no-heldout] [--protocol {train,heldout}] [--fold K] \\
+        [--refit-every N] [--val-demos N] [--bptt-lrs R ...]
 
 ``--protocol train`` (the paper's) trains on and scores all 7 demos of every shape; ``--protocol
 heldout --fold K`` trains on the other 6 and scores demo K of every shape, no ``--fold`` runs all
@@ -11,7 +12,8 @@ train protocol: also ``heldout_pred_<shape>`` (1009, 2) of the legacy demo-6 mod
 ``--no-heldout``) and ``DIR/tb/``; training resumes from the newest checkpoint under
 ``DIR/checkpoints`` (legacy held-out model: ``DIR/checkpoints_heldout``); the choices made on the
 training demos (ridge λ, BPTT rate and steps) in ``DIR/choices.json``. Configs are code
-(``train/configs/multitask.py``); the CLI only picks model, shapes, seed, steps, protocol.
+(``train/configs/multitask.py``); the CLI picks model, shapes, seed, steps, protocol and the ESL's
+recipe knobs (refit, validation demos, peak rates).
 """
 
 from __future__ import annotations
@@ -40,9 +42,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--fold", type=int, default=None, help="held-out fold 0..6 (default: all 7)")
     p.add_argument("--refit-every", type=int, default=0,
                    help="ESL: refit its frozen linear path by ridge every N BPTT steps (default 0: never)")
+    p.add_argument("--val-demos", type=int, default=1,
+                   help="ESL: the BPTT recipe is chosen on the mean over the last N training demos, each held out "
+                        "in turn (default 1)")
+    p.add_argument("--bptt-lrs", type=float, nargs="+", default=None,
+                   help="ESL: the peak rates the recipe tries (default: train/configs/multitask.py's BPTT_LRS)")
     a = p.parse_args(argv)
     cfg = default_config(a.model, a.shapes, a.seed, a.steps, heldout=not a.no_heldout,  # validates first
-                         protocol=a.protocol, fold=a.fold, refit_every=a.refit_every)
+                         protocol=a.protocol, fold=a.fold, refit_every=a.refit_every,
+                         val_demos=a.val_demos, bptt_lrs=a.bptt_lrs)
     train_and_evaluate(cfg, writable_dir(a.workdir, "--workdir"))  # prints progress and the result line
 
 

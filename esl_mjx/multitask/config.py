@@ -26,6 +26,7 @@ from esl_mjx.data import lasa
 from esl_mjx.data.lasa import SHAPE_SETS, resolve_shapes
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig, config_from_dict
+from esl_mjx.learn.protocol import N_DEMOS
 
 __all__ = ["SHAPE_SETS", "MultiTaskConfig", "resolve_shapes"]
 
@@ -51,6 +52,7 @@ class MultiTaskConfig:
     # run.lr_peak and run.steps as they are
     bptt_lrs: tuple[float, ...] = ()
     val_every: int = 50
+    val_demos: int = 1  # the last this many training demos validate in turn; a recipe scores their mean
     # Reservoir values (spectral radius, leak, input scale) chosen with λ by inner leave-one-demo-out
     # (esl_mjx/multitask/reservoir_selection.py) for the models fitted by ridge (the ESN, the ESL's warm
     # start); empty: ``run``'s values as they are
@@ -69,10 +71,14 @@ class MultiTaskConfig:
             raise InvalidConfigError(f"run={self.run!r}: must be a RunConfig")
         if any(not lr > 0 for lr in self.bptt_lrs) or (self.bptt_lrs and self.run.model == "esn"):
             raise InvalidConfigError(f"bptt_lrs={self.bptt_lrs!r}: rates > 0, for a model trained by gradient steps")
-        for name in ("d_model", "heads", "image_size", "demos_per_step", "val_every"):
+        for name in ("d_model", "heads", "image_size", "demos_per_step", "val_every", "val_demos"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise InvalidConfigError(f"{name}={value!r}: must be an integer >= 1")
+        n_train = N_DEMOS - (self.run.protocol == "heldout")
+        if self.bptt_lrs and self.val_demos >= n_train:
+            raise InvalidConfigError(f"val_demos={self.val_demos}: the recipe's validation demos must leave some of "
+                                     f"the {n_train} training demos ({self.run.protocol} protocol) to train on")
         if not isinstance(self.refit_every, int) or isinstance(self.refit_every, bool) or self.refit_every < 0:
             raise InvalidConfigError(f"refit_every={self.refit_every!r}: must be an integer >= 0")
         if self.refit_every and not (self.run.warm_start and self.run.model == "esl"):

@@ -5,12 +5,19 @@ One inner validation demo: the last training demo of every shape is set aside
 the model is warm-started on the other demos as the run will be (at the λ already chosen), and each
 peak rate of ``cfg.bptt_lrs`` trains it for ``run.steps`` steps with the run's whole schedule scaled
 to that peak (:func:`scaled_run`). Every ``cfg.val_every`` steps it draws the validation demo of
-every shape from its start, closed loop. The recipe is the (rate, step count) of the lowest mean
-Fréchet there, step 0 (the warm start itself) included and fewer steps first among equals: a
-fine-tune that does not help the validation demo is not run. The caller then trains on every
+every shape from its start, closed loop. With ``cfg.val_demos`` = m > 1 the last m training demos
+are validation demos in turn (m inner folds, each its own warm start and fine-tunes) and a
+(rate, step) is scored by the mean of their curves: one demo's score moves by about as much as a
+fine-tune does (docs/results_multitask.md). The recipe is the (rate, step count) of the lowest
+mean Fréchet there, step 0 (the warm start itself) included and fewer steps first among equals: a
+fine-tune that does not help the validation demos is not run. The caller then trains on every
 training demo with that recipe (the candidate's schedule, stopped at its step count). With a ``memo``
 (:class:`~esl_mjx.run.stage_memo.StageMemo`) each rate's curve is kept as its fine-tune ends, so an
 interrupted run trains only the rates it had not finished.
+
+>>> mean_curves([{"0.1": {"val_frechet": [3.0, 2.0], "loss": [1.0]}},
+...              {"0.1": {"val_frechet": [1.0, 3.0], "loss": [3.0]}}])
+{'0.1': {'val_frechet': [2.0, 2.5], 'loss': [2.0]}}
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import jax
 import jax.numpy as jnp
 from flax import nnx
 
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import training as mtt
@@ -32,7 +40,7 @@ from esl_mjx.multitask.model import init_multitask, make_multitask_policy
 from esl_mjx.multitask.ridge_selection import inner_data
 from esl_mjx.run.stage_memo import StageMemo
 
-__all__ = ["scaled_run", "select_recipe"]
+__all__ = ["scaled_run", "mean_curves", "select_recipe"]
 
 
 def scaled_run(run: RunConfig, lr_peak: float) -> RunConfig:
@@ -46,19 +54,45 @@ def _fixed(run: RunConfig) -> dict:
             "steps": run.steps}
 
 
+def mean_curves(per_demo: list[dict]) -> dict:
+    """The curves of every rate averaged over the validation demos, step by step."""
+    return {lr: {k: [sum(x) / len(x) for x in zip(*(c[lr][k] for c in per_demo))] for k in ("val_frechet", "loss")}
+            for lr in per_demo[0]}
+
+
 def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
                   log: Callable[[str], None] = print, memo: StageMemo | None = None) -> tuple[RunConfig, dict]:
     """``(run of the chosen recipe, record)``; without ``cfg.bptt_lrs`` (or steps) the run as it is.
 
     The record: ``selection``, the chosen ``lr_init`` / ``lr_peak`` / ``lr_end`` / ``steps``, and for
-    ``"inner_val"`` the validation demo's position, ``val_every`` and per rate ``val_frechet`` (one per
-    ``val_every`` steps from step 0) and ``loss`` (the training loss at those steps). ``memo``: the
-    warm start's validation score (``warm_start``) and each finished rate's curve (``lr<rate>_steps<steps>``).
+    ``"inner_val"`` the validation demos' positions (``val_demos``; ``val_demo`` the first), ``val_every``
+    and per rate ``val_frechet`` (one per ``val_every`` steps from step 0) and ``loss`` (the training
+    loss at those steps), their mean over the validation demos in ``curves`` and each demo's in
+    ``curves_per_demo``. ``memo``: each demo's warm-start validation score (``warm_start``) and finished
+    rate curves (``lr<rate>_steps<steps>``), keys prefixed ``val<v>/`` for all but the last demo.
     """
     run = cfg.run
     if not cfg.bptt_lrs or run.steps == 0:
         return run, _fixed(run)
-    v, memo = data.train_ids.shape[1] - 1, memo or StageMemo()
+    n, memo = data.train_ids.shape[1], memo or StageMemo()
+    if cfg.val_demos >= n:
+        raise InvalidConfigError(f"val_demos={cfg.val_demos}: needs more training demos than its {n}")
+    vs = list(range(n - 1, n - 1 - cfg.val_demos, -1))
+    per_demo = [_rate_curves(cfg, data, lam, v, log, memo.scope("" if v == n - 1 else f"val{v}/")) for v in vs]
+    curves = mean_curves([c for c, _ in per_demo])
+    _, k, lr = min((v_, k_, lr_) for lr_ in cfg.bptt_lrs for k_, v_ in enumerate(curves[str(lr_)]["val_frechet"]))
+    chosen = dataclasses.replace(scaled_run(run, lr), steps=k * cfg.val_every)
+    return chosen, {**_fixed(chosen), "selection": "inner_val", "val_demo": vs[0], "val_demos": vs,
+                    "val_every": cfg.val_every, "lrs": list(cfg.bptt_lrs), "curves": curves,
+                    "curves_per_demo": {str(v): c for v, (c, _) in zip(vs, per_demo)},
+                    "warm_start_val_frechet": sum(s for _, s in per_demo) / len(vs)}
+
+
+def _rate_curves(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: int,
+                 log: Callable[[str], None], memo: StageMemo) -> tuple[dict, float]:
+    """Validation demo ``v`` of every shape: each rate's curve (fine-tuned on the other training demos)
+    and the warm start's score."""
+    run = cfg.run
     sub, val = inner_data(cfg, data, v), mtt.training_demos(data)[:, v:v + 1]
     graphdef, trainable, fixed = init_multitask(cfg)
     policy = make_multitask_policy(cfg, graphdef)
@@ -94,9 +128,7 @@ def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
         key = f"lr{lr!r}_steps{run.steps}"  # a rerun may train longer (run_dir.MAY_DIFFER): its own curve
         t, kept = time.time(), key in memo
         curves[str(lr)] = memo(key, lambda: fine_tune(lr, s0))
-        log(f"recipe selection: peak {lr:g}, {run.steps} steps ({'kept' if kept else f'{time.time() - t:.0f} s'}): "
-            "validation Fréchet " + " ".join(f"{x:.2f}" for x in curves[str(lr)]["val_frechet"]))
-    _, k, lr = min((v_, k_, lr_) for lr_ in cfg.bptt_lrs for k_, v_ in enumerate(curves[str(lr_)]["val_frechet"]))
-    chosen = dataclasses.replace(scaled_run(run, lr), steps=k * cfg.val_every)
-    return chosen, {**_fixed(chosen), "selection": "inner_val", "val_demo": v, "val_every": cfg.val_every,
-                    "lrs": list(cfg.bptt_lrs), "curves": curves, "warm_start_val_frechet": s0}
+        log(f"recipe selection: validation demo {v}, peak {lr:g}, {run.steps} steps "
+            f"({'kept' if kept else f'{time.time() - t:.0f} s'}): validation Fréchet "
+            + " ".join(f"{x:.2f}" for x in curves[str(lr)]["val_frechet"]))
+    return curves, s0

@@ -7,6 +7,7 @@ of the ridge fits, BPTT rate and steps) is made on its training demos alone
 (``esl_mjx/multitask/{reservoir,ridge,recipe}_selection.py``).
 """
 
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.multitask.config import MultiTaskConfig, resolve_shapes
 from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS
@@ -41,15 +42,19 @@ LATENCY_REPEATS = 20  # drawings timed per run (median)
 
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, steps: int | None = None,
                    heldout: bool = True, protocol: str = "train", fold: int | None = None,
-                   refit_every: int = 0) -> MultiTaskConfig:
+                   refit_every: int = 0, val_demos: int = 1, bptt_lrs: tuple[float, ...] | None = None
+                   ) -> MultiTaskConfig:
     """The run of ``model`` on ``shapes`` (``"paper"``, ``"all"`` or names); ``steps`` ``None``: the
     model's default (2010; the ESL's at most 600, chosen on a validation demo; ``steps=0``: the ESL's
     warm start alone). A shorter run keeps the schedule's shape: it decays over the steps left after
     the warmup. ``protocol``, ``fold``: :mod:`esl_mjx.learn.protocol` (refused at construction when
     bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only. ``refit_every`` (ESL):
     refit its frozen linear path every that many BPTT steps (:attr:`MultiTaskConfig.refit_every`; 0, the
-    default: never)."""
+    default: never). ``val_demos``, ``bptt_lrs`` (ESL): the recipe's validation demos
+    (:attr:`MultiTaskConfig.val_demos`) and peak rates (``None``: :data:`BPTT_LRS`)."""
     names = resolve_shapes(shapes)
+    if model != "esl" and (val_demos != 1 or bptt_lrs is not None):
+        raise InvalidConfigError(f"model={model!r}: val_demos and bptt_lrs choose the ESL's BPTT recipe")
     extra = ESL_BPTT if model == "esl" else dict(warm_ridges=ESN_RIDGES, **_CV) if model == "esn" else {}
     run = dict(model=model, shape=names[0], seed=seed, latency_repeats=LATENCY_REPEATS, **TRAINING_DATA,
                **extra, protocol=protocol, fold=fold)
@@ -60,5 +65,5 @@ def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, ste
     return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
                            reservoir_grid=RESERVOIR_GRID if model in ("esl", "esn") else (),
                            heldout=heldout and protocol == "train", zero_conditioner=model != "esl",
-                           bptt_lrs=BPTT_LRS if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY,
-                           refit_every=refit_every)
+                           bptt_lrs=(BPTT_LRS if bptt_lrs is None else tuple(bptt_lrs)) if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY,
+                           refit_every=refit_every, val_demos=val_demos)
