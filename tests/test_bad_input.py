@@ -62,6 +62,13 @@ CASES = [
     ("table-runs", "eval.table", ["--runs", "/nonexistent/run"], "/nonexistent/run", False),
     ("table-multi-gather-empty", "eval.table_multi", ["--gather", "{tmp}/empty_gather", "--json", "{tmp}/g.json"],
      "empty_gather' holds no finished run", False),
+    ("multi-val-demos", "train.lasa_multi", ["--model", "esl", "--shapes", "S", "--workdir", "{tmp}/mv", "--protocol",
+                                             "heldout", "--fold", "0", "--val-demos", "6"], "val_demos=6", False),
+    ("multi-bptt-lrs-ff", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/mv",
+                                               "--bptt-lrs", "1e-4"], "model='ff'", False),
+    ("recipe-compare-disjoint", "eval.recipe_compare",
+     ["--default", "docs/data/multitask/heldout_paper_esl_folds1245_seed0_cpu.json", "--variant",
+      "docs/data/multitask/heldout_paper_esl_val2_folds06_seed0_cpu.json"], "no held-out esl fold in both", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
@@ -109,7 +116,8 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "policy-garbage-config": ["p.json"], "bench-reliability-from": ["rel.md"],
                "table-multi-gather-empty": ["g.json"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
                "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
-               "multi-fold-range": ["mp"], "multi-fold-train": ["mp"]}
+               "multi-fold-range": ["mp"], "multi-fold-train": ["mp"],
+               "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 
@@ -117,7 +125,7 @@ XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its che
 SLOW = {"lasa-steps", "multi-steps", "sim-model", "sim-shape", "sim-batch", "story-shape", "story-nodes",
         "evalsim-noise", "replay-noise-on", "replay-demo", "render-width", "policy-noise", "bench-sim-noise",
         "bench-metrics", "lasa-other-run", "bench-latency-unroll", "table-cut-rollouts", "render-cut-qpos",
-        "policy-garbage-config"}
+        "policy-garbage-config", "multi-bptt-lrs-ff"}
 
 
 def _selected(config) -> list:
