@@ -69,6 +69,8 @@ CASES = [
     ("recipe-compare-disjoint", "eval.recipe_compare",
      ["--default", "docs/data/multitask/heldout_paper_esl_folds1245_seed0_cpu.json", "--variant",
       "docs/data/multitask/heldout_paper_esl_val2_folds06_seed0_cpu.json"], "no held-out esl fold in both", False),
+    ("score-sensitivity-run", "eval.score_sensitivity", ["--run", "/nonexistent/esl", "--json", "{tmp}/ss.json"],
+     "/nonexistent/esl", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
@@ -117,7 +119,8 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "table-multi-gather-empty": ["g.json"], "lasa-protocol": ["p"], "lasa-fold-range": ["p"],
                "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"],
-               "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"]}
+               "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"],
+               "score-sensitivity-run": ["ss.json"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

@@ -12,6 +12,7 @@ refits by :func:`warm_start_esl` / :func:`fit_esn`, the functions the run itself
 import dataclasses
 import json
 
+import jax
 import numpy as np
 import pytest
 from flax import nnx
@@ -267,3 +268,21 @@ def test_two_validation_demos_choose_on_the_mean_of_their_curves(tmp_path):
     assert rec["warm_start_val_frechet"] == pytest.approx((mean["0.001"][0]))
     with pytest.raises(InvalidConfigError, match="val_demos=6"):
         dataclasses.replace(cfg, val_demos=6)
+
+
+def test_score_sensitivity_starts_where_the_recipe_does():
+    """The measurement's warm start is the recipe's (same inner fold, same score), its drawing is
+    deterministic, a move of 1e-9 changes the score by less than 1e-4, and the frozen linear path
+    stays put while the other leaves move."""
+    from esl_mjx.multitask.score_sensitivity import perturbed, score_sensitivity
+
+    cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3,), module_lr=(("readout.linear", 0.0),))
+    rec = select_recipe(cfg, _data(cfg), 1.0, log=_quiet)[1]
+    out = score_sensitivity(cfg, 1.0, (1e-9,), draws=2)
+    assert out["warm_start"] == [rec["warm_start_val_frechet"]] * 2 and out["validation_demo"] == rec["val_demo"]
+    assert all(abs(s / out["warm_start"][0] - 1) < 1e-4 for s in out["eps"]["1e-09"])
+    trainable = mt.init_multitask(cfg)[1]
+    moved = perturbed(trainable, 1e-2, jax.random.key(1), {"readout.linear": 0.0})
+    lin = lambda t: jax.tree.leaves(t["readout"]["linear"])  # noqa: E731
+    assert all(bool((a == b).all()) for a, b in zip(lin(trainable), lin(moved)))
+    assert any(bool((a != b).any()) for a, b in zip(jax.tree.leaves(trainable), jax.tree.leaves(moved)))

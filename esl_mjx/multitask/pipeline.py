@@ -56,7 +56,7 @@ from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, read_json
 from esl_mjx.run.stage_memo import StageMemo
 from esl_mjx.run.tensorboard import ScalarLog
 
-__all__ = ["choose", "train_model", "train_and_evaluate", "fold_mean"]
+__all__ = ["choose", "chosen_config", "train_model", "train_and_evaluate", "fold_mean"]
 
 Log = Callable[[str], None]
 WARM_START = "warm_start.json"  # the ESL's warm start scored (written once, when it is fitted)
@@ -97,17 +97,17 @@ def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, lo
                                                                 memo.scope("ridge/"))
         else:
             rec["ridge"] = cfg.run.ridge
-        at_ridge = _chosen(cfg, rec)
+        at_ridge = chosen_config(cfg, rec)
         rec["bptt"] = select_recipe(at_ridge, data, rec["ridge"], log, memo.scope("recipe/"))[1]
         write_json(path, rec)
         memo.clear()
     b = rec["bptt"]
-    cfg = _chosen(cfg, rec)
+    cfg = chosen_config(cfg, rec)
     run = dataclasses.replace(cfg.run, lr_init=b["lr_init"], lr_peak=b["lr_peak"], lr_end=b["lr_end"], steps=b["steps"])
     return dataclasses.replace(cfg, run=run, bptt_lrs=()), rec
 
 
-def _chosen(cfg: MultiTaskConfig, rec: dict) -> MultiTaskConfig:
+def chosen_config(cfg: MultiTaskConfig, rec: dict) -> MultiTaskConfig:
     """``cfg`` at the chosen λ (and reservoir values, where they were chosen), with nothing left to choose."""
     cfg = with_reservoir(cfg, rec.get("reservoir", {}))
     return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, ridge=rec["ridge"], warm_ridges=()))

@@ -65,5 +65,6 @@ def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, ste
     return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
                            reservoir_grid=RESERVOIR_GRID if model in ("esl", "esn") else (),
                            heldout=heldout and protocol == "train", zero_conditioner=model != "esl",
-                           bptt_lrs=(BPTT_LRS if bptt_lrs is None else tuple(bptt_lrs)) if bptt else (), val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY,
+                           bptt_lrs=(BPTT_LRS if bptt_lrs is None else tuple(bptt_lrs)) if bptt else (),
+                           val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY,
                            refit_every=refit_every, val_demos=val_demos)
