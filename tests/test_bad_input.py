@@ -68,7 +68,7 @@ CASES = [
                                                "--bptt-lrs", "1e-4"], "model='ff'", False),
     ("recipe-compare-disjoint", "eval.recipe_compare",
      ["--default", "docs/data/multitask/heldout_paper_esl_folds1245_seed0_cpu.json", "--variant",
-      "docs/data/multitask/heldout_paper_esl_val2_folds06_seed0_cpu.json"], "no held-out esl fold in both", False),
+      "docs/data/multitask/heldout_paper_esl_val2_folds036_seed0_cpu.json"], "no held-out esl fold in both", False),
     ("score-sensitivity-run", "eval.score_sensitivity", ["--run", "/nonexistent/esl", "--json", "{tmp}/ss.json"],
      "/nonexistent/esl", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
