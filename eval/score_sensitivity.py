@@ -16,7 +16,8 @@ import pathlib
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import CHOICES, chosen_config
-from esl_mjx.multitask.score_sensitivity import score_sensitivity, sensitivity_table
+from esl_mjx.multitask.score_sensitivity import score_sensitivity
+from esl_mjx.report.score_sensitivity import sensitivity_table
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
 from esl_mjx.run.run_files import read_json

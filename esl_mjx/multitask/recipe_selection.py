@@ -40,7 +40,7 @@ from esl_mjx.multitask.model import init_multitask, make_multitask_policy
 from esl_mjx.multitask.ridge_selection import inner_data
 from esl_mjx.run.stage_memo import StageMemo
 
-__all__ = ["scaled_run", "mean_curves", "select_recipe"]
+__all__ = ["scaled_run", "mean_curves", "InnerFold", "select_recipe"]
 
 
 def scaled_run(run: RunConfig, lr_peak: float) -> RunConfig:
@@ -88,31 +88,43 @@ def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
                     "warm_start_val_frechet": sum(s for _, s in per_demo) / len(vs)}
 
 
+class InnerFold:
+    """Validation demo ``v`` of every shape set aside from the training demos: the inner data ``sub``,
+    the model's parts, its warm start on ``sub`` at λ ``lam`` (fitted on first use, once) and the
+    validation score of a trainable state (mean closed-loop Fréchet over the shapes)."""
+
+    def __init__(self, cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: int):
+        self.cfg, self.lam, self.norm = cfg, lam, data.norm
+        self.sub, self.val = inner_data(cfg, data, v), mtt.training_demos(data)[:, v:v + 1]
+        self.graphdef, self._init, self.fixed = init_multitask(cfg)
+        self.policy = make_multitask_policy(cfg, self.graphdef)
+        self._warm = None
+
+    def warm(self):
+        """The trainable state after the run's warm start (the initial one without ``run.warm_start``)."""
+        if self._warm is None:
+            run = self.cfg.run
+            model = nnx.merge(self.graphdef, self._init, self.fixed)
+            if run.warm_start:
+                mtt.warm_start_esl(model, self.sub, self.lam, run.input_noise, run.noise_from_window, seed=run.seed)
+            self._warm = nnx.split(model, nnx.Param, ...)[1]
+        return self._warm
+
+    def score(self, trainable) -> float:
+        params = make_params(self.cfg.run.model, self.graphdef, trainable, self.fixed, self.norm, self.sub.images)
+        return float(evaluate_drawings(self.policy, params, self.val, self.cfg.shapes)["frechet"].mean())
+
+
 def _rate_curves(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: int,
                  log: Callable[[str], None], memo: StageMemo) -> tuple[dict, float]:
     """Validation demo ``v`` of every shape: each rate's curve (fine-tuned on the other training demos)
     and the warm start's score."""
-    run = cfg.run
-    sub, val = inner_data(cfg, data, v), mtt.training_demos(data)[:, v:v + 1]
-    graphdef, trainable, fixed = init_multitask(cfg)
-    policy = make_multitask_policy(cfg, graphdef)
-    warm: list = []  # the warm start on the inner demos, fitted once and only if a stage needs it
-
-    def start():
-        if not warm:
-            model = nnx.merge(graphdef, trainable, fixed)
-            if run.warm_start:
-                mtt.warm_start_esl(model, sub, lam, run.input_noise, run.noise_from_window, seed=run.seed)
-            warm.append(nnx.split(model, nnx.Param, ...)[1])
-        return warm[0]
-
-    def score(tr) -> float:
-        params = make_params(run.model, graphdef, tr, fixed, data.norm, sub.images)
-        return float(evaluate_drawings(policy, params, val, cfg.shapes)["frechet"].mean())
+    run, inner = cfg.run, InnerFold(cfg, data, lam, v)
+    sub, graphdef, fixed, score = inner.sub, inner.graphdef, inner.fixed, inner.score
 
     def fine_tune(lr: float, s0: float) -> dict:  # the schedule scaled to peak lr; validation every val_every
         scale = jnp.float32(lr / run.lr_peak)
-        state, curve, losses = init_train_state(run, start()), [s0], []
+        state, curve, losses = init_train_state(run, inner.warm()), [s0], []
         for i in range(run.steps):
             state, m = step(state, fixed, sub.inputs, sub.targets, sub.images, scale)
             if cfg.refit_every and (i + 1) % cfg.refit_every == 0:  # as the run will (pipeline.train_model)
@@ -122,7 +134,7 @@ def _rate_curves(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: i
                 losses.append(float(m["loss"]))
         return {"val_frechet": curve, "loss": losses}
 
-    s0, curves = memo("warm_start", lambda: score(start())), {}
+    s0, curves = memo("warm_start", lambda: score(inner.warm())), {}
     step = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))
     for lr in cfg.bptt_lrs:
         key = f"lr{lr!r}_steps{run.steps}"  # a rerun may train longer (run_dir.MAY_DIFFER): its own curve
