@@ -5,8 +5,10 @@ Each row gives the fold's warm start on its held-out demos (the same model in bo
 λ and warm start are chosen before the recipe), the default's recipe (peak, steps) and final score,
 the variant's, the variant's validation score (mean over its validation demos: warm start → chosen
 point) and what its *last* validation demo alone would have chosen at the variant's rates (the
-one-demo rule). The summary line is the mean over the matched folds and on how many folds each
-recipe is below the warm start. Warm starts that differ by more than 1e-4 (relative) are refused:
+one-demo rule). The summary's first line is the mean over the matched folds and on how many folds
+each recipe is below the warm start; its second the per-fold relative change against the warm start,
+``final / warm − 1``, as its mean over folds with a 95% Student-t interval (folds as the samples:
+they share a seed, so the interval speaks for these folds' demos, not for seeds). Warm starts that differ by more than 1e-4 (relative) are refused:
 the two runs would not share the model their recipes start from.
 
 >>> rec = lambda fold, final, steps, curves: {"model": "esl", "set": "paper", "seed": 0, "protocol": "heldout",
@@ -18,14 +20,18 @@ the two runs would not share the model their recipes start from.
 >>> rows, summary = compare(base, var)
 >>> rows[0]
 ['0', '0', '3.000', '1e-03, 100 → 3.300 (+10.0%)', '1e-03, 0 → 2.700 (-10.0%)', '2.000 → 2.000', '1e-03, 0']
->>> summary
+>>> summary.splitlines()[0]
 'mean over 1 folds: warm start 3.000, default 3.300 (below the warm start on 0), variant 2.700 (below on 1)'
+>>> _, summary = compare(base + [rec(1, 2.4, 100, {})], var + [rec(1, 3.6, 0, {"0.001": {"val_frechet": [2.0]}})])
+>>> summary.splitlines()[1]  # default +10%, -20%: mean -5%, half-width t(0.975, 1) * 21.21% / sqrt(2) = 190.6%
+'change against the warm start over 2 folds (mean, 95% t interval): default -5.0% [-195.6%, +185.6%], variant +5.0% [-185.6%, +195.6%]'
 """
 
 from __future__ import annotations
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.multitask_table import markdown_table
+from esl_mjx.report.protocols import seed_stats
 
 __all__ = ["HEADER", "compare", "comparison_text"]
 
@@ -45,6 +51,12 @@ def _argmin(curves: dict, every: int) -> tuple[float, int, float]:
     """``(score, steps, rate)`` of the lowest point; fewer steps, then the lower rate, among equals."""
     s, k, lr = min((v, k, float(lr)) for lr, c in curves.items() for k, v in enumerate(c["val_frechet"]))
     return s, k * every, lr
+
+
+def _relative(finals: list[float], warm: list[float]) -> str:
+    st = seed_stats([100 * (f / w - 1) for f, w in zip(finals, warm)])
+    ci = "" if st["ci95"] is None else f" [{st['ci95'][0]:+.1f}%, {st['ci95'][1]:+.1f}%]"
+    return f"{st['mean']:+.1f}%{ci}"
 
 
 def compare(base: list[dict], variant: list[dict], model: str = "esl") -> tuple[list[list[str]], str]:
@@ -74,11 +86,13 @@ def compare(base: list[dict], variant: list[dict], model: str = "esl") -> tuple[
     below = {k: sum(f < w for f, w in zip(xs, warm)) for k, xs in finals.items()}
     summary = (f"mean over {len(keys)} folds: warm start {mean(warm):.3f}, default {mean(finals['default']):.3f} "
                f"(below the warm start on {below['default']}), variant {mean(finals['variant']):.3f} "
-               f"(below on {below['variant']})")
+               f"(below on {below['variant']})\n"
+               f"change against the warm start over {len(keys)} folds (mean, 95% t interval): "
+               f"default {_relative(finals['default'], warm)}, variant {_relative(finals['variant'], warm)}")
     return rows, summary
 
 
 def comparison_text(base: list[dict], variant: list[dict], model: str = "esl") -> str:
-    """The Markdown table and its summary line."""
+    """The Markdown table and its summary lines, each its own paragraph (a line right below a table would render as a row)."""
     rows, summary = compare(base, variant, model)
-    return markdown_table(HEADER, rows) + "\n" + summary
+    return "\n\n".join([markdown_table(HEADER, rows).rstrip("\n"), *summary.splitlines()])
