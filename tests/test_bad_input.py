@@ -71,6 +71,8 @@ CASES = [
       "docs/data/multitask/heldout_paper_esl_val2_folds036_seed0_cpu.json"], "no held-out esl fold in both", False),
     ("score-sensitivity-run", "eval.score_sensitivity", ["--run", "/nonexistent/esl", "--json", "{tmp}/ss.json"],
      "/nonexistent/esl", False),
+    ("step-probe-opt", "eval.step_probe", ["--run", "/nonexistent/esl", "--opt", "adam:-1", "--json", "{tmp}/sp.json"],
+     "adam:-1", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
