@@ -27,7 +27,7 @@ def step_table(records: list[dict]) -> str:
     for r in records:
         l0, s0 = r["warm_start"]["loss"], r["warm_start"]["val_frechet"]
         for spec, x in r["runs"].items():
-            ratios = " / ".join(f"{v / l0:.3g}" for v in x["loss"])
+            ratios = " / ".join(f"{v / l0:.4g}" for v in x["loss"])
             rows.append([r["run"], str(r["fold"]), spec, ratios,
                          f"{s0:.3f} → {x['val_frechet']:.3f} ({100 * (x['val_frechet'] / s0 - 1):+.1f}%)",
                          f"{x['mean_abs_move']:.1e} / {x['max_abs_move']:.1e} ({x['frozen_max_move']:.3g})"])
