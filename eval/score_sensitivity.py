@@ -14,8 +14,7 @@ import argparse
 import pathlib
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.multitask.config import MultiTaskConfig
-from esl_mjx.multitask.pipeline import CHOICES, chosen_config
+from esl_mjx.multitask.pipeline import read_chosen_esl
 from esl_mjx.multitask.score_sensitivity import score_sensitivity
 from esl_mjx.report.score_sensitivity import sensitivity_table
 from esl_mjx.run.atomic_write import write_json
@@ -38,17 +37,11 @@ def main(argv: list[str] | None = None) -> None:
         return
     if not a.run or not a.json:
         raise InvalidConfigError(f"--run {a.run!r} --json {a.json!r}: both are needed (or --show FILE...)")
-    run = pathlib.Path(a.run)
-    if not (run / "config.json").is_file() or not (run / CHOICES).is_file():
-        raise InvalidConfigError(f"--run {a.run!r}: no config.json and {CHOICES} (a finished train.lasa_multi run)")
     if a.draws < 1 or any(not e > 0 for e in a.eps):
         raise InvalidConfigError(f"--draws {a.draws} / --eps {a.eps}: need draws >= 1 and every eps > 0")
-    cfg = MultiTaskConfig.from_dict(read_json(run / "config.json"))
-    rec = read_json(run / CHOICES)
-    if cfg.run.model != "esl":
-        raise InvalidConfigError(f"--run {a.run!r}: model {cfg.run.model!r}; the recipe is the ESL's")
-    out = score_sensitivity(chosen_config(cfg, rec), rec["ridge"], tuple(a.eps), a.draws)
-    out.update(run=run.name, fold=cfg.run.fold, ridge=rec["ridge"], shapes=list(cfg.shapes))
+    cfg, rec = read_chosen_esl(a.run)
+    out = score_sensitivity(cfg, rec["ridge"], tuple(a.eps), a.draws)
+    out.update(run=pathlib.Path(a.run).name, fold=cfg.run.fold, ridge=rec["ridge"], shapes=list(cfg.shapes))
     write_json(a.json, out)
     print(sensitivity_table([out]))
 

@@ -14,8 +14,7 @@ import argparse
 import pathlib
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.multitask.config import MultiTaskConfig
-from esl_mjx.multitask.pipeline import CHOICES, chosen_config
+from esl_mjx.multitask.pipeline import read_chosen_esl
 from esl_mjx.multitask.step_probe import parse_spec, probe_steps
 from esl_mjx.report.step_probe import step_table
 from esl_mjx.run.atomic_write import write_json
@@ -40,15 +39,9 @@ def main(argv: list[str] | None = None) -> None:
     if not a.run or not a.json:
         raise InvalidConfigError(f"--run {a.run!r} --json {a.json!r}: both are needed (or --show FILE...)")
     specs = [parse_spec(s) for s in a.opt]
-    run = pathlib.Path(a.run)
-    if not (run / "config.json").is_file() or not (run / CHOICES).is_file():
-        raise InvalidConfigError(f"--run {a.run!r}: no config.json and {CHOICES} (a train.lasa_multi run)")
-    cfg = MultiTaskConfig.from_dict(read_json(run / "config.json"))
-    if cfg.run.model != "esl":
-        raise InvalidConfigError(f"--run {a.run!r}: model {cfg.run.model!r}; the warm start is the ESL's")
-    rec = read_json(run / CHOICES)
-    out = probe_steps(chosen_config(cfg, rec), rec["ridge"], specs, tuple(a.at), a.draws)
-    out.update(run=run.name, fold=cfg.run.fold, ridge=rec["ridge"], shapes=list(cfg.shapes))
+    cfg, rec = read_chosen_esl(a.run)
+    out = probe_steps(cfg, rec["ridge"], specs, tuple(a.at), a.draws)
+    out.update(run=pathlib.Path(a.run).name, fold=cfg.run.fold, ridge=rec["ridge"], shapes=list(cfg.shapes))
     write_json(a.json, out)
     print(step_table([out]))
 

@@ -56,7 +56,7 @@ from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, read_json
 from esl_mjx.run.stage_memo import StageMemo
 from esl_mjx.run.tensorboard import ScalarLog
 
-__all__ = ["choose", "chosen_config", "train_model", "train_and_evaluate", "fold_mean"]
+__all__ = ["choose", "chosen_config", "read_chosen_esl", "train_model", "train_and_evaluate", "fold_mean"]
 
 Log = Callable[[str], None]
 WARM_START = "warm_start.json"  # the ESL's warm start scored (written once, when it is fitted)
@@ -111,6 +111,22 @@ def chosen_config(cfg: MultiTaskConfig, rec: dict) -> MultiTaskConfig:
     """``cfg`` at the chosen λ (and reservoir values, where they were chosen), with nothing left to choose."""
     cfg = with_reservoir(cfg, rec.get("reservoir", {}))
     return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, ridge=rec["ridge"], warm_ridges=()))
+
+
+def read_chosen_esl(run_dir: str | os.PathLike) -> tuple[MultiTaskConfig, dict]:
+    """(:func:`chosen_config`, the choices record) of an ESL run folder: its ``config.json`` and
+    :data:`CHOICES` (written once its reservoir, λ and recipe are chosen). A missing file or another
+    model raises :class:`~esl_mjx.errors.InvalidConfigError` naming the folder."""
+    from esl_mjx.errors import InvalidConfigError
+
+    run = pathlib.Path(run_dir)
+    if not (run / "config.json").is_file() or not (run / CHOICES).is_file():
+        raise InvalidConfigError(f"--run {os.fspath(run_dir)!r}: no config.json and {CHOICES} (a train.lasa_multi run)")
+    cfg = MultiTaskConfig.from_dict(read_json(run / "config.json"))
+    if cfg.run.model != "esl":
+        raise InvalidConfigError(f"--run {os.fspath(run_dir)!r}: model {cfg.run.model!r}; the warm start is the ESL's")
+    rec = read_json(run / CHOICES)
+    return chosen_config(cfg, rec), rec
 
 
 def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: CheckpointStore, log: Log = print,
