@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx
 
+from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
@@ -117,8 +118,6 @@ def read_chosen_esl(run_dir: str | os.PathLike) -> tuple[MultiTaskConfig, dict]:
     """(:func:`chosen_config`, the choices record) of an ESL run folder: its ``config.json`` and
     :data:`CHOICES` (written once its reservoir, λ and recipe are chosen). A missing file or another
     model raises :class:`~esl_mjx.errors.InvalidConfigError` naming the folder."""
-    from esl_mjx.errors import InvalidConfigError
-
     run = pathlib.Path(run_dir)
     if not (run / "config.json").is_file() or not (run / CHOICES).is_file():
         raise InvalidConfigError(f"--run {os.fspath(run_dir)!r}: no config.json and {CHOICES} (a train.lasa_multi run)")

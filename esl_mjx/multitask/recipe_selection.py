@@ -32,6 +32,7 @@ from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
@@ -94,11 +95,18 @@ class InnerFold:
     validation score of a trainable state (mean closed-loop Fréchet over the shapes)."""
 
     def __init__(self, cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: int):
-        self.cfg, self.lam, self.norm = cfg, lam, data.norm
+        self.cfg, self.lam, self.norm, self.v = cfg, lam, data.norm, v
         self.sub, self.val = inner_data(cfg, data, v), mtt.training_demos(data)[:, v:v + 1]
         self.graphdef, self._init, self.fixed = init_multitask(cfg)
         self.policy = make_multitask_policy(cfg, self.graphdef)
         self._warm = None
+
+    @classmethod
+    def last_of_run(cls, cfg: MultiTaskConfig, lam: float) -> InnerFold:
+        """The inner fold of ``cfg``'s own training demos (its protocol and fold) whose last demo is
+        the validation demo: the one the recipe's last validation curve is scored on."""
+        data = mtt.prepare_data(cfg, train_idx=split(cfg.run.protocol, cfg.run.fold)[0])
+        return cls(cfg, data, lam, data.train_ids.shape[1] - 1)
 
     def warm(self):
         """The trainable state after the run's warm start (the initial one without ``run.warm_start``)."""

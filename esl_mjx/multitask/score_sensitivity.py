@@ -16,9 +16,7 @@ from __future__ import annotations
 import jax
 import optax
 
-from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import scale_by_module
-from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.recipe_selection import InnerFold
 
@@ -44,11 +42,8 @@ def perturbed(trainable, eps: float, key: jax.Array, frozen: dict[str, float]):
 def score_sensitivity(cfg: MultiTaskConfig, lam: float, eps: tuple[float, ...], draws: int, seed: int = 0) -> dict:
     """``{"warm_start": [s, s again], "validation_demo": v, "eps": {ε: [draws scores]}}`` for ``cfg``
     at λ ``lam`` (a config with nothing left to choose: :func:`esl_mjx.multitask.pipeline.chosen_config`)."""
-    run = cfg.run
-    data = mtt.prepare_data(cfg, train_idx=split(run.protocol, run.fold)[0])
-    v = data.train_ids.shape[1] - 1
-    inner = InnerFold(cfg, data, lam, v)
-    warm, score = inner.warm(), inner.score
+    run, inner = cfg.run, InnerFold.last_of_run(cfg, lam)
+    v, warm, score = inner.v, inner.warm(), inner.score
     frozen = {k: 0.0 for k, f in run.module_lr if f == 0.0}
     keys = jax.random.split(jax.random.key(seed), len(eps) * draws).reshape(len(eps), draws)
     out = {"warm_start": [score(warm), score(warm)], "validation_demo": v, "eps": {}}

@@ -26,7 +26,6 @@ import numpy as np
 import optax
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import scale_by_module
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
@@ -68,10 +67,7 @@ def probe_steps(cfg: MultiTaskConfig, lam: float, specs: list[tuple[str, float]]
     each run holds ``loss`` (one per entry of ``at``), ``val_frechet`` after the last update and the moves."""
     if not at or min(at) < 1 or list(at) != sorted(set(at)) or draws < 1:
         raise InvalidConfigError(f"at {at!r}, draws {draws}: want increasing update counts >= 1 and draws >= 1")
-    run = cfg.run
-    data = mtt.prepare_data(cfg, train_idx=split(run.protocol, run.fold)[0])
-    v = data.train_ids.shape[1] - 1
-    inner = InnerFold(cfg, data, lam, v)
+    run, inner = cfg.run, InnerFold.last_of_run(cfg, lam)
     sub, graphdef, fixed, warm = inner.sub, inner.graphdef, inner.fixed, inner.warm()
     frozen = scale_by_module({k: 0.0 for k, f in run.module_lr if f == 0.0})
     mask = [not np.any(x) for x in jax.tree.leaves(frozen.update(jax.tree.map(jnp.ones_like, warm), optax.EmptyState())[0])]
@@ -83,7 +79,7 @@ def probe_steps(cfg: MultiTaskConfig, lam: float, specs: list[tuple[str, float]]
 
     fixed_keys = jax.random.split(jax.random.key(seed), draws)
     fixed_loss = jax.jit(lambda t: jnp.mean(jax.lax.map(lambda k: loss(t, k), fixed_keys)))
-    out = {"validation_demo": int(v), "draws": draws, "at": list(at),
+    out = {"validation_demo": inner.v, "draws": draws, "at": list(at),
            "warm_start": {"loss": float(fixed_loss(warm)), "val_frechet": inner.score(warm)}, "runs": {}}
     for name, lr in specs:
         tx = optax.chain(optax.clip_by_global_norm(run.clip_norm), OPTIMIZERS[name](lr))
