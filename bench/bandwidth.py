@@ -21,7 +21,6 @@ any drawing. The the drawing is timed in the same run (median and best of
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -38,6 +37,7 @@ from esl_mjx.learn.evaluation import device_name
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.rollout import make_rollout, n_queries
 from esl_mjx.models import reservoir
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["drawing_bytes", "read_gbps", "main"]
 
@@ -108,13 +108,11 @@ def _drawing_ms(cfg: RunConfig, repeats: int) -> tuple[float, float, int, str]:
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.bandwidth", description=__doc__.splitlines()[0])
+    p = parser("bench.bandwidth", __doc__)
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--topology", default="bernoulli", choices=("bernoulli", "fixed"))
     p.add_argument("--repeats", type=int, default=30)

@@ -43,6 +43,7 @@ import numpy as np
 from esl_mjx.data import lasa
 from esl_mjx.learn.evaluation import device_name
 from esl_mjx.data.windows import fit_normaliser, make_windows, normalise
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["demo_windows", "ours", "reservoirpy_esn", "reservoirpy_jax_batched", "main"]
 
@@ -178,13 +179,11 @@ def _spawn(impl: str, demos: int, args) -> dict:
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.esn_reservoirpy", description=__doc__.splitlines()[0])
+    p = parser("bench.esn_reservoirpy", __doc__)
     p.add_argument("--quick", action="store_true", help="21 demos (3 shapes) only")
     p.add_argument("--demos", type=int, nargs="+", default=[21, 210], help="multiples of 7, at most 210")
     p.add_argument("--backends", default="numpy,jax")

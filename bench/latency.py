@@ -26,6 +26,7 @@ from esl_mjx.models.reservoir import Ell
 from esl_mjx.learn.rollout import make_rollout, n_queries
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.data.windows import Normaliser, denormalise, normalise
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["dense_policy", "main"]
 
@@ -58,8 +59,8 @@ def _unroll_factor(text: str) -> int | bool:
     return int(text)
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.latency")
+def _main(argv: list[str] | None) -> int:
+    p = parser("bench.latency")
     p.add_argument("--batch", type=int, nargs="+", default=None)
     p.add_argument("--repeats", type=int, default=None)
     p.add_argument("--nodes", type=int, default=5000)
@@ -107,7 +108,9 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    from esl_mjx.run.cli import run_cli
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)  # a user error (e.g. --nodes -5): one line, exit 2
 
-    raise SystemExit(run_cli(main))  # a user error (e.g. --nodes -5): one line, exit 2
+
+if __name__ == "__main__":
+    raise SystemExit(main())

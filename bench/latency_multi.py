@@ -10,20 +10,20 @@ Tolerant of JAX 0.10-0.11: it uses only jit, block_until_ready and perf_counter.
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 import jax
 
 from esl_mjx.learn.config import MODELS
 from esl_mjx.multitask.evaluation import untrained_latency_ms
 from esl_mjx.report.multitask_table import format_latency_table
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.latency_multi", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("bench.latency_multi", __doc__)
     p.add_argument("--shapes", default="paper")
     p.add_argument("--repeats", type=int, default=20)
     a = p.parse_args(argv)
@@ -31,5 +31,9 @@ def main(argv: list[str] | None = None) -> None:
     print(format_latency_table(jax.devices()[0].device_kind, latency))
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

@@ -11,7 +11,6 @@ Median of repeats; each row's ratio is to the first kernel.
 
 from __future__ import annotations
 
-import argparse
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 import jax
@@ -19,6 +18,7 @@ import jax.numpy as jnp
 
 from esl_mjx.models import reservoir
 from esl_mjx.learn.evaluation import device_name, median_ms
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
@@ -36,13 +36,11 @@ def _fresh_scan():
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.matvec", description=__doc__.splitlines()[0])
+    p = parser("bench.matvec", __doc__)
     p.add_argument("--batch", type=int, nargs="+", default=[1, 7, 64, 1024])
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--topology", nargs="+", default=["bernoulli", "fixed"], choices=("bernoulli", "fixed"))

@@ -10,7 +10,6 @@ ratio are printed for each metric.
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import sys
 import platform
@@ -23,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from esl_mjx.data import lasa, metrics
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["ORACLES", "demo_pairs", "time_ours", "time_oracle", "main"]
 
@@ -66,13 +66,11 @@ def time_oracle(a, b, k: int, metric: str = "frechet") -> tuple[float, np.ndarra
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.metrics", description=__doc__.splitlines()[0])
+    p = parser("bench.metrics", __doc__)
     p.add_argument("--oracle-pairs", type=int, default=210)
     p.add_argument("--dtw-pairs", type=int, default=21, help="oracle pairs for DTW (at most --oracle-pairs)")
     p.add_argument("--metrics", default="frechet,dtw")

@@ -13,7 +13,6 @@ median ms, beside the gather's. Each row is printed as it is measured; ``--json`
 
 from __future__ import annotations
 
-import argparse
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 import jax
@@ -23,6 +22,7 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.evaluation import device_name, median_ms
 from esl_mjx.models import pallas_kernel as P
 from esl_mjx.models import reservoir as R
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["check", "sweep", "main"]
 
@@ -97,15 +97,11 @@ def sweep(res, batch: int, repeats: int) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
-    status = []
-    rc = run_cli(lambda a: status.append(_main(a)), argv)
-    return rc if rc else status[0]
+    return run_cli(_main, argv)
 
 
 def _main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.pallas_gpu", description=__doc__.splitlines()[0])
+    p = parser("bench.pallas_gpu", __doc__)
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--p", type=float, default=0.01, help="connectivity (the paper's 1%%)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 64, 1024])

@@ -18,7 +18,6 @@ both written atomically.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -32,6 +31,7 @@ import time
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run import fault_injection as fi
+from esl_mjx.run.cli import parser, run_cli
 from esl_mjx.run.fault_injection import same_metrics
 from esl_mjx.run.run_files import CHECKPOINTS, METRICS, read_json
 
@@ -208,13 +208,11 @@ def render(record: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.reliability", description=__doc__.splitlines()[0])
+    p = parser("bench.reliability", __doc__)
     sub = p.add_subparsers(dest="cmd")
     w = sub.add_parser("worker")
     w.add_argument("kind", choices=KINDS)

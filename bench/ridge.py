@@ -14,7 +14,6 @@ the ratio to ``host``, and the largest difference of the fitted values between t
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
@@ -24,13 +23,12 @@ import numpy as np
 
 from esl_mjx.learn.evaluation import device_name
 from esl_mjx.models.esn import ridge_path
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
@@ -45,7 +43,7 @@ def _timed(fn, repeats: int) -> tuple[float, object]:
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.ridge", description=__doc__.splitlines()[0])
+    p = parser("bench.ridge", __doc__)
     p.add_argument("--rows", type=int, nargs="+", default=[20000, 100000])
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--lams", type=int, default=7, help="penalties per call (1e-3 ... 1e3 in decades)")

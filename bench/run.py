@@ -18,7 +18,6 @@ average before each benchmark (``load``: a shared machine's times are upper boun
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import os
 import pathlib
@@ -28,6 +27,8 @@ import subprocess
 import sys
 import time
 from typing import NamedTuple
+
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["Benchmark", "BENCHMARKS", "markdown_tables", "run_group", "main"]
 
@@ -136,15 +137,11 @@ def run_group(cmd: list[str], timeout: float) -> tuple[int | None, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from esl_mjx.run.cli import run_cli
-
-    status = []
-    rc = run_cli(lambda a: status.append(_main(a)), argv)
-    return rc if rc else status[0]
+    return run_cli(_main, argv)
 
 
 def _main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__.splitlines()[0])
+    p = parser("bench.run", __doc__)
     p.add_argument("--quick", action="store_true", help="small sizes: minutes, not the full figures")
     p.add_argument("--only", default="", help="comma-separated benchmark names")
     p.add_argument("--out", default="runs/bench", help="folder for each benchmark's full output")

@@ -14,14 +14,13 @@ points, 1 step, remat on; the compile alone takes minutes on 2 cores). Prints a 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
@@ -32,7 +31,7 @@ def _peak(r: dict) -> str:
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.sim_grad", description=__doc__.splitlines()[0])
+    p = parser("bench.sim_grad", __doc__)
     p.add_argument("--batch", type=int, default=64)
     p.add_argument("--points", type=int, default=1000)
     p.add_argument("--steps", type=int, default=3)

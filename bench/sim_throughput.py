@@ -24,7 +24,7 @@ before timing them one by one: ``bench/gpu_sim.sh``). ``--json`` is rewritten at
 row; a row that fails (out of memory, say) is kept with its error, its traceback goes to stderr, the
 other rows still run and the exit status is 1. ``--quick``: CPU-sized (batch 1, 13 points, a 64-node reservoir, 1 step; on a CPU XLA's backend at
 -O0, which cuts minutes of compile and slows the steps: a smoke run, not a measurement).
-Goals on one H100 (issue 19): >= 50 k arm-steps/s, <= 1 s per step at batch 64 x 1000 points, <= 40 GB.
+Goals on one H100 (the sim study): >= 50 k arm-steps/s, <= 1 s per step at batch 64 x 1000 points, <= 40 GB.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ import traceback
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, parse_ints, run_cli
+from esl_mjx.run.cli import add_compilation_cache, parse_floats, parse_ints, parser, run_cli, use_compilation_cache
 
 __all__ = ["main", "grid", "markdown"]
 
@@ -96,7 +96,7 @@ def markdown(rows: list[dict]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m bench.sim_throughput", description=__doc__.splitlines()[0])
+    p = parser("bench.sim_throughput", __doc__)
     p.add_argument("--batches", default="64,256,1024,4096")
     p.add_argument("--points", default="49,241,1000", help="pen points per drawing (1000: the whole demo)")
     p.add_argument("--remat", default="on", help="on, off or on,off: jax.checkpoint per policy query")
@@ -108,7 +108,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--model-xml", default=os.environ.get("ESL_MJX_WRITER_XML"), help="standalone writer XML")
     p.add_argument("--json", default=None, help="rows written here (atomically, after each)")
     p.add_argument("--compile-only", action="store_true", help="compile every row, time nothing")
-    p.add_argument("--compilation-cache", default=None, help="persistent XLA cache directory")
+    add_compilation_cache(p)
     p.add_argument("--table", nargs="+", default=None, metavar="JSON", help="print the table of earlier --json files")
     p.add_argument("--accuracy", action="store_true", help="instead of gradients: each knob setting's pen trace "
                    "vs the default writer's, replaying the S demos (max of --points points)")
@@ -171,9 +171,7 @@ def _main(argv: list[str] | None = None) -> None:
     mesh = make_mesh()
     for r in rows:
         check_batch(r["batch"], mesh)  # a batch that does not split over the devices: refused before compute
-    if args.compilation_cache:
-        jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    use_compilation_cache(args.compilation_cache, min_compile_secs=0.0)
     cfg = get_config("esl", "Sshape", 0)
     cfg = dataclasses.replace(cfg, n_nodes=args.n_nodes) if args.n_nodes else cfg
     if cfg.n_nodes < 1000:  # 1 % connectivity leaves a small reservoir nilpotent: the tests' 10 %

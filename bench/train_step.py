@@ -13,7 +13,6 @@ kernel's ratio to the first one (native).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import statistics
 import time
@@ -28,6 +27,7 @@ from esl_mjx.learn.evaluation import device_name
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.data.windows import fit_normaliser, normalise
+from esl_mjx.run.cli import parser, run_cli
 from train.configs import get_config
 
 __all__ = ["time_step", "main"]
@@ -65,13 +65,11 @@ def time_step(cfg, kernels: list[str], steps: int) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.train_step", description=__doc__.splitlines()[0])
+    p = parser("bench.train_step", __doc__)
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--feedback", nargs="+", default=["teacher", "rollout"], choices=("teacher", "closed", "rollout"))
     p.add_argument("--steps", type=int, default=10)

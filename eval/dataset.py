@@ -7,19 +7,18 @@ prints the table (:mod:`esl_mjx.report.dataset_summary`).
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from esl_mjx.report.dataset_summary import format_summary, write_summary
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
 
 def _run(argv: list[str] | None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m eval.dataset", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="output folder (created if missing)")
-    args = parser.parse_args(argv)
+    p = parser("eval.dataset", __doc__)
+    p.add_argument("--out", required=True, help="output folder (created if missing)")
+    args = p.parse_args(argv)
     summary, (json_path, png_path) = write_summary(args.out)
     print(format_summary(summary))
     print(f"wrote {json_path} and {png_path}")

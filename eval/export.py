@@ -15,19 +15,13 @@ import sys
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.export import PLATFORMS, export_run
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage dump
-        print(f"error: {message}", file=sys.stderr)
-        sys.exit(2)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m eval.export", description=__doc__.split("\n\n")[0])
+    p = parser("eval.export", __doc__, one_line_errors=True)
     p.add_argument("--run", required=True, help="trained run directory (LASA or sim)")
     p.add_argument("--out", required=True, help="the artifact's file name")
     p.add_argument("--batch", type=int, default=1, help="drawings per call (static): 1 for deployment, "

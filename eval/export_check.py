@@ -8,7 +8,6 @@ The redraw is ``examples/redraw_exported.py``'s own (:mod:`esl_mjx.report.export
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import pathlib
 
@@ -16,8 +15,7 @@ import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.checkpoint import read_policy_config
 from esl_mjx.report.export_check import check_run, format_table
-from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.cli import parse_ints, run_cli
+from esl_mjx.run.cli import emit, parse_ints, parser, run_cli
 from esl_mjx.run.run_files import read_json
 
 __all__ = ["load_example", "main"]
@@ -34,7 +32,7 @@ def load_example():
 
 
 def _main(argv: list[str] | None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.export_check", description=__doc__.splitlines()[0])
+    p = parser("eval.export_check", __doc__)
     p.add_argument("--runs", nargs="+", default=None, help="trained LASA run directories")
     p.add_argument("--batches", default="1,7", help="comma-separated export batches")
     p.add_argument("--json", default=None, help="write the records here")
@@ -52,9 +50,7 @@ def _main(argv: list[str] | None) -> None:
             raise InvalidConfigError(f"--runs {d!r} has no rollouts.npz: a finished run draws its demos there")
     ex = load_example()
     records = [check_run(d, b, ex.load, ex.redraw) for d in a.runs for b in batches]
-    if a.json:
-        write_json(a.json, {"records": records})
-    print(format_table(records))
+    emit({"records": records}, a.json, lambda r: format_table(r["records"]))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,19 +9,18 @@ fits (:mod:`esl_mjx.report.nested_grid`); then per shape the fold means.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from esl_mjx.report.multitask_table import markdown_table
 from esl_mjx.report.nested_grid import fold_rows, summary_rows
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 from esl_mjx.run.run_files import read_json
 
 __all__ = ["main"]
 
 
 def _main(argv: list[str] | None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.nested_grid", description=__doc__.splitlines()[0])
+    p = parser("eval.nested_grid", __doc__)
     p.add_argument("files", nargs="+", help="JSON files of train.grid --nested")
     files = [read_json(f) for f in p.parse_args(argv).files]
     print(markdown_table(["shape", "seed", "fold", "chosen S / α / s / λ", "inner", "held out", "fixed: λ", "fixed: inner",

@@ -10,17 +10,16 @@ per-seed means). User errors exit with status 2 and one line on stderr.
 
 from __future__ import annotations
 
-import argparse
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import parse_floats, parser, run_cli
 from esl_mjx.sim import paired
 
 __all__ = ["main"]
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.paired", description=__doc__.split("\n")[0])
+    p = parser("eval.paired", __doc__)
     p.add_argument("files", nargs="+", metavar="SIM_EVAL_JSON")
     p.add_argument("--base", required=True)
     p.add_argument("--other", required=True)

@@ -12,14 +12,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 from tasks.policy_runner import evaluate_run
 
 __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m eval.policy", description=__doc__.split("\n\n")[0])
+    p = parser("eval.policy", __doc__)
     p.add_argument("--run", required=True, help="training run directory (checkpoint + config)")
     p.add_argument("--shape", default="Sshape", help="LASA shape (task) name or alias")
     p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) on the position targets")
@@ -29,11 +29,15 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> None:
+def _main(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
     result = evaluate_run(args.run, args.shape, args.noise, args.seed, args.demo, out=args.out)
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items()))
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    sys.exit(main())

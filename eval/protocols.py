@@ -15,18 +15,20 @@ best of the three (chosen knowing the scores) and at or below ``inner_prior``.
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.protocols import (format_protocol_table, format_warm_start_runs, format_warm_start_table,
                                      load_summaries, protocol_table)
 from esl_mjx.report.shapes_table import format_shapes_table
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
+
+__all__ = ["main"]
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.protocols", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("eval.protocols", __doc__)
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2, start_r5 or latency_ms")
@@ -65,5 +67,9 @@ def main(argv=None) -> None:
           else format_protocol_table(protocol_table(runs, a.metric), shapes, a.metric))
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

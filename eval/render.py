@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 from tasks.physics import DEFAULT_SIZE, DEFAULT_VIEW, VIEWS
 from tasks.rollout_video import render
 
@@ -30,7 +30,7 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m eval.render", description=__doc__.split("\n\n")[0])
+    p = parser("eval.render", __doc__)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", help="training run directory: render the policy driving the task")
     src.add_argument("--qpos", help="npz with qpos (levels, batch, T, 7): render a tiled replay")
@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> None:
+def _main(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
     stats, result = render(**vars(args))
     if result is not None and "tiles" in result:
@@ -65,5 +65,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"wrote {wrote}: {stats['frames']} frames, {stats['fps']:.1f} frames/s")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    sys.exit(main())

@@ -18,13 +18,13 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import parse_floats, parser, run_cli
 
 __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m eval.sim", description=__doc__.splitlines()[0])
+    p = parser("eval.sim", __doc__)
     p.add_argument("--runs", nargs="+", default=None)
     p.add_argument("--merge", nargs="+", default=None, metavar="SIM_EVAL_JSON",
                    help="instead of --runs: combine earlier sim_eval.json files (same shape, noise, points)")

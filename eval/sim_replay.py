@@ -21,14 +21,14 @@ import argparse
 import sys
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli, writable_dir
+from esl_mjx.run.cli import parse_floats, parser, run_cli, writable_dir
 from esl_mjx.sim.replay import NOISE_ON, replay
 
 __all__ = ["replay", "main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m eval.sim_replay", description=__doc__.splitlines()[0])
+    p = parser("eval.sim_replay", __doc__)
     p.add_argument("--shape", required=True, help="LASA shape name or alias (S, CShape, Worm, ...)")
     p.add_argument("--noise", default="0,0.005,0.01,0.02", help="comma-separated sigmas in radians")
     p.add_argument("--noise-on", default="qpos", help="qpos (joint positions), ctrl (actuator targets) or both")

@@ -13,11 +13,10 @@ per-seed means pooled over those files. User errors exit with status 2 and one l
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import parse_floats, parser, run_cli
 
 __all__ = ["main"]
 
@@ -26,7 +25,7 @@ def _main(argv=None) -> None:
     from esl_mjx.report import sim_eval
     from esl_mjx.sim.paired import read_results
 
-    p = argparse.ArgumentParser(prog="python -m eval.sim_tables", description=__doc__.split("\n")[0])
+    p = parser("eval.sim_tables", __doc__)
     p.add_argument("files", nargs="+", metavar="SIM_EVAL_JSON")
     p.add_argument("--base", default=None)
     p.add_argument("--other", default=None)

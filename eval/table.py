@@ -11,17 +11,16 @@ A damaged run file is one error line naming it (exit 2), and nothing is written.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from esl_mjx.report.table1 import table1_report
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["main"]
 
 
 def _main(argv: list[str] | None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.table")
+    p = parser("eval.table")
     p.add_argument("--runs", nargs="+", required=True)
     p.add_argument("--out", default="docs/figures")
     p.add_argument("--per-shape", action="store_true", help="one row per shape (e.g. all 30) instead of Table 1")

@@ -18,20 +18,20 @@ The tables and the report are :mod:`esl_mjx.report.multitask_table` and :mod:`es
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.multitask_protocols import gather_runs, protocols_text, read_gathered
 from esl_mjx.report.multitask_table import load_runs, table2_text, write_report
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 from esl_mjx.run.run_files import read_json
 
 __all__ = ["main"]
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.table_multi", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("eval.table_multi", __doc__)
     p.add_argument("--runs", default="runs/multi")
     p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results_multitask.md)")
     p.add_argument("--figures", default="docs/multitask", help="folder of the overlay PNGs")
@@ -61,5 +61,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {a.out} and overlays under {a.figures}")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

@@ -8,14 +8,16 @@ Each DIR is a single-fold held-out run (``train.lasa --protocol heldout --fold K
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.report.worst_folds import plot_worst_folds, read_fold_runs
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
+
+__all__ = ["main"]
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.worst_folds", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("eval.worst_folds", __doc__)
     p.add_argument("--runs", nargs="+", required=True)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
@@ -25,5 +27,9 @@ def main(argv=None) -> None:
     print(f"wrote {plot_worst_folds(runs, a.out)}")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

@@ -60,6 +60,8 @@ CASES = [
     ("story-nodes", "train.story", ["--nodes", "1", "--workdir", "{tmp}/st"], "1", False),
     ("dataset-out", "eval.dataset", ["--out", BAD_DIR], BAD_DIR, False),
     ("table-runs", "eval.table", ["--runs", "/nonexistent/run"], "/nonexistent/run", False),
+    ("eval-subcommand", "eval", ["tables", "--runs", "/nonexistent/run"], "'tables'", False),
+    ("eval-table-runs", "eval", ["table", "--runs", "/nonexistent/run"], "/nonexistent/run", False),
     ("table-multi-gather-empty", "eval.table_multi", ["--gather", "{tmp}/empty_gather", "--json", "{tmp}/g.json"],
      "empty_gather' holds no finished run", False),
     ("multi-val-demos", "train.lasa_multi", ["--model", "esl", "--shapes", "S", "--workdir", "{tmp}/mv", "--protocol",

@@ -89,8 +89,8 @@ def test_floor_rows_and_line_in_the_cli(data_file, tmp_path, capsys):
     # the ESL's folds 0..6 score 1..7; the inner prior's per-fold means are far above: lower on all 7
     assert "on the ESL's 7 folds: ESL lower on 7 of 7." in out
     assert "no model" not in protocols_text(read_gathered([data_file]))  # without a floor: no such row
-    with pytest.raises(InvalidConfigError, match="needs --data"):
-        table_multi.main(["--floor", str(floor)])
+    assert table_multi.main(["--floor", str(floor)]) == 2
+    assert "needs --data" in capsys.readouterr().err
 
 
 def test_gather_keeps_each_fold_and_skips_the_fold_mean(tmp_path):

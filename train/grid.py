@@ -13,7 +13,6 @@ leave-one-out inside its six training demos, with the training data of the table
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
 import sys
@@ -22,7 +21,7 @@ import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.data.lasa import resolve_name
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.grid_search import GRID, SMALL_GRID, grid_search_report
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
 from train.configs import get_config
 
 __all__ = ["main"]
@@ -70,7 +69,7 @@ def _nested(shape: str, seed: int, folds: tuple[int, ...], out: str) -> None:
 
 
 def _main(argv: list[str] | None) -> None:
-    p = argparse.ArgumentParser(prog="python -m train.grid", description=__doc__.splitlines()[0])
+    p = parser("train.grid", __doc__)
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)

@@ -22,7 +22,7 @@ import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.data.lasa import resolve_name
 from esl_mjx.learn.config import MODELS
 from esl_mjx.learn.pipeline import train_and_evaluate
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import add_progress, parser, run_cli
 from esl_mjx.errors import InvalidConfigError
 from train.configs import get_config
 from train.configs.variants import variant
@@ -30,14 +30,8 @@ from train.configs.variants import variant
 __all__ = ["main", "parse_args"]
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage dump
-        print(f"error: {message}", file=sys.stderr)
-        sys.exit(2)
-
-
 def parse_args(argv=None) -> argparse.Namespace:
-    p = _Parser(prog="python -m train.lasa", description=__doc__.splitlines()[0])
+    p = parser("train.lasa", __doc__, one_line_errors=True)
     p.add_argument("--model", required=True, choices=MODELS)
     p.add_argument("--shape", required=True)
     p.add_argument("--seed", type=int, default=0)
@@ -46,7 +40,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--protocol", default="train", help="train (the paper's) or heldout (leave one demo out)")
     p.add_argument("--fold", type=int, default=None, help="held-out fold 0..6 (default: all 7)")
     p.add_argument("--variant", default=None, help="a recipe of train/configs/variants.py instead of --model's default")
-    p.add_argument("--no-progress", action="store_true")
+    add_progress(p)
     return p.parse_args(argv)
 
 

@@ -18,18 +18,18 @@ recipe knobs (refit, validation demos, peak rates).
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.learn.config import MODELS
 from esl_mjx.multitask.pipeline import train_and_evaluate
-from esl_mjx.run.cli import run_cli, writable_dir
+from esl_mjx.run.cli import parser, run_cli, writable_dir
 from train.configs.multitask import default_config
 
 __all__ = ["main"]
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m train.lasa_multi", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("train.lasa_multi", __doc__)
     p.add_argument("--model", required=True, choices=MODELS)
     p.add_argument("--shapes", default="paper", help="'paper' (10 letters), 'all' (30) or names, comma-separated")
     p.add_argument("--seed", type=int, default=0)
@@ -54,5 +54,9 @@ def main(argv: list[str] | None = None) -> None:
     train_and_evaluate(cfg, writable_dir(a.workdir, "--workdir"))  # prints progress and the result line
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

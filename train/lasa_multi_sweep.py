@@ -9,11 +9,11 @@ which runs) with the configs of ``train/configs/multitask.py``. A finished run i
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.multitask.sweep import run_plan
-from esl_mjx.run.cli import run_cli, writable_dir
+from esl_mjx.run.cli import parser, run_cli, writable_dir
 from train.configs.multitask import default_config
 
 __all__ = ["main"]
@@ -26,8 +26,8 @@ def _seeds(text: str) -> list[int]:
         raise InvalidConfigError(f"--seeds must be comma-separated integers, got {text!r}") from None
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m train.lasa_multi_sweep", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("train.lasa_multi_sweep", __doc__)
     p.add_argument("--runs", required=True)
     p.add_argument("--part", default="both", choices=("paper", "all", "both"))
     p.add_argument("--seeds", default="0,1,2")
@@ -41,5 +41,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{made} run(s) made under {runs}")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

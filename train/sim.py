@@ -17,14 +17,15 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli, writable_dir
+from esl_mjx.run.cli import (add_compilation_cache, add_progress, parse_floats, parser, run_cli, use_compilation_cache,
+                             writable_dir)
 from esl_mjx.sim.config import MODES
 
 __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m train.sim", description=__doc__.splitlines()[0])
+    p = parser("train.sim", __doc__)
     p.add_argument("--shape", required=True)
     p.add_argument("--mode", required=True, choices=MODES)
     p.add_argument("--model", default="esl")
@@ -56,8 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--gpu", action="store_true", help="start from gpu_config() instead of the CPU default")
     p.add_argument("--no-remat", action="store_true")
     p.add_argument("--no-arm-eval", action="store_true", help="skip the scores on the arm (eval.sim does them)")
-    p.add_argument("--compilation-cache", default=None, help="persistent XLA cache directory")
-    p.add_argument("--no-progress", action="store_true")
+    add_compilation_cache(p)
+    add_progress(p)
     return p
 
 
@@ -90,41 +91,24 @@ def _overrides(args) -> dict:
     return dict(over, mode=args.mode, model_xml=args.model_xml, remat=not args.no_remat, segments=args.segments)
 
 
-def _preflight(configs) -> None:
-    """What would fail mid-run, refused before any folder is made: a drawing longer than the demos,
-    an end-to-end batch (or fixed selection batch) that does not split over the devices."""
-    from esl_mjx.data import lasa
-    from esl_mjx.sim.data_parallel import check_batch, make_mesh
-
-    for cfg in configs:
-        cfg.check_drawing(lasa.load(cfg.shape).pos.shape[1])
-        if cfg.mode == "end_to_end":
-            mesh = make_mesh()
-            check_batch(cfg.batch, mesh)
-            if cfg.select_batch:
-                check_batch(cfg.select_batch, mesh, "select batch")
-
-
 def _main(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
     from esl_mjx.data.lasa import resolve_name
     from train.configs.sim import default_config, gpu_config
 
-    if args.compilation_cache:
-        import jax
-
-        jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
+    use_compilation_cache(args.compilation_cache)
     seeds = _seeds(args.seed)
     if len(seeds) > 1 and ("{seed}" not in args.workdir or (args.init_run and "{seed}" not in args.init_run)):
         raise InvalidConfigError("several --seed values need '{seed}' in --workdir (and --init-run)")
     make = gpu_config if args.gpu else default_config
     configs = [make(args.model, resolve_name(args.shape), seed, **_overrides(args),
                     init_run=args.init_run.format(seed=seed) if args.init_run else None) for seed in seeds]
-    _preflight(configs)
+    from esl_mjx.sim.pipeline import preflight, train_and_evaluate
+
+    preflight(configs)
     for seed in seeds:  # every output folder, before the writer compiles
         writable_dir(args.workdir.format(seed=seed), "--workdir")
     from esl_mjx.sim.evaluation import format_level
-    from esl_mjx.sim.pipeline import train_and_evaluate
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
 

@@ -19,7 +19,7 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import add_progress, parse_floats, parser, run_cli
 from tasks.story import run_story
 from train.configs.story import story_config
 
@@ -27,7 +27,7 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m train.story", description=__doc__.split("\n\n")[0])
+    p = parser("train.story", __doc__)
     p.add_argument("--workdir", default="runs/story")
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--seed", type=int, default=0)
@@ -37,11 +37,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--every", type=int, default=4, help="control steps per video frame")
-    p.add_argument("--no-progress", action="store_true")
+    add_progress(p)
     return p
 
 
-def main(argv: list[str] | None = None) -> None:
+def _main(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
     (noise,) = parse_floats(args.noise, "--noise")
     if args.width % 2 or args.height % 2 or min(args.width, args.height) < 16 or args.every < 1:
@@ -54,5 +54,9 @@ def main(argv: list[str] | None = None) -> None:
           f"video {s['video']['path']}; {s['seconds']['total']:.0f} s in all")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    sys.exit(main())

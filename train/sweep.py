@@ -13,17 +13,19 @@ Runs go to ``DIR/<variant>/<shape>/fold<k>_seed<s>`` (``all`` for every fold of 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
+import sys
 
 from esl_mjx.data import lasa
 from esl_mjx.learn.sweep import run_sweep
-from esl_mjx.run.cli import parse_ints, run_cli, writable_dir
+from esl_mjx.run.cli import parse_ints, parser, run_cli, writable_dir
 from train.configs.variants import variant
 
+__all__ = ["main"]
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m train.sweep", description=__doc__.splitlines()[0])
+
+def _main(argv: list[str] | None) -> None:
+    p = parser("train.sweep", __doc__)
     p.add_argument("--variants", required=True, help="comma-separated names of train/configs/variants.py")
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--protocol", default="heldout", help="train or heldout")
@@ -52,5 +54,9 @@ def main(argv=None) -> None:
     print(f"{len(out)} of {len(runs)} runs in {a.workdir}/summary.json")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

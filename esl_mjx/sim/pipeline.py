@@ -44,7 +44,7 @@ from esl_mjx.sim.selection import Selection
 from esl_mjx.sim.step_log import StepLog
 from esl_mjx.sim.training import NOISE_STREAM, make_batch
 
-__all__ = ["train_and_evaluate", "resolve_run", "demo_split", "train_kinematic", "start_policy", "sim_optimizer",
+__all__ = ["train_and_evaluate", "preflight", "resolve_run", "demo_split", "train_kinematic", "start_policy", "sim_optimizer",
            "resume", "stop_now", "train_end_to_end", "run_metrics"]
 
 VALIDATION_STREAM = 99  # fold_in(key(seed), 99): the fixed validation batch of select_batch
@@ -80,6 +80,18 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
     return metrics
 
 
+def preflight(configs: list[SimConfig]) -> None:
+    """What would fail mid-run, refused before any folder is made: a drawing longer than the demos,
+    an end-to-end batch (or fixed selection batch) that does not split over the devices."""
+    for cfg in configs:
+        cfg.check_drawing(lasa.load(cfg.shape).pos.shape[1])
+        if cfg.mode == "end_to_end":
+            mesh = make_mesh()
+            check_batch(cfg.batch, mesh)
+            if cfg.select_batch:
+                check_batch(cfg.select_batch, mesh, "select batch")
+
+
 def resolve_run(config: SimConfig) -> SimConfig:
     """``config`` with ``run`` = the config of the policy it fine-tunes (``init_run``, end to end),
     checked before any compute against the model, shape and seed asked for."""
@@ -99,7 +111,7 @@ def resolve_run(config: SimConfig) -> SimConfig:
 def demo_split(config: SimConfig, data: lasa.LasaShape) -> tuple[np.ndarray, np.ndarray]:
     """``(training demos, scored demos)`` of a sim run, by its policy's protocol (:mod:`esl_mjx.learn.protocol`):
     the train protocol trains on and scores all 7; a held-out fold trains, fits its normaliser and selects
-    on the other 6 and is scored on demo ``fold`` alone (the study of issue 19)."""
+    on the other 6 and is scored on demo ``fold`` alone (the sim study)."""
     train_idx, scored_idx = split(config.run.protocol, config.run.fold, data.pos.shape[0])
     return data.pos[list(train_idx)], data.pos[list(scored_idx)]
 
