@@ -1,7 +1,7 @@
-"""Redraw a run's shape from its exported policy step, with jax and numpy alone (no esl_mjx).
+"""Redraw a run's shape from its exported policy step, with jax, numpy and flatbuffers (no esl_mjx).
 
-    python -m eval.export --run runs/esl_S --out policy.jaxexport
-    python examples/redraw_exported.py --artifact policy.jaxexport --rollouts runs/esl_S/rollouts.npz
+    python -m eval.export --run runs/esl_S --out runs/esl_S/policy.jaxexport
+    python examples/redraw_exported.py --artifact runs/esl_S/policy.jaxexport --rollouts runs/esl_S/rollouts.npz
 
 The artifact is ``points, state = step(position, state)``: position (B, 2) in LASA units,
 points (B, stride, 2) the points executed before the next query, state a tuple of arrays that
@@ -9,7 +9,13 @@ starts at zeros (``docs/run_layout.md``, ``esl_mjx/learn/export.py``). Drawing i
 loop: from a demo's start, execute the points, feed the last one back, ``Q`` times, giving
 ``1 + Q * stride`` points. This script draws every demo of ``rollouts.npz`` from its start
 for as many queries as the run's own drawings ``pred`` have, and prints the largest
-difference from them.
+difference from them. ``jax.export`` needs ``flatbuffers`` to read the file.
+
+The redraw is bit for bit only for a run trained with ``ESL_MATVEC=gather`` (the kernel the
+artifact holds), redrawn at the run's own batch with ``XLA_FLAGS=--xla_cpu_use_fusion_emitters=false``
+set (``scripts/env.sh``; this script does not import esl_mjx, which sets it). Otherwise the float32
+rounding differs and the closed loop carries it: within 1e-3 LASA units for the ESL and FF runs
+measured on S, 0.10 for the ESN at another batch than its own (``docs/export.md``).
 """
 
 from __future__ import annotations
