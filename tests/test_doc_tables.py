@@ -1,4 +1,4 @@
-"""The commands that print docs' tables from committed JSON: eval.sim_tables (docs/results_sim.md) and
+"""The commands that print docs' tables from committed JSON: eval.sim_tables (docs/results/sim.md) and
 bench.run --args / --read (docs/benchmarks.md), on tiny hand-written files."""
 
 import json

@@ -226,7 +226,7 @@ def test_warm_started_esl_is_the_fitted_esn():
 def test_warm_start_finetune_lowers_training_loss():
     # noise-free, so the loss is deterministic: the ridge fit is the linear path's least-squares
     # optimum and BPTT (AdamW, peak 1e-5) still lowers it through f_θ and the MLP branch.
-    # (With input noise, or the paper's peak 1e-3, it does not: docs/results.md.)
+    # (With input noise, or the paper's peak 1e-3, it does not: docs/results/esl_recipe.md.)
     out, win, _ = _warm_esl_and_esn(noise=0.0)
     _, params, gd, cfg = out["esl"]
     cfg = dataclasses.replace(cfg, steps=60, warmup_steps=2, decay_steps=58, lr_peak=1e-5)

@@ -200,7 +200,7 @@ def test_flat_config_of_older_runs_reads_as_the_run_it_described():
 
 def test_default_configs():
     """train/configs/multitask.py: TRAINING_DATA for every model, the ESL's warm start, the schedule
-    of a shorter run (values of the flat config these replace: docs/results_multitask.md)."""
+    of a shorter run (values of the flat config these replace: docs/results/multitask.md)."""
     for model in ("esl", "esn", "ff", "ff_ens"):
         run = default_config(model, "C,L").run
         assert (run.window_stride, run.n_windows, run.input_noise, run.noise_from_window) == (48, 21, 0.02, 1)

@@ -3,7 +3,7 @@ toward the goal.
 
 LASA demos of one shape start apart and meet at a common goal. A held-out demo starts somewhere
 else again; the no-model predictor "the mean demo moved onto the start, the shift fading out"
-(``shifted_mean`` of :mod:`esl_mjx.report.heldout_floor`; docs/results.md compares it with the
+(``shifted_mean`` of :mod:`esl_mjx.report.heldout_floor`; docs/results/heldout.md compares it with the
 models) is that prior. The transplants make it training data, from the training demos alone: for
 demos ``d_i`` with starts ``s_i = d_i(0)``, ``T`` points and ``τ = t / (T − 1)``,
 

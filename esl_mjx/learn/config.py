@@ -54,7 +54,7 @@ class RunConfig:
     lr_end: float = 1e-5
     warmup_steps: int = 10
     decay_steps: int = 2000
-    # Training tricks (not in the paper; see docs/results.md).
+    # Training tricks (not in the paper; see docs/results/esl_recipe.md).
     # "teacher": demo inputs (Alg. 1); "closed": own last predicted point, gradient stopped there;
     # "rollout": own last predicted point with the gradient through it (BPTT over the whole drawing)
     feedback: str = "teacher"
@@ -86,7 +86,7 @@ class RunConfig:
     # pads the demos with their final point to that many windows (21 = the closed loop's queries).
     window_stride: int = 49
     n_windows: int = 0  # 0: as many as fit
-    # ESL readout g_θ (not in the paper; docs/results.md): "mlp" is the paper's N -> hidden -> chunk MLP;
+    # ESL readout g_θ (not in the paper; docs/results/esl_recipe.md): "mlp" is the paper's N -> hidden -> chunk MLP;
     # "linear+mlp" adds a linear path W_lin x + b from the full state and zero-initialises the last
     # layers of the MLP and of f_θ, so the fresh ESL computes its reservoir's ESN. warm_start fits
     # W_lin, b by the ESN's ridge regression (``ridge``, same noisy copies) before BPTT.

@@ -6,7 +6,7 @@ fitted ESN draws all demos closed loop from their start points (the table's prot
 score is the mean Fréchet distance. The λ axis is vectorised (``vmap`` over stacked
 readouts: one compiled drawing for all λ of a reservoir). The ESN's closed form makes the
 whole grid cost seconds per reservoir, so this is the search for the *reservoir* values of
-both reservoir models (docs/results.md, "Reservoir hyperparameter search").
+both reservoir models (docs/results/esl_recipe.md, "Reservoir hyperparameter search").
 :func:`grid_search_report` is the whole command ``python -m train.grid``.
 """
 

@@ -87,7 +87,7 @@ class ResidualChunkReadout(nnx.Module):
 
     Both start at exactly 0 (``W_lin``, ``b`` zero; the MLP's last layer zero), so with
     :func:`esl_mjx.models.esn.fit_readout` (which fits ``self.linear``) the fresh layer *is* the
-    ESN of its reservoir; BPTT then fine-tunes everything (docs/results.md, warm start).
+    ESN of its reservoir; BPTT then fine-tunes everything (docs/results/esl_recipe.md, warm start).
     """
 
     def __init__(self, n: int, hidden: int, chunk: int, out_dim: int, *, rngs: nnx.Rngs):

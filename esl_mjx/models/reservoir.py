@@ -331,7 +331,7 @@ def _kernel_for(x: jax.Array) -> str:
     if _backend == "auto":
         states = math.prod(x.shape[:-1])
         # one state (a batch-1 drawing): the callback's fixed cost per call outweighs SciPy's speed
-        # (CPU, unloaded: ESL drawing 18.5 ms host vs 12.4 ms gather, docs/results.md "Speed")
+        # (CPU, unloaded: ESL drawing 18.5 ms host vs 12.4 ms gather, docs/benchmarks.md, "The CPU's reservoir paths")
         if (backend == "host" and states == 1) or (backend == "pallas" and states < PALLAS_MIN_BATCH):
             return "gather"
     return backend

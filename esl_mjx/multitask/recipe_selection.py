@@ -8,7 +8,7 @@ to that peak (:func:`scaled_run`). Every ``cfg.val_every`` steps it draws the va
 every shape from its start, closed loop. With ``cfg.val_demos`` = m > 1 the last m training demos
 are validation demos in turn (m inner folds, each its own warm start and fine-tunes) and a
 (rate, step) is scored by the mean of their curves: one demo's score moves by about as much as a
-fine-tune does (docs/results_multitask.md). The recipe is the (rate, step count) of the lowest
+fine-tune does (docs/results/multitask.md). The recipe is the (rate, step count) of the lowest
 mean Fréchet there, step 0 (the warm start itself) included and fewer steps first among equals: a
 fine-tune that does not help the validation demos is not run. The caller then trains on every
 training demo with that recipe (the candidate's schedule, stopped at its step count). With a ``memo``

@@ -1,4 +1,4 @@
-"""Tables of ``eval.sim`` files (``sim_eval.json``) for ``docs/results_sim.md``, printed from the files alone.
+"""Tables of ``eval.sim`` files (``sim_eval.json``) for ``docs/results/sim.md``, printed from the files alone.
 
 :func:`pooled_rows`: per (model label, sigma), every file's entry of that label pooled (one file per
 seed, or evaluations with other noise keys): the mean Fréchet over the scored arms, the arms that

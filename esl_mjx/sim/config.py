@@ -67,7 +67,7 @@ class SimConfig:
     diverged_penalty: float = 1.0
     # select_batch > 0: score candidates every select_every steps on one fixed batch of that many arms
     # (its own noise keys and segments), not on each step's training batch, whose loss varies more
-    # between batches than between parameters (docs/results_sim.md).
+    # between batches than between parameters (docs/results/sim.md).
     select_batch: int = 0
     select_every: int = 5
     checkpoint_every: int = 10  # end-to-end steps (the LASA training checkpoints every run.checkpoint_every)

@@ -23,7 +23,7 @@ diverged (non-finite pen/qpos/loss/gradient, or a non-finite waypoint) is droppe
 NaNs never reach the sum. The count is reported. An arm that only left the board or the
 IK's reach (the writer's ``unreachable`` flag) has a finite trace and stays in the loss
 (counted as ``unreachable_arms``): masking it lets the loss fall by shedding hard arms instead
-of by drawing better (measured: docs/results_sim.md).
+of by drawing better (measured: docs/results/sim.md).
 
 The train state is the one of every pipeline, :class:`esl_mjx.learn.training.TrainState`
 (:func:`esl_mjx.learn.training.init_train_state` with ``stream=NOISE_STREAM``).

@@ -1,6 +1,6 @@
 """Configs as code: one module per model with ``default_config(shape, seed)``.
 
-Each value keeps one line of *why*; the measurements behind them are in docs/results.md,
+Each value keeps one line of *why*; the measurements behind them are in docs/results/esl_recipe.md,
 "Why each value of `train/configs/`".
 """
 
@@ -13,7 +13,7 @@ from esl_mjx.learn.config import MODELS, RunConfig
 __all__ = ["get_config", "TRAINING_DATA", "RESERVOIR", "ESN_RIDGE", "SCHEDULE"]
 
 # Every model's windows match the closed loop (stride 48, 21 windows, goal held) and carry input
-# noise on all but the exact start point: the largest single gain measured (docs/results.md).
+# noise on all but the exact start point: the largest single gain measured (docs/results/esl_recipe.md).
 TRAINING_DATA = dict(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1)
 
 # The ESN's reservoir: the best point of the grid search on S (`python -m train.grid --shape S`).
@@ -21,7 +21,7 @@ RESERVOIR = dict(spectral_radius=0.5, leak=0.75, input_scale=2.0)
 ESN_RIDGE = 1e-8
 
 # The paper's schedule shape (10 warmup steps 1e-7 -> 1e-3, cosine to 1e-5) over 1000 decay steps, not 2000,
-# for CPU time; a deviation from the paper (docs/results.md, "Protocol").
+# for CPU time; a deviation from the paper (docs/results/single_task.md, "Protocol").
 SCHEDULE = dict(steps=1010, warmup_steps=10, decay_steps=1000)
 
 

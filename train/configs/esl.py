@@ -2,7 +2,7 @@
 
 Beyond the paper: g_θ = W_lin x + b + MLP(x) with the MLP's and f_θ's last layers zero-initialised,
 W_lin and b fitted by the ESN's ridge regression before BPTT, then a BPTT fine-tune of the
-closed-loop drawing's loss. Why each value: docs/results.md, "Why each value of `train/configs/`".
+closed-loop drawing's loss. Why each value: docs/results/esl_recipe.md, "Why each value of `train/configs/`".
 """
 
 from esl_mjx.learn.config import RunConfig

@@ -1,4 +1,4 @@
-"""Default config of the esn model: the grid search's reservoir and ridge (docs/results.md, grid search)."""
+"""Default config of the esn model: the grid search's reservoir and ridge (docs/results/esl_recipe.md, "Reservoir hyperparameter search")."""
 
 from esl_mjx.learn.config import RunConfig
 from train.configs import ESN_RIDGE, RESERVOIR, TRAINING_DATA

@@ -1,4 +1,4 @@
-"""Default config of the ff_ens model: the shared training data and gradient schedule (docs/results.md, "Protocol")."""
+"""Default config of the ff_ens model: the shared training data and gradient schedule (docs/results/single_task.md, "Protocol")."""
 
 from esl_mjx.learn.config import RunConfig
 from train.configs import SCHEDULE, TRAINING_DATA

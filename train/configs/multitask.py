@@ -1,4 +1,4 @@
-"""Default config of the multi-task runs (paper, Table 2; measured in docs/results_multitask.md).
+"""Default config of the multi-task runs (paper, Table 2; measured in docs/results/multitask.md).
 
 The paper's App. C run (full batch: all 7 demos of every shape per step), with the single-task
 runs' training data (``TRAINING_DATA``: input noise on every fed-back window) and, for the ESL, the
@@ -18,7 +18,7 @@ __all__ = ["ESL_RIDGES", "ESN_RIDGES", "RESERVOIR_GRID", "ESL_BPTT", "BPTT_LRS",
 
 # λ of the ridge fits, chosen by leave-one-demo-out inside the training demos: the ESL warm start's linear
 # path (on the states its random, unzeroed conditioner drives) and the ESN's readout. λ 1e-3 alone (the
-# earlier default, kept in the grid) interpolated the training demos (docs/results_multitask.md).
+# earlier default, kept in the grid) interpolated the training demos (docs/results/multitask.md).
 ESL_RIDGES = (1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1000.0)
 # The ESN's grid reaches 1e4: at 1e-8 … 100 its inner folds chose the largest λ, 100, on every probe fold.
 ESN_RIDGES = (1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0, 1e3, 1e4)

@@ -1,5 +1,5 @@
 """Named single-task recipes for sweeps (``python -m train.sweep``): the table's models and the
-ESL variants tried on the held-out protocol (docs/results.md says what each scored).
+ESL variants tried on the held-out protocol (docs/results/heldout.md and docs/results/variants.md say what each scored).
 
 Every variant is a function ``(shape, seed) -> RunConfig``; none reads the scored demos.
 """
@@ -52,13 +52,13 @@ VARIANTS = {
     "esl_cv": _esl(**CV_RIDGES, steps=0),
     "esn_cv": _of("esn", warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds"),
     # The demo's end point held for a second drawing's length (42 windows, not 21): trains the stop
-    # the paper says its model lacks (docs/results.md, convergence).
+    # the paper says its model lacks (docs/results/heldout.md, "Convergence").
     "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
     "ff_stop": _of("ff", n_windows=42),
     "ff_ens_stop": _of("ff_ens", n_windows=42),
     # Every training demo also moved onto every other's start, the move fading out toward the goal
     # (esl_mjx.data.transplant; 6 demos -> 36): the prior of the no-model "shifted mean" baseline, from
-    # the training demos only. Registered, with the FF pair, before any run (docs/results.md).
+    # the training demos only. Registered, with the FF pair, before any run (docs/results/variants.md).
     "esl_cv_tp": _esl(**CV_RIDGES, steps=0, start_transplants=True),
     "ff_tp": _of("ff", start_transplants=True),
     "ff_ens_tp": _of("ff_ens", start_transplants=True),
@@ -67,11 +67,11 @@ VARIANTS = {
     # step 0, by the last training demo's closed-loop Fréchet; the objective runs on the other demos.
     "esl_vp_sel": _esl(**INNER_FOLDS, bptt_selection="inner_demo", checkpoint_every=10),
     # The same with f_θ's hidden layer 8 wide instead of 48 (45 k weights instead of 245 k): fewer weights to
-    # fit six inner folds with (docs/results.md: "Not tried: fewer weights in f_θ").
+    # fit six inner folds with (docs/results/variants.md: "Variable projection with a smaller f_θ").
     "esl_vp_h8": _esl(**INNER_FOLDS, hidden=8),
     # The same with each inner-fold drawing scored by the soft-DTW divergence of its path (timing not
     # charged, as by the Fréchet score; esl_mjx.learn.soft_dtw), γ 1e-3 model units² (a ~0.03-unit
-    # misalignment, about 0.7 LASA units) fixed before any run (docs/results.md).
+    # misalignment, about 0.7 LASA units) fixed before any run (docs/results/variants.md).
     "esl_vp_sdtw": _esl(**INNER_FOLDS, inner_loss="soft_dtw", soft_dtw_gamma=1e-3),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, mixup=True),
