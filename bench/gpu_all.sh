@@ -32,5 +32,5 @@ section sim ${CAP_SIM:-120} python3 -m bench.sim --batches ${SIM_BATCHES:-1,1024
 section multi 50 python3 -m bench.latency_multi
 section grad ${CAP_GRAD:-200} "${grad[@]}"
 section grad_cb ${CAP_GRAD:-200} "${with_cb[@]}" "${grad[@]}" --unroll
-section e2e 420 bash bench/gpu_e2e.sh "$OUT"
+section e2e 420 bash studies/arm/gpu.sh one_seed "$OUT"
 exit 0

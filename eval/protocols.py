@@ -7,7 +7,7 @@
     python -m eval.protocols --metric latency_ms docs/data/protocols/table1_train_cpu.json   # Table 1's latency
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
-``--floor`` adds the no-model start predictors of ``eval.heldout_floor`` (``start_pair``,
+``--floor`` adds the no-model start predictors of ``studies.heldout_floor`` (``start_pair``,
 ``shifted_mean``, ``shifted_nearest``, and ``inner_prior``, the one of them chosen by inner folds) as
 held-out columns that ``--variants`` can name, and counts the shapes where the ESL is at or below the
 best of the three (chosen knowing the scores) and at or below ``inner_prior``.
@@ -37,7 +37,7 @@ def main(argv=None) -> None:
     p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
-    p.add_argument("--floor", default=None, help="with --per-shape: eval.heldout_floor's JSON, its start predictors as columns")
+    p.add_argument("--floor", default=None, help="with --per-shape: studies.heldout_floor's JSON, its start predictors as columns")
     a = p.parse_args(argv)
     if (a.per_run or a.training_demos) and not a.warm_start:
         raise InvalidConfigError(f"{'--per-run' if a.per_run else '--training-demos'} needs --warm-start")

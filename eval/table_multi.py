@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--figures", default="docs/multitask", help="folder of the overlay PNGs")
     p.add_argument("--data", nargs="+", default=None,
                    help="gathered JSON files (FILE:esl,esn: only those models' runs of FILE): Table 2 on both protocols")
-    p.add_argument("--floor", default=None, help="with --data: an eval.heldout_floor file; adds the no-model rows")
+    p.add_argument("--floor", default=None, help="with --data: a studies.heldout_floor file; adds the no-model rows")
     p.add_argument("--gather", default=None, help="a folder of runs to gather into --json")
     p.add_argument("--json", default=None, help="where --gather writes")
     a = p.parse_args(argv)

@@ -66,13 +66,16 @@ CASES = [
                                              "heldout", "--fold", "0", "--val-demos", "6"], "val_demos=6", False),
     ("multi-bptt-lrs-ff", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/mv",
                                                "--bptt-lrs", "1e-4"], "model='ff'", False),
-    ("recipe-compare-disjoint", "eval.recipe_compare",
-     ["--default", "docs/data/multitask/heldout_paper_esl_folds1245_seed0_cpu.json", "--variant",
+    ("recipe-compare-disjoint", "studies.bptt_recipe",
+     ["compare", "--default", "docs/data/multitask/heldout_paper_esl_folds1245_seed0_cpu.json", "--variant",
       "docs/data/multitask/heldout_paper_esl_val2_folds036_seed0_cpu.json"], "no held-out esl fold in both", False),
-    ("score-sensitivity-run", "eval.score_sensitivity", ["--run", "/nonexistent/esl", "--json", "{tmp}/ss.json"],
-     "/nonexistent/esl", False),
-    ("step-probe-opt", "eval.step_probe", ["--run", "/nonexistent/esl", "--opt", "adam:-1", "--json", "{tmp}/sp.json"],
-     "adam:-1", False),
+    ("score-sensitivity-run", "studies.bptt_recipe", ["score-sensitivity", "--run", "/nonexistent/esl", "--json",
+                                                      "{tmp}/ss.json"], "/nonexistent/esl", False),
+    ("step-probe-opt", "studies.bptt_recipe", ["step-probe", "--run", "/nonexistent/esl", "--opt", "adam:-1", "--json",
+                                               "{tmp}/sp.json"], "adam:-1", False),
+    ("study-unknown", "studies", ["bogus"], "unknown command 'bogus'", False),
+    ("study-command-unknown", "studies", ["arm", "bogus"], "unknown command 'bogus'", False),
+    ("floor-shapes", "studies", ["heldout_floor", "--shapes", "Zzz", "--out", "{tmp}/floor.json"], "Zzz", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
@@ -122,7 +125,7 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"],
                "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"],
-               "score-sensitivity-run": ["ss.json"]}
+               "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

@@ -1,4 +1,4 @@
-"""Every ``>>>`` example in the library's docstrings runs and prints what it says (optax's style)."""
+"""Every ``>>>`` example in the docstrings of the library and the studies runs and prints what it says (optax's style)."""
 
 import doctest
 import importlib
@@ -9,7 +9,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MODULES = sorted(
     ".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
-    for pkg in ("esl_mjx", "robots", "tasks")
+    for pkg in ("esl_mjx", "robots", "tasks", "studies")
     for p in (ROOT / pkg).rglob("*.py")
     if ">>>" in p.read_text()
 )

@@ -1,13 +1,16 @@
 """Import layering: no cycle, and every import points down the layers of the README's Layout section.
 
-Every ``.py`` under esl_mjx, robots, tasks, train, eval and bench is parsed with ``ast``; every
-import counts, at any depth (inside functions too: a lazy import is still a dependency). The rules:
+Every ``.py`` under esl_mjx, robots, tasks, train, eval, bench and studies is parsed with ``ast``;
+every import counts, at any depth (inside functions too: a lazy import is still a dependency). The rules:
 
 - ``robots`` imports nothing of ours (``robots`` < ``esl_mjx`` < ``tasks`` < the command lines);
 - the library ``esl_mjx`` never imports ``tasks``, ``train``, ``eval``, ``bench`` or ``tests``;
 - ``tasks`` imports no command line and no test;
 - ``train``, ``eval``, ``bench`` import no ``tests`` and no other command-line package, except
   ``train.configs`` (configs as code), which any command line may import;
+- a study (``studies.<name>``) imports only ``esl_mjx``, ``robots``, ``tasks``, ``train.configs``,
+  its own modules and the ``studies`` package (the dispatcher), never another study; nothing outside
+  ``studies`` imports a study;
 - inside esl_mjx, ``errors`` and ``_xla_flags`` < ``run`` < ``data`` < ``models`` < ``learn`` <
   {``multitask``, ``sim``} < ``report``: a module imports its own subpackage or lower ones only
   (``multitask`` and ``sim`` not each other); the package facade ``esl_mjx/__init__.py`` sits on top.
@@ -21,12 +24,13 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGES = ("esl_mjx", "robots", "tasks", "train", "eval", "bench")
+PACKAGES = ("esl_mjx", "robots", "tasks", "train", "eval", "bench", "studies")
 CLI = ("train", "eval", "bench")
 TOP = 99  # rank of the facade esl_mjx/__init__.py
 RANK = {"errors": 0, "_xla_flags": 0, "run": 1, "data": 2, "models": 3, "learn": 4, "multitask": 5, "sim": 5,
         "report": 6}
 MAY_IMPORT = {"robots": {"robots"}, "esl_mjx": {"esl_mjx", "robots"}, "tasks": {"tasks", "esl_mjx", "robots"}}
+STUDY_MAY_IMPORT = {"esl_mjx", "robots", "tasks"}  # besides train.configs, its own modules and the studies package
 
 
 # ---------------------------------------------------------------- the checker
@@ -113,6 +117,16 @@ def _rank(mod: str) -> tuple[int, str]:
     return RANK.get(parts[1]), parts[1]
 
 
+def _study(mod: str) -> str | None:
+    """The study a module of ``studies`` belongs to (``studies.arm.report`` -> ``arm``); None for the package's own."""
+    parts = mod.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] != "__main__" else None
+
+
+def _configs(target: str) -> bool:
+    return (target + ".").startswith("train.configs.")
+
+
 def violations(graph: dict[str, set[str]]) -> list[str]:
     """Every import that breaks a rule of the module docstring, as ``"importer -> imported: why"``."""
     out = []
@@ -122,9 +136,17 @@ def violations(graph: dict[str, set[str]]) -> list[str]:
             tpkg = target.split(".")[0]
             if tpkg == "tests":
                 out.append(f"{mod} -> {target}: imports tests")
+            elif tpkg == "studies" and pkg != "studies":
+                out.append(f"{mod} -> {target}: {pkg} imports a study")
+            elif pkg == "studies" and tpkg == "studies":
+                if _study(mod) is not None and _study(target) not in (None, _study(mod)):  # the package (dispatcher) may
+                    out.append(f"{mod} -> {target}: a study imports another study")
+            elif pkg == "studies" and tpkg not in STUDY_MAY_IMPORT and not _configs(target):
+                out.append(f"{mod} -> {target}: a study may import only {', '.join(sorted(STUDY_MAY_IMPORT))}, "
+                           "train.configs and its own modules")
             elif pkg in MAY_IMPORT and tpkg not in MAY_IMPORT[pkg]:
                 out.append(f"{mod} -> {target}: {pkg} may import only {', '.join(sorted(MAY_IMPORT[pkg]))}")
-            elif pkg in CLI and tpkg in CLI and tpkg != pkg and not (target + ".").startswith("train.configs."):
+            elif pkg in CLI and tpkg in CLI and tpkg != pkg and not _configs(target):
                 out.append(f"{mod} -> {target}: a command line imports another command-line package")
             elif pkg == "esl_mjx" and tpkg == "esl_mjx":
                 (ra, sa), (rb, sb) = _rank(mod), _rank(target)
@@ -175,6 +197,31 @@ def test_checker_finds_a_cycle_and_upward_imports(tmp_path):
     ], v
 
 
+def test_checker_keeps_studies_apart_and_out_of_the_library(tmp_path):
+    root = _tree(tmp_path, {
+        "esl_mjx/__init__.py": "", "esl_mjx/errors.py": "",
+        "esl_mjx/report/__init__.py": "", "esl_mjx/report/r.py": "from studies.b import z\n",  # the library
+        "train/__init__.py": "", "train/configs/__init__.py": "", "train/configs/c.py": "",
+        "train/t.py": "import studies.a.x\n", "eval/__init__.py": "", "eval/e.py": "",
+        "studies/__init__.py": "", "studies/__main__.py": "from studies import dispatch\nimport studies.a.x\n",
+        "studies/a/__init__.py": "",
+        "studies/a/x.py": "import esl_mjx.errors\nfrom train.configs import c\nfrom studies import dispatch\nfrom . import y\n",
+        "studies/a/y.py": "def f():\n    from studies.b import z  # another study, lazily\n",
+        "studies/a/w.py": "import eval.e\n",
+        "studies/b/__init__.py": "", "studies/b/z.py": "from studies.b import __init__\n",
+    })  # fmt: skip
+    graph = import_graph(root)
+    assert graph["studies.a.x"] == {"esl_mjx.errors", "train.configs.c", "studies", "studies.a.y"}
+    assert graph["studies.a.y"] == {"studies.b.z"}
+    v = violations(graph)
+    assert v == [
+        "esl_mjx.report.r -> studies.b.z: esl_mjx imports a study",
+        "studies.a.w -> eval.e: a study may import only esl_mjx, robots, tasks, train.configs and its own modules",
+        "studies.a.y -> studies.b.z: a study imports another study",
+        "train.t -> studies.a.x: train imports a study",
+    ], v
+
+
 def test_acyclic_downward_graph_is_clean(tmp_path):
     root = _tree(tmp_path, {
         "esl_mjx/__init__.py": "import esl_mjx.report.t\n", "esl_mjx/errors.py": "",
@@ -197,6 +244,7 @@ def graph():
 
 def test_the_tree_is_scanned(graph):
     assert len(graph) > 100 and "esl_mjx.learn.pipeline" in graph and "robots.panda_writer" in graph
+    assert "studies.arm.report" in graph and "train.configs" in graph["studies.arm.config"]
     assert "esl_mjx.run.workdir" in graph["esl_mjx.learn.checkpoint"]
 
 

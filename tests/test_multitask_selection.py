@@ -274,7 +274,7 @@ def test_score_sensitivity_starts_where_the_recipe_does():
     """The measurement's warm start is the recipe's (same inner fold, same score), its drawing is
     deterministic, a move of 1e-9 changes the score by less than 1e-4, and the frozen linear path
     stays put while the other leaves move."""
-    from esl_mjx.multitask.score_sensitivity import perturbed, score_sensitivity
+    from studies.bptt_recipe.score_sensitivity import perturbed, score_sensitivity
 
     cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3,), module_lr=(("readout.linear", 0.0),))
     rec = select_recipe(cfg, _data(cfg), 1.0, log=_quiet)[1]
@@ -296,7 +296,7 @@ def test_step_probe_follows_the_updates_it_names():
 
     from esl_mjx.learn.training import scale_by_module
     from esl_mjx.multitask.recipe_selection import InnerFold
-    from esl_mjx.multitask.step_probe import parse_spec, probe_steps
+    from studies.bptt_recipe.step_probe import parse_spec, probe_steps
 
     cfg = tiny(shapes=("C",), module_lr=(("readout.linear", 0.0),))
     lr, draws = 1e-3, 2

@@ -1,5 +1,6 @@
 """The 30-shape held-out table and its bar (esl_mjx.report.shapes_table), the demo-only held-out
-references (esl_mjx.report.heldout_floor), and their command lines."""
+references (studies.heldout_floor) and the floor file's rows (esl_mjx.report.heldout_floor), and their
+command lines."""
 
 import pathlib
 import json
@@ -10,9 +11,9 @@ import pytest
 
 from esl_mjx.data import lasa
 from esl_mjx.data.metrics import frechet
-from esl_mjx.report.heldout_floor import fold_references
 from esl_mjx.report.protocols import protocol_table
 from esl_mjx.report.shapes_table import format_shapes_table, shape_bar
+from studies.heldout_floor.references import fold_references
 
 
 def _summary(values):
@@ -71,18 +72,17 @@ def test_start_predictors_against_a_search_over_the_segment():
 
 
 def test_heldout_floor_cli_writes_reads_and_refuses(tmp_path, capsys):
-    from eval.heldout_floor import main
-    from esl_mjx.run.cli import run_cli
+    from studies.heldout_floor.__main__ import main
 
     out = tmp_path / "floor.json"
-    assert run_cli(main, ["--shapes", "Omega", "--out", str(out)]) == 2
+    assert main(["--shapes", "Omega", "--out", str(out)]) == 2
     assert not out.exists() and "Omega" in capsys.readouterr().err
     refs = {"LShape": {k: {"per_fold": [1.0], "mean": m} for k, m in
                        (("pair_mix_oracle", 2.0), ("nearest_other", 3.0), ("mean_of_others", 4.0))}}
     out.write_text(json.dumps(refs))
     summ = tmp_path / "s.json"
     summ.write_text(json.dumps(_summary({("esl_cv", "LShape"): [3.0] * 7})))
-    main(["--read", str(out), "--against", str(summ)])
+    assert main(["--read", str(out), "--against", str(summ)]) == 0
     assert "| LShape | 2.00 | 3.00 | 4.00 | 3.00 | 1.50 | 2.40 |" in capsys.readouterr().out
 
 
@@ -149,7 +149,8 @@ def test_per_shape_table_takes_the_start_predictors_as_columns(tmp_path, capsys)
 def test_inner_prior_is_the_predictor_a_loop_over_inner_folds_picks():
     """choose_start_predictor against a loop over the training demos, each drawn from the others; and
     fold_references' inner_prior is the chosen predictor's held-out score."""
-    from esl_mjx.report.heldout_floor import START_PREDICTORS, choose_start_predictor, start_predictions
+    from esl_mjx.report.heldout_floor import START_PREDICTORS
+    from studies.heldout_floor.references import choose_start_predictor, start_predictions
     pos = lasa.load("Multi_Models_1").pos[:, ::20]  # 7 demos of different strokes: the mean is a poor guess there
     k = 4
     train = np.delete(pos, k, axis=0)

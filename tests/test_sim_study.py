@@ -1,4 +1,4 @@
-"""The sim study of issue 19 (esl_mjx.sim.study, eval.sim_study, train.sim_study): the seed-level bootstrap
+"""The arm study (studies.arm: its modules and its train / evaluate / merge / report commands): the seed-level bootstrap
 against a Python loop over the same draws and on known answers, study.json's schema, the noise matching's
 arithmetic and its measurement on a writer whose answer is known, bad input refused with nothing written,
 and the whole chain on the point writer."""
@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.sim.study import bootstrap as bs
-from esl_mjx.sim.study import noise_match, study_file
-from esl_mjx.sim.study.bootstrap import ArmScores
 from esl_mjx.sim.point_writer import PointWriter
+from studies.arm import bootstrap as bs
+from studies.arm import noise_match, study_file
+from studies.arm.bootstrap import ArmScores
+from studies.arm.__main__ import main as arm
 
 LASA_DEMO = 1000
 
@@ -155,7 +156,7 @@ def test_duplicate_records_are_refused():
 
 
 def test_report_checks_the_bar(tmp_path):
-    from esl_mjx.report.sim_study import BEGIN, END, format_report, write_report
+    from studies.arm.report import BEGIN, END, format_report, write_report
 
     arms, recs = 8, []
     base = {"kinematic": 10.0, "noise_control": 9.0, "ff": 8.0, "ff_ens": 8.0, "end_to_end": 5.0}
@@ -168,7 +169,7 @@ def test_report_checks_the_bar(tmp_path):
                 recs.append(dict(label=lab, seed=s, sigma=sg, frechet=fr, on_board=on, jerk=[2.0] * arms))
     study = study_file.validate(study_file.new_study("Sshape", 0, [0.0, 0.005, 0.01], arms, 1000, arms, recs))
     text = format_report(study, resamples=200)
-    assert "**The bar of issue 19: met** (11 of 11 conditions)" in text
+    assert "**The study's bar: met** (11 of 11 conditions)" in text
     doc = tmp_path / "results_sim.md"
     doc.write_text("# Title\n\n## Old section\nkept\n")
     write_report(doc, text)
@@ -230,7 +231,7 @@ def test_measured_feedback_noise_recovers_a_known_writer_noise():
 # ------------------------------------------------------------------ bad input: exit 2, nothing written
 def _fake_run(path, **over):
     """A directory with only a held-out RunConfig: enough for every check made before compute."""
-    from train.configs.sim_study import study_config
+    from studies.arm.config import study_config
 
     path.mkdir(parents=True)
     (path / "config.json").write_text(json.dumps(dataclasses.replace(study_config("kinematic", "Sshape", 0, 0),
@@ -245,34 +246,30 @@ def _fake_run(path, **over):
     (["--sigma", "0,0.01,0.01"], "listed twice"),
     (["--points", str(LASA_DEMO + 1)], "--points 1001"),
 ])
-def test_eval_sim_study_refuses_bad_input_with_nothing_written(tmp_path, capsys, flags, what):
-    from eval import sim_study
-
+def test_evaluate_refuses_bad_input_with_nothing_written(tmp_path, capsys, flags, what):
     run = _fake_run(tmp_path / "runs" / "kin")
     out = tmp_path / "out" / "study.json"
-    assert sim_study.main(["--runs", str(run), "--out", str(out), *flags]) == 2
+    assert arm(["evaluate", "--runs", str(run), "--out", str(out), *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and what in err[0]
     assert not (tmp_path / "out").exists()
 
 
-def test_eval_sim_study_refuses_runs_of_other_folds_and_bad_studies(tmp_path, capsys):
-    from eval import sim_study
-
+def test_evaluate_refuses_runs_of_other_folds_and_bad_studies(tmp_path, capsys):
     a, b = _fake_run(tmp_path / "a"), _fake_run(tmp_path / "b", fold=1, seed=1)
     out = tmp_path / "out" / "study.json"
-    assert sim_study.main(["--runs", str(a), str(b), "--out", str(out)]) == 2
+    assert arm(["evaluate", "--runs", str(a), str(b), "--out", str(out)]) == 2
     assert "holds out" in capsys.readouterr().err
     c = _fake_run(tmp_path / "c", protocol="train", fold=None)
-    assert sim_study.main(["--runs", str(c), "--out", str(out)]) == 2
+    assert arm(["evaluate", "--runs", str(c), "--out", str(out)]) == 2
     assert "not trained with one demo held out" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     s = _study()
     s["records"][0]["on_board"].pop()
     bad.write_text(json.dumps(s))
-    assert sim_study.main(["--report", str(bad), "--out", str(tmp_path / "out" / "r.md")]) == 2
+    assert arm(["report", str(bad), "--out", str(tmp_path / "out" / "r.md")]) == 2
     assert "would not pair" in capsys.readouterr().err
-    assert sim_study.main(["--merge", str(bad), "--out", str(out)]) == 2
+    assert arm(["merge", str(bad), "--out", str(out)]) == 2
     assert not (tmp_path / "out").exists()
 
 
@@ -282,12 +279,10 @@ def test_eval_sim_study_refuses_runs_of_other_folds_and_bad_studies(tmp_path, ca
     (["--noise", "0.01", "--points", str(LASA_DEMO + 1)], "--points 1001"),
     (["--noise", "0.01", "--arms", "0"], "--arms 0"),
 ])
-def test_train_sim_study_refuses_bad_input_with_nothing_written(tmp_path, capsys, flags, what):
-    from train import sim_study
-
+def test_train_refuses_bad_input_with_nothing_written(tmp_path, capsys, flags, what):
     kin = _fake_run(tmp_path / "kin")
     wd = tmp_path / "nc"
-    assert sim_study.main(["--label", "noise_control", "--kinematic", str(kin), "--workdir", str(wd), *flags]) == 2
+    assert arm(["train", "--label", "noise_control", "--kinematic", str(kin), "--workdir", str(wd), *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and what in err[0] and not wd.exists()
 
@@ -297,7 +292,7 @@ def test_held_out_sim_runs_train_on_the_other_demos():
     from esl_mjx.data import lasa
     from esl_mjx.sim.config import SimConfig
     from esl_mjx.sim.pipeline import demo_split
-    from train.configs.sim_study import study_config
+    from studies.arm.config import study_config
 
     data = lasa.load("S")
     tr, sc = demo_split(SimConfig(run=study_config("kinematic", "Sshape", 0, 2)), data)
@@ -310,14 +305,13 @@ def test_held_out_sim_runs_train_on_the_other_demos():
 @pytest.mark.slow
 def test_the_chain_on_the_point_writer(tmp_path, monkeypatch):
     """kinematic, ff (LASA, demo 0 held out) -> end to end (point writer) -> noise_control (measured, then
-    trained with the matched steps) -> eval.sim_study -> study.json -> report."""
+    trained with the matched steps) -> evaluate -> study.json -> report, through ``python -m studies arm``'s main."""
     from esl_mjx.learn.pipeline import train_and_evaluate as train_lasa
     from esl_mjx.sim import pipeline as sim
     from esl_mjx.sim.programs import SimPrograms
-    from eval import sim_study as eval_cli
-    from train import sim_study as train_cli
+    from studies.__main__ import main as studies
+    from studies.arm.config import study_config
     from train.configs.sim import default_config
-    from train.configs.sim_study import study_config
 
     writer = PointWriter()
     monkeypatch.setattr("esl_mjx.sim.writer.build_writer", lambda xml=None, **kw: writer)
@@ -330,20 +324,20 @@ def test_the_chain_on_the_point_writer(tmp_path, monkeypatch):
     m = sim.train_and_evaluate(cfg, e2e, programs=SimPrograms(writer), progress=False)
     assert m["steps"] == 2
     common = ["--kinematic", str(kin), "--workdir", str(nc), "--arms", "4", "--points", "97"]
-    assert train_cli.main(["--label", "noise_control", "--noise", "0.5", *common]) == 0
+    assert studies(["arm", "train", "--label", "noise_control", "--noise", "0.5", *common]) == 0
     assert not (nc / "config.json").exists()  # measured only
-    assert train_cli.main(["--label", "noise_control", "--end-to-end", str(e2e), "--noise", "0.2", *common]) == 2
-    assert train_cli.main(["--label", "noise_control", "--end-to-end", str(e2e), "--no-progress", *common]) == 0
+    assert studies(["arm", "train", "--label", "noise_control", "--end-to-end", str(e2e), "--noise", "0.2", *common]) == 2
+    assert studies(["arm", "train", "--label", "noise_control", "--end-to-end", str(e2e), "--no-progress", *common]) == 0
     match = json.loads((nc / "noise_match.json").read_text())
     nm = json.loads((nc / "metrics.json").read_text())["noise_match"]
     assert nm == match and match["steps"] == 2 + 2 and match["sim_steps"] == 2 and match["input_noise"] > 0.02
     out = tmp_path / "study.json"
-    assert eval_cli.main(["--runs", str(kin), str(ff), str(e2e), str(nc), "--out", str(out), "--sigma", "0,0.5",
-                          "--repeats", "2", "--points", "49"]) == 0
+    assert studies(["arm", "evaluate", "--runs", str(kin), str(ff), str(e2e), str(nc), "--out", str(out), "--sigma",
+                    "0,0.5", "--repeats", "2", "--points", "49"]) == 0
     study = study_file.read_study(out)
     assert {(r["label"], r["sigma"]) for r in study["records"]} == {
         (lab, s) for lab in ("kinematic", "ff", "end_to_end", "noise_control") for s in (0.0, 0.5)}
     assert study["arms"] == 2 and study["controls"][0]["input_noise"] == match["input_noise"]
     md = tmp_path / "r.md"
-    assert eval_cli.main(["--report", str(out), "--out", str(md), "--resamples", "200"]) == 0
-    assert "The bar of issue 19" in md.read_text()
+    assert studies(["arm", "report", str(out), "--out", str(md), "--resamples", "200"]) == 0
+    assert "The study's bar" in md.read_text()

@@ -6,7 +6,7 @@ fold each) to :data:`RUN_KEYS`; the gathered JSON files are committed under ``do
 and :func:`protocols_text` prints the table from them (``eval.table_multi --data``): each model on
 the train protocol (mean ± std over seeds), held out (mean over folds, std over seeds), its worst
 fold, the held-out runs on their own training demos, the BPTT steps, and the multi-task bar. With a
-floor file (``eval.heldout_floor --out``) the held-out table also has the no-model start predictors
+floor file (``python -m studies.heldout_floor --out``) the held-out table also has the no-model start predictors
 of :mod:`esl_mjx.report.heldout_floor` on the same folds (:func:`prior_rows`): a multi-task fold's
 score is the mean over its shapes of each shape's held-out demo, and so is theirs.
 
@@ -231,7 +231,7 @@ def _prior_line(recs: list[dict], shape_set: str, floor: dict) -> str:
 
 def protocols_text(recs: list[dict], floor: dict | None = None) -> str:
     """Table 2 on both protocols for every shape set in ``recs`` (what ``eval.table_multi --data`` prints);
-    with ``floor`` (an ``eval.heldout_floor`` file) the no-model rows on the held-out folds as well."""
+    with ``floor`` (a ``studies.heldout_floor`` file) the no-model rows on the held-out folds as well."""
     parts = []
     for shape_set in sorted({r["set"] for r in recs}, key=lambda s: (s != "paper", s)):
         devices = sorted({r["device"] for r in recs if r["set"] == shape_set and r.get("device")})

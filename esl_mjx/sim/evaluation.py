@@ -59,7 +59,7 @@ def evaluate_policy(policy, params, cfg, programs: SimPrograms, demos, dt: float
     score (``None``), not the Fréchet of a placeholder trace. ``frechet_on_board_mean``: the arms that
     never left the board. ``per_arm``: each level also keeps ``per_arm = {frechet, on_board, jerk}``, one entry
     per arm in arm order, diverged arms included (Fréchet and jerk ``None``, not on board), so that two
-    policies scored with the same ``seed`` pair arm for arm (:mod:`esl_mjx.sim.study`).
+    policies scored with the same ``seed`` pair arm for arm (the arm study, ``studies/arm``, pairs them so).
     """
     import jax
     import jax.numpy as jnp

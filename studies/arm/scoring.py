@@ -6,7 +6,7 @@ it trained, and an end-to-end run selected, on the other six demos; here it draw
 ``split(fold_in(key(s), k), repeats)[i]`` (:func:`esl_mjx.sim.evaluation.evaluate_policy` with
 ``seed=s``) under every label, so the labels of one seed pair arm for arm; seeds differ in their
 policies and in their noise draws. Runs may be evaluated in several calls (same sigmas, repeats,
-points) and merged (:func:`esl_mjx.sim.study.study_file.merge_studies`).
+points) and merged (:func:`studies.arm.study_file.merge_studies`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import os
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run.run_files import read_json
-from esl_mjx.sim.study.records import NOISE_MATCH, run_records, study_label
-from esl_mjx.sim.study.study_file import new_study, validate
+from studies.arm.records import NOISE_MATCH, run_records, study_label
+from studies.arm.study_file import new_study, validate
 
 __all__ = ["check_sigmas", "check_points", "check_runs", "evaluate_study"]
 
@@ -76,7 +76,7 @@ def _control(run: str, seed: int) -> dict:
 
 
 def evaluate_study(runs, sigmas, repeats: int, points: int, programs) -> dict:
-    """The study (:mod:`~esl_mjx.sim.study.study_file`) of ``runs`` on their held-out demo."""
+    """The study (:mod:`~studies.arm.study_file`) of ``runs`` on their held-out demo."""
     from esl_mjx.data import lasa
     from esl_mjx.learn.checkpoint import load_policy
     from esl_mjx.sim.evaluation import evaluate_policy

@@ -1,9 +1,9 @@
-"""Configs as code for the sim study of issue 19 (``train.sim_study``): the LASA runs of its labels.
+"""Configs as code for the arm study (``python -m studies.arm train``): the LASA runs of its labels.
 
 ``kinematic``, ``ff`` and ``ff_ens`` are each model's ``train/configs/<model>.py`` default with one demo
 held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep --light-eval``
 (the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
-kinematic run's (:func:`esl_mjx.sim.study.noise_match.control_config`); ``end_to_end`` is ``train.sim``'s.
+kinematic run's (:func:`studies.arm.noise_match.control_config`); ``end_to_end`` is ``train.sim``'s.
 
 >>> c = study_config("ff_ens", "Sshape", 3, 0, steps=2)
 >>> c.model, c.seed, c.protocol, c.fold, c.steps, c.noise_scales

@@ -28,8 +28,8 @@ import numpy as np
 from esl_mjx.errors import InvalidConfigError, RunFileError
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.run_files import read_json
-from esl_mjx.sim.study.bootstrap import ArmScores
-from esl_mjx.sim.study.records import LABELS, RECORD_KEYS
+from studies.arm.bootstrap import ArmScores
+from studies.arm.records import LABELS, RECORD_KEYS
 
 __all__ = ["SCHEMA", "new_study", "validate", "read_study", "write_study", "merge_studies", "arm_scores",
            "paired_scores"]

@@ -1,12 +1,11 @@
 """The held-out references of a shape's demos (no model): best two-demo mixture, nearest demo, mean demo.
 
-    python -m eval.heldout_floor --shapes S,C,L --out docs/data/heldout_floor.json
-    python -m eval.heldout_floor --read docs/data/heldout_floor.json [--against SUMMARY.json... --variant esl_cv]
+    python -m studies.heldout_floor --shapes S,C,L --out docs/data/heldout_floor.json
+    python -m studies.heldout_floor --read docs/data/heldout_floor.json [--against SUMMARY.json... --variant esl_cv]
 
-Computes (or reads back) :mod:`esl_mjx.report.heldout_floor` per shape and prints a Markdown table:
-the three references, then (in files written since session 12) the three start-conditioned
-predictors, which see only the held-out demo's start, and (since session 13) the one of them chosen
-by inner folds. ``--against`` adds a model's held-out Fréchet
+Computes (or reads back) :mod:`studies.heldout_floor.references` per shape and prints a Markdown table:
+the three references, then (in files that hold them) the three start-conditioned predictors, which
+see only the held-out demo's start, and the one of them chosen by inner folds. ``--against`` adds a model's held-out Fréchet
 (``train.sweep`` summaries), its ratio to the oracle, what a 20% improvement on it would score, and
 on how many shapes each predictor is below it.
 """
@@ -14,7 +13,9 @@ on how many shapes each predictor is below it.
 from __future__ import annotations
 
 import argparse
+import sys
 
+import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.data import lasa
 from esl_mjx.report import heldout_floor
 from esl_mjx.run.atomic_write import write_json
@@ -28,8 +29,8 @@ START_PREDICTORS = dict(zip((*heldout_floor.START_PREDICTORS, heldout_floor.INNE
                              "nearest start, moved (no model)", "one of the three, chosen by inner folds (no model)")))
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.heldout_floor", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = argparse.ArgumentParser(prog="python -m studies.heldout_floor", description=__doc__.splitlines()[0])
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--shapes", help="comma-separated LASA shapes ('all': the 30) to compute")
     src.add_argument("--read", help="a JSON written by --out: print it")
@@ -41,7 +42,7 @@ def main(argv=None) -> None:
         refs = read_json(a.read)
     else:
         shapes = lasa.resolve_shapes(a.shapes.strip())  # every name checked before compute
-        from esl_mjx.report.heldout_floor import shape_references
+        from studies.heldout_floor.references import shape_references
 
         refs = {s: shape_references(lasa.load(s).pos) for s in shapes}
         if a.out:
@@ -52,7 +53,7 @@ def main(argv=None) -> None:
 
         model = {s: row["heldout"]["mean"] for (v, s), row in protocol_table(load_summaries(a.against)).items()
                  if v == a.variant and "heldout" in row}
-    starts = [k for k in START_PREDICTORS if any(k in r for r in refs.values())]  # files before session 12 lack them
+    starts = [k for k in START_PREDICTORS if any(k in r for r in refs.values())]  # older files lack them
     head = "".join(f" {START_PREDICTORS[k]} |" for k in starts)
     extra = f" {a.variant} held out | ÷ oracle | 0.8 × {a.variant} |" if model else ""
     print("| shape | best two-demo mixture (oracle) | nearest other demo | mean of the other demos |" + head + extra)
@@ -72,5 +73,9 @@ def main(argv=None) -> None:
             print(f"{START_PREDICTORS[k]} below {a.variant} on {len(wins)} of {len(have)} shapes: {', '.join(wins) or 'none'}.")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

@@ -1,9 +1,9 @@
-"""The sim study's report (``docs/results_sim.md``), printed from ``study.json`` alone.
+"""The arm study's report (``docs/results/sim.md``), printed from ``study.json`` alone.
 
 Per sigma: each label's on-board Fréchet (mean over the arms that stayed on the board), off-board
 rate (left the board or diverged) and median jerk (over the arms that drew), pooled over seeds;
 the paired differences ``end_to_end - X`` (X = kinematic, noise_control, ff, ff_ens) with their
-seed-level bootstrap CIs (:mod:`esl_mjx.sim.study.bootstrap`); and the bar of issue 19, checked:
+seed-level bootstrap CIs (:mod:`studies.arm.bootstrap`); and the study's bar, checked:
 
 * at sigma 0.005 and 0.01, end to end below kinematic and below noise_control on on-board Fréchet and
   on off-board rate, each CI wholly below 0;
@@ -11,7 +11,7 @@ seed-level bootstrap CIs (:mod:`esl_mjx.sim.study.bootstrap`); and the bar of is
 * the clean drawing (sigma 0) no more than 10% worse than kinematic's (on-board Fréchet means).
 
 The report replaces the part of its output file between :data:`BEGIN` and :data:`END` (or goes in
-after the file's title, or makes the file), so the rest of ``docs/results_sim.md`` stays.
+after the file's title, or makes the file), so the rest of ``docs/results/sim.md`` stays.
 
 >>> label_summary(ArmScores(np.array([[1.0, 3.0, np.nan]]), np.array([[True, False, False]]), np.array([[2.0, 4.0, np.nan]])))
 {'frechet_on_board': 1.0, 'off_board_rate': 0.6666666666666666, 'median_jerk': 3.0, 'arms': 3}
@@ -25,13 +25,13 @@ import pathlib
 import numpy as np
 
 from esl_mjx.run.atomic_write import write_text
-from esl_mjx.sim.study.bootstrap import STATS, ArmScores, seed_bootstrap
-from esl_mjx.sim.study.records import LABELS
-from esl_mjx.sim.study.study_file import arm_scores, paired_scores
+from studies.arm.bootstrap import STATS, ArmScores, seed_bootstrap
+from studies.arm.records import LABELS
+from studies.arm.study_file import arm_scores, paired_scores
 
 __all__ = ["BEGIN", "END", "COMPARISONS", "label_summary", "bar_checks", "format_report", "write_report"]
 
-BEGIN, END = "<!-- sim_study:begin (python -m eval.sim_study --report) -->", "<!-- sim_study:end -->"
+BEGIN, END = "<!-- sim_study:begin (python -m studies.arm report) -->", "<!-- sim_study:end -->"
 COMPARISONS = ("kinematic", "noise_control", "ff", "ff_ens")  # end_to_end - each
 _BAR_BELOW = ((0.005, "kinematic"), (0.005, "noise_control"), (0.01, "kinematic"), (0.01, "noise_control"),
               (0.01, "ff"))
@@ -100,14 +100,14 @@ def format_report(study: dict, resamples: int = 10000, seed: int = 0) -> str:
     """The Markdown section of the study (see the module docstring)."""
     comps = _comparisons(study, resamples, seed)
     seeds = sorted({r["seed"] for r in study["records"]})
-    out = [BEGIN, "## The study of issue 19: every label on the held-out demo", "",
+    out = [BEGIN, "## The arm study: every label on the held-out demo", "",
            f"{study['shape']}, demo {study['fold']} held out (every policy trained, and selected, on the other six); "
            f"seeds {', '.join(map(str, seeds))}; {study['arms']} arms per (label, seed, sigma) "
            f"({study['repeats']} noise draws of the held-out demo, {study['points']} pen points), the same noise keys "
            "under every label. Data: `study.json` (one record per label, seed and sigma; the paired differences "
            "recompute from it).", ""]
     if study["controls"]:
-        out += ["noise_control's feedback noise, measured on the arm (`esl_mjx.sim.study.noise_match`): RMS pen error "
+        out += ["noise_control's feedback noise, measured on the arm (`studies.arm.noise_match`): RMS pen error "
                 "at the feedback points, LASA units, and the input noise it gave (model units):", "",
                 "| seed | sigma | RMS error at sigma | at 0 | induced | input_noise (base) | LASA steps (of which sim) |",
                 "|---|---|---|---|---|---|---|"]
@@ -135,7 +135,7 @@ def format_report(study: dict, resamples: int = 10000, seed: int = 0) -> str:
             out.append(f"| {sigma:g} | {base} | {r['seeds']} | " + " | ".join(_diff(r, k) for k in STATS) + " |")
     checks = bar_checks(study, comps)
     met = all(m is True for m, _ in checks)
-    out += ["", f"**The bar of issue 19: {'met' if met else 'not met'}** "
+    out += ["", f"**The study's bar: {'met' if met else 'not met'}** "
             f"({sum(m is True for m, _ in checks)} of {len(checks)} conditions):", ""]
     out += [f"- {'met' if m else 'not evaluated' if m is None else 'NOT met'}: {line}" for m, line in checks]
     return "\n".join(out + ["", END]) + "\n"
