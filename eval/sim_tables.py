@@ -1,4 +1,4 @@
-"""The tables of ``docs/results_sim.md`` from ``eval.sim`` files alone (no run directory, no simulation).
+"""The tables of ``docs/results/sim.md`` from ``eval.sim`` files alone (no run directory, no simulation).
 
     python -m eval.sim_tables SIM_EVAL_JSON...
     python -m eval.sim_tables SIM_EVAL_JSON... --base "ESL (kinematic)" --other "ESL (end to end, embed, lr 1e-05)"

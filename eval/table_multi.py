@@ -1,6 +1,6 @@
 """The paper's Table 2 beside ours, the all-30 and held-out numbers, and overlay grids.
 
-    python -m eval.table_multi --runs DIR [--out docs/results_multitask.md] [--figures docs/multitask]
+    python -m eval.table_multi --runs DIR [--out docs/results/multitask.md] [--figures docs/multitask]
     python -m eval.table_multi --data docs/data/multitask/*.json      # Table 2 on both protocols
     python -m eval.table_multi --data FILE... --floor docs/data/heldout_floor.json   # + no-model rows held out
     python -m eval.table_multi --data A.json:esl,esn B.json       # only the ESL's and ESN's runs of A.json
@@ -33,7 +33,7 @@ __all__ = ["main"]
 def _main(argv: list[str] | None) -> None:
     p = parser("eval.table_multi", __doc__)
     p.add_argument("--runs", default="runs/multi")
-    p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results_multitask.md)")
+    p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results/multitask.md)")
     p.add_argument("--figures", default="docs/multitask", help="folder of the overlay PNGs")
     p.add_argument("--data", nargs="+", default=None,
                    help="gathered JSON files (FILE:esl,esn: only those models' runs of FILE): Table 2 on both protocols")

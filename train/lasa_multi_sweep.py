@@ -1,4 +1,4 @@
-"""Every multi-task run behind docs/results_multitask.md, one after another, resumably.
+"""Every multi-task run behind docs/results/multitask.md, one after another, resumably.
 
     python -m train.lasa_multi_sweep --runs DIR [--part paper|all|both] [--seeds 0,1,2] [--steps N]
         [--protocol train|heldout]

@@ -6,7 +6,7 @@ handed only the ``nnx.Param`` state, so the fixed reservoir is never updated (th
 ``nnx.Optimizer(model, tx, wrt=nnx.Param)`` does, written functionally so the step jits
 with the fixed arrays as arguments and can be vmapped over reservoirs in the grid search).
 
-Tricks beyond the paper, both off by default (see docs/results.md):
+Tricks beyond the paper, both off by default (see docs/results/variants.md):
 ``feedback="closed"`` feeds the model its own last predicted point as the next window's
 input (gradient stopped through the feedback), which is exactly what it sees when
 drawing; ``feedback="rollout"`` does the same with the gradient flowing through the fed-back

@@ -1,4 +1,4 @@
-"""Every multi-task run behind docs/results_multitask.md, one after another, resumably.
+"""Every multi-task run behind docs/results/multitask.md, one after another, resumably.
 
 On the paper's list ESL and FF for every seed, ESN and FF + ensembling for the first; on all
 30 shapes ESL, FF, ESN and FF + ensembling for the first seed. The leave-one-demo-out model

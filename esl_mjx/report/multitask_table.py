@@ -5,7 +5,7 @@ Reads every ``<runs>/<shapes>_<model>_s<seed>/metrics.json`` that
 :func:`summarise` per (shape set, model), :func:`format_table2` (Table 2 layout),
 :func:`table2_text` (the paper list and the all-30 list), :func:`overlay_grid` (each
 character's seven demos in grey under the model's drawings) and :func:`write_report`
-(``docs/results_multitask.md`` with its overlays); Table 2 on both protocols is
+(``docs/results/multitask.md`` with its overlays); Table 2 on both protocols is
 :mod:`esl_mjx.report.multitask_protocols`. Run files are read through
 :mod:`esl_mjx.run.run_files`: a cut or damaged one is a :class:`~esl_mjx.errors.RunFileError`.
 
@@ -138,7 +138,7 @@ _HEAD = """# Multi-task results (paper, Table 2): one model draws every characte
 Produced by one command (training, then this report):
 
     python -m train.lasa_multi_sweep --runs runs/multi && \\
-        python -m eval.table_multi --runs runs/multi --out docs/results_multitask.md
+        python -m eval.table_multi --runs runs/multi --out docs/results/multitask.md
 
 **Setting.** The paper's Fig. 1 architecture (`esl_mjx/multitask/model.py`): pen position → MLP token;
 64 × 64 Gaussian-splatted image of the character (`esl_mjx/data/character_image.py`) → ResNet token
@@ -198,7 +198,7 @@ def _every_run(runs: list[dict]) -> str:
 
 
 def render_report(runs: list[dict], figures: pathlib.Path, doc_dir: pathlib.Path) -> str:
-    """The Markdown of docs/results_multitask.md; overlay links relative to ``doc_dir``."""
+    """The Markdown of docs/results/multitask.md; overlay links relative to ``doc_dir``."""
     parts = [_HEAD]
     esl, ff = summarise(runs, "paper", "esl"), summarise(runs, "paper", "ff")
     if esl is not None and ff is not None:
