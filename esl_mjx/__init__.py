@@ -26,7 +26,7 @@ _EXPORTS: dict[str, str] = {
     # metrics
     "frechet": "data.metrics", "dtw": "data.metrics", "dtw_velocity": "data.metrics", "mean_squared_jerk": "data.metrics",
     # the layer and its reservoir
-    "Reservoir": "models.reservoir", "build_reservoir": "models.reservoir", "spectral_radius": "models.reservoir",
+    "Reservoir": "models.reservoir", "build_reservoir": "models.reservoir", "estimate_spectral_radius": "models.reservoir",
     "EchoStateLayer": "models.esl", "Fixed": "models.esl", "contraction": "models.echo_state",
     # models under one interface
     "RunConfig": "learn.config", "Policy": "models.policy", "init_policy": "learn.policies", "load_policy": "learn.checkpoint",

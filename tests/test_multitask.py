@@ -111,7 +111,7 @@ def test_reservoir_scan_matches_dense_loop_and_cuts_only_the_w_gradient():
     cos = float(jnp.sum(g_fast * g_exact) / jnp.linalg.norm(g_fast) / jnp.linalg.norm(g_exact))
     assert 0.99 < cos < 1.0 - 1e-7  # close, and not the exact gradient (the W path is cut)
     # a reservoir of large αS (the single-task ESL's 0.95 · 0.75) is not cut: there the cut gradient is far off
-    big = build_reservoir(0, 200, 0.05, spectral_radius_=0.95, leak=0.75, input_scale=2.0)
+    big = build_reservoir(0, 200, 0.05, spectral_radius=0.95, leak=0.75, input_scale=2.0)
     g_big = jax.grad(lambda d: jnp.sum(mtt.reservoir_scan(big, d, cut=False) * target))(drive)
     with jax.default_matmul_precision("highest"):
         np.testing.assert_allclose(mtt.reservoir_scan(big, drive, cut=False), _dense_scan(big, drive, cut=False),

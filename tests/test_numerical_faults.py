@@ -46,7 +46,7 @@ def test_spectral_radius_above_one_warns_at_every_entry_point():
     from esl_mjx.learn.policies import init_policy
     from esl_mjx.data.windows import Normaliser
 
-    for make in (lambda: build_reservoir(0, 32, 0.2, spectral_radius_=1.2),
+    for make in (lambda: build_reservoir(0, 32, 0.2, spectral_radius=1.2),
                  lambda: MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl", spectral_radius=1.2)),
                  lambda: MultiTaskConfig.from_dict({"model": "esl", "shapes": ["S"],
                                                     "overrides": [["spectral_radius", 1.2]]}),
@@ -56,9 +56,9 @@ def test_spectral_radius_above_one_warns_at_every_entry_point():
             make()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        build_reservoir(0, 32, 0.2, spectral_radius_=0.9)  # below 1: silent
+        build_reservoir(0, 32, 0.2, spectral_radius=0.9)  # below 1: silent
     with pytest.raises(InvalidConfigError, match="spectral radius"):
-        build_reservoir(0, 32, 0.2, spectral_radius_=0.0)
+        build_reservoir(0, 32, 0.2, spectral_radius=0.0)
 
 
 def test_sim_training_counts_clipped_steps_and_keeps_clip_norm_apart(tmp_path):
@@ -113,7 +113,7 @@ from esl_mjx.learn.policies import init_policy
 from esl_mjx.data.windows import Normaliser
 out = {}
 for seed in map(int, sys.argv[1:]):
-    r = build_reservoir(seed, 200, 0.05, spectral_radius_=0.5, leak=0.75, input_scale=2.0)
+    r = build_reservoir(seed, 200, 0.05, spectral_radius=0.5, leak=0.75, input_scale=2.0)
     h = hashlib.sha256()
     for a in jax.tree.leaves(r):
         h.update(np.asarray(a).tobytes())
@@ -137,7 +137,7 @@ def test_same_seed_same_reservoir_and_params_across_processes():
     assert a["0"] == b["0"] and a["1"] == b["1"]
     assert a["0"][0] != a["1"][0] and a["0"][1] != a["1"][1]  # different seeds differ
     ours = hashlib.sha256()  # and this process agrees
-    for x in __import__("jax").tree.leaves(build_reservoir(0, 200, 0.05, spectral_radius_=0.5, leak=0.75,
+    for x in __import__("jax").tree.leaves(build_reservoir(0, 200, 0.05, spectral_radius=0.5, leak=0.75,
                                                            input_scale=2.0)):
         ours.update(np.asarray(x).tobytes())
     assert ours.hexdigest() == a["0"][0]

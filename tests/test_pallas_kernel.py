@@ -47,7 +47,7 @@ CASES = [(100, 0.1, "bernoulli"), (200, 0.05, "fixed"), (256, 0.2, "bernoulli")]
 @pytest.mark.parametrize("n,p,topology,batch", [(*c, b) for c in CASES for b in [(), (3,)]]
                          + [(*CASES[0], (P.SPMM_MIN_BATCH + 6,)), (*CASES[2], (P.SPMM_MIN_BATCH,))])
 def test_product_and_grad_vs_gather_and_dense(n, p, topology, batch, backend):
-    res = R.build_reservoir(1, n=n, p=p, spectral_radius_=0.9, topology=topology)
+    res = R.build_reservoir(1, n=n, p=p, spectral_radius=0.9, topology=topology)
     dense = np.asarray(R.ell_to_dense(res.w), np.float64)
     x = jax.random.normal(jax.random.key(n), (*batch, n))
     f = lambda x: jnp.sum(jnp.sin(R.ell_matvec(x, res.w)))
@@ -64,7 +64,7 @@ def test_product_and_grad_vs_gather_and_dense(n, p, topology, batch, backend):
 @pytest.mark.parametrize("batch", [(), (2, 3), (P.SPMM_MIN_BATCH,)])
 def test_fused_leaky_step_values_and_grads(batch, backend):
     n = 200
-    res = R.build_reservoir(2, n=n, p=0.05, leak=0.3, spectral_radius_=0.9)
+    res = R.build_reservoir(2, n=n, p=0.05, leak=0.3, spectral_radius=0.9)
     kx, kd = jax.random.split(jax.random.key(1))
     x, d = jax.random.normal(kx, (*batch, n)), jax.random.normal(kd, (*batch, n))
     loss = lambda x, d, a: jnp.sum(jnp.sin(R.leaky_step(res._replace(leak=a), x, d)))
@@ -100,7 +100,7 @@ def test_vmap_over_states_and_matrices(backend):
 def test_recurrent_chain_gradient_scan_vs_python_loop(backend):
     """8 leaky steps in a ``lax.scan`` (Pallas) vs a Python loop (gather): value and gradient wrt x0, drives."""
     n, steps = 96, 8
-    res = R.build_reservoir(5, n=n, p=0.08, spectral_radius_=0.9)
+    res = R.build_reservoir(5, n=n, p=0.08, spectral_radius=0.9)
     x0 = jax.random.normal(jax.random.key(2), (3, n))
     drives = 0.5 * jax.random.normal(jax.random.key(3), (steps, 3, n))
 

@@ -10,14 +10,14 @@ from esl_mjx.errors import InvalidConfigError
 
 @pytest.mark.parametrize("topology", ["bernoulli", "fixed"])
 def test_spectral_radius_matches_numpy_eigvals(topology):
-    res = R.build_reservoir(3, n=300, p=0.05, spectral_radius_=0.7, topology=topology)
+    res = R.build_reservoir(3, n=300, p=0.05, spectral_radius=0.7, topology=topology)
     dense = np.asarray(R.ell_to_dense(res.w), np.float64)
     assert np.abs(np.linalg.eigvals(dense)).max() == pytest.approx(0.7, rel=1e-4)
 
 
 def test_arnoldi_radius_vs_dense():
     m = R.sample_matrix(np.random.default_rng(0), 200, 0.05)
-    assert R.spectral_radius(m) == pytest.approx(np.abs(np.linalg.eigvals(m.toarray())).max(), rel=1e-6)
+    assert R.estimate_spectral_radius(m) == pytest.approx(np.abs(np.linalg.eigvals(m.toarray())).max(), rel=1e-6)
 
 
 def test_same_seed_same_matrix_other_seed_differs():
@@ -37,7 +37,7 @@ def test_density_and_weight_range():
 
 @pytest.mark.parametrize("shape", [(200,), (1, 200), (3, 200), (2, 3, 200)])
 def test_ell_matvec_and_grad_vs_dense(shape):
-    res = R.build_reservoir(2, n=200, p=0.05, spectral_radius_=0.9)
+    res = R.build_reservoir(2, n=200, p=0.05, spectral_radius=0.9)
     dense = R.ell_to_dense(res.w)
     x = jax.random.normal(jax.random.key(0), shape)
     np.testing.assert_allclose(R.ell_matvec(x, res.w), x @ dense.T, atol=1e-5)
@@ -52,7 +52,7 @@ def test_leaky_step_reference():
     np.testing.assert_allclose(R.leaky_step(res, x, drive), ref, atol=1e-6)
 
 
-@pytest.mark.parametrize("kw", [dict(leak=0.0), dict(leak=1.5), dict(spectral_radius_=0.0), dict(p=0.0),
+@pytest.mark.parametrize("kw", [dict(leak=0.0), dict(leak=1.5), dict(spectral_radius=0.0), dict(p=0.0),
                                 dict(p=1.2), dict(n=1), dict(input_scale=-1.0)])
 def test_bad_hyperparameters_raise(kw):
     args = dict(n=50, p=0.1) | kw
@@ -62,4 +62,4 @@ def test_bad_hyperparameters_raise(kw):
 
 def test_large_radius_warns():
     with pytest.warns(R.EchoStatePropertyWarning):
-        R.build_reservoir(0, n=50, p=0.1, spectral_radius_=1.5)
+        R.build_reservoir(0, n=50, p=0.1, spectral_radius=1.5)

@@ -106,7 +106,7 @@ def grid_esns(base: RunConfig, grid: dict):
     with those values). ``W`` depends on (seed, S) only, so it is built once per S; ``W_in`` of scale
     ``s`` is ``s`` times that of scale 1, the same draw as :func:`build_reservoir` makes at scale ``s``."""
     for sr in grid["spectral_radius"]:
-        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius_=sr, leak=1.0,
+        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius=sr, leak=1.0,
                                    input_scale=1.0, weight_range=base.weight_range, topology=base.topology)
         for leak, s_in in itertools.product(grid["leak"], grid["input_scale"]):
             cfg = dataclasses.replace(base, model="esn", spectral_radius=sr, leak=leak, input_scale=s_in)

@@ -23,7 +23,7 @@ def build_model(cfg: RunConfig) -> nnx.Module:
     """The cell module of ``cfg.model``, all fixed parts drawn from ``cfg.seed``."""
     if cfg.model in ("ff", "ff_ens"):
         return build_feedforward(cfg.n_nodes, cfg.hidden, CHUNK, 2, seed=cfg.seed)
-    res = build_reservoir(cfg.seed, cfg.n_nodes, cfg.connectivity, spectral_radius_=cfg.spectral_radius,
+    res = build_reservoir(cfg.seed, cfg.n_nodes, cfg.connectivity, spectral_radius=cfg.spectral_radius,
                           leak=cfg.leak, input_scale=cfg.input_scale, weight_range=cfg.weight_range,
                           topology=cfg.topology)
     if cfg.model == "esn":

@@ -7,7 +7,7 @@ fell below ``tol`` (relative to the initial distance) by the end.
 
 >>> from esl_mjx.models.reservoir import build_reservoir
 >>> import jax.numpy as jnp
->>> res = build_reservoir(0, n=200, p=0.05, spectral_radius_=0.2, leak=0.25)
+>>> res = build_reservoir(0, n=200, p=0.05, spectral_radius=0.2, leak=0.25)
 >>> d = contraction(res, jnp.zeros((200, 2)), jnp.full(200, 0.9), jnp.full(200, -0.9))
 >>> bool(d[-1] < 1e-6 * d[0])
 True

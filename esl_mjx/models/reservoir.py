@@ -60,7 +60,7 @@ __all__ = [
     "check_hyperparameters",
     "check_reservoir_values",
     "sample_matrix",
-    "spectral_radius",
+    "estimate_spectral_radius",
     "ell_from_csr",
     "ell_to_dense",
     "build_reservoir",
@@ -185,7 +185,7 @@ def sample_matrix(rng: np.random.Generator, n: int, p: float, weight_range=(-0.5
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
 
-def spectral_radius(w: sp.spmatrix, dense_below: int = 32) -> float:
+def estimate_spectral_radius(w: sp.spmatrix, dense_below: int = 32) -> float:
     """Largest |eigenvalue| of ``w`` by Arnoldi (ARPACK) from the fixed start vector 1/sqrt(N).
 
     Small matrices (``N < dense_below``) use a dense eigendecomposition.
@@ -229,17 +229,17 @@ def ell_to_dense(e: Ell) -> jax.Array:
     return jnp.zeros((n, n), e.values.dtype).at[jnp.arange(n)[:, None], e.indices].add(e.values)
 
 
-def build_reservoir(seed: int, n: int = 5000, p: float = 0.01, *, spectral_radius_: float = 0.2,
+def build_reservoir(seed: int, n: int = 5000, p: float = 0.01, *, spectral_radius: float = 0.2,
                     leak: float = 0.25, input_scale: float = 0.1, in_dim: int = 2,
                     weight_range=(-0.5, 0.5), topology: str = "bernoulli") -> Reservoir:
     """The paper's reservoir, deterministic in ``seed`` (defaults: App. C tables)."""
-    check_hyperparameters(n, p, leak, spectral_radius_, input_scale)
+    check_hyperparameters(n, p, leak, spectral_radius, input_scale)
     rng = np.random.default_rng(seed)
     w = sample_matrix(rng, n, p, weight_range, topology)
-    rho = spectral_radius(w)
+    rho = estimate_spectral_radius(w)
     if not rho > 0:
         raise InvalidConfigError(f"sampled reservoir (n={n}, p={p}, seed={seed}) is nilpotent: radius {rho}")
-    w = w * (spectral_radius_ / rho)
+    w = w * (spectral_radius / rho)
     w_in = rng.uniform(-input_scale, input_scale, size=(n, in_dim)).astype(np.float32)
     return Reservoir(ell_from_csr(w), jnp.asarray(w_in), jnp.asarray(leak, jnp.float32))
 

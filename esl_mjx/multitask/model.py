@@ -69,7 +69,7 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     """The cell of ``cfg.run.model`` for ``len(cfg.shapes)`` tasks; fixed parts drawn from ``cfg.run.seed``."""
     n_tasks, run = len(cfg.shapes), cfg.run
     if run.model == "esn":
-        res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
+        res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius=run.spectral_radius,
                               leak=run.leak, input_scale=run.input_scale, in_dim=2 + n_tasks,
                               weight_range=run.weight_range, topology=run.topology)
         return EchoStateLayer(res, ZeroEmbedding(run.n_nodes), LinearReadout(run.n_nodes, CHUNK, 2,
@@ -84,7 +84,7 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
             embed.out.bias[...] = jnp.zeros_like(embed.out.bias[...])
     if run.model in ("ff", "ff_ens"):
         return FeedForward(embed, readout)
-    res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius_=run.spectral_radius,
+    res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius=run.spectral_radius,
                           leak=run.leak, input_scale=run.input_scale, weight_range=run.weight_range,
                           topology=run.topology)
     return EchoStateLayer(res, embed, readout)
