@@ -33,7 +33,7 @@ import time
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run import fault_injection as fi
 from esl_mjx.run.fault_injection import same_metrics
-from esl_mjx.run.run_files import CHECKPOINTS, METRICS, read_json
+from esl_mjx.run.run_dir import CHECKPOINTS, METRICS, read_json
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 KINDS = ("lasa", "sim", "multi")

@@ -155,7 +155,7 @@ def _main(argv: list[str] | None = None) -> int:
     p.add_argument("--args", default=None, help="with --only NAME: this benchmark's arguments instead of its own")
     args = p.parse_args(argv)
     if args.read:
-        from esl_mjx.run.run_files import read_json
+        from esl_mjx.run.run_dir import read_json
 
         _print_tables(read_json(args.read))
         return 0

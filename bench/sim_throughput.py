@@ -117,7 +117,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _table(paths: list[str]) -> None:
-    from esl_mjx.run.run_files import read_json
+    from esl_mjx.run.run_dir import read_json
 
     from esl_mjx.errors import RunFileError
 

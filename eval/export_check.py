@@ -14,11 +14,11 @@ import pathlib
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.checkpoint import read_policy_config
+from esl_mjx.learn.run_dir import read_policy_config
 from esl_mjx.report.export_check import check_run, format_table
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import parse_ints, run_cli
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["load_example", "main"]
 

@@ -19,7 +19,7 @@ from esl_mjx.data import lasa
 from esl_mjx.report import heldout_floor
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["main"]
 

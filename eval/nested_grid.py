@@ -15,7 +15,7 @@ import sys
 from esl_mjx.report.multitask_table import markdown_table
 from esl_mjx.report.nested_grid import fold_rows, summary_rows
 from esl_mjx.run.cli import run_cli
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["main"]
 

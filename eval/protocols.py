@@ -50,7 +50,7 @@ def main(argv=None) -> None:
         priors = baselines = ()
         if a.floor:
             from esl_mjx.report.heldout_floor import INNER_PRIOR, START_PREDICTORS, as_table_rows
-            from esl_mjx.run.run_files import read_json
+            from esl_mjx.run.run_dir import read_json
 
             table |= as_table_rows(read_json(a.floor))
             priors, baselines = START_PREDICTORS, (INNER_PRIOR,)

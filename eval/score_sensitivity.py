@@ -19,7 +19,7 @@ from esl_mjx.multitask.score_sensitivity import score_sensitivity
 from esl_mjx.report.score_sensitivity import sensitivity_table
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["main"]
 

@@ -25,7 +25,7 @@ from esl_mjx.report.multitask_protocols import gather_runs, protocols_text, read
 from esl_mjx.report.multitask_table import load_runs, table2_text, write_report
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import run_cli
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["main"]
 

@@ -39,7 +39,7 @@ def load_grid(runs, shapes=None) -> list[GridArm]:
     shape (named), a missing or damaged run, a run trained on another shape than its listed one.
     """
     from esl_mjx.data import lasa
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
     from tasks import resolve_task
 
     runs = [str(r) for r in runs]

@@ -28,7 +28,7 @@ DEMO_POINTS = 1000  # every LASA demonstration
 
 
 class LoadedPolicy(NamedTuple):
-    """A policy and its parameters, as :func:`esl_mjx.learn.checkpoint.load_policy` returns them."""
+    """A policy and its parameters, as :func:`esl_mjx.learn.run_dir.load_policy` returns them."""
 
     policy: Any  # esl_mjx.models.policy.Policy
     params: Any  # its parameter pytree
@@ -55,7 +55,7 @@ def load_run(run_dir: str | pathlib.Path) -> LoadedPolicy:
     path = pathlib.Path(run_dir)
     if not path.is_dir():
         raise CheckpointMissingError(f"run directory {str(path)!r} does not exist")
-    from esl_mjx.learn.checkpoint import load_policy  # typed errors of its own (RunFileError for a damaged config.json)
+    from esl_mjx.learn.run_dir import load_policy  # typed errors of its own (RunFileError for a damaged config.json)
 
     policy, params, cfg = load_policy(path)
     return LoadedPolicy(policy, params, cfg.model)

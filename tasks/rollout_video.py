@@ -92,7 +92,7 @@ class _NoVideo:
 def load_qpos(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray | None]:
     """``qpos`` of an ``.npz`` as (levels, batch, T, 7) (fewer leading axes are added), and
     its ``demo`` (T, 2) in LASA units when the file has one (``eval.sim_replay`` writes it)."""
-    from esl_mjx.run.run_files import read_npz
+    from esl_mjx.run.run_dir import read_npz
 
     if not os.path.isfile(path):
         raise InvalidConfigError(f"--qpos file {str(path)!r} does not exist")

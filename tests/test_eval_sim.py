@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from esl_mjx.data import lasa, metrics
-from esl_mjx.learn.checkpoint import load_policy
+from esl_mjx.learn.run_dir import load_policy
 from esl_mjx.sim import closed_loop as sim_loop
 from esl_mjx.sim import evaluation as eval_sim
 from esl_mjx.sim import pipeline as sim
@@ -92,14 +92,16 @@ def test_cli_writes_json_and_png(runs, tmp_path, monkeypatch):
 def test_end_to_end_run_keeps_its_lowest_loss_parameters(runs):
     # train.sim --mode end_to_end keeps the parameters of its lowest training-batch loss in
     # best_checkpoint/ (step 0 = the kinematic policy) and load_policy restores those.
-    from esl_mjx.learn.checkpoint import BEST_SUBDIR, CheckpointStore, checkpoint_tree
+    from esl_mjx.learn.run_dir import checkpoint_tree
+    from esl_mjx.run.checkpoint_store import CheckpointStore
+    from esl_mjx.run.run_dir import BEST_CHECKPOINT
     from esl_mjx.learn.training import init_train_state
     _, kin, e2e, _ = runs
     m = json.loads((e2e / "metrics.json").read_text())
     hist = m["loss_history"]
     assert m["selected"]["step"] == int(np.argmin(hist)) and m["selected"]["loss"] == pytest.approx(min(hist))
     policy, params, cfg = load_policy(e2e)
-    store = CheckpointStore(e2e, subdir=BEST_SUBDIR)
+    store = CheckpointStore(e2e, subdir=BEST_CHECKPOINT)
     best = store.restore(checkpoint_tree(init_train_state(cfg, params["trainable"]), params["norm"]))
     store.close()
     for a, b in zip(jax.tree.leaves(params["trainable"]), jax.tree.leaves(best["state"].trainable)):
@@ -210,19 +212,19 @@ def test_the_workdir_rule_of_a_sim_run(runs, tmp_path):
     import shutil
 
     from esl_mjx.errors import RunFileError, WorkdirError
-    from esl_mjx.sim.run_dir import prepare_sim_workdir, MAY_DIFFER
+    from esl_mjx.sim.run_dir import prepare_run_dir, MAY_DIFFER
 
     _, kin, e2e, _ = runs
     stored = sim.resolve_run(default_config(steps=2, init_run=str(kin), **SMALL))
     wd = tmp_path / "e2e"
     shutil.copytree(e2e, wd)
     assert "steps" in MAY_DIFFER and "deadline" in MAY_DIFFER
-    prepare_sim_workdir(wd, dataclasses.replace(stored, steps=9, deadline=1.0, eval_noise=(0.3,)))
+    prepare_run_dir(wd, dataclasses.replace(stored, steps=9, deadline=1.0, eval_noise=(0.3,)))
     with pytest.raises(WorkdirError, match=r"noise: 0.1 -> 0.2"):
-        prepare_sim_workdir(wd, dataclasses.replace(stored, noise=0.2))
+        prepare_run_dir(wd, dataclasses.replace(stored, noise=0.2))
     with pytest.raises(WorkdirError, match=r"run.n_nodes: 64 -> 65"):
-        prepare_sim_workdir(wd, dataclasses.replace(stored, run=dataclasses.replace(stored.run, n_nodes=65)))
-    prepare_sim_workdir(wd, dataclasses.replace(stored, run=dataclasses.replace(stored.run, steps=99)))
+        prepare_run_dir(wd, dataclasses.replace(stored, run=dataclasses.replace(stored.run, n_nodes=65)))
+    prepare_run_dir(wd, dataclasses.replace(stored, run=dataclasses.replace(stored.run, steps=99)))
     (wd / "config.json").write_text((wd / "config.json").read_text()[:40])  # cut
     with pytest.raises(RunFileError, match="e2e/config.json is not valid JSON"):
         load_policy(wd)

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx.learn.checkpoint import load_policy, prepare_workdir
+from esl_mjx.learn.run_dir import load_policy, prepare_run_dir
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.pipeline import train_and_evaluate
 from esl_mjx.models.reservoir import set_matvec_backend
@@ -87,7 +87,7 @@ def test_batch_one_step_matches_the_policy_and_the_example_is_standalone(runs, t
 
 
 def test_run_without_checkpoint_is_refused_and_nothing_written(tmp_path, capsys):
-    wd = prepare_workdir(tmp_path / "untrained", RunConfig(shape="Sshape", **TINY))
+    wd = prepare_run_dir(tmp_path / "untrained", RunConfig(shape="Sshape", **TINY))
     before = sorted(p.name for p in wd.iterdir())
     out = tmp_path / "p.jaxexport"
     assert main(["--run", str(wd), "--out", str(out)]) == 2

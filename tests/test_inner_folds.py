@@ -111,7 +111,7 @@ def test_objective_is_validated():
 
 
 def test_pipeline_saves_the_projection_of_its_trained_drive(tmp_path):
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.learn.pipeline import fit_esn_readout, train_and_evaluate
     from esl_mjx.learn.policies import init_policy
     from esl_mjx.data import lasa
@@ -145,7 +145,7 @@ def test_step_selection_scores_the_inner_demo_and_keeps_the_best_refitted(tmp_pa
     f_θ with its linear path refitted on all 6 training demos, and a rerun of the finished run changes nothing."""
     from esl_mjx.data import lasa
     from esl_mjx.data.windows import fit_normaliser, normalise
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.learn.evaluation import evaluate
     from esl_mjx.learn.pipeline import fit_esn_readout, train_and_evaluate
     from esl_mjx.learn.policies import init_policy

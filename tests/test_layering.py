@@ -197,7 +197,7 @@ def graph():
 
 def test_the_tree_is_scanned(graph):
     assert len(graph) > 100 and "esl_mjx.learn.pipeline" in graph and "robots.panda_writer" in graph
-    assert "esl_mjx.run.workdir" in graph["esl_mjx.learn.checkpoint"]
+    assert "esl_mjx.run.run_dir" in graph["esl_mjx.learn.run_dir"]
 
 
 def test_no_import_cycle(graph):

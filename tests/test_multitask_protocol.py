@@ -21,7 +21,7 @@ from esl_mjx.learn.config import RunConfig
 from esl_mjx.multitask import evaluation as mte
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
-from esl_mjx.run.run_files import read_npz
+from esl_mjx.run.run_dir import read_npz
 from train.configs.multitask import default_config
 from closed_form_policies import glide, tamper_demo
 

@@ -104,13 +104,14 @@ def test_missing_checkpoint_is_a_clear_error(tmp_path, capsys):
 
 
 def test_load_run_restores_a_saved_checkpoint(tmp_path):
-    from esl_mjx.learn.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
+    from esl_mjx.learn.run_dir import checkpoint_tree, prepare_run_dir
+    from esl_mjx.run.checkpoint_store import CheckpointStore
     from esl_mjx.learn.training import init_train_state
 
     cfg = RunConfig(model="esl", n_nodes=100, hidden=8, seed=3)
     norm = fit_normaliser(lasa.load("S").pos)
     policy, params, _ = init_policy(cfg, norm)
-    prepare_workdir(tmp_path, cfg)
+    prepare_run_dir(tmp_path, cfg)
     store = CheckpointStore(tmp_path)
     store.save(0, checkpoint_tree(init_train_state(cfg, params["trainable"]), norm))
     store.close()
@@ -124,7 +125,7 @@ def test_load_run_restores_a_saved_checkpoint(tmp_path):
 
 _SAVE_ON_ANOTHER_DEVICE = """
 import sys, jax, jax.numpy as jnp
-from esl_mjx.learn.checkpoint import CheckpointStore
+from esl_mjx.run.checkpoint_store import CheckpointStore
 dev = jax.devices()[3]  # a device the restoring process does not have
 tree = {"a": jax.device_put(jnp.arange(6.0).reshape(2, 3), dev), "b": jax.device_put(jnp.ones(4, jnp.int32), dev)}
 store = CheckpointStore(sys.argv[1]); store.save(7, tree); store.close()
@@ -140,7 +141,7 @@ def test_checkpoint_from_another_device_restores_here(tmp_path):
 
     import jax
 
-    from esl_mjx.learn.checkpoint import CheckpointStore
+    from esl_mjx.run.checkpoint_store import CheckpointStore
     from esl_mjx.errors import ArchitectureMismatchError
 
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")

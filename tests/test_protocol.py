@@ -18,7 +18,7 @@ from esl_mjx.learn import pipeline
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.evaluation import convergence, start_perturbation
 from esl_mjx.learn.protocol import split, start_offsets
-from esl_mjx.run.run_files import read_npz
+from esl_mjx.run.run_dir import read_npz
 from closed_form_policies import glide, tamper_demo
 
 TINY = dict(model="ff", shape="S", hidden=8, steps=3, warmup_steps=1, decay_steps=2, noise_scales=(0.0,),

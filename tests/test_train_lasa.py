@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import similaritymeasures
 
-from esl_mjx.learn.checkpoint import load_policy
+from esl_mjx.learn.run_dir import load_policy
 from esl_mjx.errors import ArchitectureMismatchError, WorkdirError
 from esl_mjx.learn.pipeline import train_and_evaluate
 from esl_mjx.learn.rollout import rollout

@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from esl_mjx.learn.checkpoint import load_policy
+from esl_mjx.learn.run_dir import load_policy
 from esl_mjx.errors import BatchShardingError, InvalidConfigError
 from esl_mjx.sim import pipeline as sim
 from esl_mjx.sim.point_writer import PointWriter

@@ -46,7 +46,7 @@ def _nested(shape: str, seed: int, folds: tuple[int, ...], out: str) -> None:
     from esl_mjx.learn.config import RunConfig
     from esl_mjx.learn.nested_grid import NESTED_GRID, nested_fold
     from esl_mjx.run.atomic_write import write_json
-    from esl_mjx.run.run_files import read_json
+    from esl_mjx.run.run_dir import read_json
     from train.configs import TRAINING_DATA
 
     base = RunConfig(model="esn", shape=shape, seed=seed, **TRAINING_DATA)

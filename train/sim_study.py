@@ -63,8 +63,8 @@ def _lasa_label(args) -> None:
 
 def _end_to_end(run: str, kin_cfg) -> tuple[int, float]:
     """``(steps taken, training noise)`` of an end-to-end run that fine-tuned the kinematic run of ``kin_cfg``."""
-    from esl_mjx.learn.checkpoint import read_policy_config
-    from esl_mjx.run.run_files import METRICS, read_json
+    from esl_mjx.learn.run_dir import read_policy_config
+    from esl_mjx.run.run_dir import METRICS, read_json
     from esl_mjx.sim.run_dir import sim_fields
     from esl_mjx.sim.study.records import study_label
 
@@ -80,10 +80,10 @@ def _end_to_end(run: str, kin_cfg) -> tuple[int, float]:
 
 def _noise_control(args) -> None:
     from esl_mjx.data import lasa
-    from esl_mjx.learn.checkpoint import read_policy_config
+    from esl_mjx.learn.run_dir import read_policy_config
     from esl_mjx.learn.protocol import split
     from esl_mjx.run.atomic_write import write_json
-    from esl_mjx.run.run_files import METRICS, read_json
+    from esl_mjx.run.run_dir import METRICS, read_json
     from esl_mjx.sim.study.evaluate import check_points
     from esl_mjx.sim.study.noise_match import control_config
     from esl_mjx.sim.study.records import study_label
@@ -124,7 +124,7 @@ def _noise_control(args) -> None:
 def _measured(wd: pathlib.Path, args, kin, sigma: float, train_pos) -> dict:
     """The match kept in ``wd`` (a rerun), checked against this call, or measured now and written."""
     from esl_mjx.run.atomic_write import write_json
-    from esl_mjx.run.run_files import read_json
+    from esl_mjx.run.run_dir import read_json
 
     path = wd / NOISE_MATCH
     if path.is_file():
@@ -134,7 +134,7 @@ def _measured(wd: pathlib.Path, args, kin, sigma: float, train_pos) -> dict:
             raise InvalidConfigError(f"{str(path)!r} was measured for another run or sigma "
                                      f"({ {k: old.get(k) for k in this} }, not {this})")
         return old
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.study.noise_match import measure_feedback_noise
     from esl_mjx.sim.writer import build_writer

@@ -32,12 +32,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from esl_mjx.errors import CheckpointMissingError, InvalidConfigError
-from esl_mjx.learn.checkpoint import BEST_SUBDIR, load_policy, policy_dir, read_policy_config
+from esl_mjx.learn.run_dir import load_policy, policy_dir, read_policy_config
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.models.reservoir import set_matvec_backend
 from esl_mjx.run.atomic_write import write_bytes
 from esl_mjx.run.cli import writable_dir
-from esl_mjx.run.run_files import CHECKPOINTS
+from esl_mjx.run.run_dir import BEST_CHECKPOINT, CHECKPOINTS, has_checkpoint
 
 __all__ = ["PLATFORMS", "query_step", "export_policy", "export_run"]
 
@@ -77,10 +77,10 @@ def export_policy(policy: Policy, params: Params, batch: int = 1,
         set_matvec_backend(old)
 
 
-def _has_checkpoint(run_dir: pathlib.Path) -> bool:
+def _policy_has_checkpoint(run_dir: pathlib.Path) -> bool:
     """Whether the policy of ``run_dir`` has a finished checkpoint, without creating any folder."""
     wd = policy_dir(run_dir)
-    return any(d.is_dir() and any(p.name.isdigit() for p in d.iterdir()) for d in (wd / BEST_SUBDIR, wd / CHECKPOINTS))
+    return has_checkpoint(wd / BEST_CHECKPOINT) or has_checkpoint(wd / CHECKPOINTS)
 
 
 def export_run(run_dir: str | os.PathLike, out: str | os.PathLike, batch: int = 1,
@@ -92,7 +92,7 @@ def export_run(run_dir: str | os.PathLike, out: str | os.PathLike, batch: int = 
     """
     run_dir, out = pathlib.Path(run_dir), pathlib.Path(out)
     read_policy_config(run_dir)  # no / damaged config.json: a typed error naming it
-    if not _has_checkpoint(run_dir):
+    if not _policy_has_checkpoint(run_dir):
         raise CheckpointMissingError(f"no checkpoint under {str(run_dir)!r}: train it first")
     if out.is_dir():
         raise InvalidConfigError(f"--out {str(out)!r} is a folder, not a file name")

@@ -24,8 +24,9 @@ from tqdm import tqdm
 
 from esl_mjx.data import lasa
 from esl_mjx.run.atomic_write import write_json, write_npz
-from esl_mjx.run.run_files import read_json
-from esl_mjx.learn.checkpoint import CheckpointStore, checkpoint_tree, prepare_workdir
+from esl_mjx.run.run_dir import read_json
+from esl_mjx.learn.run_dir import checkpoint_tree, prepare_run_dir
+from esl_mjx.run.checkpoint_store import CheckpointStore
 from esl_mjx.models.esn import fit_readout
 from esl_mjx.learn.evaluation import evaluate
 from esl_mjx.learn.protocol import N_DEMOS, split
@@ -64,7 +65,7 @@ def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: boo
 
 def _every_fold(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict[str, Any]:
     """Leave-one-out over the 7 demos: fold k in ``workdir/folds/k``, then the mean over folds."""
-    wd = prepare_workdir(workdir, cfg)
+    wd = prepare_run_dir(workdir, cfg)
     runs = [_one_run(dataclasses.replace(cfg, fold=k), wd / "folds" / str(k), progress) for k in range(N_DEMOS)]
     folds = [r["metrics"] for r in runs]
     metrics = fold_mean(folds)
@@ -107,7 +108,7 @@ def fold_mean(folds: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict[str, Any]:
     """One training set and its scored demos (the train protocol, or one held-out fold)."""
-    wd = prepare_workdir(workdir, cfg)
+    wd = prepare_run_dir(workdir, cfg)
     data = lasa.load(cfg.shape)
     train_idx, scored_idx = split(cfg.protocol, cfg.fold, data.pos.shape[0])
     train_pos, scored_pos = data.pos[list(train_idx)], data.pos[list(scored_idx)]

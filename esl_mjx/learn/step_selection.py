@@ -6,7 +6,7 @@ Every ``checkpoint_every`` steps, and at step 0 (the ridge warm start itself), t
 is scored by v's closed-loop Fréchet, drawn by the ridge readout fitted on the objective's demos
 only; the candidate with the lowest score is kept (step 0 included, so selection can refuse BPTT).
 The kept f_θ gets its linear path refitted on every training demo, v included, and is saved in
-``best_checkpoint/`` (which :func:`esl_mjx.learn.checkpoint.load_policy` prefers). The scored
+``best_checkpoint/`` (which :func:`esl_mjx.learn.run_dir.load_policy` prefers). The scored
 demos of a held-out run are never seen, so the choice is nested.
 
 The record ``bptt_selection.json`` holds ``validation_demo``, ``history`` ([step, Fréchet] of every
@@ -28,11 +28,11 @@ from typing import Any
 
 import jax.numpy as jnp
 
-from esl_mjx.learn.checkpoint import BEST_SUBDIR, checkpoint_tree
+from esl_mjx.learn.run_dir import checkpoint_tree
 from esl_mjx.learn.training import TrainState
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.checkpoint_store import CheckpointStore
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import BEST_CHECKPOINT, read_json
 
 __all__ = ["RECORD", "CANDIDATES", "best_of", "StepSelection"]
 
@@ -80,7 +80,7 @@ class StepSelection:
 
     def keep(self, state: TrainState, norm) -> None:
         """Saves the run's final parameters (the best candidate, refitted) where load_policy looks first."""
-        store = CheckpointStore(self.workdir, max_to_keep=1, subdir=BEST_SUBDIR)
+        store = CheckpointStore(self.workdir, max_to_keep=1, subdir=BEST_CHECKPOINT)
         store.save(int(state.step), checkpoint_tree(state, norm))
         store.close()
         self.store.close()

@@ -20,7 +20,7 @@ from typing import Any
 
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import METRICS, read_json
+from esl_mjx.run.run_dir import CONFIG, METRICS, read_json
 
 __all__ = ["SUMMARY_KEYS", "run_one", "run_sweep"]
 
@@ -32,7 +32,7 @@ SUMMARY_KEYS = ("model", "shape", "seed", "protocol", "fold", "frechet_mean", "f
 
 
 def _done(wd: pathlib.Path) -> bool:
-    m, c = wd / METRICS, wd / "config.json"
+    m, c = wd / METRICS, wd / CONFIG
     return m.is_file() and c.is_file() and m.stat().st_mtime >= c.stat().st_mtime
 
 

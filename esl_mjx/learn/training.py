@@ -39,7 +39,7 @@ __all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "
 
 class TrainState(NamedTuple):
     """Everything that changes during training, of every pipeline (LASA, sim end to end): a pytree,
-    checkpointed as ``{"state": TrainState, "norm": Normaliser}`` (:func:`esl_mjx.learn.checkpoint.checkpoint_tree`)."""
+    checkpointed as ``{"state": TrainState, "norm": Normaliser}`` (:func:`esl_mjx.learn.run_dir.checkpoint_tree`)."""
 
     step: jax.Array  # () int32
     trainable: nnx.State  # the nnx.Param leaves

@@ -53,7 +53,7 @@ from esl_mjx.multitask.ridge_selection import select_ridge
 from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, adopt_old_checkpoint, prepare_run_dir
 from esl_mjx.run.atomic_write import write_json, write_npz
 from esl_mjx.run.checkpoint_store import CheckpointStore
-from esl_mjx.run.run_files import CHECKPOINTS, METRICS, ROLLOUTS, read_json
+from esl_mjx.run.run_dir import CHECKPOINTS, METRICS, ROLLOUTS, read_json
 from esl_mjx.run.stage_memo import StageMemo
 from esl_mjx.run.tensorboard import ScalarLog
 

@@ -1,6 +1,6 @@
 """A multi-task run directory: the one workdir rule on a nested config, and its checkpoint folders.
 
-The layout is every pipeline's (``docs/run_layout.md``): ``config.json``, ``metrics.json``,
+The layout is every pipeline's (:mod:`esl_mjx.run.run_dir`, ``docs/run_layout.md``): ``config.json``, ``metrics.json``,
 ``rollouts.npz``, ``tb/``, the model's checkpoints under ``checkpoints/`` and the legacy held-out
 model's (train protocol) under ``checkpoints_heldout/``; a held-out run without a fold holds one
 such run per fold in ``folds/<k>/``. A rerun in the same folder resumes it; it may change
@@ -26,10 +26,11 @@ from esl_mjx.errors import ArchitectureMismatchError
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.run.checkpoint_recovery import restore_newest_valid
 from esl_mjx.run.checkpoint_store import CheckpointStore
-from esl_mjx.run.run_files import CHECKPOINTS
-from esl_mjx.run.workdir import prepare_workdir
+from esl_mjx.run import run_dir as _run_dir
+from esl_mjx.run.run_dir import CHECKPOINTS
 
-__all__ = ["MAY_DIFFER", "HELDOUT_CHECKPOINTS", "OLD_CHECKPOINTS", "prepare_run_dir", "adopt_old_checkpoint"]
+__all__ = ["MAY_DIFFER", "HELDOUT_CHECKPOINTS", "OLD_CHECKPOINTS", "prepare_run_dir", "read_config",
+           "adopt_old_checkpoint"]
 
 MAY_DIFFER = ("heldout", "run.steps", "run.decay_steps", "run.checkpoint_every", "run.noise_scales",
               "run.noise_repeats", "run.latency_repeats")
@@ -38,9 +39,15 @@ OLD_CHECKPOINTS = {CHECKPOINTS: "ckpt", HELDOUT_CHECKPOINTS: "ckpt_heldout"}  # 
 
 
 def prepare_run_dir(workdir: str | os.PathLike, cfg: MultiTaskConfig) -> pathlib.Path:
-    """:func:`~esl_mjx.run.workdir.prepare_workdir` of ``cfg`` with :data:`MAY_DIFFER` free; returns
+    """:func:`~esl_mjx.run.run_dir.prepare_run_dir` of ``cfg`` with :data:`MAY_DIFFER` free; returns
     the absolute folder. :class:`WorkdirError` names the first fields that differ."""
-    return prepare_workdir(workdir, cfg, may_differ=MAY_DIFFER)
+    return _run_dir.prepare_run_dir(workdir, cfg, may_differ=MAY_DIFFER)
+
+
+def read_config(run_dir: str | os.PathLike) -> MultiTaskConfig:
+    """The :class:`MultiTaskConfig` of a multi-task run directory, either layout
+    (:func:`esl_mjx.run.run_dir.read_config`)."""
+    return _run_dir.read_config(run_dir, MultiTaskConfig)
 
 
 def _restore_old(step_dir: pathlib.Path, template: Any) -> Any:

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
 from esl_mjx.multitask.run_dir import HELDOUT_CHECKPOINTS, OLD_CHECKPOINTS
-from esl_mjx.run.run_files import CHECKPOINTS, METRICS
+from esl_mjx.run.run_dir import CHECKPOINTS, METRICS
 
 __all__ = ["plan", "run_plan"]
 

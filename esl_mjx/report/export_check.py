@@ -18,7 +18,7 @@ from typing import Callable
 import jax
 import numpy as np
 
-from esl_mjx.learn.checkpoint import read_policy_config
+from esl_mjx.learn.run_dir import read_policy_config
 from esl_mjx.learn.export import export_run
 
 __all__ = ["check_run", "format_table"]

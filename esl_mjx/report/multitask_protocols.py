@@ -27,7 +27,7 @@ from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.heldout_floor import INNER_PRIOR
 from esl_mjx.report.multitask_table import PAPER_TABLE2, markdown_table
-from esl_mjx.run.run_files import METRICS, read_json
+from esl_mjx.run.run_dir import METRICS, read_json
 
 __all__ = ["RUN_KEYS", "PROTOCOL_HEADER", "PRIOR_ROWS", "gather_runs", "read_gathered", "protocol_rows", "prior_rows",
            "protocols_text"]

@@ -7,7 +7,7 @@ Reads every ``<runs>/<shapes>_<model>_s<seed>/metrics.json`` that
 character's seven demos in grey under the model's drawings) and :func:`write_report`
 (``docs/results_multitask.md`` with its overlays); Table 2 on both protocols is
 :mod:`esl_mjx.report.multitask_protocols`. Run files are read through
-:mod:`esl_mjx.run.run_files`: a cut or damaged one is a :class:`~esl_mjx.errors.RunFileError`.
+:mod:`esl_mjx.run.run_dir`: a cut or damaged one is a :class:`~esl_mjx.errors.RunFileError`.
 
 >>> print(markdown_table(["a", "b"], [["1", "2"]]))
 | a | b |
@@ -24,7 +24,7 @@ import numpy as np
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run import atomic_write
-from esl_mjx.run.run_files import METRICS, ROLLOUTS, read_json, read_npz
+from esl_mjx.run.run_dir import METRICS, ROLLOUTS, read_json, read_npz
 
 __all__ = ["PAPER_TABLE2", "MODEL_NAMES", "TABLE2_HEADER", "load_runs", "summarise", "table2_rows",
            "markdown_table", "format_table2", "table2_text", "format_latency_table", "overlay_grid",

@@ -23,7 +23,7 @@ import numpy as np
 
 from esl_mjx.errors import RunFileError
 from esl_mjx.report.table1 import PAPER
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table",
            "format_warm_start_runs"]

@@ -6,7 +6,7 @@ mean ± std over seeds beside the paper's numbers, :func:`format_per_shape` one 
 :func:`plot` draws, per shape, the overlay (demo vs prediction of each model's first run, the area
 between) and the noise-robustness, jerk and DTW-velocity panels. :func:`table1_report` is all of it.
 
-Every run file is read through :mod:`esl_mjx.run.run_files` before anything is written: a cut or
+Every run file is read through :mod:`esl_mjx.run.run_dir` before anything is written: a cut or
 damaged ``metrics.json`` or ``rollouts.npz`` is a :class:`~esl_mjx.errors.RunFileError` naming it.
 
 >>> import json, pathlib, tempfile
@@ -27,7 +27,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from esl_mjx.errors import InvalidConfigError, RunFileError
-from esl_mjx.run.run_files import METRICS, ROLLOUTS, read_json, read_npz
+from esl_mjx.run.run_dir import METRICS, ROLLOUTS, read_json, read_npz
 
 __all__ = ["PAPER", "NAMES", "SHAPES", "collect", "format_table", "format_per_shape", "read_rollouts", "plot",
            "table1_report"]

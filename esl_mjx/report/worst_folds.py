@@ -14,7 +14,7 @@ from typing import Any
 
 from esl_mjx.errors import RunFileError
 from esl_mjx.run.atomic_write import atomic_path
-from esl_mjx.run.run_files import METRICS, ROLLOUTS, read_json, read_npz
+from esl_mjx.run.run_dir import METRICS, ROLLOUTS, read_json, read_npz
 
 __all__ = ["read_fold_runs", "plot_worst_folds"]
 

@@ -28,7 +28,7 @@ import orbax.checkpoint as ocp
 
 from esl_mjx.errors import ArchitectureMismatchError, CheckpointMissingError
 from esl_mjx.run.checkpoint_recovery import restore_newest_valid
-from esl_mjx.run.run_files import CHECKPOINTS
+from esl_mjx.run.run_dir import CHECKPOINTS
 
 __all__ = ["CheckpointStore"]
 

@@ -23,7 +23,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["TIMING_KEYS", "checkpoint_steps", "comparable", "same_metrics", "last_progress", "kill_and_resume",
            "corrupt_newest", "kill_writer"]

@@ -31,7 +31,7 @@ from collections.abc import Callable
 from typing import Any
 
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["StageMemo"]
 
@@ -42,7 +42,7 @@ class StageMemo:
     ``path`` ``None`` keeps values in memory only (a call without a run folder). :meth:`scope` gives a
     view whose keys carry a prefix (one stage inside another); :meth:`clear` removes the file once the
     whole choice is written elsewhere. A damaged file is a :class:`~esl_mjx.errors.RunFileError`
-    naming it (:func:`~esl_mjx.run.run_files.read_json`).
+    naming it (:func:`~esl_mjx.run.run_dir.read_json`).
     """
 
     def __init__(self, path: str | os.PathLike | None = None, *, _values: dict | None = None, _prefix: str = ""):

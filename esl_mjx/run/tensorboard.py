@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from esl_mjx.run.run_files import TB
+from esl_mjx.run.run_dir import TB
 
 __all__ = ["ScalarLog"]
 

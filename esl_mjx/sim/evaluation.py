@@ -16,7 +16,7 @@ import pathlib
 import numpy as np
 
 from esl_mjx.errors import InvalidConfigError, RunFileError
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 from esl_mjx.sim.programs import SimPrograms
 from esl_mjx.sim.run_dir import sim_fields
 
@@ -29,7 +29,7 @@ _NAMES = {"esl": "ESL", "esn": "ESN", "ff": "FF", "ff_ens": "FF + Ens"}
 
 def run_label(run_dir: str | os.PathLike) -> tuple[str, str]:
     """``(label, mode)`` of a run directory: its model, and for a sim run its mode (a LASA run is kinematic)."""
-    from esl_mjx.learn.checkpoint import read_policy_config
+    from esl_mjx.learn.run_dir import read_policy_config
 
     cfg = read_policy_config(run_dir)
     sim = sim_fields(run_dir)
@@ -125,7 +125,7 @@ def _pool(items: list) -> dict:
 def evaluate_runs(runs, shape: str, noise, repeats: int, points: int, programs: SimPrograms, seed: int = 0) -> dict:
     """``{label: {sigma: pooled stats, "runs": [...], "seeds": [...]}}`` over the run directories."""
     from esl_mjx.data import lasa
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
 
     data = lasa.load(shape)
     per_label: dict = {}

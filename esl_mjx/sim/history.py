@@ -19,7 +19,7 @@ import os
 from typing import Any
 
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["TrainHistory"]
 

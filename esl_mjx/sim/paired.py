@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from esl_mjx.errors import InvalidConfigError, RunFileError
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["paired_difference", "read_results", "entry_levels", "load_pairs", "levels", "format_row", "HEADER"]
 

@@ -25,12 +25,13 @@ import optax
 from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.errors import ArchitectureMismatchError, InvalidConfigError
-from esl_mjx.learn.checkpoint import LASA_SUBRUN, checkpoint_tree, load_policy, read_policy_config
+from esl_mjx.learn.run_dir import checkpoint_tree, load_policy, read_policy_config
 from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, make_schedule, train_only
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.checkpoint_store import CheckpointStore
+from esl_mjx.run.run_dir import LASA_SUBRUN
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.sim.closed_loop import sim_queries
 from esl_mjx.sim.config import SimConfig
@@ -39,7 +40,7 @@ from esl_mjx.sim.data_parallel import (check_batch, make_mesh, maybe_initialize_
 from esl_mjx.sim.evaluation import evaluate_policy
 from esl_mjx.sim.history import TrainHistory
 from esl_mjx.sim.programs import SimPrograms
-from esl_mjx.sim.run_dir import HISTORY, prepare_sim_workdir, write_metrics
+from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir, write_metrics
 from esl_mjx.sim.selection import Selection
 from esl_mjx.sim.step_log import StepLog
 from esl_mjx.sim.training import NOISE_STREAM, make_batch
@@ -66,7 +67,7 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
     if config.mode == "end_to_end":
         check_batch(config.batch, make_mesh())  # before any compute
     config = resolve_run(config)
-    wd = prepare_sim_workdir(workdir, config)
+    wd = prepare_run_dir(workdir, config)
     out = train_kinematic(config, wd, progress) if config.mode == "kinematic" else \
         train_end_to_end(config, wd, programs, progress)
     data = out["data"]

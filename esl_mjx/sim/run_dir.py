@@ -1,6 +1,6 @@
 """The run directory of a sim run: its layout, the one workdir rule, and the runs written before it.
 
-Layout (the files of every pipeline, plus the sim's own)::
+Layout (the files of every pipeline, :mod:`esl_mjx.run.run_dir`, plus the sim's own)::
 
     config.json          the SimConfig, the policy's RunConfig inside it under "run"
     metrics.json         the scores on the arm (train.sim's metrics)
@@ -10,9 +10,9 @@ Layout (the files of every pipeline, plus the sim's own)::
     tb/                  end_to_end: TensorBoard scalars (kinematic: in lasa/tb, as every LASA run)
     lasa/                kinematic: the LASA run directory of its training (train.lasa's layout)
 
-:func:`esl_mjx.learn.checkpoint.load_policy` reads the policy of either mode from it. Rerunning a
+:func:`esl_mjx.learn.run_dir.load_policy` reads the policy of either mode from it. Rerunning a
 command resumes it; a rerun with another config is refused before any compute
-(:func:`esl_mjx.run.workdir.prepare_workdir`) except in the fields of :data:`MAY_DIFFER`, which
+(:func:`prepare_run_dir`) except in the fields of :data:`MAY_DIFFER`, which
 change when or how long a run trains, or how it is scored, not what it has trained so far (and
 ``run.steps``, the kinematic LASA steps: train longer). Sim runs of the old layout (the policy's
 RunConfig in ``config.json``, the sim's knobs in ``sim_config.json``, scores in ``sim_metrics.json``)
@@ -29,14 +29,14 @@ import sys
 from typing import Any
 
 from esl_mjx.errors import WorkdirError
-from esl_mjx.learn.checkpoint import LEGACY_SIM_CONFIG, read_policy_config
 from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.run_dir import read_policy_config
+from esl_mjx.run import run_dir as _run_dir
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import CONFIG, METRICS, read_json
-from esl_mjx.run.workdir import prepare_workdir, read_config
+from esl_mjx.run.run_dir import CONFIG, LEGACY_SIM_CONFIG, METRICS, nests_run, read_config, read_json
 from esl_mjx.sim.config import SimConfig
 
-__all__ = ["MAY_DIFFER", "RUN_MAY_DIFFER", "HISTORY", "LEGACY_METRICS", "prepare_sim_workdir", "sim_fields",
+__all__ = ["MAY_DIFFER", "RUN_MAY_DIFFER", "HISTORY", "LEGACY_METRICS", "prepare_run_dir", "sim_fields",
            "write_metrics"]
 
 MAY_DIFFER = ("steps", "time_budget", "deadline", "checkpoint_every", "remat", "eval_noise", "eval_repeats",
@@ -77,19 +77,15 @@ def _check_run(wd: pathlib.Path, old_run, config: SimConfig) -> None:
         raise WorkdirError(f"{str(wd)!r} holds a run of another config ({shown}); use a new --workdir")
 
 
-def prepare_sim_workdir(workdir: str | os.PathLike, config: SimConfig) -> pathlib.Path:
+def prepare_run_dir(workdir: str | os.PathLike, config: SimConfig) -> pathlib.Path:
     """Creates ``workdir`` and writes ``config.json``, or checks that it holds a run of ``config``
     (:data:`MAY_DIFFER` and ``run.steps`` may change); returns its absolute path."""
     wd = pathlib.Path(workdir).absolute()
-    if (wd / LEGACY_SIM_CONFIG).is_file() and not _composes_run(wd):
+    if (wd / LEGACY_SIM_CONFIG).is_file() and not nests_run(wd):
         _check_legacy(wd, config)
-    elif _composes_run(wd):  # (a config.json of anything else is refused by prepare_workdir, typed)
+    elif nests_run(wd):  # (a config.json of anything else is refused by run_dir.prepare_run_dir, typed)
         _check_run(wd, read_config(wd, SimConfig).run, config)
-    return prepare_workdir(wd, config, may_differ=MAY_DIFFER + ("run",))
-
-
-def _composes_run(wd: pathlib.Path) -> bool:
-    return (wd / CONFIG).is_file() and isinstance(read_json(wd / CONFIG).get("run"), dict)
+    return _run_dir.prepare_run_dir(wd, config, may_differ=MAY_DIFFER + ("run",))
 
 
 def sim_fields(run_dir: str | os.PathLike) -> dict[str, Any]:
@@ -97,7 +93,7 @@ def sim_fields(run_dir: str | os.PathLike) -> dict[str, Any]:
     less the policy's ``run``, or an old-layout run's ``sim_config.json``."""
     wd = pathlib.Path(run_dir)
     read_policy_config(wd)  # CheckpointMissingError / RunFileError naming the run first
-    if _composes_run(wd):
+    if nests_run(wd):
         return {k: v for k, v in read_json(wd / CONFIG).items() if k != "run"}
     return read_json(wd / LEGACY_SIM_CONFIG) if (wd / LEGACY_SIM_CONFIG).is_file() else {}
 

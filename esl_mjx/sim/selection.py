@@ -20,9 +20,10 @@ from typing import Any
 
 import jax.numpy as jnp
 
-from esl_mjx.learn.checkpoint import BEST_SUBDIR, checkpoint_tree
+from esl_mjx.learn.run_dir import checkpoint_tree
 from esl_mjx.learn.training import TrainState
 from esl_mjx.run.checkpoint_store import CheckpointStore
+from esl_mjx.run.run_dir import BEST_CHECKPOINT
 from esl_mjx.sim.config import SimConfig
 
 __all__ = ["selection_score", "Selection"]
@@ -38,7 +39,7 @@ class Selection:
 
     def __init__(self, config: SimConfig, workdir: str | os.PathLike, best: dict[str, Any] | None):
         self.config, self.best, self.params, self.unsaved = config, best, None, False
-        self.store = CheckpointStore(workdir, max_to_keep=2, subdir=BEST_SUBDIR) if config.select_best else None
+        self.store = CheckpointStore(workdir, max_to_keep=2, subdir=BEST_CHECKPOINT) if config.select_best else None
         if self.store is not None:  # a best saved after the resumed-from checkpoint is redone, not kept
             for s in list(self.store.manager.all_steps()):
                 if best is None or s != best["step"]:

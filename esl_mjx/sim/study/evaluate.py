@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 from esl_mjx.sim.study.records import NOISE_MATCH, run_records, study_label
 from esl_mjx.sim.study.study_file import new_study, validate
 
@@ -50,7 +50,7 @@ def check_points(points: int, length: int, shape: str, flag: str = "--points") -
 def check_runs(runs) -> tuple[str, int, list[tuple[str, str, object]]]:
     """``(shape, fold, [(run, label, RunConfig)])`` of run directories of one held-out fold, before any compute."""
     from esl_mjx.data.lasa import resolve_name
-    from esl_mjx.learn.checkpoint import read_policy_config
+    from esl_mjx.learn.run_dir import read_policy_config
 
     items, seen, setup = [], {}, None
     for run in runs:
@@ -78,7 +78,7 @@ def _control(run: str, seed: int) -> dict:
 def evaluate_study(runs, sigmas, repeats: int, points: int, programs) -> dict:
     """The study (:mod:`~esl_mjx.sim.study.study_file`) of ``runs`` on their held-out demo."""
     from esl_mjx.data import lasa
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.sim.evaluation import evaluate_policy
 
     sigmas = check_sigmas(sigmas)

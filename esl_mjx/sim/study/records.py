@@ -26,7 +26,7 @@ NOISE_MATCH = "noise_match.json"  # in a noise_control run: the measured error a
 
 def study_label(run_dir: str | os.PathLike) -> str:
     """The study label of a run directory: its model, the ESL's mode, a control by its :data:`NOISE_MATCH`."""
-    from esl_mjx.learn.checkpoint import read_policy_config
+    from esl_mjx.learn.run_dir import read_policy_config
     from esl_mjx.sim.run_dir import sim_fields
 
     cfg = read_policy_config(run_dir)

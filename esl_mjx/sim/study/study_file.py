@@ -27,7 +27,7 @@ import numpy as np
 
 from esl_mjx.errors import InvalidConfigError, RunFileError
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 from esl_mjx.sim.study.bootstrap import ArmScores
 from esl_mjx.sim.study.records import LABELS, RECORD_KEYS
 
