@@ -21,7 +21,7 @@ __all__ = ["kinematic_config", "end_to_end_steps", "measured_match", "train_cont
 
 def kinematic_config(run: str | os.PathLike) -> RunConfig:
     """The policy config of ``run`` if it is a held-out kinematic ESL run (``--kinematic``)."""
-    from esl_mjx.learn.checkpoint import read_policy_config
+    from esl_mjx.learn.run_dir import read_policy_config
 
     kin = read_policy_config(run)
     if study_label(run) != "kinematic" or kin.protocol != "heldout":
@@ -31,8 +31,8 @@ def kinematic_config(run: str | os.PathLike) -> RunConfig:
 
 def end_to_end_steps(run: str | os.PathLike, kin_cfg: RunConfig) -> tuple[int, float]:
     """``(steps taken, training noise)`` of an end-to-end run that fine-tuned the kinematic run of ``kin_cfg``."""
-    from esl_mjx.learn.checkpoint import read_policy_config
-    from esl_mjx.run.run_files import METRICS, read_json
+    from esl_mjx.learn.run_dir import read_policy_config
+    from esl_mjx.run.run_dir import METRICS, read_json
     from esl_mjx.sim.run_dir import sim_fields
 
     if study_label(run) != "end_to_end":
@@ -49,7 +49,7 @@ def measured_match(wd: pathlib.Path, kinematic: str, kin: RunConfig, sigma: floa
                    points: int, model_xml: str | None = None) -> dict:
     """The match kept in ``wd`` (a rerun), checked against this call, or measured now on the arm and written."""
     from esl_mjx.run.atomic_write import write_json
-    from esl_mjx.run.run_files import read_json
+    from esl_mjx.run.run_dir import read_json
 
     path = wd / NOISE_MATCH
     if path.is_file():
@@ -59,7 +59,7 @@ def measured_match(wd: pathlib.Path, kinematic: str, kin: RunConfig, sigma: floa
             raise InvalidConfigError(f"{str(path)!r} was measured for another run or sigma "
                                      f"({ {k: old.get(k) for k in this} }, not {this})")
         return old
-    from esl_mjx.learn.checkpoint import load_policy
+    from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
     from studies.arm.noise_match import measure_feedback_noise
@@ -77,7 +77,7 @@ def train_control(wd: pathlib.Path, kin: RunConfig, match: dict, sim_steps: int,
     """Trains the control in ``wd`` (:func:`studies.arm.noise_match.control_config`) and records the match."""
     from esl_mjx.learn.pipeline import train_and_evaluate
     from esl_mjx.run.atomic_write import write_json
-    from esl_mjx.run.run_files import METRICS, read_json
+    from esl_mjx.run.run_dir import METRICS, read_json
     from studies.arm.noise_match import control_config
 
     cfg = control_config(kin, match["input_noise"], sim_steps)

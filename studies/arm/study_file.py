@@ -27,7 +27,7 @@ import numpy as np
 
 from esl_mjx.errors import InvalidConfigError, RunFileError
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 from studies.arm.bootstrap import ArmScores
 from studies.arm.records import LABELS, RECORD_KEYS
 

@@ -41,7 +41,7 @@ def _record(a, table, prepare) -> None:
     measures the run's chosen ESL at its λ; the record is written and its table printed."""
     from esl_mjx.multitask.pipeline import read_chosen_esl
     from esl_mjx.run.atomic_write import write_json
-    from esl_mjx.run.run_files import read_json
+    from esl_mjx.run.run_dir import read_json
 
     if a.show:
         print(table([read_json(f) for f in a.show]))
