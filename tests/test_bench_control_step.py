@@ -1,0 +1,105 @@
+"""bench.control_step: its records, its scanned program against a loop of single steps, its HLO counter."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bench.control_step import FIELDS, arm_batch, control_steps, hlo_size, main
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _reference_size(compiled) -> dict:
+    """Instructions and fusions counted on XLA's own module objects, not on the text."""
+    comps = compiled.runtime_executable().hlo_modules()[0].computations()
+    ops = [str(i.opcode) for c in comps for i in c.instructions()]
+    return {"instructions": len(ops), "fusions": sum(o.endswith("kFusion") for o in ops)}
+
+
+def test_hlo_size_of_hand_made_programs():
+    x = jnp.ones(8)
+    chain = jax.jit(lambda x: jnp.sin(x) * 2 + 1).lower(x).compile()  # elementwise: one loop fusion
+    sort = jax.jit(jnp.sort).lower(x).compile()  # a sort fuses with nothing
+    both = jax.jit(lambda x: jnp.sort(jnp.sin(x) * 2 + 1) * 3 - 1).lower(x).compile()  # a fusion each side
+    sizes = [hlo_size(c.as_text()) for c in (chain, sort, both)]
+    assert [s["fusions"] for s in sizes] == [1, 0, 2]
+    assert sizes == [_reference_size(c) for c in (chain, sort, both)]
+    assert sizes[2]["instructions"] > sizes[1]["instructions"] > sizes[0]["instructions"] > 3
+
+
+def test_scanned_forward_equals_a_loop_of_single_steps():
+    from esl_mjx.sim.writer import build_writer
+
+    writer = build_writer()
+    params = writer.params(qpos_noise=0.01)
+    state, waypoints = arm_batch(writer, params, batch=2, scan=3)  # (3, 2, 2)
+    forward, _ = control_steps(writer)
+    final, pens = jax.jit(forward)(params, state, waypoints)
+    step = jax.jit(jax.vmap(writer.step, (None, 0, 0)))
+    s, loop = state, []
+    for wp in waypoints:
+        s = step(params, s, wp)
+        loop.append(s.pen)
+    np.testing.assert_allclose(np.asarray(pens), np.stack(loop), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(final.data.qpos), np.asarray(s.data.qpos), rtol=0, atol=1e-6)
+    assert np.abs(np.asarray(pens[-1]) - np.asarray(state.pen)).max() > 1e-3  # the arms did move
+
+
+def _quick(out, *more):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    env.pop("OUT", None)
+    r = subprocess.run([sys.executable, "-m", "bench.control_step", "--quick", "--out", str(out), *more], cwd=ROOT,
+                       env=env, capture_output=True, text=True, timeout=3000)
+    assert r.returncode == 0, r.stderr[-3000:]
+    recs = [json.loads(line) for line in (out / "control_step.jsonl").read_text().splitlines()]
+    for x in recs:
+        assert set(FIELDS) <= set(x) and "error" not in x
+        assert x["scan"] == 3 and x["repeats"] == 1
+        assert x["ms_per_step"] == pytest.approx(1e3 * x["time_s"] / 3)
+        assert x["arm_steps_per_s"] == pytest.approx(x["batch"] * 3 / x["time_s"])
+        assert x["hlo_fusions"] > 0 and x["hlo_instructions"] > x["hlo_fusions"] and x["compile_s"] > 0
+    return recs, r.stdout
+
+
+def test_quick_writes_one_record_per_measurement(tmp_path):
+    """One batch (two MJX compiles, minutes on a CPU); the whole ``--quick`` grid is the slow twin."""
+    recs, stdout = _quick(tmp_path, "--batch", "2")
+    assert [(x["variant"], x["mode"], x["batch"]) for x in recs] == [("default", "fwd", 2), ("default", "grad", 2)]
+    assert all((x["substeps"], x["ik_iterations"], x["unroll"], x["remat"]) == (5, 2, False, False) for x in recs)
+    assert recs[1]["hlo_instructions"] > recs[0]["hlo_instructions"]  # the backward pass adds to the program
+    assert "| default | grad | 2 | 3 | 2 | 5 |" in stdout
+
+
+@pytest.mark.slow
+def test_quick_grid_with_the_variants(tmp_path):
+    recs, _ = _quick(tmp_path, "--variants")
+    got = [(x["variant"], x["mode"], x["batch"]) for x in recs]
+    assert got == [("default", m, b) for b in (2, 4) for m in ("fwd", "grad")] + [
+        ("unroll", "fwd", 2), ("unroll", "grad", 2), ("ik1", "fwd", 2), ("ik1", "grad", 2),
+        ("dt5ms", "fwd", 2), ("dt5ms", "grad", 2), ("remat", "grad", 2)]
+    by = {(x["variant"], x["mode"]): x for x in recs if x["batch"] == 2}
+    assert (by["dt5ms", "fwd"]["substeps"], by["ik1", "fwd"]["ik_iterations"], by["unroll", "fwd"]["unroll"]) == (2, 1, True)
+    assert by["remat", "grad"]["remat"] and by["remat", "grad"]["hlo_instructions"] != by["default", "grad"]["hlo_instructions"]
+
+
+@pytest.mark.parametrize("bad", [["--batch", "0"], ["--scan", "0"], ["--repeats", "0"], ["--batch", "2", "-1"]])
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, bad):
+    out = tmp_path / "out"
+    assert main([*bad, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --") and not out.exists()
+
+
+def test_docstring_examples():
+    import doctest
+
+    import bench.control_step
+
+    result = doctest.testmod(bench.control_step, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
