@@ -15,7 +15,7 @@ cores: NumPy ``max`` on one slice per core in threads (it releases the GIL), and
 vector-matrix product over the buffer (XLA's multi-threaded gemv). A 256 MB buffer gives the DRAM
 figure. The fastest read of each kind is its bandwidth (a floor wants the best the machine does):
 the one-thread floor binds a single-threaded drawing (the batch-1 kernels are), the all-core floor
-any drawing. The the drawing is timed in the same run (median and best of
+any drawing. The drawing is timed in the same run (median and best of
 ``--repeats``, the ``ESL_MATVEC`` kernel in force) so the ratio drawing / floor comes from one run.
 """
 

@@ -4,7 +4,7 @@
 
 Untrained parameters (latency does not depend on their values) of the default
 :class:`~esl_mjx.multitask.config.MultiTaskConfig` of each model; times are on whatever
-device JAX uses (this CPU by default; the lead runs the same script on the GPU).
+device JAX uses (this CPU by default; ``bash bench/gpu.sh multi`` on a GPU).
 Tolerant of JAX 0.10-0.11: it uses only jit, block_until_ready and perf_counter.
 """
 

@@ -51,6 +51,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("sim", ("--quick",), ()),
     Benchmark("sim_grad", ("--quick",), ()),
     Benchmark("sim_throughput", ("--quick",), ()),
+    Benchmark("control_step", ("--quick",), ()),
 )
 
 

@@ -16,15 +16,15 @@ as ``train.sim --segments`` trains. The writer's knobs: ``ik_iterations`` DLS st
 ``timestep`` (physics substeps = 0.01 s / timestep: 0.002 -> 5, 0.005 -> 2), ``unroll`` (the IK
 iterations and substeps as straight-line code). The pen-board contact is off in the differentiable
 writer, so the constraint solver has no rows and its iteration count does not enter. XLA's CUDA-graph
-command buffers are an ``XLA_FLAGS`` setting (``bench/gpu_sim.sh``), reported in the device column. ``--accuracy`` measures
+command buffers are an ``XLA_FLAGS`` setting (``bench/gpu.sh throughput``), reported in the device column. ``--accuracy`` measures
 what a knob costs instead: its pen traces against the default writer's, replaying the S demos.
 
 ``--compile-only`` stops after each compile (to fill ``--compilation-cache`` from parallel processes
-before timing them one by one: ``bench/gpu_sim.sh``). ``--json`` is rewritten atomically after every
+before timing them one by one: ``bench/gpu.sh throughput``). ``--json`` is rewritten atomically after every
 row; a row that fails (out of memory, say) is kept with its error, its traceback goes to stderr, the
 other rows still run and the exit status is 1. ``--quick``: CPU-sized (batch 1, 13 points, a 64-node reservoir, 1 step; on a CPU XLA's backend at
 -O0, which cuts minutes of compile and slows the steps: a smoke run, not a measurement).
-Goals on one H100 (issue 19): >= 50 k arm-steps/s, <= 1 s per step at batch 64 x 1000 points, <= 40 GB.
+Goals on one H100: >= 50 k arm-steps/s, <= 1 s per step at batch 64 x 1000 points, <= 40 GB.
 """
 
 from __future__ import annotations
@@ -199,7 +199,7 @@ def _main(argv: list[str] | None = None) -> None:
             write_json(args.json, dict(jax=jax.__version__, rows=out))
     print(markdown(out))
     if any(isinstance(r.get("peak_gb"), str) for r in out):
-        sys.exit(1)  # a row failed (traceback above): the exit status says so to bench/gpu_sim.sh
+        sys.exit(1)  # a row failed (traceback above): the exit status says so to bench/gpu.sh
 
 
 def main(argv: list[str] | None = None) -> int:
