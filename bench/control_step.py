@@ -4,7 +4,8 @@
         [--repeats 5] [--noise 0.01] [--model-xml PATH] [--out DIR] [--quick]
 
 One control step is :meth:`esl_mjx.sim.writer.Writer.step` (board target, ``ik_iterations`` DLS steps,
-joint noise, ``substeps`` physics steps, the pen-tip kinematics), ``jax.vmap`` over a batch of arms.
+joint noise of ``--noise`` rad, ``substeps`` physics steps, the pen-tip kinematics; default writer: 2 IK
+iterations, 5 substeps of 2 ms), ``jax.vmap`` over a batch of arms.
 ``fwd`` times a jitted ``lax.scan`` of ``--scan`` K control steps (one launch amortised over K steps);
 ``grad`` times ``jax.value_and_grad`` of the pens' mean squared distance to their waypoints w.r.t. the
 K waypoints and the state's ``qpos``. Reported: ms per control step (median of ``--repeats`` calls, after
@@ -12,7 +13,8 @@ a warm-up call, / K), arm-steps/s (batch x K / median), tracing (``lower s``) an
 (``compile s``) apart, and the compiled program's HLO size (:func:`hlo_size`: instructions and fusions,
 on any backend a proxy for the kernels a GPU launches). The arms are reset once, outside the timed
 region, on points of the LASA S demos (arm i: demo i mod 7, a start spread along the drawing); the
-waypoints are the next K demo points. ``--variants``: at ``--variant-batch`` arms, the writer with
+waypoints are the next K demo points (every variant starts from the default writer's reset: a reset
+uses none of their knobs). ``--variants``: at ``--variant-batch`` arms, the writer with
 ``unroll=True``, ``ik_iterations=1``, ``timestep=0.005`` (2 substeps) and, for ``grad`` only (the forward
 is the same program), a ``jax.checkpoint`` per control step (``remat``). One JSON record per measurement
 is appended to ``--out DIR/control_step.jsonl`` as it is measured (default ``$OUT`` if set, else
@@ -25,6 +27,7 @@ slower steps, a smoke run).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import re
@@ -37,7 +40,7 @@ import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.run.cli import run_cli, writable_dir
 
-__all__ = ["VARIANTS", "hlo_size", "control_steps", "arm_batch", "measure", "markdown", "main"]
+__all__ = ["VARIANTS", "hlo_size", "control_steps", "arm_batch", "measure", "plan", "markdown", "main"]
 
 DRAWING = 1000  # points of every LASA demo
 # name -> (writer overrides, jax.checkpoint per control step)
@@ -138,9 +141,22 @@ def arm_batch(writer, params, batch: int, scan: int):
     arm = np.arange(batch)
     demo, start = arm % len(demos), (arm // len(demos) * 97) % (DRAWING - scan)
     points = demos[demo[:, None], start[:, None] + np.arange(scan + 1)].astype(np.float32)  # (B, K + 1, 2)
-    keys = jax.random.split(jax.random.key(0), batch)
-    state = jax.jit(jax.vmap(writer.reset, (None, 0, 0)))(params, keys, jnp.asarray(points[:, 0]))
+    n = -(-batch // RESET_CHUNK) * RESET_CHUNK  # padded with the first arms again
+    idx = np.arange(n) % batch
+    keys, starts = jax.random.split(jax.random.key(0), batch)[idx], jnp.asarray(points[idx, 0])
+    chunks = [_reset(writer)(params, keys[i:i + RESET_CHUNK], starts[i:i + RESET_CHUNK]) for i in range(0, n, RESET_CHUNK)]
+    state = jax.tree.map(lambda *c: jnp.concatenate(c)[:batch], *chunks)
     return state, jnp.asarray(points[:, 1:].transpose(1, 0, 2))
+
+
+RESET_CHUNK = 64  # arms per reset call: one compiled reset serves every batch size (the arms are independent)
+
+
+@functools.cache
+def _reset(writer):
+    import jax
+
+    return jax.jit(jax.vmap(writer.reset, (None, 0, 0)))
 
 
 def measure(fn, args: tuple, repeats: int, compiler_options: dict | None = None) -> dict:
