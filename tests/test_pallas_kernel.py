@@ -164,8 +164,8 @@ def test_auto_never_picks_pallas_on_the_cpu(backend):
 
 @pytest.mark.parametrize("k", [1, 16, 32, 33, 50, 84])
 def test_native_one_state_kernel_every_row_width(k):
-    """The CPU batch-1 kernel (AVX-512: 32-wide main loop, one 16-wide step, a masked tail; issue 20's
-    bandwidth work) vs NumPy in float64, for widths that hit each branch alone and together."""
+    """The CPU batch-1 kernel (AVX-512: 32-wide main loop, one 16-wide step, a masked tail)
+    vs NumPy in float64, for widths that hit each branch alone and together."""
     from esl_mjx.models import ell_kernel
 
     if not ell_kernel.available():

@@ -320,7 +320,7 @@ def _host_matvec(x, idx, val):
 
 
 # Below this many states "auto" keeps the gather on a GPU: the Pallas kernel is slower there (H200,
-# 21 products: 0.58 vs 0.40 ms at batch 1, 2.7x faster at 64; docs/benchmarks.md, issue 20).
+# 21 products: 0.58 vs 0.40 ms at batch 1, 2.7x faster at 64; docs/benchmarks.md).
 PALLAS_MIN_BATCH = 64
 
 
