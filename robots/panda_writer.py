@@ -61,6 +61,11 @@ _PEN_BASE_Z = 0.05  # m, where the shaft starts inside the (closed) fingers
 _CONTACT_BIT = 2  # contype/conaffinity bit of the pen tip and the board only
 
 
+# How to get the model, in the one line a missing one is reported in.
+_FIX = (f"set MENAGERIE_ROOT to a mujoco_menagerie checkout holding {ROBOT}/ (e.g. ../shared/menagerie), "
+        f"or, online and with MENAGERIE_ROOT unset, cache it once: python -m mujoco_menagerie prefetch {ROBOT}")
+
+
 def panda_spec() -> mujoco.MjSpec:
     """Menagerie's ``mjx_panda.xml`` as an editable spec; typed error if it is not there.
 
@@ -76,13 +81,13 @@ def panda_spec() -> mujoco.MjSpec:
     cache = mujoco_menagerie.Cache()
     if cache.root is None and not cache.is_cached(robot):
         raise MenagerieModelMissingError(
-            f"Menagerie model {ROBOT!r} is not available offline: set MENAGERIE_ROOT "
-            f"(e.g. MENAGERIE_ROOT=../shared/menagerie); MENAGERIE_ROOT={os.environ.get('MENAGERIE_ROOT')!r}"
+            f"Menagerie model {ROBOT!r} is not available offline (MENAGERIE_ROOT={os.environ.get('MENAGERIE_ROOT')!r}, "
+            f"not in the cache {str(cache.dir)!r}); {_FIX}"
         )
     try:
         return robot.spec(ENTRY, cache)
     except (mujoco_menagerie.MenagerieError, FileNotFoundError, ValueError) as e:
-        raise MenagerieModelMissingError(f"cannot load Menagerie model {ROBOT}/{ENTRY}: {e}") from e
+        raise MenagerieModelMissingError(f"cannot load Menagerie model {ROBOT}/{ENTRY}: {e}; {_FIX}") from e
 
 
 def _strip_fingers(spec: mujoco.MjSpec) -> None:

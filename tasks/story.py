@@ -26,7 +26,11 @@ def run_story(cfg: RunConfig, workdir: str | os.PathLike, *, noise: float = 0.00
               height: int = 480, every: int = 4, progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """Runs the three acts (see the module docstring) for ``cfg`` (its shape a task name); returns
     the story summary written to ``story.json``. The video is ``width`` x ``height`` from the default
-    view (:data:`tasks.physics.DEFAULT_VIEW`, where the letter reads as written)."""
+    view (:data:`tasks.physics.DEFAULT_VIEW`, where the letter reads as written). A missing Menagerie
+    Panda is a :class:`~esl_mjx.errors.MenagerieModelMissingError` before anything is written."""
+    from esl_mjx.sim.writer import require_menagerie
+
+    require_menagerie()  # the arm of act 2 is there offline, before any folder, training or other import
     from esl_mjx.learn.pipeline import train_and_evaluate
     from tasks.physics import DEFAULT_VIEW
     from tasks.policy_runner import evaluate, load_run

@@ -50,3 +50,33 @@ def test_story_end_to_end_tiny(tmp_path, capsys):
     assert mediapy.read_image(wd / "story.png").shape == (48, 64, 3)
     assert (wd / "train" / "metrics.json").is_file()
     assert "on the Panda" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("root", ["empty", None])
+def test_missing_menagerie_stops_the_story_before_anything_is_written(root, tmp_path):
+    """Offline without the Panda (MENAGERIE_ROOT an empty folder, or unset with an empty cache), the
+    command stops at once: exit 2, one line naming the model and the fix, no workdir. The cache and
+    download address point nowhere, so the check cannot fetch anything."""
+    import os
+    import pathlib
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "empty").mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MENAGERIE_")}
+    env |= {"JAX_PLATFORMS": "cpu", "MENAGERIE_CACHE_DIR": str(tmp_path / "cache"),
+            "MENAGERIE_BASE_URL": "http://127.0.0.1:9/nowhere"}  # the discard port: nothing to download
+    if root is not None:
+        env["MENAGERIE_ROOT"] = str(tmp_path / root)
+    wd = tmp_path / "story"
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "train.story", "--workdir", str(wd)], env=env, capture_output=True,
+                       text=True, timeout=120, cwd=pathlib.Path(__file__).resolve().parents[1])
+    seconds = time.perf_counter() - t0
+    err = p.stderr.strip().splitlines()
+    assert p.returncode == 2, p.stderr
+    assert len(err) == 1 and err[0].startswith("error: ") and "franka_emika_panda" in err[0], err
+    assert "set MENAGERIE_ROOT" in err[0] and "mujoco_menagerie prefetch" in err[0], err
+    assert not wd.exists() and not (tmp_path / "cache" / "models").exists()
+    assert seconds < 60, seconds  # imports and the check only: the smallest training takes minutes

@@ -10,6 +10,9 @@
 3. writes ``WORKDIR/story.json`` (training and deployment metrics, timings),
    ``WORKDIR/story.mp4`` (the noisy deployment, ink and ghosted demo) and ``story.png``
    (:func:`tasks.story.run_story`).
+
+Menagerie's Panda is looked up first: without it (``MENAGERIE_ROOT`` unset or wrong, and no cached
+copy) the command prints one line saying how to get it and exits 2, having written nothing.
 """
 
 from __future__ import annotations
