@@ -49,3 +49,21 @@ def test_import_is_light_and_sets_the_cpu_flag():
                          env={"PATH": "/usr/bin:/bin"}).stdout.split()
     assert out[:2] == ["False", "False"]
     assert "--xla_cpu_use_fusion_emitters=false" in out[2:]
+
+
+def test_mjx_imports_quietly_after_esl_mjx():
+    """``mujoco.mjx`` prints two "Failed to import warp" lines when the optional ``warp`` package is
+    absent; imported after esl_mjx it prints nothing, on either stream, and MJX still works."""
+    import os
+
+    code = ("import esl_mjx, mujoco; from mujoco import mjx; import mujoco.mjx.warp as w; "
+            "m = mjx.put_model(mujoco.MjModel.from_xml_string('<mujoco/>')); print('warp installed', w.WARP_INSTALLED)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                       env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    lines = (p.stdout + p.stderr).splitlines()
+    assert not [line for line in lines if "warp" in line.lower() and not line.startswith("warp installed")], lines
+    assert lines[-1] in ("warp installed False", "warp installed True"), lines
+    if lines[-1].endswith("False"):  # the lines are there without esl_mjx first: the check can fail
+        bare = subprocess.run([sys.executable, "-c", "from mujoco import mjx"], capture_output=True, text=True,
+                              check=True, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+        assert "Failed to import warp" in bare.stdout + bare.stderr
