@@ -38,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--shape", default=None,
                    help="LASA shape (task); required with --run; with --qpos ghosts its 7 demos (default: the file's demo)")
     p.add_argument("--out", default=None, help="output video (.mp4)")
-    p.add_argument("--png", default=None, help="also write the final frame (.png)")
+    p.add_argument("--png", default=None, help="also write a still of the finished drawing, the arm parked clear (.png)")
     p.add_argument("--noise", type=float, default=0.0, help="joint noise sigma (rad) with --run")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--demo", type=int, default=0, help="reference demonstration 0..6 with --run")

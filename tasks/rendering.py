@@ -25,7 +25,12 @@ import robots
 from esl_mjx.errors import InvalidConfigError, InvalidCurveError
 from tasks.physics import CAMERAS, DEFAULT_SIZE, DEFAULT_VIEW, MAX_OFFSCREEN, compiled_model
 
-__all__ = ["InkStyle", "InkRenderer", "pen_tips", "project", "ink_mask", "tile"]
+__all__ = ["InkStyle", "InkRenderer", "PARKED_QPOS", "pen_tips", "project", "ink_mask", "tile"]
+
+# The arm of a still: pen lifted, shoulder and elbow folded back over the base, so the finished
+# letter shows whole in the views that read (where a drawing ends, the hand can cover most of a
+# small letter from "top"; tests/test_render_views.py measures how much ink the still hides).
+PARKED_QPOS = np.array([0.0, -1.2, 0.0, -2.8, 0.0, 1.6, 0.7854])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +111,8 @@ class InkRenderer:
         self.style = style or InkStyle()
         self.board_height = float(board_height)
         self.data = mujoco.MjData(self.model)
+        # What the scene shows (geom groups: 0 board, floor and pen tip, 1 pen shaft, 2 the arm's meshes).
+        self.scene_option = mujoco.MjvOption()
         max_geom = 2 * self.style.max_segments + 500  # the scene's own ~70 geoms, ghost, ink
         self._renderer = mujoco.Renderer(self.model, self.height, self.width, max_geom=max_geom)
         flags = self._renderer.scene.flags
@@ -136,7 +143,7 @@ class InkRenderer:
         ink[np.abs(tips[:, 2] - self.board_height) > self.style.pen_down] = np.nan
         return ink
 
-    def render(self, qpos_history, ghost=None, tips=None) -> np.ndarray:
+    def render(self, qpos_history, ghost=None, tips=None, pose=None) -> np.ndarray:
         """The frame (H, W, 3) uint8 of the arm at ``qpos_history[-1]`` with the ink of the whole history.
 
         Args:
@@ -144,12 +151,14 @@ class InkRenderer:
           ghost: optional (m, 3) world points of the demonstration, or (k, m, 3) several
             demonstrations (sharing ``max_segments``), drawn faint.
           tips: optional precomputed pen tips (t, 3) of ``qpos_history`` (saves FK).
+          pose: optional joints (7,) the arm is shown at instead of the last row (a still's
+            :data:`PARKED_QPOS`).
         """
         q = np.asarray(qpos_history, dtype=np.float64)
         tips = pen_tips(self.model, q) if tips is None else np.asarray(tips, dtype=np.float64)
-        self.data.qpos[:] = q[-1]
+        self.data.qpos[:] = q[-1] if pose is None else np.asarray(pose, dtype=np.float64)
         mujoco.mj_forward(self.model, self.data)
-        self._renderer.update_scene(self.data, camera=self.camera)
+        self._renderer.update_scene(self.data, camera=self.camera, scene_option=self.scene_option)
         s = self.style
         ghosts = np.zeros((0, 0, 3)) if ghost is None else np.asarray(ghost, dtype=np.float64)
         ghosts = ghosts[None] if ghosts.ndim == 2 else ghosts  # (k, m, 3)

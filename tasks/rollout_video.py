@@ -2,7 +2,8 @@
 
 Any rollout reduces to joint positions ``qpos`` (n, T, 7) (:mod:`tasks.rendering` replays them);
 :func:`render_video` renders ``n`` of them as tiles, a frame every ``every`` control steps
-(10 ms each; 4 -> real time at 25 fps), into an mp4 and/or the final frame into a png. The
+(10 ms each; 4 -> real time at 25 fps), into an mp4 and/or a still of the finished drawing into a
+png (the arm parked clear of the board, :data:`tasks.rendering.PARKED_QPOS`). The
 demonstration can be ghosted faintly underneath (:func:`demo_ghost`). :func:`render` is the whole
 command ``python -m eval.render``: ``run`` drives the ``panda_write`` task with the run's policy
 (:mod:`tasks.policy_runner`); ``qpos`` replays an ``.npz`` of (levels, batch, T, 7) as one tiled
@@ -51,18 +52,20 @@ def render_video(qpos, out: str | None, *, ghost=None, png: str | None = None, w
       ghost: optional demonstrations (k, m, 3) in world metres, drawn faint in every tile, or a
         list of ``n`` such arrays (or ``None``), one per tile.
       camera: a camera of :class:`~tasks.rendering.InkRenderer` (a view of ``VIEWS``).
-      png: also write the final frame here.
+      png: also write a still here: the whole drawing's ink with the arm parked clear of the
+        board (:data:`~tasks.rendering.PARKED_QPOS`; the video's last frame shows the arm where
+        it stopped, over the letter's end).
     Returns: ``{"frames", "seconds", "fps"}`` of the rendering.
     """
     from tqdm import tqdm
 
-    from tasks.rendering import InkRenderer, pen_tips, tile
+    from tasks.rendering import PARKED_QPOS, InkRenderer, pen_tips, tile
     from tasks.video_file import VideoFile, write_png
 
     q = np.asarray(qpos, dtype=np.float64)
     n, steps = q.shape[:2]
     cols = cols or n
-    times = frame_times(steps, every) if out else [steps - 1]  # a picture alone needs one frame
+    times = frame_times(steps, every) if out else []  # a picture alone needs only the still
     shape = (height * -(-n // cols), width * cols)
     t0 = time.perf_counter()
     ghosts = ghost if isinstance(ghost, list) else [ghost] * n
@@ -72,10 +75,12 @@ def render_video(qpos, out: str | None, *, ghost=None, png: str | None = None, w
             for t in tqdm(times, desc="render", unit="frame", disable=not progress, file=sys.stderr):
                 frame = tile([r.render(q[i, : t + 1], ghosts[i], tips[i][: t + 1]) for i in range(n)], cols)
                 video.add(frame)
+        still = tile([r.render(q[i], ghosts[i], tips[i], pose=PARKED_QPOS) for i in range(n)], cols) if png else None
     seconds = time.perf_counter() - t0
     if png:
-        write_png(png, frame)
-    return {"frames": len(times), "seconds": seconds, "fps": len(times) / seconds}
+        write_png(png, still)
+    frames = len(times) if out else 1
+    return {"frames": frames, "seconds": seconds, "fps": frames / seconds}
 
 
 class _NoVideo:

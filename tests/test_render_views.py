@@ -119,3 +119,32 @@ def test_default_frames_are_640x480_from_the_view_that_reads():
         p = inspect.signature(fn).parameters
         assert (p["width"].default, p["height"].default) == (640, 480), fn
     assert DEFAULT_VIEW in READABLE_VIEWS and inspect.signature(render).parameters["view"].default == DEFAULT_VIEW
+
+
+
+def test_the_still_shows_the_finished_letters_the_last_frame_hides(tmp_path):
+    """A grid still of a G and an N (IK of every 25th demo point): at least 95% of each letter's ink
+    pixels show, against the same ink rendered with the arm's geoms hidden. The arm at the drawing's
+    last pose (the video's last frame) hides more than that of each, so the check can fail."""
+    import mediapy
+
+    from tasks.rendering import PARKED_QPOS, tile
+    from tasks.rollout_video import render_video
+
+    w, h, shapes = 160, 120, ("GShape", "NShape")
+    q = np.stack([ik_joint_path(BOARD.to_board(np.asarray(lasa.load(s).pos[0], np.float64)[::25])) for s in shapes])
+    render_video(q, None, png=str(tmp_path / "grid.png"), width=w, height=h, cols=2, progress=False)
+    still = mediapy.read_image(tmp_path / "grid.png")
+    with InkRenderer(w, h, DEFAULT_VIEW) as r:
+        last = tile([r.render(qi) for qi in q], 2)
+        r.scene_option.geomgroup[1] = r.scene_option.geomgroup[2] = 0  # pen shaft, arm meshes
+        ink_only = tile([r.render(qi, pose=PARKED_QPOS) for qi in q], 2)
+    assert still.shape == ink_only.shape == (h, 2 * w, 3)
+    for i, shape in enumerate(shapes):
+        tile_ = np.s_[:, i * w : (i + 1) * w]
+        expected = ink_mask(ink_only[tile_])
+        assert expected.sum() > 100, (shape, expected.sum())  # measured: G 129, N 147 pixels
+        shown = (ink_mask(still[tile_]) & expected).sum() / expected.sum()
+        hidden_at_end = 1 - (ink_mask(last[tile_]) & expected).sum() / expected.sum()
+        assert shown >= 0.95, (shape, shown)  # measured: 1.0 both
+        assert hidden_at_end > 0.05, (shape, hidden_at_end)  # measured: G 0.20, N 0.67
