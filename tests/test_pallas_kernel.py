@@ -178,3 +178,75 @@ def test_native_one_state_kernel_every_row_width(k):
     want = np.einsum("ij,ij->i", val.astype(np.float64), x.astype(np.float64)[idx])
     got = ell_kernel.ell_matvec_native(jnp.asarray(x), jnp.asarray(idx), jnp.asarray(val))
     np.testing.assert_allclose(got, want, **TOL)
+
+
+@pytest.fixture
+def fresh_probe():
+    """No availability verdict yet (as in a new process); the previous one restored after."""
+    saved = P._state.pop("ok", None)
+    yield
+    P._state.pop("ok", None)
+    if saved is not None:
+        P._state["ok"] = saved
+
+
+def test_probe_asked_inside_a_trace_runs_eagerly_and_caches_the_truth(fresh_probe, recwarn):
+    """A model step is usually traced before anything asks for the backend, so the first ``available()``
+    comes from inside ``jit`` (and ``scan``, ``vmap``): the probe must still run, and its verdict hold."""
+    seen = []
+    jax.jit(lambda x: (seen.append(P.available()), x)[1])(jnp.ones(2))
+    jax.vmap(lambda x: (seen.append(P.available()), x)[1])(jnp.ones((2, 2)))
+    assert seen == [True, True] and P._state["ok"] is True
+    assert P.available()  # eager, after: the truth (interpret mode runs here)
+    assert not [w for w in recwarn if issubclass(w.category, P.PallasKernelWarning)]
+
+
+def test_a_tracer_failure_is_never_cached_a_kernel_failure_is(fresh_probe, monkeypatch):
+    real = P.matvec
+    monkeypatch.setattr(P, "matvec", lambda x, idx, val: real(x, idx, val) * float(x.sum()))  # concretises: fails traced
+    with pytest.warns(P.PallasKernelWarning, match="ConcretizationTypeError"):
+        assert not P.available()
+    assert "ok" not in P._state  # asked again next time
+    monkeypatch.setattr(P, "matvec", lambda x, idx, val: real(x, idx, val) + 1.0)  # a kernel that computes wrong
+    with pytest.warns(P.PallasKernelWarning, match="wrong values"):
+        assert not P.available()
+    assert P._state["ok"] is False
+    monkeypatch.setattr(P, "matvec", real)
+    assert not P.available()  # the verdict on the kernel stands for the process
+
+
+def _esl_step_jaxpr_and_chunk(batch: int):
+    cfg = RunConfig(model="esl", n_nodes=96)
+    pol, params, _ = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
+    pos = jax.random.normal(jax.random.key(3), (batch, 2)) * 0.5
+    carry = pol.init_carry(params, (batch,))
+    step = lambda p, c, x: pol.policy_step(p, c, x)
+    return str(jax.make_jaxpr(step)(params, carry, pos)), jax.jit(step)(params, carry, pos)
+
+
+def test_esl_step_asked_for_the_kernel_traces_it_and_matches_the_gather(backend):
+    backend("gather")
+    text, (c0, y0) = _esl_step_jaxpr_and_chunk(3)
+    assert "pallas_call" not in text
+    backend("pallas")
+    text, (c1, y1) = _esl_step_jaxpr_and_chunk(3)
+    assert "pallas_call" in text
+    np.testing.assert_allclose(y1, y0, **TOL)
+    np.testing.assert_allclose(c1, c0, **TOL)
+
+
+def test_esl_matvec_environment_variable_selects_the_kernel():
+    import os
+    import subprocess
+    import sys
+
+    code = ("import jax.numpy as jnp\nfrom esl_mjx.models import reservoir as R\n"
+            "from esl_mjx.data.windows import Normaliser\nfrom esl_mjx.learn.config import RunConfig\n"
+            "from esl_mjx.learn.policies import init_policy\nimport jax\n"
+            "pol, params, _ = init_policy(RunConfig(model='esl', n_nodes=64), Normaliser(jnp.zeros(2), jnp.ones(())))\n"
+            "c = pol.init_carry(params, (2,))\n"
+            "print(R.matvec_backend(), 'pallas_call' in str(jax.make_jaxpr(pol.policy_step)(params, c, jnp.zeros((2, 2)))))\n")
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "ESL_MATVEC": "pallas"},
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["pallas", "True"]

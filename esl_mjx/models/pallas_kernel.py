@@ -32,6 +32,7 @@ On the CPU (no Triton) the kernels run in Pallas interpret mode: exact but slow,
 
 from __future__ import annotations
 
+import concurrent.futures
 import warnings
 
 import jax
@@ -228,22 +229,43 @@ def _ls_bwd(res, g):
 leaky_step.defvjp(_ls_fwd, _ls_bwd)
 
 
+# A probe that fails on a tracer failed because of where it was asked, not because of the kernel.
+_TRACE_ERRORS = (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError,
+                 jax.errors.TracerBoolConversionError, jax.errors.TracerIntegerConversionError,
+                 jax.errors.UnexpectedTracerError)
+
+
+def _probe() -> Exception | None:
+    """Compiles and runs a tiny product against NumPy's: ``None`` if it is right, else the error."""
+    try:
+        rng = np.random.default_rng(0)
+        idx = jnp.asarray(rng.integers(0, 64, (64, 5)), jnp.int32)
+        val = jnp.asarray(rng.normal(size=(64, 5)), jnp.float32)
+        x = jnp.asarray(rng.normal(size=(2, 64)), jnp.float32)
+        got = np.asarray(jax.jit(matvec)(x, idx, val))
+        want = np.einsum("ij,bij->bi", np.asarray(val), np.asarray(x)[:, np.asarray(idx)])
+        if not np.allclose(got, want, atol=1e-4):
+            raise RuntimeError(f"Pallas ELL kernel gave wrong values (max error {np.abs(got - want).max():.3g})")
+    except Exception as e:  # a Triton lowering/compile error of any type: keep the gather
+        return e
+    return None
+
+
 def available() -> bool:
     """Whether the kernel runs here: always in interpret mode on the CPU; on a GPU, a tiny
-    step is compiled and checked against the dense product once (warns once if it fails)."""
+    step is compiled and checked against the dense product once (warns once if it fails).
+
+    The backend is usually first asked for while a model step is being traced (``jit``, ``scan``,
+    ``vmap``), where the probe's own ``jit`` would be staged into that trace and fail on a tracer.
+    JAX's trace state is per thread, so the probe runs in a fresh thread: eagerly, wherever it is
+    asked from. Only a verdict on the kernel is cached, never a failure caused by a tracer."""
     if "ok" not in _state:
-        try:
-            rng = np.random.default_rng(0)
-            idx = jnp.asarray(rng.integers(0, 64, (64, 5)), jnp.int32)
-            val = jnp.asarray(rng.normal(size=(64, 5)), jnp.float32)
-            x = jnp.asarray(rng.normal(size=(2, 64)), jnp.float32)
-            got = np.asarray(jax.jit(matvec)(x, idx, val))
-            want = np.einsum("ij,bij->bi", np.asarray(val), np.asarray(x)[:, np.asarray(idx)])
-            if not np.allclose(got, want, atol=1e-4):
-                raise RuntimeError(f"Pallas ELL kernel gave wrong values (max error {np.abs(got - want).max():.3g})")
-            _state["ok"] = True
-        except Exception as e:  # a Triton lowering/compile error of any type: keep the gather
-            _state["ok"] = False
-            warnings.warn(f"Pallas ELL kernel unavailable on {jax.default_backend()}: {type(e).__name__}: {e}",
-                          PallasKernelWarning, stacklevel=2)
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            error = pool.submit(_probe).result()
+        if error is not None:
+            warnings.warn(f"Pallas ELL kernel unavailable on {jax.default_backend()}: {type(error).__name__}: "
+                          f"{error}", PallasKernelWarning, stacklevel=2)
+        if isinstance(error, _TRACE_ERRORS):
+            return False
+        _state["ok"] = error is None
     return _state["ok"]
