@@ -1,0 +1,49 @@
+"""``python -m studies.recovery {run,runs,report}`` (module docstring of :mod:`studies.recovery`)."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+
+from esl_mjx.run.cli import parse_ints, run_cli, writable_dir
+from esl_mjx.run.run_files import read_json
+
+__all__ = ["main"]
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m studies.recovery", description="recovery with generalisation")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="every registered recipe on held-out folds of one shape")
+    r.add_argument("--shape", required=True)
+    r.add_argument("--folds", default="0,1,2,3,4,5,6")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--nodes", type=int, default=None, help="reservoir size (default the config's; smaller: smoke tests)")
+    r.add_argument("--out", required=True)
+    s = sub.add_parser("runs", help="score the held-out runs of a train.sweep workdir the same way")
+    s.add_argument("--sweep", required=True)
+    s.add_argument("--out", required=True)
+    t = sub.add_parser("report", help="the table from JSON records")
+    t.add_argument("files", nargs="+")
+    a = p.parse_args(argv)
+    if a.cmd == "report":
+        from studies.recovery.report import report
+
+        print(report([read_json(f) for f in a.files]))
+        return
+    out = pathlib.Path(a.out)
+    writable_dir(str(out.parent), "--out")
+    if a.cmd == "run":
+        from esl_mjx.data import lasa
+        from studies.recovery.run import run_shape
+
+        lasa.load(a.shape)  # an unknown shape is refused before any compute
+        run_shape(a.shape, parse_ints(a.folds, "--folds", lo=0, hi=6), out, a.seed, a.nodes)
+    else:
+        from studies.recovery.run import score_runs
+
+        score_runs(pathlib.Path(a.sweep), out)
+
+
+if __name__ == "__main__":
+    raise SystemExit(run_cli(main))

@@ -1,0 +1,95 @@
+"""The held-out table of the study, printed from its JSON records (``run`` per shape, ``runs`` of
+pipeline-trained models): per shape and model, over the folds it ran,
+
+- held-out Fréchet: mean over folds and the worst fold;
+- ρ_tail / ρ_end at r 5 after queries 5 and 10: the median over folds × 8 directions;
+- pushed Fréchet: the mean over folds × directions, both push times;
+- final distance to the goal when drawn to twice the demo's length: mean over folds;
+- for the recipes, the settings and λ their inner folds picked.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from esl_mjx.errors import RunFileError
+from esl_mjx.report.multitask_table import markdown_table
+
+__all__ = ["HEADER", "gather", "rows_of", "bar_lines", "report"]
+
+HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
+          "ρ_end q10", "pushed Fréchet (mean)", "final distance", "picked by inner folds"]
+ORDER = ("recover", "corr", "corr_joint", "dart", "esl_cv_stop", "esl_cv", "esl", "ff", "inner_prior", "shifted_mean")
+
+
+def gather(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[int, dict]]]:
+    """``{shape: {model: {fold: held-out scores (+ "pick")}}}`` of study and pipeline-run records."""
+    out: dict[str, dict[str, dict[int, dict]]] = {}
+    for rec in records:
+        if "folds" in rec:
+            for k, f in rec["folds"].items():
+                for name, r in f["recipes"].items():
+                    out.setdefault(rec["shape"], {}).setdefault(name, {})[int(k)] = {
+                        **r["heldout"], "pick": f"{r['setting']} λ {r['ridge']:g}"}
+                for name, r in f["templates"].items():
+                    out.setdefault(rec["shape"], {}).setdefault(name, {})[int(k)] = r
+        elif "runs" in rec:
+            for r in rec["runs"].values():
+                out.setdefault(r["shape"], {}).setdefault(r["variant"], {})[int(r["fold"])] = r["heldout"]
+        else:
+            raise RunFileError("not a recovery record: it holds neither 'folds' nor 'runs'")
+    return out
+
+
+def _summary(by_fold: dict[int, dict]) -> dict[str, Any]:
+    f = [r["frechet"] for r in by_fold.values()]
+    pooled = lambda q, key: float(np.median([v for r in by_fold.values() for v in r[q][key]]))
+    worst = max(by_fold, key=lambda k: by_fold[k]["frechet"])
+    return {"n": len(f), "frechet": float(np.mean(f)), "worst": (by_fold[worst]["frechet"], worst),
+            "rho_tail_q5": pooled("q5", "rho_tail"), "rho_tail_q10": pooled("q10", "rho_tail"),
+            "rho_end_q5": pooled("q5", "rho_end"), "rho_end_q10": pooled("q10", "rho_end"),
+            "pushed": float(np.mean([v for r in by_fold.values() for q in ("q5", "q10") for v in r[q]["pushed_frechet"]])),
+            "final": float(np.mean([r["convergence"]["final_distance_mean"] for r in by_fold.values()])),
+            "picks": Counter(r["pick"] for r in by_fold.values() if "pick" in r)}
+
+
+def rows_of(table: dict[str, dict[str, dict[int, dict]]]) -> list[list[str]]:
+    rows = []
+    for shape in sorted(table):
+        for model in sorted(table[shape], key=lambda m: ORDER.index(m) if m in ORDER else len(ORDER)):
+            s = _summary(table[shape][model])
+            picks = ", ".join(f"{p} ×{n}" for p, n in s["picks"].most_common()) or "–"
+            rows.append([shape, model, str(s["n"]), f"{s['frechet']:.2f}", f"{s['worst'][0]:.2f} (fold {s['worst'][1]})",
+                         f"{s['rho_tail_q5']:.2f}", f"{s['rho_tail_q10']:.2f}", f"{s['rho_end_q5']:.2f}",
+                         f"{s['rho_end_q10']:.2f}", f"{s['pushed']:.2f}", f"{s['final']:.2f}", picks])
+    return rows
+
+
+def bar_lines(table, model: str = "recover") -> list[str]:
+    """The question's bar for ``model`` on each shape, against the shifted mean and FF on the same folds."""
+    lines = []
+    for shape in sorted(table):
+        if model not in table[shape]:
+            continue
+        mine = table[shape][model]
+        s = _summary(mine)
+        parts = [f"ρ_tail {s['rho_tail_q5']:.2f} / {s['rho_tail_q10']:.2f} (≤ 0.2: "
+                 f"{'yes' if max(s['rho_tail_q5'], s['rho_tail_q10']) <= 0.2 else 'no'})"]
+        for ref, factor in (("shifted_mean", 0.9), ("ff", 1.0)):
+            common = sorted(set(mine) & set(table[shape].get(ref, {})))
+            if common:
+                a = np.mean([mine[k]["frechet"] for k in common])
+                b = factor * np.mean([table[shape][ref][k]["frechet"] for k in common])
+                parts.append(f"Fréchet {a:.2f} vs {factor:g} × {ref} {b:.2f} on {len(common)} folds "
+                             f"({'yes' if a <= b else 'no'})")
+        parts.append(f"final distance {s['final']:.2f} (≤ 1: {'yes' if s['final'] <= 1 else 'no'})")
+        lines.append(f"{shape}, {model}: " + "; ".join(parts))
+    return lines
+
+
+def report(records: list[dict[str, Any]]) -> str:
+    table = gather(records)
+    return markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bar_lines(table))

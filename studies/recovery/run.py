@@ -1,0 +1,118 @@
+"""The study's runs: every registered recipe on held-out folds (inner-fold choice, then the held-out
+demo scored), the no-model templates beside them, and pipeline-trained runs (the table's ``esl``, FF)
+scored the same way.
+
+Per outer fold: for each setting of :data:`~studies.recovery.recipes.SETTINGS` the six inner-fold
+readouts and the outer readout at every λ (:func:`~studies.recovery.fit.setting_readouts`), each
+inner readout drawing its left-out training demo clean and pushed; each recipe then picks its
+(setting, λ) from those inner scores alone, and only the pick draws the held-out demo.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+from typing import Any
+
+import numpy as np
+
+from esl_mjx.data import lasa
+from esl_mjx.learn.evaluation import device_name
+from esl_mjx.learn.push import template_policy
+from esl_mjx.report.heldout_floor import choose_start_predictor, start_predictions
+from esl_mjx.run.atomic_write import write_json
+from esl_mjx.run.run_files import read_json
+
+from studies.recovery.fit import OuterFold, setting_readouts, with_readout
+from studies.recovery.recipes import LAMBDAS, RECIPES, SETTINGS, choose
+from studies.recovery.score import Scorer
+
+__all__ = ["inner_scores", "run_fold", "run_shape", "score_runs"]
+
+
+def inner_scores(fold: OuterFold, scorer: Scorer, readouts: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """``{str(λ): {"frechet_mean", "frechet_per_fold", "rho_tail_q5", "rho_tail_q10"}}`` of one setting:
+    inner fold j's readout draws training demo j (ρ: the median over inner folds × directions)."""
+    out = {}
+    for lam in LAMBDAS:
+        fr, rho = [], {q: [] for q in scorer.after}
+        for j, (w, b) in enumerate(readouts["inner"][lam]):
+            r = scorer.inner(with_readout(fold.params, w, b), fold.train_pos[j])
+            fr.append(r["frechet"])
+            for q in scorer.after:
+                rho[q] += r[f"rho_tail_q{q}"]
+        out[str(lam)] = {"frechet_mean": float(np.mean(fr)), "frechet_per_fold": fr,
+                         **{f"rho_tail_q{q}": float(np.median(v)) for q, v in rho.items()}}
+    return out
+
+
+def run_fold(shape: str, k: int, seed: int = 0, n_nodes: int | None = None, scorer: Scorer | None = None,
+             template: tuple | None = None, log=print) -> tuple[dict[str, Any], Scorer, tuple]:
+    """One outer fold: inner scores of every setting, each recipe's pick and its held-out scores, the
+    templates' held-out scores. Returns the record and the scorers (reused by the next fold: same structure)."""
+    t0 = time.perf_counter()
+    fold = OuterFold(shape, k, seed, n_nodes)
+    scorer = scorer or Scorer(fold.policy)
+    inner, outer, rows = {}, {}, {}
+    for name, setting in SETTINGS.items():
+        r = setting_readouts(fold, setting)
+        inner[name], outer[name], rows[name] = inner_scores(fold, scorer, r), r["outer"], r["rows"]
+        best = min(inner[name].values(), key=lambda v: v["frechet_mean"])
+        log(f"  {shape} fold {k} {name}: inner F {best['frechet_mean']:.3f} "
+            f"rho {best['rho_tail_q5']:.2f}/{best['rho_tail_q10']:.2f} ({time.perf_counter() - t0:.0f} s)")
+    recipes = {}
+    for recipe, (settings, rule) in RECIPES.items():
+        s, lam, score = choose(inner, settings, rule)
+        recipes[recipe] = {"setting": s, "ridge": lam, "inner_score": score,
+                           "heldout": scorer.heldout(with_readout(fold.params, *outer[s][lam]), fold.demo)}
+    preds = start_predictions(fold.train_pos, fold.demo[0])
+    prior = choose_start_predictor(fold.train_pos)
+    if template is None:
+        template = template_policy(preds["shifted_mean"])
+        template = (template[0], Scorer(template[0]))
+    templates = {"shifted_mean": template[1].heldout({"curve": np.asarray(preds["shifted_mean"], np.float32)}, fold.demo),
+                 "inner_prior": {"predictor": prior,
+                                 **template[1].heldout({"curve": np.asarray(preds[prior], np.float32)}, fold.demo)}}
+    rec = {"fold": k, "train_demos": list(fold.train_idx), "scale": float(fold.norm.scale), "rows_per_demo": rows,
+           "inner": inner, "recipes": recipes, "templates": templates, "seconds": time.perf_counter() - t0}
+    return rec, scorer, template
+
+
+def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int | None = None, log=print) -> dict:
+    """Every fold of ``folds`` in turn, the record rewritten after each (a cut run keeps what finished;
+    a rerun skips the folds already in ``out``)."""
+    name = lasa.load(shape).name
+    record = read_json(out) if out.is_file() else {"shape": name, "seed": seed, "n_nodes": n_nodes or 5000,
+                                                     "device": device_name(), "folds": {}}
+    scorer = template = None
+    for k in folds:
+        if str(k) in record["folds"]:
+            continue
+        rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log)
+        record["folds"][str(k)] = rec
+        write_json(out, record)
+        r = rec["recipes"]["recover"]
+        log(f"{name} fold {k}: recover -> {r['setting']} λ {r['ridge']:g}: held-out F {r['heldout']['frechet']:.3f}, "
+            f"rho q5 {np.median(r['heldout']['q5']['rho_tail']):.2f} q10 {np.median(r['heldout']['q10']['rho_tail']):.2f} "
+            f"({rec['seconds']:.0f} s)")
+    return record
+
+
+def score_runs(sweep: pathlib.Path, out: pathlib.Path, log=print) -> dict:
+    """Pipeline-trained held-out runs of a ``train.sweep`` workdir (``summary.json`` names them), each
+    restored (:func:`esl_mjx.learn.checkpoint.load_policy`) and scored on its held-out demo."""
+    from esl_mjx.learn.checkpoint import load_policy
+
+    summary = read_json(sweep / "summary.json")
+    record = read_json(out) if out.is_file() else {"device": device_name(), "runs": {}}
+    for name, m in sorted(summary.items()):
+        if name in record["runs"] or m.get("fold") is None:
+            continue
+        policy, params, cfg = load_policy(sweep / name)
+        demo = np.asarray(lasa.load(cfg.shape).pos[cfg.fold], np.float32)
+        rec = Scorer(policy).heldout(params, demo)
+        record["runs"][name] = {"variant": name.split("/")[0], "shape": m["shape"], "fold": cfg.fold,
+                                "pipeline_frechet": m["frechet_mean"], "heldout": rec}
+        write_json(out, record)
+        log(f"{name}: F {rec['frechet']:.3f} (pipeline {m['frechet_mean']:.3f}) rho q5 {np.median(rec['q5']['rho_tail']):.2f}")
+    return record

@@ -1,0 +1,69 @@
+"""The recovery study's two shortcuts against the library: the inner folds' ridge fits from per-demo
+Gram blocks against esn.ridge on the rows themselves, and the one-compile Scorer against
+push_metrics and convergence."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from esl_mjx.learn.evaluation import convergence
+from esl_mjx.learn.push import push_metrics
+from esl_mjx.models.esn import ridge
+from esl_mjx.models.policy import Policy
+from studies.recovery.fit import gram_block, solve
+from studies.recovery.recipes import choose, rule_j
+from studies.recovery.score import Scorer
+
+
+def test_inner_fold_from_gram_blocks_is_the_ridge_of_the_other_demos():
+    rng = np.random.default_rng(0)
+    xs = [rng.normal(size=(3, 5, 7)).astype(np.float32) for _ in range(3)]  # 3 demos: (B, W, N)
+    ys = [rng.normal(size=(3, 5, 4)).astype(np.float32) for _ in range(3)]
+    masks = [rng.random((3, 5)) > 0.3 for _ in range(3)]
+    blocks = [gram_block(x, y, m) for x, y, m in zip(xs, ys, masks)]
+    with jax.enable_x64(True):
+        gram, rhs = sum(b[0] for b in blocks), sum(b[1] for b in blocks)
+        w, b = solve(gram - blocks[1][0], rhs - blocks[1][1], 0.5)
+    rows = lambda i: (xs[i].reshape(-1, 7)[masks[i].ravel()], ys[i].reshape(-1, 4)[masks[i].ravel()])
+    x = np.concatenate([rows(0)[0], rows(2)[0]])
+    y = np.concatenate([rows(0)[1], rows(2)[1]])
+    w_ref, b_ref = ridge(x, y, 0.5)
+    np.testing.assert_allclose(w, w_ref, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(b, b_ref, rtol=1e-5, atol=1e-6)
+
+
+def contracting(a=0.999, goal=(1.0, -2.0), stride=48):
+    goal = jnp.asarray(goal, jnp.float32)
+
+    def step(params, carry, p):
+        powers = (a * params["s"]) ** jnp.arange(1, stride + 1, dtype=p.dtype)
+        return carry, goal + (p - goal)[..., None, :] * powers[:, None]
+
+    return Policy("contract", lambda params, batch: jnp.zeros(batch), step, stride)
+
+
+def test_scorer_numbers_are_push_metrics_and_convergence():
+    pol, params = contracting(), {"s": jnp.float32(1.0)}
+    t = np.linspace(0, 1, 1000)[:, None]
+    demo = np.hstack([30 * (1 - t), 10 * np.sin(3 * t)]).astype(np.float32)
+    got = Scorer(pol).heldout(params, demo)
+    ref = push_metrics(pol, params, demo[None], radii=(5.0,), after=(5, 10))["by"]
+    for q in (5, 10):
+        r = ref[f"r5_q{q}"]
+        np.testing.assert_allclose(np.median(got[f"q{q}"]["rho_tail"]), r["rho_tail_median"], rtol=1e-6)
+        np.testing.assert_allclose(np.median(got[f"q{q}"]["rho_end"]), r["rho_end_median"], rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(np.median(got[f"q{q}"]["pushed_frechet"]), r["pushed_frechet_median"], rtol=1e-6)
+    conv = convergence(pol, params, demo[None])
+    assert got["convergence"]["final_distance_mean"] == conv["final_distance_mean"]
+    # the contraction's push ratio in closed form: a push after query q shrinks by a^(n − 48 q) at point n
+    n = np.arange(1009 - 1009 // 4, 1009)
+    np.testing.assert_allclose(got["q5"]["rho_tail"], np.mean(0.999 ** (n - 240)), rtol=1e-4)
+
+
+def test_rule_j_prefers_recovery_only_past_the_bar():
+    assert rule_j(3.0, 0.2, 0.19) == 3.0 and abs(rule_j(3.0, 0.3, 0.1) - 4.0) < 1e-12
+    row = lambda f, r: {str(lam): {"frechet_mean": f + lam * 1e-4, "rho_tail_q5": r, "rho_tail_q10": r}
+                        for lam in (0.1, 1.0, 10.0, 100.0, 1000.0)}
+    inner = {"fits": row(2.0, 0.5), "returns": row(3.5, 0.15), "both": row(2.9, 0.2)}
+    assert choose(inner, ("fits", "returns", "both"), "J")[:2] == ("both", 0.1)
+    assert choose(inner, ("fits", "returns", "both"), "frechet")[:2] == ("fits", 0.1)
