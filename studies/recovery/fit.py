@@ -66,16 +66,20 @@ class OuterFold:
 def demo_rows(fold: OuterFold, setting: Setting, g: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Window inputs (B, W, 2), flat targets (B, W, 96) and the mask (B, W) of the rows that training
     demo ``g`` (an index into ``fold.train_pos``) gives under ``setting``: its windows, its 8 noisy copies
-    (noise from window 1, drawn from a key of the demo's index in the shape) and its corrective copies."""
+    (noise from window 1, drawn from a key of the demo's index in the shape), 8 more at ``extra_noise``
+    and its corrective copies."""
     d = normalise(jnp.asarray(fold.train_pos[g:g + 1]), fold.norm)  # (1, T, 2)
     w = make_windows(d, WINDOW, stride=CHUNK, n_windows=setting.n_windows)
     key = jax.random.fold_in(jax.random.key(fold.seed), int(fold.train_idx[g]))
     step = (jnp.arange(setting.n_windows) >= 1)[None, :, None]
     noisy = [w.inputs + step * setting.noise * jax.random.normal(k, w.inputs.shape, w.inputs.dtype)
              for k in jax.random.split(key, NOISE_COPIES)]
+    if setting.extra_noise > 0:  # a second stream of the demo's key: the first 8 copies stay those of `noise`
+        noisy += [w.inputs + step * setting.extra_noise * jax.random.normal(k, w.inputs.shape, w.inputs.dtype)
+                  for k in jax.random.split(jax.random.fold_in(key, 1), NOISE_COPIES)]
     inputs = [np.asarray(w.inputs), *map(np.asarray, noisy)]
-    targets = [np.asarray(w.targets)] * (1 + NOISE_COPIES)
-    mask = [np.ones((1 + NOISE_COPIES, setting.n_windows), bool)]
+    targets = [np.asarray(w.targets)] * (1 + len(noisy))
+    mask = [np.ones((1 + len(noisy), setting.n_windows), bool)]
     if setting.push_radius > 0:
         windows, offsets = push_plan(COPIES, PUSH_WINDOWS, setting.push_radius / float(fold.norm.scale))
         cw, cm = corrective_windows(np.asarray(d), windows, offsets, setting.half_life, setting.n_windows)

@@ -22,20 +22,25 @@ RHO_BAR, KAPPA = 0.2, 10.0  # J = F + KAPPA * max(0, max_q rho_q - RHO_BAR)
 @dataclasses.dataclass(frozen=True)
 class Setting:
     """One training set-up: ``n_windows`` windows per demo, the noisy copies at std ``noise`` (model
-    units), and with ``push_radius`` > 0 (LASA units) 32 corrective copies of half-life ``half_life`` points."""
+    units), and with ``push_radius`` > 0 (LASA units) 32 corrective copies of half-life ``half_life`` points;
+    with ``extra_noise`` > 0, 8 more noisy copies at that std (clean targets)."""
 
     name: str
     n_windows: int = 42
     noise: float = 0.02
     push_radius: float = 0.0
     half_life: float = 0.0
+    extra_noise: float = 0.0  # > 0: 8 more noisy copies at this std beside those at ``noise``
 
 
 PLAIN21 = Setting("plain21", n_windows=21)
 PLAIN42 = Setting("plain42")
 CORR = tuple(Setting(f"corr_r{r:g}_h{h:g}", push_radius=r, half_life=h) for r in (2.5, 5.0, 10.0) for h in (48, 96, 192))
 DART = tuple(Setting(f"dart_s{s:g}", noise=s) for s in (0.05, 0.1, 0.2))
-SETTINGS = {s.name: s for s in (PLAIN21, PLAIN42, *CORR, *DART)}
+# Round 2 (registered after round 1's held-out numbers on S, C, L; docs/recovery.md): the DART copies
+# beside the 0.02 ones instead of in their place.
+DART_MIX = tuple(Setting(f"dart_mix_s{s:g}", extra_noise=s) for s in (0.1, 0.2))
+SETTINGS = {s.name: s for s in (PLAIN21, PLAIN42, *CORR, *DART, *DART_MIX)}
 
 # name: (settings in tie-break order, rule); "frechet": the lowest mean inner Fréchet (esl_cv's own rule)
 RECIPES = {
@@ -45,6 +50,8 @@ RECIPES = {
     "corr_joint": (tuple(s.name for s in CORR), "J"),
     "dart": (tuple(s.name for s in DART), "J"),
     "recover": (("plain42", *(s.name for s in CORR), *(s.name for s in DART)), "J"),
+    "dart_mix": (tuple(s.name for s in DART_MIX), "J"),
+    "recover_mix": (("plain42", *(s.name for s in CORR), *(s.name for s in DART), *(s.name for s in DART_MIX)), "J"),
 }
 
 

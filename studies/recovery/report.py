@@ -22,7 +22,7 @@ __all__ = ["HEADER", "gather", "rows_of", "bar_lines", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
           "ρ_end q10", "pushed Fréchet (mean)", "final distance", "picked by inner folds"]
-ORDER = ("recover", "corr", "corr_joint", "dart", "esl_cv_stop", "esl_cv", "esl", "ff", "inner_prior", "shifted_mean")
+ORDER = ("recover", "recover_mix", "dart_mix", "corr", "corr_joint", "dart", "esl_cv_stop", "esl_cv", "esl", "ff", "inner_prior", "shifted_mean")
 
 
 def gather(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[int, dict]]]:

@@ -47,52 +47,67 @@ def inner_scores(fold: OuterFold, scorer: Scorer, readouts: dict[str, Any]) -> d
 
 
 def run_fold(shape: str, k: int, seed: int = 0, n_nodes: int | None = None, scorer: Scorer | None = None,
-             template: tuple | None = None, log=print) -> tuple[dict[str, Any], Scorer, tuple]:
+             template: tuple | None = None, log=print, existing: dict | None = None) -> tuple[dict[str, Any], Scorer, tuple]:
     """One outer fold: inner scores of every setting, each recipe's pick and its held-out scores, the
-    templates' held-out scores. Returns the record and the scorers (reused by the next fold: same structure)."""
+    templates' held-out scores. Returns the record and the scorers (reused by the next fold: same structure).
+    ``existing`` (this fold's record of an earlier run) is extended: only the settings it lacks are fitted,
+    only the recipes it lacks pick (a pick of a setting fitted earlier is refitted to draw the held-out demo)."""
     t0 = time.perf_counter()
     fold = OuterFold(shape, k, seed, n_nodes)
     scorer = scorer or Scorer(fold.policy)
-    inner, outer, rows = {}, {}, {}
+    old = existing or {"inner": {}, "recipes": {}, "rows_per_demo": {}, "seconds": 0.0}
+    inner, rows, outer = dict(old["inner"]), dict(old["rows_per_demo"]), {}
     for name, setting in SETTINGS.items():
+        if name in inner:
+            continue
         r = setting_readouts(fold, setting)
         inner[name], outer[name], rows[name] = inner_scores(fold, scorer, r), r["outer"], r["rows"]
         best = min(inner[name].values(), key=lambda v: v["frechet_mean"])
         log(f"  {shape} fold {k} {name}: inner F {best['frechet_mean']:.3f} "
             f"rho {best['rho_tail_q5']:.2f}/{best['rho_tail_q10']:.2f} ({time.perf_counter() - t0:.0f} s)")
-    recipes = {}
+    recipes = dict(old["recipes"])
     for recipe, (settings, rule) in RECIPES.items():
+        if recipe in recipes:
+            continue
         s, lam, score = choose(inner, settings, rule)
+        if s not in outer:
+            outer[s] = setting_readouts(fold, SETTINGS[s])["outer"]
         recipes[recipe] = {"setting": s, "ridge": lam, "inner_score": score,
                            "heldout": scorer.heldout(with_readout(fold.params, *outer[s][lam]), fold.demo)}
-    preds = start_predictions(fold.train_pos, fold.demo[0])
-    prior = choose_start_predictor(fold.train_pos)
     if template is None:
-        template = template_policy(preds["shifted_mean"])
+        first = start_predictions(fold.train_pos, fold.demo[0])["shifted_mean"]
+        template = template_policy(first)
         template = (template[0], Scorer(template[0]))
-    templates = {"shifted_mean": template[1].heldout({"curve": np.asarray(preds["shifted_mean"], np.float32)}, fold.demo),
-                 "inner_prior": {"predictor": prior,
-                                 **template[1].heldout({"curve": np.asarray(preds[prior], np.float32)}, fold.demo)}}
+    if "templates" in old:
+        templates = old["templates"]
+    else:
+        preds = start_predictions(fold.train_pos, fold.demo[0])
+        prior = choose_start_predictor(fold.train_pos)
+        curve = lambda name: {"curve": np.asarray(preds[name], np.float32)}
+        templates = {"shifted_mean": template[1].heldout(curve("shifted_mean"), fold.demo),
+                     "inner_prior": {"predictor": prior, **template[1].heldout(curve(prior), fold.demo)}}
     rec = {"fold": k, "train_demos": list(fold.train_idx), "scale": float(fold.norm.scale), "rows_per_demo": rows,
-           "inner": inner, "recipes": recipes, "templates": templates, "seconds": time.perf_counter() - t0}
+           "inner": inner, "recipes": recipes, "templates": templates,
+           "seconds": old["seconds"] + time.perf_counter() - t0}
     return rec, scorer, template
 
 
 def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int | None = None, log=print) -> dict:
     """Every fold of ``folds`` in turn, the record rewritten after each (a cut run keeps what finished;
-    a rerun skips the folds already in ``out``)."""
+    a rerun skips the folds already in ``out`` and extends those that lack a setting or a recipe)."""
     name = lasa.load(shape).name
     record = read_json(out) if out.is_file() else {"shape": name, "seed": seed, "n_nodes": n_nodes or 5000,
                                                      "device": device_name(), "folds": {}}
     scorer = template = None
     for k in folds:
-        if str(k) in record["folds"]:
+        old = record["folds"].get(str(k))
+        if old is not None and set(SETTINGS) <= set(old["inner"]) and set(RECIPES) <= set(old["recipes"]):
             continue
-        rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log)
+        rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log, old)
         record["folds"][str(k)] = rec
         write_json(out, record)
-        r = rec["recipes"]["recover"]
-        log(f"{name} fold {k}: recover -> {r['setting']} λ {r['ridge']:g}: held-out F {r['heldout']['frechet']:.3f}, "
+        r = rec["recipes"]["recover_mix"]
+        log(f"{name} fold {k}: recover_mix -> {r['setting']} λ {r['ridge']:g}: held-out F {r['heldout']['frechet']:.3f}, "
             f"rho q5 {np.median(r['heldout']['q5']['rho_tail']):.2f} q10 {np.median(r['heldout']['q10']['rho_tail']):.2f} "
             f"({rec['seconds']:.0f} s)")
     return record
