@@ -21,11 +21,11 @@ if [ -n "$PIPELINE" ]; then
       XLA_PYTHON_CLIENT_MEM_FRACTION=0.05 timeout "$(left)" python3 -m train.sweep --variants "$PIPELINE" --shapes "$s" \
         --folds "$FOLDS" --light-eval --jobs "${JOBS:-7}" --workdir "/tmp/sw_$s"
       timeout "$(left)" python3 -m studies.recovery runs --sweep "/tmp/sw_$s" --out "$OUT/pipeline.json"
-    done ) > "$OUT/pipeline.log" 2>&1 &
+    done ) 2>&1 | sed -u 's/^/[pipeline] /' >> "$OUT/all.log" &
 fi
 for s in $SHAPES; do
   JAX_DEFAULT_MATMUL_PRECISION=highest timeout "$(left)" python3 -m studies.recovery run --shape "$s" --folds "$FOLDS" \
-    --out "$OUT/$s.json" > "$OUT/run_$s.log" 2>&1 &
+    --out "$OUT/$s.json" 2>&1 | grep --line-buffered -v -e Pallas -e Tracer -e tracing -e errors.html | sed -u "s/^/[$s] /" >> "$OUT/all.log" &
 done
 wait
-nvidia-smi --query-gpu=name --format=csv,noheader >> "$OUT/pipeline.log" 2>/dev/null
+nvidia-smi --query-gpu=name --format=csv,noheader >> "$OUT/all.log" 2>/dev/null
