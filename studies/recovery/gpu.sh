@@ -17,7 +17,7 @@ mkdir -p "$OUT"
 for f in partial/*.json; do [ -f "$f" ] && cp "$f" "$OUT/"; done
 END=$(( $(date +%s) + LIMIT )); left() { echo $(( END - $(date +%s) > 1 ? END - $(date +%s) : 1 )); }
 if [ -n "$PIPELINE" ]; then
-  ( for s in $SHAPES; do  # the sweep first, then its runs scored: a shape cut by the limit loses its runs
+  ( for s in ${PIPELINE_SHAPES:-$SHAPES}; do  # the sweep first, then its runs scored: a shape cut by the limit loses its runs
       XLA_PYTHON_CLIENT_MEM_FRACTION=0.05 timeout "$(left)" python3 -m train.sweep --variants "$PIPELINE" --shapes "$s" \
         --folds "$FOLDS" --light-eval --jobs "${JOBS:-7}" --workdir "/tmp/sw_$s"
       timeout "$(left)" python3 -m studies.recovery runs --sweep "/tmp/sw_$s" --out "$OUT/pipeline.json"
