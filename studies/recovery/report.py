@@ -4,6 +4,9 @@ pipeline-trained models): per shape and model, over the folds it ran,
 - held-out Fréchet: mean over folds and the worst fold;
 - ρ_tail / ρ_end at r 5 after queries 5 and 10: the median over folds × 8 directions;
 - pushed Fréchet: the mean over folds × directions, both push times;
+- first step after push: the median over folds × directions × both push times of how far the first
+  point drawn after a push lands from the pushed pen (about one step, ~0.1–0.2 units: it steers back;
+  about 5: it jumps back);
 - final distance to the goal when drawn to twice the demo's length: mean over folds;
 - for the recipes, the settings and λ their inner folds picked.
 """
@@ -21,7 +24,7 @@ from esl_mjx.report.multitask_table import markdown_table
 __all__ = ["HEADER", "gather", "rows_of", "bar_lines", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
-          "ρ_end q10", "pushed Fréchet (mean)", "final distance", "picked by inner folds"]
+          "ρ_end q10", "pushed Fréchet (mean)", "first step after push", "final distance", "picked by inner folds"]
 ORDER = ("recover", "recover_mix", "dart_mix", "corr", "corr_joint", "dart", "esl_cv_stop", "esl_cv", "esl", "ff", "inner_prior", "shifted_mean")
 
 
@@ -53,6 +56,8 @@ def _summary(by_fold: dict[int, dict]) -> dict[str, Any]:
             "rho_end_q5": pooled("q5", "rho_end"), "rho_end_q10": pooled("q10", "rho_end"),
             "pushed": float(np.mean([v for r in by_fold.values() for q in ("q5", "q10") for v in r[q]["pushed_frechet"]])),
             "final": float(np.mean([r["convergence"]["final_distance_mean"] for r in by_fold.values()])),
+            "first": (float(np.median([v for r in by_fold.values() for q in ("q5", "q10") for v in r[q]["first_step"]]))
+                      if all("first_step" in r["q5"] for r in by_fold.values()) else None),
             "picks": Counter(r["pick"] for r in by_fold.values() if "pick" in r)}
 
 
@@ -64,7 +69,8 @@ def rows_of(table: dict[str, dict[str, dict[int, dict]]]) -> list[list[str]]:
             picks = ", ".join(f"{p} ×{n}" for p, n in s["picks"].most_common()) or "–"
             rows.append([shape, model, str(s["n"]), f"{s['frechet']:.2f}", f"{s['worst'][0]:.2f} (fold {s['worst'][1]})",
                          f"{s['rho_tail_q5']:.2f}", f"{s['rho_tail_q10']:.2f}", f"{s['rho_end_q5']:.2f}",
-                         f"{s['rho_end_q10']:.2f}", f"{s['pushed']:.2f}", f"{s['final']:.2f}", picks])
+                         f"{s['rho_end_q10']:.2f}", f"{s['pushed']:.2f}",
+                         "–" if s["first"] is None else f"{s['first']:.2f}", f"{s['final']:.2f}", picks])
     return rows
 
 

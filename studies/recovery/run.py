@@ -65,20 +65,20 @@ def run_fold(shape: str, k: int, seed: int = 0, n_nodes: int | None = None, scor
         best = min(inner[name].values(), key=lambda v: v["frechet_mean"])
         log(f"  {shape} fold {k} {name}: inner F {best['frechet_mean']:.3f} "
             f"rho {best['rho_tail_q5']:.2f}/{best['rho_tail_q10']:.2f} ({time.perf_counter() - t0:.0f} s)")
-    recipes = dict(old["recipes"])
+    recipes = {r: v for r, v in old["recipes"].items() if "first_step" in v["heldout"]["q5"]}  # older: rescored
     for recipe, (settings, rule) in RECIPES.items():
         if recipe in recipes:
             continue
         s, lam, score = choose(inner, settings, rule)
         if s not in outer:
-            outer[s] = setting_readouts(fold, SETTINGS[s])["outer"]
+            outer[s] = setting_readouts(fold, SETTINGS[s], inner_folds=False)["outer"]
         recipes[recipe] = {"setting": s, "ridge": lam, "inner_score": score,
                            "heldout": scorer.heldout(with_readout(fold.params, *outer[s][lam]), fold.demo)}
     if template is None:
         first = start_predictions(fold.train_pos, fold.demo[0])["shifted_mean"]
         template = template_policy(first)
         template = (template[0], Scorer(template[0]))
-    if "templates" in old:
+    if "templates" in old and "first_step" in old["templates"]["shifted_mean"]["q5"]:
         templates = old["templates"]
     else:
         preds = start_predictions(fold.train_pos, fold.demo[0])
@@ -101,7 +101,8 @@ def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int 
     scorer = template = None
     for k in folds:
         old = record["folds"].get(str(k))
-        if old is not None and set(SETTINGS) <= set(old["inner"]) and set(RECIPES) <= set(old["recipes"]):
+        if (old is not None and set(SETTINGS) <= set(old["inner"]) and set(RECIPES) <= set(old["recipes"])
+                and all("first_step" in r["heldout"]["q5"] for r in old["recipes"].values())):
             continue
         rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log, old)
         record["folds"][str(k)] = rec
