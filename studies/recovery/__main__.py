@@ -1,4 +1,4 @@
-"""``python -m studies.recovery {run,runs,report}`` (module docstring of :mod:`studies.recovery`)."""
+"""``python -m studies.recovery {run,runs,rescore,report}`` (module docstring of :mod:`studies.recovery`)."""
 
 from __future__ import annotations
 
@@ -23,6 +23,11 @@ def main(argv=None) -> None:
     s = sub.add_parser("runs", help="score the held-out runs of a train.sweep workdir the same way")
     s.add_argument("--sweep", required=True)
     s.add_argument("--out", required=True)
+    q = sub.add_parser("rescore", help="refit and score anew the picks of some recipes on some folds of a run record")
+    q.add_argument("record")
+    q.add_argument("--folds", default="0,3,6")
+    q.add_argument("--recipes", default="recover,corr_joint")
+    q.add_argument("--out", required=True)
     t = sub.add_parser("report", help="the table from JSON records")
     t.add_argument("files", nargs="+")
     a = p.parse_args(argv)
@@ -39,6 +44,19 @@ def main(argv=None) -> None:
 
         lasa.load(a.shape)  # an unknown shape is refused before any compute
         run_shape(a.shape, parse_ints(a.folds, "--folds", lo=0, hi=6), out, a.seed, a.nodes)
+    elif a.cmd == "rescore":
+        from studies.recovery.recipes import RECIPES
+        from studies.recovery.run import rescore_picks
+
+        record = read_json(a.record)
+        recipes = [r.strip() for r in a.recipes.split(",") if r.strip()]
+        folds = parse_ints(a.folds, "--folds", lo=0, hi=6)
+        bad = [r for r in recipes if r not in RECIPES] + [f"fold {k}" for k in folds if str(k) not in record.get("folds", {})]
+        if bad:
+            from esl_mjx.errors import InvalidConfigError
+
+            raise InvalidConfigError(f"rescore: {bad[0]!r} is not in {a.record} / the registered recipes")
+        rescore_picks(record, folds, recipes, out)
     else:
         from studies.recovery.run import score_runs
 

@@ -124,7 +124,7 @@ def with_readout(params: dict, w, b) -> dict:
     return {**params, "trainable": jax.tree_util.tree_unflatten(treedef, vals)}
 
 
-def setting_readouts(fold: OuterFold, setting: Setting, inner_folds: bool = True) -> dict[str, Any]:
+def setting_readouts(fold: OuterFold, setting: Setting, inner_folds: bool = True, lams=LAMBDAS) -> dict[str, Any]:
     """Every λ's readout of ``setting``: ``{"inner": {λ: [(w, b) of inner fold j, j = 0..5]},
     "outer": {λ: (w, b)}, "rows": rows per demo}`` (``inner_folds=False``: "inner" empty)."""
     blocks, rows = [], []
@@ -135,6 +135,6 @@ def setting_readouts(fold: OuterFold, setting: Setting, inner_folds: bool = True
     with jax.enable_x64(True):
         gram = sum(b[0] for b in blocks)
         rhs = sum(b[1] for b in blocks)
-        inner = {lam: [solve(gram - gj, rhs - rj, lam) for gj, rj in blocks] for lam in LAMBDAS} if inner_folds else {}
-        outer = {lam: solve(gram, rhs, lam) for lam in LAMBDAS}
+        inner = {lam: [solve(gram - gj, rhs - rj, lam) for gj, rj in blocks] for lam in lams} if inner_folds else {}
+        outer = {lam: solve(gram, rhs, lam) for lam in lams}
     return {"inner": inner, "outer": outer, "rows": rows}

@@ -21,7 +21,7 @@ import numpy as np
 from esl_mjx.errors import RunFileError
 from esl_mjx.report.multitask_table import markdown_table
 
-__all__ = ["HEADER", "gather", "rows_of", "bar_lines", "report"]
+__all__ = ["HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "step_rows", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
           "ρ_end q10", "pushed Fréchet (mean)", "first step after push", "final distance", "picked by inner folds"]
@@ -32,6 +32,8 @@ def gather(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[int, dict]
     """``{shape: {model: {fold: held-out scores (+ "pick")}}}`` of study and pipeline-run records."""
     out: dict[str, dict[str, dict[int, dict]]] = {}
     for rec in records:
+        if _is_rescore(rec):
+            continue
         if "folds" in rec:
             for k, f in rec["folds"].items():
                 for name, r in f["recipes"].items():
@@ -96,6 +98,35 @@ def bar_lines(table, model: str = "recover") -> list[str]:
     return lines
 
 
+def _is_rescore(rec: dict) -> bool:
+    folds = rec.get("folds") or {}
+    return bool(folds) and "recipes" not in next(iter(folds.values()))
+
+
+STEP_HEADER = ["shape", "recipe", "folds", "held-out Fréchet (refit)", "first step after push, q5", "q10",
+               "unpushed drawing's largest step", "its median step"]
+
+
+def step_rows(records: list[dict[str, Any]]) -> list[list[str]]:
+    """Rows of the refitted picks (``rescore`` records): where the first point after a push lands."""
+    rows = []
+    for rec in records:
+        if not _is_rescore(rec):
+            continue
+        recipes = sorted({r for f in rec["folds"].values() for r in f})
+        for recipe in recipes:
+            fs = [f[recipe] for f in rec["folds"].values() if recipe in f]
+            med = lambda q: float(np.median([v for f in fs for v in f[q]["first_step"]]))
+            rows.append([rec["shape"], recipe, str(len(fs)), f"{np.mean([f['frechet'] for f in fs]):.2f}",
+                         f"{med('q5'):.2f}", f"{med('q10'):.2f}", f"{np.median([f['max_step'] for f in fs]):.2f}",
+                         f"{np.median([f.get('median_step', np.nan) for f in fs]):.2f}"])
+    return rows
+
+
 def report(records: list[dict[str, Any]]) -> str:
     table = gather(records)
-    return markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bar_lines(table))
+    text = markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bar_lines(table)) if table else ""
+    steps = step_rows(records)
+    if steps:
+        text += ("\n\n" if text else "") + markdown_table(STEP_HEADER, steps)
+    return text

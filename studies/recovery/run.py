@@ -27,7 +27,7 @@ from studies.recovery.fit import OuterFold, setting_readouts, with_readout
 from studies.recovery.recipes import LAMBDAS, RECIPES, SETTINGS, choose
 from studies.recovery.score import Scorer
 
-__all__ = ["inner_scores", "run_fold", "run_shape", "score_runs"]
+__all__ = ["inner_scores", "run_fold", "run_shape", "rescore_picks", "score_runs"]
 
 
 def inner_scores(fold: OuterFold, scorer: Scorer, readouts: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -112,6 +112,30 @@ def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int 
             f"rho q5 {np.median(r['heldout']['q5']['rho_tail']):.2f} q10 {np.median(r['heldout']['q10']['rho_tail']):.2f} "
             f"({rec['seconds']:.0f} s)")
     return record
+
+
+def rescore_picks(record: dict, folds, recipes, out: pathlib.Path, log=print) -> dict:
+    """The held-out scores of ``recipes``' picks on ``folds`` of a ``run`` record, refitted (the pick's
+    setting and λ on the fold's six training demos) and scored anew by :meth:`Scorer.heldout` (first
+    step after a push included): ``{"shape", "device", "folds": {k: {recipe: scores}}}``."""
+    res = read_json(out) if out.is_file() else {"shape": record["shape"], "device": device_name(), "folds": {}}
+    scorer = None
+    for k in folds:
+        rec = record["folds"][str(k)]["recipes"]
+        fold = OuterFold(record["shape"], k, record["seed"], record.get("n_nodes"))
+        scorer = scorer or Scorer(fold.policy)
+        done = res["folds"].setdefault(str(k), {})
+        for recipe in recipes:
+            if recipe in done:
+                continue
+            s, lam = rec[recipe]["setting"], rec[recipe]["ridge"]
+            w, b = setting_readouts(fold, SETTINGS[s], inner_folds=False, lams=(lam,))["outer"][lam]
+            done[recipe] = {"setting": s, "ridge": lam, **scorer.heldout(with_readout(fold.params, w, b), fold.demo)}
+            write_json(out, res)
+            log(f"{record['shape']} fold {k} {recipe} ({s} λ {lam:g}): F {done[recipe]['frechet']:.3f} "
+                f"(record {rec[recipe]['heldout']['frechet']:.3f}), first step after push "
+                f"{np.median(done[recipe]['q5']['first_step']):.2f} / {np.median(done[recipe]['q10']['first_step']):.2f}")
+    return res
 
 
 def score_runs(sweep: pathlib.Path, out: pathlib.Path, log=print) -> dict:

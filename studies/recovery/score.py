@@ -59,14 +59,15 @@ class Scorer:
         """Everything the held-out table reports for a drawing of ``demo`` (T, 2) from its start; beside
         ρ, ``first_step`` = |x_{n₀+1} − (x_{n₀} + δ)| (n₀ = q·stride), how far the first point drawn after a
         push lands from the pushed pen (a drawing that steers back moves by about one step; one that
-        jumps back, by about the push), and ``max_step`` of the unpushed drawing."""
+        jumps back, by about the push), and ``max_step`` and ``median_step`` of the unpushed drawing."""
         demo = np.asarray(demo, np.float32)
         x = self._draws(params, jnp.asarray(demo[0]))
         fr = np.asarray(self._frechet(x, jnp.asarray(demo)))
         base = x[0]
         xs = np.asarray(x)
         out: dict[str, Any] = {"frechet": float(fr[0]), "radius": self.radius, "n_angles": self.n,
-                               "max_step": float(np.linalg.norm(np.diff(xs[0], axis=0), axis=-1).max())}
+                               "max_step": float(np.linalg.norm(np.diff(xs[0], axis=0), axis=-1).max()),
+                               "median_step": float(np.median(np.linalg.norm(np.diff(xs[0], axis=0), axis=-1)))}
         for i, q in enumerate(self.after):
             sl = slice(1 + i * self.n, 1 + (i + 1) * self.n)
             n0 = q * self.stride  # the last point drawn before the push: the pen is fed x[n0] + δ
