@@ -15,13 +15,12 @@ cores: NumPy ``max`` on one slice per core in threads (it releases the GIL), and
 vector-matrix product over the buffer (XLA's multi-threaded gemv). A 256 MB buffer gives the DRAM
 figure. The fastest read of each kind is its bandwidth (a floor wants the best the machine does):
 the one-thread floor binds a single-threaded drawing (the batch-1 kernels are), the all-core floor
-any drawing. The the drawing is timed in the same run (median and best of
+any drawing. The drawing is timed in the same run (median and best of
 ``--repeats``, the ``ESL_MATVEC`` kernel in force) so the ratio drawing / floor comes from one run.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -38,6 +37,7 @@ from esl_mjx.learn.evaluation import device_name
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.rollout import make_rollout, n_queries
 from esl_mjx.models import reservoir
+from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["drawing_bytes", "read_gbps", "main"]
 
@@ -108,13 +108,11 @@ def _drawing_ms(cfg: RunConfig, repeats: int) -> tuple[float, float, int, str]:
 
 
 def main(argv=None) -> int:
-    from esl_mjx.run.cli import run_cli
-
     return run_cli(_main, argv)
 
 
 def _main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m bench.bandwidth", description=__doc__.splitlines()[0])
+    p = parser("bench.bandwidth", __doc__)
     p.add_argument("--nodes", type=int, default=5000)
     p.add_argument("--topology", default="bernoulli", choices=("bernoulli", "fixed"))
     p.add_argument("--repeats", type=int, default=30)

@@ -7,7 +7,7 @@
     python -m eval.protocols --metric latency_ms docs/data/protocols/table1_train_cpu.json   # Table 1's latency
 
 Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
-``--floor`` adds the no-model start predictors of ``eval.heldout_floor`` (``start_pair``,
+``--floor`` adds the no-model start predictors of ``studies.heldout_floor`` (``start_pair``,
 ``shifted_mean``, ``shifted_nearest``, and ``inner_prior``, the one of them chosen by inner folds) as
 held-out columns that ``--variants`` can name, and counts the shapes where the ESL is at or below the
 best of the three (chosen knowing the scores) and at or below ``inner_prior``.
@@ -15,18 +15,20 @@ best of the three (chosen knowing the scores) and at or below ``inner_prior``.
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.protocols import (format_protocol_table, format_warm_start_runs, format_warm_start_table,
                                      load_summaries, protocol_table)
 from esl_mjx.report.shapes_table import format_shapes_table
-from esl_mjx.run.cli import run_cli
+from esl_mjx.run.cli import parser, run_cli
+
+__all__ = ["main"]
 
 
-def main(argv=None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.protocols", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("eval.protocols", __doc__)
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2, start_r5 or latency_ms")
@@ -37,7 +39,7 @@ def main(argv=None) -> None:
     p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
-    p.add_argument("--floor", default=None, help="with --per-shape: eval.heldout_floor's JSON, its start predictors as columns")
+    p.add_argument("--floor", default=None, help="with --per-shape: studies.heldout_floor's JSON, its start predictors as columns")
     a = p.parse_args(argv)
     if (a.per_run or a.training_demos) and not a.warm_start:
         raise InvalidConfigError(f"{'--per-run' if a.per_run else '--training-demos'} needs --warm-start")
@@ -50,7 +52,7 @@ def main(argv=None) -> None:
         priors = baselines = ()
         if a.floor:
             from esl_mjx.report.heldout_floor import INNER_PRIOR, START_PREDICTORS, as_table_rows
-            from esl_mjx.run.run_files import read_json
+            from esl_mjx.run.run_dir import read_json
 
             table |= as_table_rows(read_json(a.floor))
             priors, baselines = START_PREDICTORS, (INNER_PRIOR,)
@@ -65,5 +67,9 @@ def main(argv=None) -> None:
           else format_protocol_table(protocol_table(runs, a.metric), shapes, a.metric))
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

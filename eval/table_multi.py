@@ -1,6 +1,6 @@
 """The paper's Table 2 beside ours, the all-30 and held-out numbers, and overlay grids.
 
-    python -m eval.table_multi --runs DIR [--out docs/results_multitask.md] [--figures docs/multitask]
+    python -m eval.table_multi --runs DIR [--out docs/results/multitask.md] [--figures docs/multitask]
     python -m eval.table_multi --data docs/data/multitask/*.json      # Table 2 on both protocols
     python -m eval.table_multi --data FILE... --floor docs/data/heldout_floor.json   # + no-model rows held out
     python -m eval.table_multi --data A.json:esl,esn B.json       # only the ESL's and ESN's runs of A.json
@@ -18,26 +18,26 @@ The tables and the report are :mod:`esl_mjx.report.multitask_table` and :mod:`es
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.report.multitask_protocols import gather_runs, protocols_text, read_gathered
 from esl_mjx.report.multitask_table import load_runs, table2_text, write_report
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.cli import run_cli
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.cli import parser, run_cli
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["main"]
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m eval.table_multi", description=__doc__.splitlines()[0])
+def _main(argv: list[str] | None) -> None:
+    p = parser("eval.table_multi", __doc__)
     p.add_argument("--runs", default="runs/multi")
-    p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results_multitask.md)")
+    p.add_argument("--out", default=None, help="write the Markdown report here (e.g. docs/results/multitask.md)")
     p.add_argument("--figures", default="docs/multitask", help="folder of the overlay PNGs")
     p.add_argument("--data", nargs="+", default=None,
                    help="gathered JSON files (FILE:esl,esn: only those models' runs of FILE): Table 2 on both protocols")
-    p.add_argument("--floor", default=None, help="with --data: an eval.heldout_floor file; adds the no-model rows")
+    p.add_argument("--floor", default=None, help="with --data: a studies.heldout_floor file; adds the no-model rows")
     p.add_argument("--gather", default=None, help="a folder of runs to gather into --json")
     p.add_argument("--json", default=None, help="where --gather writes")
     a = p.parse_args(argv)
@@ -61,5 +61,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {a.out} and overlays under {a.figures}")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    sys.exit(main())

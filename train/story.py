@@ -10,6 +10,9 @@
 3. writes ``WORKDIR/story.json`` (training and deployment metrics, timings),
    ``WORKDIR/story.mp4`` (the noisy deployment, ink and ghosted demo) and ``story.png``
    (:func:`tasks.story.run_story`).
+
+Menagerie's Panda is looked up first: without it (``MENAGERIE_ROOT`` unset or wrong, and no cached
+copy) the command prints one line saying how to get it and exits 2, having written nothing.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import sys
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, run_cli
+from esl_mjx.run.cli import add_progress, parse_floats, parser, run_cli
 from tasks.story import run_story
 from train.configs.story import story_config
 
@@ -27,7 +30,7 @@ __all__ = ["main"]
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m train.story", description=__doc__.split("\n\n")[0])
+    p = parser("train.story", __doc__)
     p.add_argument("--workdir", default="runs/story")
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--seed", type=int, default=0)
@@ -37,11 +40,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--every", type=int, default=4, help="control steps per video frame")
-    p.add_argument("--no-progress", action="store_true")
+    add_progress(p)
     return p
 
 
-def main(argv: list[str] | None = None) -> None:
+def _main(argv: list[str] | None) -> None:
     args = _parser().parse_args(argv)
     (noise,) = parse_floats(args.noise, "--noise")
     if args.width % 2 or args.height % 2 or min(args.width, args.height) < 16 or args.every < 1:
@@ -54,5 +57,9 @@ def main(argv: list[str] | None = None) -> None:
           f"video {s['video']['path']}; {s['seconds']['total']:.0f} s in all")
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
+
+
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    sys.exit(main())

@@ -6,7 +6,7 @@ fitted ESN draws all demos closed loop from their start points (the table's prot
 score is the mean Fréchet distance. The λ axis is vectorised (``vmap`` over stacked
 readouts: one compiled drawing for all λ of a reservoir). The ESN's closed form makes the
 whole grid cost seconds per reservoir, so this is the search for the *reservoir* values of
-both reservoir models (docs/results.md, "Reservoir hyperparameter search").
+both reservoir models (docs/results/esl_recipe.md, "Reservoir hyperparameter search").
 :func:`grid_search_report` is the whole command ``python -m train.grid``.
 """
 
@@ -106,7 +106,7 @@ def grid_esns(base: RunConfig, grid: dict):
     with those values). ``W`` depends on (seed, S) only, so it is built once per S; ``W_in`` of scale
     ``s`` is ``s`` times that of scale 1, the same draw as :func:`build_reservoir` makes at scale ``s``."""
     for sr in grid["spectral_radius"]:
-        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius_=sr, leak=1.0,
+        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius=sr, leak=1.0,
                                    input_scale=1.0, weight_range=base.weight_range, topology=base.topology)
         for leak, s_in in itertools.product(grid["leak"], grid["input_scale"]):
             cfg = dataclasses.replace(base, model="esn", spectral_radius=sr, leak=leak, input_scale=s_in)

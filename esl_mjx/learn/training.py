@@ -6,7 +6,7 @@ handed only the ``nnx.Param`` state, so the fixed reservoir is never updated (th
 ``nnx.Optimizer(model, tx, wrt=nnx.Param)`` does, written functionally so the step jits
 with the fixed arrays as arguments and can be vmapped over reservoirs in the grid search).
 
-Tricks beyond the paper, both off by default (see docs/results.md):
+Tricks beyond the paper, both off by default (see docs/results/variants.md):
 ``feedback="closed"`` feeds the model its own last predicted point as the next window's
 input (gradient stopped through the feedback), which is exactly what it sees when
 drawing; ``feedback="rollout"`` does the same with the gradient flowing through the fed-back
@@ -39,7 +39,7 @@ __all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "
 
 class TrainState(NamedTuple):
     """Everything that changes during training, of every pipeline (LASA, sim end to end): a pytree,
-    checkpointed as ``{"state": TrainState, "norm": Normaliser}`` (:func:`esl_mjx.learn.checkpoint.checkpoint_tree`)."""
+    checkpointed as ``{"state": TrainState, "norm": Normaliser}`` (:func:`esl_mjx.learn.run_dir.checkpoint_tree`)."""
 
     step: jax.Array  # () int32
     trainable: nnx.State  # the nnx.Param leaves

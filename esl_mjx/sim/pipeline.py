@@ -25,12 +25,13 @@ import optax
 from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.errors import ArchitectureMismatchError, InvalidConfigError
-from esl_mjx.learn.checkpoint import LASA_SUBRUN, checkpoint_tree, load_policy, read_policy_config
+from esl_mjx.learn.run_dir import checkpoint_tree, load_policy, read_policy_config
 from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, make_schedule, train_only
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.checkpoint_store import CheckpointStore
+from esl_mjx.run.run_dir import LASA_SUBRUN
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.sim.closed_loop import sim_queries
 from esl_mjx.sim.config import SimConfig
@@ -39,12 +40,12 @@ from esl_mjx.sim.data_parallel import (check_batch, make_mesh, maybe_initialize_
 from esl_mjx.sim.evaluation import evaluate_policy
 from esl_mjx.sim.history import TrainHistory
 from esl_mjx.sim.programs import SimPrograms
-from esl_mjx.sim.run_dir import HISTORY, prepare_sim_workdir, write_metrics
+from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir, write_metrics
 from esl_mjx.sim.selection import Selection
 from esl_mjx.sim.step_log import StepLog
 from esl_mjx.sim.training import NOISE_STREAM, make_batch
 
-__all__ = ["train_and_evaluate", "resolve_run", "demo_split", "train_kinematic", "start_policy", "sim_optimizer",
+__all__ = ["train_and_evaluate", "preflight", "resolve_run", "demo_split", "train_kinematic", "start_policy", "sim_optimizer",
            "resume", "stop_now", "train_end_to_end", "run_metrics"]
 
 VALIDATION_STREAM = 99  # fold_in(key(seed), 99): the fixed validation batch of select_batch
@@ -66,7 +67,7 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
     if config.mode == "end_to_end":
         check_batch(config.batch, make_mesh())  # before any compute
     config = resolve_run(config)
-    wd = prepare_sim_workdir(workdir, config)
+    wd = prepare_run_dir(workdir, config)
     out = train_kinematic(config, wd, progress) if config.mode == "kinematic" else \
         train_end_to_end(config, wd, programs, progress)
     data = out["data"]
@@ -78,6 +79,18 @@ def train_and_evaluate(config: SimConfig, workdir: str | os.PathLike, *, writer:
                                 for k, v in scores.items() if v["frechet_mean"] is not None}, prefix="eval")
     write_metrics(wd, metrics)
     return metrics
+
+
+def preflight(configs: list[SimConfig]) -> None:
+    """What would fail mid-run, refused before any folder is made: a drawing longer than the demos,
+    an end-to-end batch (or fixed selection batch) that does not split over the devices."""
+    for cfg in configs:
+        cfg.check_drawing(lasa.load(cfg.shape).pos.shape[1])
+        if cfg.mode == "end_to_end":
+            mesh = make_mesh()
+            check_batch(cfg.batch, mesh)
+            if cfg.select_batch:
+                check_batch(cfg.select_batch, mesh, "select batch")
 
 
 def resolve_run(config: SimConfig) -> SimConfig:
@@ -99,7 +112,7 @@ def resolve_run(config: SimConfig) -> SimConfig:
 def demo_split(config: SimConfig, data: lasa.LasaShape) -> tuple[np.ndarray, np.ndarray]:
     """``(training demos, scored demos)`` of a sim run, by its policy's protocol (:mod:`esl_mjx.learn.protocol`):
     the train protocol trains on and scores all 7; a held-out fold trains, fits its normaliser and selects
-    on the other 6 and is scored on demo ``fold`` alone (the study of issue 19)."""
+    on the other 6 and is scored on demo ``fold`` alone (the sim study)."""
     train_idx, scored_idx = split(config.run.protocol, config.run.fold, data.pos.shape[0])
     return data.pos[list(train_idx)], data.pos[list(scored_idx)]
 
