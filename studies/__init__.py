@@ -11,7 +11,10 @@ A study may use the library (``esl_mjx``, ``robots``, ``tasks``) and the configs
   (``step-probe``), the validation score under tiny random moves (``score-sensitivity``), a recipe
   variant against the default fold by fold (``compare``);
 * ``heldout_floor``: what the demos alone allow on a held-out demo (two-demo mixtures, nearest and
-  mean demo, start-conditioned predictors), the floor file the held-out tables read.
+  mean demo, start-conditioned predictors), the floor file the held-out tables read;
+* ``recovery``: a ridge ESL that comes back after a push and generalises, every choice by inner folds:
+  corrective pushed copies and DART-style noisy copies of the demos (``run``, ``runs``, ``rescore``,
+  ``report``; ``gpu.sh``; docs/recovery.md).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from collections.abc import Callable
 
 __all__ = ["STUDIES", "dispatch"]
 
-STUDIES = ("arm", "bptt_recipe", "heldout_floor")
+STUDIES = ("arm", "bptt_recipe", "heldout_floor", "recovery")
 
 
 def dispatch(prog: str, commands: dict[str, str | Callable[[list[str]], int]], argv: list[str] | None) -> int:

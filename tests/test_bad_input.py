@@ -78,6 +78,10 @@ CASES = [
     ("study-unknown", "studies", ["bogus"], "unknown command 'bogus'", False),
     ("study-command-unknown", "studies", ["arm", "bogus"], "unknown command 'bogus'", False),
     ("floor-shapes", "studies", ["heldout_floor", "--shapes", "Zzz", "--out", "{tmp}/floor.json"], "Zzz", False),
+    ("recovery-shape", "studies", ["recovery", "run", "--shape", "Zzz", "--out", "{tmp}/rec/S.json"], "Zzz", False),
+    ("recovery-folds", "studies", ["recovery", "run", "--shape", "S", "--folds", "7", "--out", "{tmp}/rec/S.json"],
+     "'7'", False),
+    ("recovery-report", "studies", ["recovery", "report", "/nonexistent/r.json"], "/nonexistent/r.json", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
@@ -127,7 +131,8 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "lasa-fold-train": ["p"], "sweep-variant": ["w/summary.json"], "multi-protocol": ["mp"],
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"],
                "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"],
-               "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"]}
+               "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
+               "recovery-shape": ["rec"], "recovery-folds": ["rec"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

@@ -1,4 +1,4 @@
-"""``python -m studies.recovery {run,runs,rescore,report}`` (module docstring of :mod:`studies.recovery`)."""
+"""``python -m studies recovery ...`` == ``python -m studies.recovery {run,runs,rescore,report}`` (module docstring of :mod:`studies.recovery`)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import argparse
 import pathlib
 
 from esl_mjx.run.cli import parse_ints, run_cli, writable_dir
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 __all__ = ["main"]
 
 
-def main(argv=None) -> None:
+def _main(argv=None) -> None:
     p = argparse.ArgumentParser(prog="python -m studies.recovery", description="recovery with generalisation")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="every registered recipe on held-out folds of one shape")
@@ -37,13 +37,14 @@ def main(argv=None) -> None:
         print(report([read_json(f) for f in a.files]))
         return
     out = pathlib.Path(a.out)
-    writable_dir(str(out.parent), "--out")
     if a.cmd == "run":
         from esl_mjx.data import lasa
         from studies.recovery.run import run_shape
 
-        lasa.load(a.shape)  # an unknown shape is refused before any compute
-        run_shape(a.shape, parse_ints(a.folds, "--folds", lo=0, hi=6), out, a.seed, a.nodes)
+        lasa.load(a.shape)  # an unknown shape, or folds out of range, are refused before anything is written
+        folds = parse_ints(a.folds, "--folds", lo=0, hi=6)
+        writable_dir(str(out.parent), "--out")
+        run_shape(a.shape, folds, out, a.seed, a.nodes)
     elif a.cmd == "rescore":
         from studies.recovery.recipes import RECIPES
         from studies.recovery.run import rescore_picks
@@ -56,12 +57,19 @@ def main(argv=None) -> None:
             from esl_mjx.errors import InvalidConfigError
 
             raise InvalidConfigError(f"rescore: {bad[0]!r} is not in {a.record} / the registered recipes")
+        writable_dir(str(out.parent), "--out")
         rescore_picks(record, folds, recipes, out)
     else:
         from studies.recovery.run import score_runs
 
-        score_runs(pathlib.Path(a.sweep), out)
+        summary = read_json(pathlib.Path(a.sweep) / "summary.json")  # a missing sweep is refused before writing
+        writable_dir(str(out.parent), "--out")
+        score_runs(pathlib.Path(a.sweep), out, summary)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
 
 
 if __name__ == "__main__":
-    raise SystemExit(run_cli(main))
+    raise SystemExit(main())

@@ -19,9 +19,9 @@ import numpy as np
 from esl_mjx.data import lasa
 from esl_mjx.learn.evaluation import device_name
 from esl_mjx.learn.push import template_policy
-from esl_mjx.report.heldout_floor import choose_start_predictor, start_predictions
+from esl_mjx.report.start_predictors import choose_start_predictor, start_predictions
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_files import read_json
+from esl_mjx.run.run_dir import read_json
 
 from studies.recovery.fit import OuterFold, setting_readouts, with_readout
 from studies.recovery.recipes import LAMBDAS, RECIPES, SETTINGS, choose
@@ -138,12 +138,12 @@ def rescore_picks(record: dict, folds, recipes, out: pathlib.Path, log=print) ->
     return res
 
 
-def score_runs(sweep: pathlib.Path, out: pathlib.Path, log=print) -> dict:
+def score_runs(sweep: pathlib.Path, out: pathlib.Path, summary: dict | None = None, log=print) -> dict:
     """Pipeline-trained held-out runs of a ``train.sweep`` workdir (``summary.json`` names them), each
-    restored (:func:`esl_mjx.learn.checkpoint.load_policy`) and scored on its held-out demo."""
-    from esl_mjx.learn.checkpoint import load_policy
+    restored (:func:`esl_mjx.learn.run_dir.load_policy`) and scored on its held-out demo."""
+    from esl_mjx.learn.run_dir import load_policy
 
-    summary = read_json(sweep / "summary.json")
+    summary = read_json(sweep / "summary.json") if summary is None else summary
     record = read_json(out) if out.is_file() else {"device": device_name(), "runs": {}}
     for name, m in sorted(summary.items()):
         if name in record["runs"] or m.get("fold") is None:
