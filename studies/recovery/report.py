@@ -8,7 +8,9 @@ pipeline-trained models): per shape and model, over the folds it ran,
   point drawn after a push lands from the pushed pen (about one step, ~0.1–0.2 units: it steers back;
   about 5: it jumps back);
 - final distance to the goal when drawn to twice the demo's length: mean over folds;
-- for the recipes, the settings and λ their inner folds picked.
+- for the recipes, the settings and λ their inner folds picked;
+
+then the question's bar per shape, and what the inner folds offered (:func:`inner_trade_lines`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 from esl_mjx.errors import RunFileError
 from esl_mjx.report.multitask_table import markdown_table
 
-__all__ = ["HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "step_rows", "report"]
+__all__ = ["HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "inner_trade_lines", "step_rows", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
           "ρ_end q10", "pushed Fréchet (mean)", "first step after push", "final distance", "picked by inner folds"]
@@ -98,6 +100,28 @@ def bar_lines(table, model: str = "recover") -> list[str]:
     return lines
 
 
+def inner_trade_lines(records: list[dict[str, Any]], recipe: str = "recover") -> list[str]:
+    """Per shape and outer fold, from the inner folds alone: the best mean inner Fréchet of ``esl_cv``'s
+    candidates, of ``recipe``'s, and of ``recipe``'s candidates whose inner ρ_tail is ≤ 0.2 at both push
+    times (``–``: none is)."""
+    from studies.recovery.recipes import LAMBDAS, RECIPES, RHO_BAR
+
+    lines = []
+    for rec in records:
+        if _is_rescore(rec) or "folds" not in rec:
+            continue
+        cells = []
+        for k, f in sorted(rec["folds"].items()):
+            cands = [f["inner"][n][str(lam)] for n in RECIPES[recipe][0] for lam in LAMBDAS]
+            ok = [c["frechet_mean"] for c in cands if max(c["rho_tail_q5"], c["rho_tail_q10"]) <= RHO_BAR]
+            cv = min(f["inner"]["plain21"][str(lam)]["frechet_mean"] for lam in LAMBDAS)
+            best = min(c["frechet_mean"] for c in cands)
+            cells.append(f"fold {k} {cv:.2f} / {best:.2f} / " + (f"{min(ok):.2f}" if ok else "–"))
+        lines.append(f"{rec['shape']}, inner Fréchet (esl_cv best / {recipe} best / {recipe} best with ρ ≤ {RHO_BAR:g}): "
+                     + "; ".join(cells))
+    return lines
+
+
 def _is_rescore(rec: dict) -> bool:
     folds = rec.get("folds") or {}
     return bool(folds) and "recipes" not in next(iter(folds.values()))
@@ -125,7 +149,8 @@ def step_rows(records: list[dict[str, Any]]) -> list[list[str]]:
 
 def report(records: list[dict[str, Any]]) -> str:
     table = gather(records)
-    text = markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bar_lines(table)) if table else ""
+    text = (markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bar_lines(table)) + "\n\n"
+            + "\n".join(inner_trade_lines(records))) if table else ""
     steps = step_rows(records)
     if steps:
         text += ("\n\n" if text else "") + markdown_table(STEP_HEADER, steps)
