@@ -67,3 +67,21 @@ def test_rule_j_prefers_recovery_only_past_the_bar():
     inner = {"fits": row(2.0, 0.5), "returns": row(3.5, 0.15), "both": row(2.9, 0.2)}
     assert choose(inner, ("fits", "returns", "both"), "J")[:2] == ("both", 0.1)
     assert choose(inner, ("fits", "returns", "both"), "frechet")[:2] == ("fits", 0.1)
+
+
+def test_report_pools_folds_and_directions():
+    from studies.recovery.report import gather, rows_of
+
+    def scores(f, rho5, rho10, final):
+        push = lambda rho: {"rho_tail": rho, "rho_end": [0.0] * len(rho), "pushed_frechet": [f] * len(rho),
+                            "first_step": [0.1] * len(rho)}
+        return {"frechet": f, "q5": push(rho5), "q10": push(rho10), "convergence": {"final_distance_mean": final}}
+
+    fold = lambda f, rho5, rho10, final: {"recipes": {"recover": {"setting": "dart_s0.2", "ridge": 10.0,
+                                                                  "heldout": scores(f, rho5, rho10, final)}},
+                                          "templates": {}}
+    rec = {"shape": "Sshape", "folds": {"0": fold(2.0, [0.1, 0.5], [0.2, 0.2], 0.5), "1": fold(4.0, [0.3, 0.9], [0.4, 0.6], 1.5)}}
+    (row,) = rows_of(gather([rec]))
+    # Fréchet mean 3.0, worst fold 1; ρ_tail q5 median of the pooled 0.1, 0.5, 0.3, 0.9 = 0.4; q10 of 0.2, 0.2, 0.4, 0.6 = 0.3
+    assert row[:7] == ["Sshape", "recover", "2", "3.00", "4.00 (fold 1)", "0.40", "0.30"]
+    assert row[-2:] == ["1.00", "dart_s0.2 λ 10 ×2"]
