@@ -38,7 +38,7 @@ import traceback
 
 import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import run_cli, writable_dir
+from esl_mjx.run.cli import parser, run_cli, writable_dir
 
 __all__ = ["VARIANTS", "hlo_size", "control_steps", "arm_batch", "measure", "plan", "markdown", "main"]
 
@@ -198,7 +198,7 @@ def markdown(records: list[dict]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m bench.control_step", description=__doc__.splitlines()[0])
+    p = parser("bench.control_step", __doc__)
     p.add_argument("--batch", type=int, nargs="+", default=None, help="arms, default writer (64 256 1024 4096)")
     p.add_argument("--variants", action="store_true", help="also the writer variants, at --variant-batch arms")
     p.add_argument("--variant-batch", type=int, default=None, help="arms of the variants (1024)")

@@ -30,7 +30,7 @@ from esl_mjx.data import metrics
 from esl_mjx.data.windows import CHUNK
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import start_offsets
-from esl_mjx.learn.rollout import n_queries
+from esl_mjx.learn.rollout import n_queries, rollout
 from esl_mjx.models.policy import Params, Policy
 
 __all__ = ["RADII", "push_queries", "pushed_rollout", "tail_ratio", "end_ratio", "template_policy", "push_metrics",
@@ -62,19 +62,9 @@ def pushed_rollout(policy: Policy, params: Params, start: jax.Array, queries: in
 
     ``offset`` zero gives the unpushed drawing, bit for bit the same computation.
     """
-    batch = start.shape[:-1]
     offset = jnp.broadcast_to(jnp.asarray(offset, start.dtype), start.shape)
-
-    def step(c, k):
-        carry, pos = c
-        fed = pos + jnp.where(k == after, 1.0, 0.0).astype(pos.dtype) * offset
-        carry, chunk = policy.policy_step(params, carry, fed)
-        drawn = chunk[..., : policy.stride, :]
-        return (carry, drawn[..., -1, :]), drawn
-
-    _, drawn = jax.lax.scan(step, (policy.init_carry(params, batch), start), jnp.arange(queries))
-    drawn = jnp.moveaxis(drawn, 0, -3).reshape(*batch, queries * policy.stride, start.shape[-1])
-    return jnp.concatenate([start[..., None, :], drawn], axis=-2)
+    at = (jnp.arange(queries) == after).reshape((queries,) + (1,) * start.ndim)
+    return rollout(policy, params, start, queries, offsets=jnp.where(at, offset, 0.0))
 
 
 def tail_ratio(pushed, unpushed, r: float):

@@ -30,23 +30,27 @@ def n_queries(demo_len: int, stride: int) -> int:
 
 
 def rollout(policy: Policy, params: Params, start: jax.Array, queries: int,
-            key: jax.Array | None = None, noise_scale: jax.Array | float = 0.0, unroll: int | bool = 1) -> jax.Array:
+            key: jax.Array | None = None, noise_scale: jax.Array | float = 0.0, unroll: int | bool = 1,
+            offsets: jax.Array | None = None) -> jax.Array:
     """Draws from ``start`` (..., 2): returns (..., 1 + queries * stride, 2) in dataset units.
 
     ``unroll`` is ``lax.scan``'s: ``True`` compiles the queries as straight-line code (no loop),
-    which a GPU can launch as one CUDA graph (docs/benchmarks.md, latency).
+    which a GPU can launch as one CUDA graph (docs/benchmarks.md, latency). ``offsets``
+    (queries, ..., 2): added to the position fed into each query, after the noise (the pen moved
+    by a push, :mod:`esl_mjx.learn.push`); ``None`` adds nothing.
     """
     batch = start.shape[:-1]
     keys = jax.random.split(key, queries) if key is not None else None  # None: no noise at all
 
-    def step(c, k):
-        carry, pos = c
+    def step(c, x):
+        (carry, pos), (k, off) = c, x
         fed = pos if k is None else pos + noise_scale * jax.random.normal(k, pos.shape, pos.dtype)
+        fed = fed if off is None else fed + off
         carry, chunk = policy.policy_step(params, carry, fed)
         drawn = chunk[..., : policy.stride, :]  # (..., stride, 2)
         return (carry, drawn[..., -1, :]), drawn
 
-    _, drawn = jax.lax.scan(step, (policy.init_carry(params, batch), start), keys, length=queries,
+    _, drawn = jax.lax.scan(step, (policy.init_carry(params, batch), start), (keys, offsets), length=queries,
                                unroll=unroll)  # (Q, ..., stride, 2)
     drawn = jnp.moveaxis(drawn, 0, -3).reshape(*batch, queries * policy.stride, start.shape[-1])
     return jnp.concatenate([start[..., None, :], drawn], axis=-2)
