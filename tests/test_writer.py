@@ -79,6 +79,19 @@ def test_replaying_a_demo_reproduces_it(clean, demos):
     assert tr.pen.shape == (B, 1000, 2) and tr.qpos.shape == (B, 1000, 7)
 
 
+def test_the_pen_is_where_it_was_asked_when_it_was_asked(clean, env):
+    """Fréchet ignores time, so the replay above would pass with a pen several waypoints late; a closed
+    loop fed the pen would not (tests/test_sim_baselines.py). After step t the pen is at waypoint t,
+    not at an earlier one: without the servos' velocity feedforward (``velocity_feedforward=False``)
+    it trails by 5 steps (0.75 units pointwise on demo 0, 0.06 at that lag)."""
+    wps, tr = clean
+    for i in (0, 1):
+        err = [np.linalg.norm(tr.pen[i, k:] - wps[i, : len(wps[i]) - k], axis=-1).mean() for k in range(10)]
+        assert int(np.argmin(err)) == 0 and err[0] < 0.2, err
+    lag = np.asarray(writer.servo_lag(env.params().model))  # (kv + damping) / kp of Menagerie's Panda
+    np.testing.assert_allclose(lag, [60 / 1000] * 2 + [44 / 750] * 2 + [4 / 300] * 3, rtol=1e-5)
+
+
 def test_bad_waypoints_are_flagged_never_nan(clean, demos):
     _, tr = clean
     assert np.all(np.isfinite(tr.pen)) and np.all(np.isfinite(tr.qpos))

@@ -10,6 +10,14 @@ Each control step: waypoint (LASA units) -> board target (m) -> ``ik_iterations`
 steps warm-started from the previous IK solution -> joint noise (``JointNoise``) ->
 position targets -> physics -> pen tip projected on the board, back in LASA units.
 
+Velocity feedforward: a position servo ``kp (u - q) - kv q'`` on a joint with damping ``b`` trails
+a target moving at ``v`` by ``(kv + b) v / kp`` (:func:`servo_lag`: 60 ms on joints 1-4 of
+Menagerie's Panda; its pen trails a replayed demo by 5 control steps). So the target ``u`` leads the
+IK solution by ``(kv + b) / kp`` times its velocity, and the pen is at waypoint ``t`` after step
+``t``. Fréchet does not see a lag, the closed loop does: it feeds the pen, not the policy's plan,
+so a policy that keeps no state (FF) restarts every chunk that far back and its drawing falls
+further behind at every query (``WriterConfig.velocity_feedforward=False`` keeps the lagging servo).
+
 Everything is reverse-differentiable: no contacts or limit constraints in the default
 model, IK is a fixed number of 7x7 solves, substeps are a scan (see :func:`rollout`).
 Bad inputs never turn into silent NaNs: a non-finite waypoint holds the previous target
@@ -36,7 +44,7 @@ from esl_mjx.errors import InvalidConfigError, MenagerieModelMissingError
 from esl_mjx.sim.joint_noise import JointNoise, perturb
 
 __all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer",
-           "build_writer", "robot_model", "require_menagerie"]
+           "build_writer", "robot_model", "require_menagerie", "servo_lag"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +64,7 @@ class WriterConfig:
     # Unroll the IK iterations and physics substeps of a control step into straight-line code:
     # the same numbers, no inner loops (a GPU launches fewer, longer runs of kernels).
     unroll: bool = False
+    velocity_feedforward: bool = True  # position targets lead by the servo lag (module docstring)
 
     @property
     def substeps(self) -> int:
@@ -195,8 +204,9 @@ class Writer:
         target = jnp.where(finite, c.mapping.to_board(safe_wp), state.target)  # (3,)
         on_board = c.mapping.contains(safe_wp) | ~finite
         q_ref, err = ik.solve(m, state.data, state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
+        u = q_ref + servo_lag(m) * (q_ref - state.q_ref) / c.ctrl_dt if c.velocity_feedforward else q_ref
         rng, key = jax.random.split(state.rng)
-        qpos, ctrl = perturb(params.noise, key, state.data.qpos, q_ref)
+        qpos, ctrl = perturb(params.noise, key, state.data.qpos, u)
         d = state.data.replace(qpos=qpos, ctrl=ctrl)
         d, _ = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
         d = mjx.kinematics(m, d)  # site positions of the final qpos
@@ -234,6 +244,12 @@ class Writer:
         """Jitted, batched :meth:`replay_one`: ``(params, rngs (B,), waypoints (B, T, 2)) -> Trace``
         with (B, T, ...) leaves; compiled once per shape and shared by every caller."""
         return jax.jit(jax.vmap(self.replay_one, in_axes=(None, 0, 0)))
+
+
+def servo_lag(m: mjx.Model) -> jax.Array:
+    """(nu,) seconds a position actuator trails a ramp of its joint: ``(kv + damping) / kp``."""
+    damping = m.dof_damping[m.jnt_dofadr[m.actuator_trnid[:, 0]]]
+    return (damping - m.actuator_biasprm[:, 2]) / m.actuator_gainprm[:, 0]
 
 
 @functools.lru_cache(maxsize=8)
