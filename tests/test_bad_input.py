@@ -1,15 +1,16 @@
 """Every CLI refuses bad input before compute: exit 2, one line on stderr naming the value, no traceback.
 
-All commands start at once in a module fixture (a few in parallel) so the suite pays the
-import time of ~30 Python processes only a few times over.
+All commands run in a module fixture, each in its own process forked from one that has imported
+the heavy third-party libraries once (``tests/cli_forkserver.py``, three at a time): the suite pays
+JAX's and Flax's import once instead of once per command.
 """
 
-import concurrent.futures
 import json
 import os
 import pathlib
 import subprocess
 import sys
+import types
 
 import pytest
 
@@ -155,16 +156,19 @@ def results(tmp_path_factory, pytestconfig):
     np.savez(tmp / "q.npz", qpos=np.zeros((1, 1, 3, 7)))
     _damaged_runs(tmp, get_config)
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-
-    def run(case):
-        cid, module, argv, _, _ = case
-        argv = [a.format(tmp=tmp) for a in argv]
-        p = subprocess.run([sys.executable, "-m", module, *argv], cwd=ROOT, env=env, capture_output=True, text=True,
-                           timeout=300)
-        return cid, p
-
-    with concurrent.futures.ThreadPoolExecutor(3) as pool:
-        return {**dict(pool.map(run, _selected(pytestconfig))), "_tmp": tmp}
+    cases = [[cid, module, [a.format(tmp=tmp) for a in argv]] for cid, module, argv, _, _ in _selected(pytestconfig)]
+    (tmp / "_cases.json").write_text(json.dumps(cases))
+    server = subprocess.run([sys.executable, str(ROOT / "tests" / "cli_forkserver.py"), str(tmp / "_cases.json"),
+                             str(tmp / "_results.json"), "3"], cwd=ROOT, env=env, capture_output=True, text=True,
+                             timeout=1200)
+    assert server.returncode == 0, server.stderr[-2000:]
+    # The libraries it imports for every command print nothing (each command would print it too).
+    assert not [ln for ln in server.stderr.splitlines() if ln.strip() and not _noise(ln)], server.stderr[-2000:]
+    done = json.loads((tmp / "_results.json").read_text())
+    (tmp / "_cases.json").unlink()
+    (tmp / "_results.json").unlink()
+    return {**{cid: types.SimpleNamespace(returncode=rc, stdout=out, stderr=err) for cid, (rc, out, err) in done.items()},
+            "_tmp": tmp}
 
 
 def _damaged_runs(tmp: pathlib.Path, get_config) -> None:
