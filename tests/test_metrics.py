@@ -61,6 +61,14 @@ def test_frechet_matches_oracles(a, b):
 
 
 @pytest.mark.parametrize("a,b", _random_pairs())
+def test_the_fast_frechet_reference_is_similaritymeasures(a, b):
+    """tests/frechet_reference.py (row-wise clamp scans) equals the cell-by-cell table to rounding."""
+    from frechet_reference import frechet_reference
+
+    np.testing.assert_allclose(frechet_reference(a, b), similaritymeasures.frechet_dist(a, b), rtol=1e-12)
+
+
+@pytest.mark.parametrize("a,b", _random_pairs())
 def test_dtw_matches_oracles(a, b):
     ours = float(metrics.dtw(a, b))
     np.testing.assert_allclose(ours, similaritymeasures.dtw(a, b)[0], rtol=RTOL)

@@ -7,7 +7,6 @@ import json
 import jax
 import numpy as np
 import pytest
-import similaritymeasures
 
 from esl_mjx.errors import WorkdirError
 from esl_mjx.learn.config import RunConfig
@@ -17,6 +16,7 @@ from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
 from esl_mjx.multitask.sweep import plan
+from frechet_reference import frechet_reference
 from train import lasa_multi
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
@@ -59,9 +59,10 @@ def test_cli_writes_outputs_and_resumes(tmp_path):
         assert z["pred_CShape"].shape == (7, 1009, 2) and z["demo_LShape"].shape == (7, 1000, 2)
         assert z["heldout_pred_LShape"].shape == (1009, 2)
         # the stored Fréchet, recomputed from the stored drawings by an independent implementation
-        oracle = [[similaritymeasures.frechet_dist(z[f"pred_{s}"][d], z[f"demo_{s}"][d]) for d in range(7)]
+        # (tests/frechet_reference.py: equal to similaritymeasures', tests/test_metrics.py; ~10x faster)
+        oracle = [[frechet_reference(z[f"pred_{s}"][d], z[f"demo_{s}"][d]) for d in range(7)]
                   for s in ("CShape", "LShape")]
-        held = [similaritymeasures.frechet_dist(z[f"heldout_pred_{s}"], z[f"demo_{s}"][6]) for s in ("CShape", "LShape")]
+        held = [frechet_reference(z[f"heldout_pred_{s}"], z[f"demo_{s}"][6]) for s in ("CShape", "LShape")]
     np.testing.assert_allclose(stored["frechet_per_demo"], oracle, rtol=1e-4)
     assert stored["frechet_mean"] == pytest.approx(np.mean(oracle), rel=1e-4)
     assert stored["heldout_frechet_mean"] == pytest.approx(np.mean(held), rel=1e-4)
