@@ -61,11 +61,11 @@ def _run(argv: list[str] | None) -> None:
     batch = _int(args.batch, "--batch", 1, 65536)
     demo = _int(args.demo, "--demo", 0, 6)
     seed = _int(args.seed, "--seed", 0)
-    workdir = writable_dir(args.workdir, "--workdir")
     lasa.dataset_dir()  # the data package, before compute
     from esl_mjx.sim.writer import require_menagerie
 
-    require_menagerie()  # Menagerie reachable offline, before compute
+    require_menagerie()  # Menagerie reachable offline, before compute or the output folder
+    workdir = writable_dir(args.workdir, "--workdir")
     metrics, arrays = replay(shape, noise, batch, demo=demo, seed=seed, noise_on=args.noise_on)
     write_npz(workdir / "sim_rollouts.npz", **arrays)
     write_json(workdir / "sim_metrics.json", metrics)

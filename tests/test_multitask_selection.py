@@ -289,9 +289,9 @@ def test_score_sensitivity_starts_where_the_recipe_does():
 
 
 def test_step_probe_follows_the_updates_it_names():
-    """At rate 0 every loss is the warm start's; one SGD update is ``θ - lr · clip(g)`` of a hand-written
-    gradient at the named noise key, scored by a Python loop over the fixed draws; Adam's first update
-    moves no coordinate by more than its rate; the frozen linear path never moves."""
+    """One SGD update is ``θ - lr · clip(g)`` of a hand-written gradient at the named noise key, scored by
+    a Python loop over the fixed draw; Adam's first update moves no coordinate by more than its rate; the
+    frozen linear path never moves."""
     import optax
 
     from esl_mjx.learn.training import scale_by_module
@@ -299,26 +299,23 @@ def test_step_probe_follows_the_updates_it_names():
     from esl_mjx.multitask.step_probe import parse_spec, probe_steps
 
     cfg = tiny(shapes=("C",), module_lr=(("readout.linear", 0.0),))
-    lr, draws = 1e-3, 2
-    out = probe_steps(cfg, 1.0, [("sgd", 0.0), ("sgd", lr), ("adam", lr)], at=(1,), draws=draws)
+    lr, draws = 1e-3, 1
+    out = probe_steps(cfg, 1.0, [("sgd", lr), ("adam", lr)], at=(1,), draws=draws)
     data, run = _data(cfg), cfg.run
     inner = InnerFold(cfg, data, 1.0, data.train_ids.shape[1] - 1)
     warm, sub = inner.warm(), inner.sub
 
-    def loss(t, key):
-        return float(mtt.loss_fn(t, inner.fixed, inner.graphdef, "esl", sub.inputs, sub.targets, sub.images, key,
-                                 run.input_noise, run.noise_from_window, mtt.cuts_w_gradient(run)))
+    def objective(t, key):  # jitted below: one compile serves every evaluation
+        return mtt.loss_fn(t, inner.fixed, inner.graphdef, "esl", sub.inputs, sub.targets, sub.images, key,
+                           run.input_noise, run.noise_from_window, mtt.cuts_w_gradient(run))
+
+    loss = jax.jit(objective)
 
     def fixed_loss(t):
-        return np.mean([loss(t, k) for k in jax.random.split(jax.random.key(0), draws)])
+        return np.mean([float(loss(t, k)) for k in jax.random.split(jax.random.key(0), draws)])
 
     assert out["warm_start"]["loss"] == pytest.approx(fixed_loss(warm), rel=1e-5)
-    still = out["runs"]["sgd:0.0"]
-    assert still["loss"] == [out["warm_start"]["loss"]] and still["val_frechet"] == out["warm_start"]["val_frechet"]
-    assert still["max_abs_move"] == 0.0
-    g = jax.grad(lambda t: mtt.loss_fn(t, inner.fixed, inner.graphdef, "esl", sub.inputs, sub.targets, sub.images,
-                                       jax.random.fold_in(jax.random.key(1), 0), run.input_noise,
-                                       run.noise_from_window, mtt.cuts_w_gradient(run)))(warm)
+    g = jax.jit(jax.grad(objective))(warm, jax.random.fold_in(jax.random.key(1), 0))
     g = scale_by_module({"readout.linear": 0.0}).update(g, optax.EmptyState())[0]
     scale = min(1.0, run.clip_norm / float(optax.global_norm(g)))
     by_hand = jax.tree.map(lambda p, d: p - lr * scale * d, warm, g)

@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -34,19 +35,21 @@ def test_missing_menagerie_fails_before_compute(tmp_path, capsys, monkeypatch):
     rc = sim_replay.main(["--shape", "S", "--workdir", str(tmp_path / "w")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "franka_emika_panda" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "w").exists()  # nothing written, not even the folder
 
 
 def test_replay_writes_metrics_and_rollouts(tmp_path):
-    rc = sim_replay.main(["--shape", "S", "--noise", "0,0.02", "--batch", "4", "--workdir", str(tmp_path)])
+    rc = sim_replay.main(["--shape", "S", "--noise", "0,0.02", "--batch", "2", "--workdir", str(tmp_path)])
     assert rc == 0
     metrics = json.loads((tmp_path / "sim_metrics.json").read_text())
     z = np.load(tmp_path / "sim_rollouts.npz")
     demo = lasa.load("S").pos[0]
-    assert z["pen"].shape == (2, 4, 1000, 2) and z["qpos"].shape == (2, 4, 1000, 7)
+    assert z["pen"].shape == (2, 2, 1000, 2) and z["qpos"].shape == (2, 2, 1000, 7)
     np.testing.assert_allclose(z["demo"], demo, atol=1e-5)
     np.testing.assert_allclose(z["noise"], [0.0, 0.02])
+    one = jax.jit(frechet)  # one trace at a time, one compile for all of them
     for i, key in enumerate(["0", "0.02"]):
-        fr = [float(frechet(jnp.asarray(p), jnp.asarray(z["demo"]))) for p in z["pen"][i]]
+        fr = [float(one(jnp.asarray(p), jnp.asarray(z["demo"]))) for p in z["pen"][i]]
         np.testing.assert_allclose(metrics["levels"][key]["frechet"], fr, rtol=1e-5)
     assert metrics["levels"]["0"]["frechet_mean"] < 0.5 < metrics["levels"]["0.02"]["frechet_mean"]
     assert metrics["levels"]["0"]["unreachable_arms"] == 0

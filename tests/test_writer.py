@@ -15,6 +15,7 @@ from esl_mjx.data.metrics import frechet
 from finite_differences import directional, grad_along
 
 B = 4  # one batch shape for every replay below: one compile
+XLA_FAST_COMPILE = {"xla_backend_optimization_level": 0}
 
 
 @pytest.fixture(scope="module")
@@ -117,15 +118,21 @@ def test_ctrl_noise_perturbs_independently(env, demos):
         env.params(qpos_noise=-0.1)
 
 
-def test_unrolled_control_step_equals_the_looped_one(env, demos):
+def test_unrolled_control_step_equals_the_looped_one(demos):
     # WriterConfig.unroll writes the IK iterations and substeps as straight-line code: same numbers.
-    flat = writer.get_writer(writer.default_config(unroll=True))
+    # Two substeps of 2 ms (not five) and 2 IK iterations: the same loops to unroll, a smaller program.
+    # Each program is lowered and compiled once, both alike and without XLA's backend (LLVM)
+    # optimisations, a fraction of the compile time: the comparison is between the two programs.
+    env, flat = (writer.get_writer(writer.default_config(ctrl_dt=0.004, unroll=u)) for u in (False, True))
+    assert env.config.substeps == 2 and env.config.ik_iterations == 2
     params = env.params(qpos_noise=0.01)
     wps = jnp.asarray(demos[0, :6])
-    s0 = jax.jit(env.reset)(params, jax.random.key(2), wps[0])
-    steps = {w: jax.jit(w.step) for w in (env, flat)}
-    loops = {w: steps[w].lower(params, s0, wps[1]).as_text().count("stablehlo.while") for w in (env, flat)}
+    s0 = jax.jit(env.reset).lower(params, jax.random.key(2), wps[0]).compile(XLA_FAST_COMPILE)(
+        params, jax.random.key(2), wps[0])
+    lowered = {w: jax.jit(w.step).lower(params, s0, wps[1]) for w in (env, flat)}
+    loops = {w: lowered[w].as_text().count("stablehlo.while") for w in (env, flat)}
     assert loops[flat] < loops[env], loops
+    steps = {w: lowered[w].compile(XLA_FAST_COMPILE) for w in (env, flat)}
     a = b = s0
     for wp in wps[1:]:
         a, b = steps[env](params, a, wp), steps[flat](params, b, wp)
