@@ -33,7 +33,7 @@ import numpy as np
 
 from esl_mjx.data.windows import Normaliser
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.learn.evaluation import device_name
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.rollout import make_rollout, n_queries
@@ -123,7 +123,7 @@ def _main(argv=None) -> None:
     if args.nodes < 2 or args.repeats < 1:
         raise InvalidConfigError(f"--nodes must be >= 2 and --repeats >= 1, got {args.nodes}, {args.repeats}")
     repeats = 5 if args.quick else args.repeats
-    cfg = RunConfig(model="esl", n_nodes=args.nodes, topology=args.topology)
+    cfg = RunConfig(model="esl", reservoir=ReservoirConfig(n_nodes=args.nodes, topology=args.topology))
     med, best, nbytes, kernel = _drawing_ms(cfg, repeats)
     queries = n_queries(1000, 48)
     rows = [("drawing's working set", nbytes, read_gbps(nbytes, repeats))]

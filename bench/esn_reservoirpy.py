@@ -63,11 +63,12 @@ def ours(norm, inputs, targets, repeats: int) -> dict:
     from esl_mjx.learn.pipeline import fit_esn_readout
     from esl_mjx.learn.policies import init_policy
     from esl_mjx.learn.rollout import make_rollout
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import DataConfig, ReadoutConfig, ReservoirConfig, RunConfig
 
-    cfg = RunConfig(model="esn", n_nodes=UNITS, connectivity=P, spectral_radius=SR, leak=LEAK,
-                    input_scale=INPUT_SCALE, ridge=RIDGE, input_noise=0.0, topology="bernoulli")
-    cfg = dataclasses.replace(cfg, washout=0)
+    cfg = RunConfig(model="esn", reservoir=ReservoirConfig(n_nodes=UNITS, connectivity=P, spectral_radius=SR, leak=LEAK,
+                                                           input_scale=INPUT_SCALE, topology="bernoulli"),
+                    readout=ReadoutConfig(ridge=RIDGE), data=DataConfig(input_noise=0.0))
+    cfg = dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, washout=0))
     t0 = time.perf_counter()
     policy, params, graphdef = init_policy(cfg, norm)
     params = {**params, "trainable": fit_esn_readout(cfg, graphdef, params, inputs, targets)}

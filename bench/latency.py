@@ -24,7 +24,7 @@ from esl_mjx.models.policy import Policy
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.models.reservoir import Ell
 from esl_mjx.learn.rollout import make_rollout, n_queries
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.data.windows import Normaliser, denormalise, normalise
 
 __all__ = ["dense_policy", "main"]
@@ -87,7 +87,8 @@ def main(argv=None) -> int:
 
     for model in ("esl", "esn", "ff", "ff_ens"):
         for topo in (topologies if model in ("esl", "esn") else ["-"]):
-            cfg = RunConfig(model=model, n_nodes=args.nodes, topology=topo if topo != "-" else "bernoulli")
+            cfg = RunConfig(model=model, reservoir=ReservoirConfig(n_nodes=args.nodes,
+                                                                   topology=topo if topo != "-" else "bernoulli"))
             pol, params, graphdef = init_policy(cfg, norm)
             if topo == "-":
                 time_it(model, "-", pol, params)

@@ -19,7 +19,6 @@ both written atomically.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import pathlib
@@ -50,15 +49,17 @@ def _run_worker(kind: str, workdir: str, progress: bool) -> dict:
     import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
 
     if kind == "lasa":
-        from esl_mjx.learn.config import RunConfig
+        from esl_mjx.learn.config import (DataConfig, EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig,
+                                          RunConfig)
         from esl_mjx.learn.pipeline import train_and_evaluate
 
-        cfg = RunConfig(model="esl", shape="Sshape", seed=0, spectral_radius=0.5, leak=0.75, input_scale=2.0,
-                        window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1, lr_peak=1e-3,
-                        ridge=1e-8, warmup_steps=10)
-        cfg = dataclasses.replace(cfg, n_nodes=64, steps=STEPS[kind], checkpoint_every=CKPT_EVERY[kind],
-                                  decay_steps=STEPS[kind] - 10, noise_scales=(0.0, 1.0), noise_repeats=1,
-                                  latency_repeats=1)  # fmt: skip
+        cfg = RunConfig(model="esl", shape="Sshape", seed=0, checkpoint_every=CKPT_EVERY[kind],
+                        reservoir=ReservoirConfig(spectral_radius=0.5, leak=0.75, input_scale=2.0, n_nodes=64),
+                        data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1),
+                        optimiser=OptimiserConfig(lr_peak=1e-3, warmup_steps=10, steps=STEPS[kind],
+                                                  decay_steps=STEPS[kind] - 10),
+                        readout=ReadoutConfig(ridge=1e-8),
+                        evaluation=EvaluationConfig(noise_scales=(0.0, 1.0), noise_repeats=1, latency_repeats=1))
         return train_and_evaluate(cfg, workdir, progress=progress)
     if kind == "sim":
         from esl_mjx.sim.pipeline import train_and_evaluate
@@ -68,13 +69,15 @@ def _run_worker(kind: str, workdir: str, progress: bool) -> dict:
         cfg = default_config(n_nodes=64, steps=STEPS[kind], checkpoint_every=CKPT_EVERY[kind], points=49, batch=4,
                              eval_noise=(0.0, 0.5), eval_points=49, noise=0.1)
         return train_and_evaluate(cfg, workdir, writer=PointWriter(), progress=progress)
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import (DataConfig, EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig,
+                                      RunConfig)
     from esl_mjx.multitask.config import MultiTaskConfig
     from esl_mjx.multitask.pipeline import train_and_evaluate
 
-    run = RunConfig(model="esl", shape="CShape", steps=STEPS[kind], decay_steps=STEPS[kind] - 10, hidden=8,
-                    checkpoint_every=CKPT_EVERY[kind], noise_scales=(0.0,), latency_repeats=1, n_nodes=64,
-                    connectivity=0.1)
+    run = RunConfig(model="esl", shape="CShape", hidden=8, checkpoint_every=CKPT_EVERY[kind],
+                    optimiser=OptimiserConfig(steps=STEPS[kind], decay_steps=STEPS[kind] - 10),
+                    evaluation=EvaluationConfig(noise_scales=(0.0,), latency_repeats=1),
+                    reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
     cfg = MultiTaskConfig(shapes=("C", "L"), run=run, demos_per_step=2, heldout=False, d_model=16, heads=2, depth=1,
                           widths=(4, 8), image_size=16)
     # progress lines go to stderr ("step i/n"), which the fault injector parses

@@ -53,7 +53,8 @@ def _main(argv=None) -> None:
     from train.configs import get_config
 
     cfg = get_config("esl", "Sshape", 0)
-    cfg = dataclasses.replace(cfg, n_nodes=args.n_nodes) if args.n_nodes else cfg
+    if args.n_nodes:
+        cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=args.n_nodes))
     writer = build_writer(args.model_xml, unroll=args.unroll)
     rows = []
     for remat in {"both": (True, False), "on": (True,), "off": (False,)}[args.remat]:

@@ -175,9 +175,11 @@ def _main(argv: list[str] | None = None) -> None:
         jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     cfg = get_config("esl", "Sshape", 0)
-    cfg = dataclasses.replace(cfg, n_nodes=args.n_nodes) if args.n_nodes else cfg
-    if cfg.n_nodes < 1000:  # 1 % connectivity leaves a small reservoir nilpotent: the tests' 10 %
-        cfg = dataclasses.replace(cfg, connectivity=max(cfg.connectivity, 0.1))
+    if args.n_nodes:
+        cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=args.n_nodes))
+    if cfg.reservoir.n_nodes < 1000:  # 1 % connectivity leaves a small reservoir nilpotent: the tests' 10 %
+        dense = max(cfg.reservoir.connectivity, 0.1)
+        cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, connectivity=dense))
     # --quick on a CPU: XLA's backend at -O0 (the same numbers; minutes less to compile, slower steps)
     fast = {"xla_backend_optimization_level": 0} if args.quick and jax.devices()[0].platform == "cpu" else None
     xla = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "command_buffer" in f)
@@ -192,7 +194,7 @@ def _main(argv: list[str] | None = None) -> None:
             m = dict(step_s=float("nan"), arm_steps_per_s=float("nan"), peak_gb=f"failed: {type(e).__name__}")
             print(f"failed: {r}", file=sys.stderr, flush=True)
             traceback.print_exc()
-        out.append(dict(r, **{k: v for k, v in m.items() if k not in r}, xla=xla, n_nodes=cfg.n_nodes,
+        out.append(dict(r, **{k: v for k, v in m.items() if k not in r}, xla=xla, n_nodes=cfg.reservoir.n_nodes,
                         compile_only=args.compile_only))
         print("measured:", json.dumps(out[-1]), flush=True)  # survives a time limit that cuts the next row
         if args.json:

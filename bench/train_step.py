@@ -88,8 +88,9 @@ def _main(argv=None) -> None:
     steps = 3 if args.quick else args.steps
     rows = []
     for fb in feedbacks:
-        base = dataclasses.replace(get_config("esl", lasa.load(args.shape).name, 0), feedback=fb,
-                                   window_stride=48, n_windows=21)
+        base = get_config("esl", lasa.load(args.shape).name, 0)
+        base = dataclasses.replace(base, bptt=dataclasses.replace(base.bptt, feedback=fb),
+                                   data=dataclasses.replace(base.data, window_stride=48, n_windows=21))
         for r in time_step(base, kernels, steps):
             rows.append((fb, r["kernel"], r))
             print(f"{fb:8s} {r['kernel']:7s} compile {r['compile_s']:6.1f} s  step {1e3 * r['step_s']:9.1f} ms",

@@ -29,7 +29,9 @@ _EXPORTS: dict[str, str] = {
     "Reservoir": "models.reservoir", "build_reservoir": "models.reservoir", "estimate_spectral_radius": "models.reservoir",
     "EchoStateLayer": "models.esl", "Fixed": "models.esl", "contraction": "models.echo_state",
     # models under one interface
-    "RunConfig": "learn.config", "Policy": "models.policy", "init_policy": "learn.policies", "load_policy": "learn.run_dir",
+    "RunConfig": "learn.config", "ReservoirConfig": "learn.config", "OptimiserConfig": "learn.config",
+    "BpttConfig": "learn.config", "DataConfig": "learn.config", "ReadoutConfig": "learn.config",
+    "EvaluationConfig": "learn.config", "Policy": "models.policy", "init_policy": "learn.policies", "load_policy": "learn.run_dir",
     "build_esn": "models.esn", "fit_readout": "models.esn", "build_feedforward": "models.feedforward",
     "make_rollout": "learn.rollout", "train_and_evaluate": "learn.pipeline",
     # multi-task

@@ -44,7 +44,8 @@ def run_story(cfg: RunConfig, workdir: str | os.PathLike, *, noise: float = 0.00
                          png=str(wd / "story.png"), width=width, height=height, camera=DEFAULT_VIEW, every=every,
                          progress=progress)
     summary = {
-        "shape": cfg.shape, "seed": cfg.seed, "nodes": cfg.n_nodes, "steps": cfg.steps, "joint_noise": noise,
+        "shape": cfg.shape, "seed": cfg.seed, "nodes": cfg.reservoir.n_nodes, "steps": cfg.optimiser.steps,
+        "joint_noise": noise,
         "train": {k: trained[k] for k in ("frechet_mean", "latency_ms", "train_seconds", "noise_sweep", "device")},
         "sim": {sigma: result for sigma, (_, result) in deploy.items()},
         "video": {"path": str(wd / "story.mp4"), "png": str(wd / "story.png"), "size": [width, height], **video},

@@ -19,12 +19,12 @@ def tiny_sim_setup(queries: int = 2):
     from esl_mjx.data import lasa
     from esl_mjx.sim import training as sim_training
     from esl_mjx.learn.policies import init_policy
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import ReservoirConfig, RunConfig
     from esl_mjx.learn.training import make_optimizer
     from esl_mjx.data.windows import fit_normaliser
 
     demos = lasa.load("S").pos.astype(np.float32)
-    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
+    cfg = RunConfig(model="esl", hidden=16, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
     policy, params, _ = init_policy(cfg, fit_normaliser(demos))
     env = PointWriter()
     return demos, params, env, sim_training.SimSetup(policy, env, make_optimizer(cfg), queries, True)

@@ -148,7 +148,8 @@ def results(tmp_path_factory, pytestconfig):
     (tmp / "empty_gather").mkdir()
     from train.configs import get_config
 
-    other = get_config("esl", "Sshape", 0).to_dict() | {"n_nodes": 77}
+    other = get_config("esl", "Sshape", 0).to_dict()
+    other["reservoir"]["n_nodes"] = 77
     (tmp / "other_lasa" / "config.json").write_text(json.dumps(other))
     import numpy as np
 

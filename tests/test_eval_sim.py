@@ -200,7 +200,7 @@ def test_train_sim_resumes_an_old_end_to_end_run_and_refuses_an_old_kinematic_on
     m = sim.train_and_evaluate(cfg, old_e2e, programs=programs, progress=False)
     assert m["steps"] == 3 and m["loss_history"][:2] == json.loads((e2e / "metrics.json").read_text())["loss_history"]
     assert "older train.sim" in capfd.readouterr().err
-    assert json.loads((old_e2e / "config.json").read_text())["run"]["n_nodes"] == 64  # rewritten: the new layout
+    assert json.loads((old_e2e / "config.json").read_text())["run"]["reservoir"]["n_nodes"] == 64  # the new layout
     with pytest.raises(WorkdirError, match="kinematic sim run of the old layout"):
         sim.train_and_evaluate(default_config(mode="kinematic", lasa_steps=20, **SMALL), _to_old_layout(
             kin, tmp_path / "old_kin"), programs=programs, progress=False)
@@ -222,9 +222,12 @@ def test_the_workdir_rule_of_a_sim_run(runs, tmp_path):
     prepare_run_dir(wd, dataclasses.replace(stored, steps=9, deadline=1.0, eval_noise=(0.3,)))
     with pytest.raises(WorkdirError, match=r"noise: 0.1 -> 0.2"):
         prepare_run_dir(wd, dataclasses.replace(stored, noise=0.2))
-    with pytest.raises(WorkdirError, match=r"run.n_nodes: 64 -> 65"):
-        prepare_run_dir(wd, dataclasses.replace(stored, run=dataclasses.replace(stored.run, n_nodes=65)))
-    prepare_run_dir(wd, dataclasses.replace(stored, run=dataclasses.replace(stored.run, steps=99)))
+    run = stored.run
+    with pytest.raises(WorkdirError, match=r"run.reservoir.n_nodes: 64 -> 65"):
+        prepare_run_dir(wd, dataclasses.replace(stored, run=dataclasses.replace(
+            run, reservoir=dataclasses.replace(run.reservoir, n_nodes=65))))
+    prepare_run_dir(wd, dataclasses.replace(stored, run=dataclasses.replace(
+        run, optimiser=dataclasses.replace(run.optimiser, steps=99))))
     (wd / "config.json").write_text((wd / "config.json").read_text()[:40])  # cut
     with pytest.raises(RunFileError, match="e2e/config.json is not valid JSON"):
         load_policy(wd)

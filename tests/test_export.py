@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from esl_mjx.learn.run_dir import load_policy, prepare_run_dir
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.pipeline import train_and_evaluate
 from esl_mjx.models.reservoir import set_matvec_backend
 from eval import export_check
@@ -19,9 +19,11 @@ from eval.export import main
 from eval.export_check import load_example as _example  # examples/redraw_exported.py, by path
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-TINY = dict(n_nodes=64, connectivity=0.1, hidden=8, steps=2, checkpoint_every=2, noise_scales=(0.0,),
-            noise_repeats=1, latency_repeats=1, start_radii=())
-RUNS = {"esl": dict(model="esl", readout="linear+mlp", warm_start=True, ridge=1e-3), "ff_ens": dict(model="ff_ens")}
+TINY = dict(hidden=8, checkpoint_every=2, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+            optimiser=OptimiserConfig(steps=2),
+            evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=()))
+RUNS = {"esl": dict(model="esl", readout=ReadoutConfig(kind="linear+mlp", warm_start=True, ridge=1e-3)),
+        "ff_ens": dict(model="ff_ens")}
 
 
 @pytest.fixture(scope="module")

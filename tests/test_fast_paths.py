@@ -11,7 +11,7 @@ from esl_mjx.errors import InvalidConfigError, InvalidCurveError, NativeKernelUn
 from esl_mjx.models.esn import ridge
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.models.reservoir import Ell
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import DataConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.training import loss_fn, teacher_forced_outputs
 from esl_mjx.data.windows import Normaliser, make_windows
 
@@ -111,7 +111,7 @@ def test_auto_backend_without_a_compiler_falls_back_to_scipy(tmp_path, monkeypat
 
 @pytest.mark.parametrize("model", ["esl", "ff", "esn"])
 def test_fast_teacher_forced_loss_equals_cell_by_cell(model):
-    cfg = RunConfig(model=model, n_nodes=120, connectivity=0.05, hidden=8)
+    cfg = RunConfig(model=model, hidden=8, reservoir=ReservoirConfig(n_nodes=120, connectivity=0.05))
     pol, params, gd = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
     u = jax.random.normal(jax.random.key(1), (3, 5, 2))
     m = nnx.merge(gd, params["trainable"], params["fixed"])
@@ -137,7 +137,7 @@ def test_windows_stride_and_goal_padding():
     assert paper.inputs.shape == (2, 20, 2)
     with pytest.raises(InvalidCurveError):
         make_windows(pos, 49, stride=50)
-    assert RunConfig(window_stride=48, n_windows=21).windows(pos).inputs.shape == (2, 21, 2)
+    assert RunConfig(data=DataConfig(window_stride=48, n_windows=21)).windows(pos).inputs.shape == (2, 21, 2)
 
 
 def test_ridge_path_matches_ridge():
@@ -152,7 +152,8 @@ def test_ridge_path_matches_ridge():
 
 def test_grid_search_small_ranks_and_reference():
     from esl_mjx.learn.grid_search import esn_grid_search
-    base = RunConfig(model="esn", shape="LShape", n_nodes=300, connectivity=0.03, window_stride=48, n_windows=21)
+    base = RunConfig(model="esn", shape="LShape", reservoir=ReservoirConfig(n_nodes=300, connectivity=0.03),
+                     data=DataConfig(window_stride=48, n_windows=21))
     rows = esn_grid_search(base, dict(spectral_radius=(0.5,), leak=(0.5, 1.0), input_scale=(1.0,), ridge=(1e-6, 1e-2)),
                            log=lambda *a: None)
     assert len(rows) == 4 and [r["frechet"] for r in rows] == sorted(r["frechet"] for r in rows)

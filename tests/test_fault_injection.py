@@ -90,12 +90,14 @@ def test_sim_damaged_latest_checkpoint_falls_back_to_previous(sim_ref, tmp_path,
 
 
 def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path, capfd):
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReservoirConfig, RunConfig
     from esl_mjx.multitask.config import MultiTaskConfig
     from esl_mjx.multitask.pipeline import train_and_evaluate
 
-    run = RunConfig(model="ff", shape="CShape", steps=4, decay_steps=1, checkpoint_every=2, hidden=8,
-                    noise_scales=(0.0,), latency_repeats=1, n_nodes=64, connectivity=0.1)
+    run = RunConfig(model="ff", shape="CShape", checkpoint_every=2, hidden=8,
+                    optimiser=OptimiserConfig(steps=4, decay_steps=1),
+                    evaluation=EvaluationConfig(noise_scales=(0.0,), latency_repeats=1),
+                    reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
     cfg = MultiTaskConfig(shapes=("C", "L"), run=run, heldout=False, d_model=16, heads=2, depth=1, widths=(4, 8),
                           image_size=16)
     ref = train_and_evaluate(cfg, tmp_path / "ref", log=lambda *a: None)

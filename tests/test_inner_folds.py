@@ -13,18 +13,24 @@ from flax import nnx
 
 from esl_mjx.data.windows import WINDOW, make_windows
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import (BpttConfig, DataConfig, EvaluationConfig, OptimiserConfig, ReadoutConfig,
+                                  ReservoirConfig, RunConfig)
 from esl_mjx.learn.inner_folds import dual_ridge, inner_fold_loss
 from esl_mjx.learn.policies import build_model
 from esl_mjx.models.esn import harvest_states, ridge
 from esl_mjx.models.policy import split_model
 
-TINY = dict(model="esl", n_nodes=64, connectivity=0.1, hidden=8, readout="linear+mlp", warm_start=True,
-            spectral_radius=0.9, leak=0.75, input_scale=2.0)
+TINY = RunConfig(model="esl", hidden=8, readout=ReadoutConfig(kind="linear+mlp", warm_start=True),
+                 reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1, spectral_radius=0.9, leak=0.75,
+                                           input_scale=2.0))
+# The pipeline runs below: three BPTT steps of the inner-fold objective on fold 2, scored lightly.
+PIPELINE = dict(shape="Sshape", protocol="heldout", fold=2, checkpoint_every=2,
+                readout=ReadoutConfig(kind="linear+mlp", warm_start=True, ridge=1.0),
+                evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=()))
 
 
 def _setup(seed=0):
-    cfg = RunConfig(**TINY, seed=seed)
+    cfg = dataclasses.replace(TINY, seed=seed)
     model = build_model(cfg)
     rng = np.random.default_rng(seed)
     for layer in model.embed.mlp.layers:  # f_θ switched on (its last layer is zero at init)
@@ -105,9 +111,9 @@ def test_gradient_matches_central_differences_and_reaches_only_f_theta():
 
 def test_objective_is_validated():
     with pytest.raises(InvalidConfigError, match="objective"):
-        RunConfig(objective="chunks")
+        RunConfig(bptt=BpttConfig(objective="chunks"))
     with pytest.raises(InvalidConfigError, match="warm_start"):
-        RunConfig(model="esl", objective="inner_folds")
+        RunConfig(model="esl", bptt=BpttConfig(objective="inner_folds"))
 
 
 def test_pipeline_saves_the_projection_of_its_trained_drive(tmp_path):
@@ -117,10 +123,11 @@ def test_pipeline_saves_the_projection_of_its_trained_drive(tmp_path):
     from esl_mjx.data import lasa
     from esl_mjx.data.windows import fit_normaliser, normalise
 
-    cfg = RunConfig(**{**TINY, "input_noise": 0.02, "noise_from_window": 1, "window_stride": 48, "n_windows": 21},
-                    shape="Sshape", objective="inner_folds", ridge=1.0, steps=3, warmup_steps=1, decay_steps=2,
-                    lr_init=1e-3, lr_peak=1e-2, lr_end=1e-3, module_lr=(("readout", 0.0),), protocol="heldout", fold=2,
-                    checkpoint_every=2, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=())
+    cfg = dataclasses.replace(
+        TINY, **PIPELINE, data=DataConfig(input_noise=0.02, noise_from_window=1, window_stride=48, n_windows=21),
+        bptt=BpttConfig(objective="inner_folds"),
+        optimiser=OptimiserConfig(steps=3, warmup_steps=1, decay_steps=2, lr_init=1e-3, lr_peak=1e-2, lr_end=1e-3,
+                                  module_lr=(("readout", 0.0),)))
     m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
     assert m["bptt"]["objective"] == "inner_folds" and m["bptt"]["steps"] == 3
     assert m["warm_start_heldout_frechet"] > 0 and m["frechet_mean"] != m["warm_start_heldout_frechet"]
@@ -133,8 +140,8 @@ def test_pipeline_saves_the_projection_of_its_trained_drive(tmp_path):
     tr = params["trainable"]
     assert float(jnp.abs(tr["embed"]["mlp"]["layers"][1]["kernel"][...]).max()) > 0  # f_θ moved from its zero init
     np.testing.assert_array_equal(tr["readout"]["mlp"]["layers"][1]["kernel"][...], 0.0)  # MLP branch frozen
-    refit = fit_esn_readout(dataclasses.replace(cfg, ridge=1.0), graphdef, {**fresh, "trainable": tr}, win.inputs,
-                            win.targets)
+    refit = fit_esn_readout(dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, ridge=1.0)), graphdef,
+                            {**fresh, "trainable": tr}, win.inputs, win.targets)
     np.testing.assert_allclose(tr["readout"]["linear"]["kernel"][...], refit["readout"]["linear"]["kernel"][...],
                                atol=1e-6)
 
@@ -150,10 +157,11 @@ def test_step_selection_scores_the_inner_demo_and_keeps_the_best_refitted(tmp_pa
     from esl_mjx.learn.pipeline import fit_esn_readout, train_and_evaluate
     from esl_mjx.learn.policies import init_policy
 
-    cfg = RunConfig(**{**TINY, "window_stride": 48, "n_windows": 21}, shape="Sshape", objective="inner_folds",
-                    bptt_selection="inner_demo", ridge=1.0, steps=3, warmup_steps=1, decay_steps=2, lr_init=1e-3,
-                    lr_peak=3e-2, lr_end=1e-3, module_lr=(("readout", 0.0),), protocol="heldout", fold=2,
-                    checkpoint_every=2, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=())
+    cfg = dataclasses.replace(
+        TINY, **PIPELINE, data=DataConfig(window_stride=48, n_windows=21),
+        bptt=BpttConfig(objective="inner_folds", selection="inner_demo"),
+        optimiser=OptimiserConfig(steps=3, warmup_steps=1, decay_steps=2, lr_init=1e-3, lr_peak=3e-2, lr_end=1e-3,
+                                  module_lr=(("readout", 0.0),)))
     m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
     sel = m["bptt"]["selection"]
     assert sel["validation_demo"] == 6 and [h[0] for h in sel["history"]] == [0, 2, 3]
@@ -200,10 +208,10 @@ def test_step_selection_scores_the_inner_demo_and_keeps_the_best_refitted(tmp_pa
 
 
 def test_step_selection_needs_the_inner_fold_objective():
-    with pytest.raises(InvalidConfigError, match="bptt_selection"):
-        RunConfig(bptt_selection="inner_demo")
-    with pytest.raises(InvalidConfigError, match="bptt_selection"):
-        RunConfig(bptt_selection="best")
+    with pytest.raises(InvalidConfigError, match="selection='inner_demo': 'inner_demo' needs objective"):
+        RunConfig(bptt=BpttConfig(selection="inner_demo"))
+    with pytest.raises(InvalidConfigError, match="selection='best'"):
+        RunConfig(bptt=BpttConfig(selection="best"))
 
 
 def test_fold_mean_keeps_each_folds_step_selection():

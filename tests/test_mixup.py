@@ -42,12 +42,13 @@ def test_mixtures_differ_between_keys_and_never_pair_a_demo_with_itself():
 
 @pytest.mark.parametrize("feedback", ["teacher", "rollout"])
 def test_loss_without_mixup_is_unchanged_and_with_it_averages_both_halves(feedback):
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import ReadoutConfig, ReservoirConfig, RunConfig
     from esl_mjx.learn.policies import build_model
     from esl_mjx.learn.training import loss_fn
     from esl_mjx.models.policy import split_model
 
-    cfg = RunConfig(model="esl", n_nodes=64, hidden=8, readout="linear+mlp")
+    cfg = RunConfig(model="esl", hidden=8, reservoir=ReservoirConfig(n_nodes=64),
+                    readout=ReadoutConfig(kind="linear+mlp"))
     graphdef, trainable, fixed = split_model(build_model(cfg))
     rng = np.random.default_rng(1)
     demos = jnp.asarray(np.cumsum(rng.normal(size=(3, 200, 2)) * 0.01, axis=1), jnp.float32)

@@ -15,11 +15,11 @@ from esl_mjx.models.policy import count_trainable
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.models.reservoir import ell_to_dense
 from esl_mjx.learn.rollout import make_rollout, rollout
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import DataConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.training import init_train_state, loss_fn, make_train_step
 from esl_mjx.data.windows import Normaliser
 
-TINY = dict(n_nodes=64, connectivity=0.1, hidden=8)
+TINY = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
 NORM = Normaliser(jnp.array([1.0, -2.0]), jnp.asarray(10.0))
 
 
@@ -42,7 +42,7 @@ def test_esl_cell_matches_numpy_reference():
 
 
 def test_fixed_parts_are_not_params_and_never_change():
-    cfg = RunConfig(model="esl", **TINY, steps=2)
+    cfg = RunConfig(model="esl", **TINY, optimiser=OptimiserConfig(steps=2))
     pol, params, gd = init_policy(cfg, NORM)
     assert all(isinstance(v, Fixed) for v in jax.tree.leaves(params["fixed"], is_leaf=lambda v: isinstance(v, nnx.Variable)))
     assert count_trainable(params) == (2 * 8 + 8 + 8 * 64 + 64) + (64 * 8 + 8 + 8 * 96 + 96)
@@ -155,7 +155,8 @@ def test_train_step_does_not_recompile():
     from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
-    cfg = RunConfig(model="esl", **dict(TINY, window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1))
+    cfg = RunConfig(model="esl", **TINY, data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02,
+                                                         noise_from_window=1))
     win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
     _, params, gd = init_policy(cfg, norm)
     step = jax.jit(make_train_step(gd, cfg), donate_argnums=0)
@@ -183,8 +184,8 @@ def test_grad_through_policy_in_scan():
 
 # --- ESL warm start: g_θ = W_lin x + b + MLP(x), fitted as the ESN, then fine-tuned by BPTT ---
 
-WARM = dict(readout="linear+mlp", warm_start=True, ridge=1e-6, input_noise=0.02, noise_from_window=1,
-            window_stride=48, n_windows=21)
+WARM = dict(readout=ReadoutConfig(kind="linear+mlp", warm_start=True, ridge=1e-6),
+            data=DataConfig(input_noise=0.02, noise_from_window=1, window_stride=48, n_windows=21))
 
 
 def _warm_esl_and_esn(noise=0.02):
@@ -194,9 +195,10 @@ def _warm_esl_and_esn(noise=0.02):
     from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
-    kw = dict(TINY, n_nodes=200, connectivity=0.05, **(WARM | dict(input_noise=noise)))
+    kw = dict(TINY, reservoir=ReservoirConfig(n_nodes=200, connectivity=0.05), readout=WARM["readout"],
+              data=dataclasses.replace(WARM["data"], input_noise=noise))
     cfg_l = RunConfig(model="esl", **kw)
-    cfg_n = RunConfig(model="esn", **{k: v for k, v in kw.items() if k not in ("readout", "warm_start")})
+    cfg_n = RunConfig(model="esn", **dict(kw, readout=ReadoutConfig(ridge=WARM["readout"].ridge)))
     win = cfg_l.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
     out = {}
     for cfg in (cfg_l, cfg_n):
@@ -229,14 +231,15 @@ def test_warm_start_finetune_lowers_training_loss():
     # (With input noise, or the paper's peak 1e-3, it does not: docs/results.md.)
     out, win, _ = _warm_esl_and_esn(noise=0.0)
     _, params, gd, cfg = out["esl"]
-    cfg = dataclasses.replace(cfg, steps=60, warmup_steps=2, decay_steps=58, lr_peak=1e-5)
+    cfg = dataclasses.replace(cfg, optimiser=dataclasses.replace(cfg.optimiser, steps=60, warmup_steps=2, decay_steps=58,
+                                                                 lr_peak=1e-5))
     state = init_train_state(cfg, params["trainable"])
     step = jax.jit(make_train_step(gd, cfg))
 
     def loss(tr):
         return float(loss_fn(tr, params["fixed"], gd, win.inputs, win.targets, jax.random.key(0), "teacher", 0.0, 1))
     before = loss(state.trainable)
-    for _ in range(cfg.steps):
+    for _ in range(cfg.optimiser.steps):
         state, _ = step(state, params["fixed"], win.inputs, win.targets)
     after = loss(state.trainable)
     assert before == pytest.approx(4.09e-3, rel=0.05)  # reference: this reservoir's ESN fit
@@ -251,13 +254,15 @@ def test_fit_esn_readout_leaves_params_and_earlier_fits_untouched():
     from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
-    cfg = RunConfig(model="esl", **dict(TINY, n_nodes=200, connectivity=0.05, **WARM))
+    cfg = RunConfig(model="esl", **dict(TINY, reservoir=ReservoirConfig(n_nodes=200, connectivity=0.05), **WARM))
     win = cfg.windows(normalise(jnp.asarray(data.pos, jnp.float32), norm))
     _, params, gd = init_policy(cfg, norm)
     before = [np.array(a) for a in jax.tree.leaves(params["trainable"])]
-    first = fit_esn_readout(dataclasses.replace(cfg, ridge=1e-4), gd, params, win.inputs, win.targets)
+    first = fit_esn_readout(dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, ridge=1e-4)), gd, params,
+                            win.inputs, win.targets)
     w_first = np.array(nnx.merge(gd, first, params["fixed"]).readout.linear.kernel[...])
-    second = fit_esn_readout(dataclasses.replace(cfg, ridge=1e-2), gd, params, win.inputs, win.targets)
+    second = fit_esn_readout(dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, ridge=1e-2)), gd, params,
+                             win.inputs, win.targets)
     w_second = np.array(nnx.merge(gd, second, params["fixed"]).readout.linear.kernel[...])
     assert np.abs(w_first - w_second).max() > 1e-3  # different λ, different readouts
     np.testing.assert_array_equal(np.array(nnx.merge(gd, first, params["fixed"]).readout.linear.kernel[...]), w_first)
@@ -273,7 +278,8 @@ def test_rollout_loss_gradient_matches_finite_differences():
     from esl_mjx.data.windows import fit_normaliser, normalise
     data = lasa.load("Sshape")
     norm = fit_normaliser(data.pos)
-    cfg = RunConfig(model="esl", **dict(TINY, n_nodes=100, connectivity=0.1, window_stride=48, n_windows=6))
+    cfg = RunConfig(model="esl", **dict(TINY, reservoir=ReservoirConfig(n_nodes=100, connectivity=0.1)),
+                    data=DataConfig(window_stride=48, n_windows=6))
     win = cfg.windows(normalise(jnp.asarray(data.pos[:2], jnp.float32), norm))
     _, params, gd = init_policy(cfg, norm)
     tr, fx = params["trainable"], params["fixed"]

@@ -15,7 +15,7 @@ from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.attention import AttentionBlock
 from esl_mjx.errors import InvalidConfigError, UnknownShapeError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.models import reservoir as R
 from esl_mjx.models.esl import EchoStateLayer
 from esl_mjx.models.esn import ZeroEmbedding
@@ -26,7 +26,7 @@ from train.configs import multitask as mtc
 from train.configs.multitask import default_config
 
 SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
-SMALL_RUN = dict(hidden=8, n_nodes=64, connectivity=0.1)
+SMALL_RUN = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
 
 
 def small(model: str, shapes: tuple[str, ...]) -> MultiTaskConfig:
@@ -122,8 +122,8 @@ def test_reservoir_scan_matches_dense_loop_and_cuts_only_the_w_gradient():
     cos_big = float(jnp.sum(g_big_cut * g_big_exact) / jnp.linalg.norm(g_big_cut) / jnp.linalg.norm(g_big_exact))
     assert cos_big < 0.99  # what the cut would lose here
     run = RunConfig()
-    assert mtt.cuts_w_gradient(run) and not mtt.cuts_w_gradient(dataclasses.replace(run, spectral_radius=0.95,
-                                                                                     leak=0.75))
+    longer = dataclasses.replace(run, reservoir=dataclasses.replace(run.reservoir, spectral_radius=0.95, leak=0.75))
+    assert mtt.cuts_w_gradient(run) and not mtt.cuts_w_gradient(longer)
 
 
 @pytest.mark.skipif(not R.runnable_backends()[0] == "native", reason="native kernel not buildable here")
@@ -170,13 +170,13 @@ def test_config_errors():
     with pytest.raises(InvalidConfigError, match="must be a RunConfig"):
         MultiTaskConfig(run={"model": "ff"})
     with pytest.raises(InvalidConfigError, match="latency_repeats=0"):
-        MultiTaskConfig(run=RunConfig(latency_repeats=0))
+        MultiTaskConfig(run=RunConfig(evaluation=EvaluationConfig(latency_repeats=0)))
 
 
 def test_config_round_trips_and_refuses_unknown_keys():
     cfg = small("ff", ("C", "L"))
     d = json.loads(json.dumps(cfg.to_dict()))  # as config.json holds it
-    assert d["run"]["n_nodes"] == 64 and "n_nodes" not in d
+    assert d["run"]["reservoir"]["n_nodes"] == 64 and "n_nodes" not in d and "n_nodes" not in d["run"]
     assert MultiTaskConfig.from_dict(d) == cfg
     with pytest.raises(InvalidConfigError, match="unknown config keys.*'bogus'"):
         MultiTaskConfig.from_dict({**d, "bogus": 1})
@@ -191,9 +191,11 @@ def test_flat_config_of_older_runs_reads_as_the_run_it_described():
             "d_model": 16, "heads": 2, "demos_per_step": 7, "overrides": [["n_nodes", 64], ["lr_peak", 1e-6]]}
     cfg = MultiTaskConfig.from_dict(flat)
     assert (cfg.d_model, cfg.heads, cfg.demos_per_step, cfg.shapes) == (16, 2, 7, ("CShape", "LShape"))
-    assert cfg.run == RunConfig(model="esl", shape="CShape", seed=1, steps=100, decay_steps=90, hidden=8, ridge=1e-3,
-                                n_nodes=64, lr_peak=1e-6, latency_repeats=20)
-    assert MultiTaskConfig.from_dict({"steps": 2010}).run.decay_steps == 2000
+    assert cfg.run == RunConfig(model="esl", shape="CShape", seed=1, hidden=8,
+                                optimiser=OptimiserConfig(steps=100, decay_steps=90, lr_peak=1e-6),
+                                readout=ReadoutConfig(ridge=1e-3), reservoir=ReservoirConfig(n_nodes=64),
+                                evaluation=EvaluationConfig(latency_repeats=20))
+    assert MultiTaskConfig.from_dict({"steps": 2010}).run.optimiser.decay_steps == 2000
     with pytest.raises(InvalidConfigError, match="unknown config keys.*'bogus'"):
         MultiTaskConfig.from_dict({**flat, "overrides": [["bogus", 1]]})
 
@@ -203,35 +205,41 @@ def test_default_configs():
     of a shorter run (values of the flat config these replace: docs/results_multitask.md)."""
     for model in ("esl", "esn", "ff", "ff_ens"):
         run = default_config(model, "C,L").run
-        assert (run.window_stride, run.n_windows, run.input_noise, run.noise_from_window) == (48, 21, 0.02, 1)
-        assert (run.latency_repeats, default_config(model).demos_per_step) == (20, 7)
+        data = run.data
+        assert (data.window_stride, data.n_windows, data.input_noise, data.noise_from_window) == (48, 21, 0.02, 1)
+        assert (run.evaluation.latency_repeats, default_config(model).demos_per_step) == (20, 7)
     # the multi-task ESL: random conditioner kept, ridge warm start (λ by inner folds), then BPTT with the
     # linear path frozen, its peak rate and steps (<= 600) chosen on a validation demo
     d = default_config("esl")
-    assert (d.zero_conditioner, d.run.warm_start, d.run.steps, d.run.lr_peak) == (False, True, 600, 1e-3)
-    assert (d.run.warm_ridges, d.run.ridge_selection) == (mtc.ESL_RIDGES, "inner_folds") and 1e-3 in mtc.ESL_RIDGES
-    assert (d.run.module_lr, d.bptt_lrs, d.val_every, d.run.decay_steps) == ((("readout.linear", 0.0),),
-                                                                             mtc.BPTT_LRS, 100, 590)
+    opt, readout = d.run.optimiser, d.run.readout
+    assert (d.zero_conditioner, readout.warm_start, opt.steps, opt.lr_peak) == (False, True, 600, 1e-3)
+    assert (readout.warm_ridges, readout.ridge_selection) == (mtc.ESL_RIDGES, "inner_folds") and 1e-3 in mtc.ESL_RIDGES
+    assert (opt.module_lr, d.bptt_lrs, d.val_every, opt.decay_steps) == ((("readout.linear", 0.0),),
+                                                                         mtc.BPTT_LRS, 100, 590)
     ws = default_config("esl", steps=0)  # the warm start alone: nothing to choose but λ
-    assert (ws.run.steps, ws.bptt_lrs, ws.run.warm_ridges) == (0, (), mtc.ESL_RIDGES)
-    assert default_config("esn").run.warm_ridges == mtc.ESN_RIDGES and default_config("ff").run.warm_ridges == ()
+    assert (ws.run.optimiser.steps, ws.bptt_lrs, ws.run.readout.warm_ridges) == (0, (), mtc.ESL_RIDGES)
+    assert default_config("esn").run.readout.warm_ridges == mtc.ESN_RIDGES
+    assert default_config("ff").run.readout.warm_ridges == ()
     # the ridge fits choose the reservoir with λ: the paper's App. C values or the single-task ESL's
     assert d.reservoir_grid == default_config("esn").reservoir_grid == ((0.2, 0.25, 0.1), (0.95, 0.75, 2.0))
     assert default_config("ff").reservoir_grid == default_config("ff_ens").reservoir_grid == ()
-    assert (d.run.readout, d.shapes, d.run.shape) == ("linear+mlp", lasa.PAPER_SHAPES, "CShape")
+    assert (d.run.readout.kind, d.shapes, d.run.shape) == ("linear+mlp", lasa.PAPER_SHAPES, "CShape")
     ff = default_config("ff", "S", 3, heldout=False)
-    assert (ff.run.steps, ff.run.decay_steps, ff.run.seed, ff.heldout, ff.zero_conditioner) == (2010, 2000, 3, False, True)
-    assert default_config("ff", steps=100).run.decay_steps == 90
-    assert default_config("esl", steps=30).run.decay_steps == 20
+    assert (ff.run.optimiser.steps, ff.run.optimiser.decay_steps, ff.run.seed, ff.heldout,
+            ff.zero_conditioner) == (2010, 2000, 3, False, True)
+    assert default_config("ff", steps=100).run.optimiser.decay_steps == 90
+    assert default_config("esl", steps=30).run.optimiser.decay_steps == 20
 
 
 def test_warm_started_multitask_esl_is_the_task_blind_esn():
     from esl_mjx.models import esn
     base = default_config("esl", "C,L", 0, heldout=False)
-    cfg = dataclasses.replace(base, zero_conditioner=True, **SMALL,
-                              run=dataclasses.replace(base.run, **{**SMALL_RUN, "n_nodes": 120}))
-    assert (cfg.run.window_stride, cfg.run.n_windows, cfg.run.noise_from_window, cfg.run.readout) == (48, 21, 1,
-                                                                                                      "linear+mlp")
+    run = dataclasses.replace(base.run, hidden=8, reservoir=dataclasses.replace(base.run.reservoir, n_nodes=120,
+                                                                                connectivity=0.1))
+    cfg = dataclasses.replace(base, zero_conditioner=True, **SMALL, run=run)
+    windows = cfg.run.data
+    assert (windows.window_stride, windows.n_windows, windows.noise_from_window, cfg.run.readout.kind) == (
+        48, 21, 1, "linear+mlp")
     data = mtt.prepare_data(cfg)
     assert data.inputs.shape == (2, 7, 21, 2)
     g, tr, fx = mt.init_multitask(cfg)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from flax import nnx
 
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import (DataConfig, EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig,
+                                  RunConfig)
 from esl_mjx.learn.protocol import split
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
@@ -21,14 +22,19 @@ from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
-TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,
-                window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1, protocol="heldout", fold=2,
-                readout="linear+mlp", warm_start=True, module_lr=(("readout.linear", 0.0),))
+TINY_RUN = RunConfig(model="esl", hidden=8, protocol="heldout", fold=2,
+                     reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                     data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1),
+                     readout=ReadoutConfig(kind="linear+mlp", warm_start=True),
+                     optimiser=OptimiserConfig(module_lr=(("readout.linear", 0.0),)),
+                     evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1))
+TWO_STEPS = dataclasses.replace(TINY_RUN.optimiser, steps=2, warmup_steps=1, decay_steps=1)
 GRID = (1e-4, 1e-1)
 
 
 def tiny(bptt_lrs=(), **run) -> MultiTaskConfig:
-    return MultiTaskConfig(shapes=("C",), run=RunConfig(model="esl", **{**TINY_RUN, **run}), demos_per_step=6,
+    """``run``: RunConfig fields (or parts) over :data:`TINY_RUN`."""
+    return MultiTaskConfig(shapes=("C",), run=dataclasses.replace(TINY_RUN, **run), demos_per_step=6,
                            zero_conditioner=False, bptt_lrs=bptt_lrs, val_every=1, **TINY)
 
 
@@ -41,7 +47,7 @@ def _data(cfg):
 
 
 def test_frozen_linear_path_stays_bit_identical_through_bptt_steps():
-    cfg = tiny(steps=2, lr_peak=1e-2, warmup_steps=1, decay_steps=1)
+    cfg = tiny(optimiser=dataclasses.replace(TWO_STEPS, lr_peak=1e-2))
     data = _data(cfg)
     g, tr, fx = mt.init_multitask(cfg)
     model = mtt.warm_start_esl(nnx.merge(g, tr, fx), data, 1e-2)
@@ -62,8 +68,9 @@ def test_frozen_linear_path_stays_bit_identical_through_bptt_steps():
 
 
 def test_metrics_record_the_choices_and_the_warm_start_on_the_scored_demos(tmp_path, monkeypatch):
-    cfg = tiny(warm_ridges=GRID, ridge_selection="inner_folds", steps=2, warmup_steps=1, decay_steps=1,
-               bptt_lrs=(3e-2,), start_radii=())
+    cfg = tiny(readout=dataclasses.replace(TINY_RUN.readout, warm_ridges=GRID, ridge_selection="inner_folds"),
+               optimiser=TWO_STEPS, bptt_lrs=(3e-2,),
+               evaluation=dataclasses.replace(TINY_RUN.evaluation, start_radii=()))
     m = train_and_evaluate(cfg, tmp_path, log=_quiet)
     stored = json.loads((tmp_path / "metrics.json").read_text())
     assert stored["ridge_selection"]["grid"] == list(GRID) and set(stored["ridge_selection"]["by_ridge"]) == {
@@ -90,7 +97,7 @@ def test_metrics_record_the_choices_and_the_warm_start_on_the_scored_demos(tmp_p
     monkeypatch.setattr(pipeline, "select_ridge", chosen_again)  # a rerun reads its choices back
     monkeypatch.setattr(pipeline, "select_recipe", chosen_again)
     again, rec = pipeline.choose(cfg, None, tmp_path / pipeline.CHOICES)
-    assert rec["bptt"] == b and (again.run.ridge, again.run.steps, again.run.lr_peak) == (
+    assert rec["bptt"] == b and (again.run.readout.ridge, again.run.optimiser.steps, again.run.optimiser.lr_peak) == (
         stored["ridge"], b["steps"], b["lr_peak"]) and again.bptt_lrs == ()
 
 
@@ -98,10 +105,10 @@ def test_metrics_record_the_choices_and_the_warm_start_on_the_scored_demos(tmp_p
 def test_a_traced_lr_scale_is_the_scaled_schedule():
     from esl_mjx.multitask.recipe_selection import scaled_run
 
-    cfg = tiny(steps=2, warmup_steps=1, decay_steps=1)
+    cfg = tiny(optimiser=TWO_STEPS)
     data = _data(cfg)
     g, tr, fx = mt.init_multitask(cfg)
-    scaled = scaled_run(cfg.run, 3 * cfg.run.lr_peak)
+    scaled = scaled_run(cfg.run, 3 * cfg.run.optimiser.lr_peak)
     a, ma = jax.jit(mtt.make_train_step(g, cfg, with_metrics=True))(init_train_state(cfg.run, tr), fx, data.inputs,
                                                                      data.targets, data.images, np.float32(3.0))
     sc = dataclasses.replace(cfg, run=scaled)

@@ -7,6 +7,7 @@ the same drawing bit for bit; the probes against a policy whose drawing is known
 against the single-task probes on the same drawings.
 """
 
+import dataclasses
 import json
 import shutil
 
@@ -17,7 +18,7 @@ import similaritymeasures
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn import evaluation as single
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.multitask import evaluation as mte
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
@@ -26,8 +27,10 @@ from train.configs.multitask import default_config
 from closed_form_policies import glide, tamper_demo
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
-TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,
-                steps=2, warmup_steps=1, decay_steps=1, start_radii=(2.0,), start_angles=2)
+TINY_RUN = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                optimiser=OptimiserConfig(steps=2, warmup_steps=1, decay_steps=1),
+                evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=(2.0,),
+                                            start_angles=2))
 SHAPES = ("CShape", "LShape")
 
 
@@ -74,7 +77,8 @@ def test_a_fold_scores_its_heldout_demo_of_every_shape_and_never_sees_it(tmp_pat
 
 
 def test_the_esl_warm_start_is_scored_beside_the_final_model(tmp_path):
-    cfg = tiny("esl", readout="linear+mlp", warm_start=True, ridge=1e-3, steps=0, protocol="heldout", fold=5)
+    cfg = tiny("esl", readout=ReadoutConfig(kind="linear+mlp", warm_start=True, ridge=1e-3),
+               optimiser=dataclasses.replace(TINY_RUN["optimiser"], steps=0), protocol="heldout", fold=5)
     m = train_and_evaluate(cfg, tmp_path, log=_quiet)
     # 0 BPTT steps: the final model is the warm start, scored by another code path
     assert m["warm_start_heldout_frechet"] == pytest.approx(m["frechet_mean"], rel=1e-6)

@@ -13,7 +13,7 @@ import pytest
 from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import DataConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.protocol import split
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import pipeline
@@ -22,13 +22,15 @@ from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.run.checkpoint_store import CheckpointStore
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
-RUN = dict(model="esl", readout="linear+mlp", warm_start=True, hidden=8, n_nodes=64, connectivity=0.1,
-           window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1, protocol="heldout", fold=2,
-           ridge=0.5, steps=4, lr_peak=1e-3, module_lr=(("readout.linear", 0.0),), checkpoint_every=2)
+RUN = RunConfig(model="esl", hidden=8, protocol="heldout", fold=2, checkpoint_every=2,
+                readout=ReadoutConfig(kind="linear+mlp", warm_start=True, ridge=0.5),
+                reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1),
+                optimiser=OptimiserConfig(steps=4, lr_peak=1e-3, module_lr=(("readout.linear", 0.0),)))
 
 
 def tiny(refit_every: int = 0, **run) -> MultiTaskConfig:
-    return MultiTaskConfig(shapes=("C", "L"), run=RunConfig(**{**RUN, **run}), demos_per_step=6,
+    return MultiTaskConfig(shapes=("C", "L"), run=dataclasses.replace(RUN, **run), demos_per_step=6,
                            zero_conditioner=False, refit_every=refit_every, **TINY)
 
 
@@ -54,8 +56,8 @@ def test_refit_solves_the_ridge_problem_on_the_residual_of_the_mlp_branch():
     model = nnx.merge(*mt.init_multitask(cfg))
     last = model.readout.mlp.layers[-1]
     last.kernel[...] = 0.3 * np.random.default_rng(0).normal(size=last.kernel[...].shape).astype(np.float32)
-    mtt.refit_linear(model, data, 0.5, cfg.run.input_noise, cfg.run.noise_from_window, seed=0)
-    xs, ys = mtt.readout_states(model, "esl", data, cfg.run.input_noise, cfg.run.noise_from_window, seed=0)
+    mtt.refit_linear(model, data, 0.5, cfg.run.data.input_noise, cfg.run.data.noise_from_window, seed=0)
+    xs, ys = mtt.readout_states(model, "esl", data, cfg.run.data.input_noise, cfg.run.data.noise_from_window, seed=0)
     x, y = np.asarray(xs, np.float64), np.asarray(ys, np.float64)
     r = y - _mlp(model, x)
     assert np.abs(r - y).max() > 0.1  # the branch is not 0: the residual matters
@@ -66,9 +68,9 @@ def test_refit_solves_the_ridge_problem_on_the_residual_of_the_mlp_branch():
     assert np.abs(grad_w).max() < 1e-4 * scale and np.abs(grad_b).max() < 1e-4 * np.abs(r).sum(0).max()
     # with the branch at 0 it is the warm start
     fresh = nnx.merge(*mt.init_multitask(cfg))
-    mtt.warm_start_esl(fresh, data, 0.5, cfg.run.input_noise, cfg.run.noise_from_window, seed=0)
+    mtt.warm_start_esl(fresh, data, 0.5, cfg.run.data.input_noise, cfg.run.data.noise_from_window, seed=0)
     again = nnx.merge(*mt.init_multitask(cfg))
-    mtt.refit_linear(again, data, 0.5, cfg.run.input_noise, cfg.run.noise_from_window, seed=0)
+    mtt.refit_linear(again, data, 0.5, cfg.run.data.input_noise, cfg.run.data.noise_from_window, seed=0)
     np.testing.assert_allclose(_linear(again)[0], _linear(fresh)[0], rtol=1e-6, atol=1e-7)
 
 
@@ -85,10 +87,12 @@ def test_a_run_ends_refitted_and_without_refits_keeps_the_warm_start_path(tmp_pa
         w, b = _linear(model)
         ref = nnx.merge(g, tr, fx, copy=True)
         if every:  # the last step (4) refitted: one more refit moves nothing
-            mtt.refit_linear(ref, data, cfg.run.ridge, cfg.run.input_noise, cfg.run.noise_from_window, seed=0)
+            mtt.refit_linear(ref, data, cfg.run.readout.ridge, cfg.run.data.input_noise, cfg.run.data.noise_from_window,
+                             seed=0)
         else:  # the path is the warm start's
             ref = nnx.merge(*mt.init_multitask(cfg))
-            mtt.warm_start_esl(ref, data, cfg.run.ridge, cfg.run.input_noise, cfg.run.noise_from_window, seed=0)
+            mtt.warm_start_esl(ref, data, cfg.run.readout.ridge, cfg.run.data.input_noise,
+                               cfg.run.data.noise_from_window, seed=0)
         np.testing.assert_allclose(w, _linear(ref)[0], rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(b, _linear(ref)[1], rtol=1e-4, atol=1e-5)
         if every:
@@ -102,6 +106,6 @@ def test_refit_every_is_refused_when_bad():
         with pytest.raises(InvalidConfigError, match=match):
             tiny(bad)
     with pytest.raises(InvalidConfigError, match="warm-started ESL"):
-        tiny(2, warm_start=False)
+        tiny(2, readout=dataclasses.replace(RUN.readout, warm_start=False))
     with pytest.raises(InvalidConfigError, match="warm-started ESL"):
         dataclasses.replace(tiny(), refit_every=2, run=RunConfig(model="ff"))

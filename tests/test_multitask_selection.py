@@ -20,7 +20,8 @@ from flax import nnx
 from esl_mjx.data import character_image
 from esl_mjx.data.windows import normalise
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import (DataConfig, EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig,
+                                  RunConfig)
 from esl_mjx.learn.protocol import split
 from esl_mjx.models.esn import ridge, ridge_path
 from esl_mjx.multitask import model as mt
@@ -35,17 +36,24 @@ from esl_mjx.multitask.ridge_selection import inner_data, select_ridge
 from esl_mjx.run.stage_memo import StageMemo
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
-TINY_RUN = dict(hidden=8, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, n_nodes=64, connectivity=0.1,
-                start_radii=(2.0,), start_angles=2, window_stride=48, n_windows=21, input_noise=0.02,
-                noise_from_window=1, protocol="heldout", fold=2)
+TINY_RUN = dict(hidden=8, protocol="heldout", fold=2, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1),
+                evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=(2.0,),
+                                            start_angles=2))
 GRID = (1e-4, 1e-1, 1e2)
 LINEAR = ("readout", "linear")
 
 
+def readout(model: str, **kw) -> ReadoutConfig:
+    """The readout of ``model``'s tiny run (the ESL's warm-started) with ``kw`` changed."""
+    return ReadoutConfig(**(dict(kind="linear+mlp", warm_start=True) if model == "esl" else {}), **kw)
+
+
 def tiny(model: str = "esl", bptt_lrs=(), shapes=("C", "L"), **run) -> MultiTaskConfig:
-    extra = dict(readout="linear+mlp", warm_start=True) if model == "esl" else {}
-    return MultiTaskConfig(shapes=shapes, run=RunConfig(model=model, **{**TINY_RUN, **extra, **run}),
-                           demos_per_step=6, zero_conditioner=False, bptt_lrs=bptt_lrs, val_every=2, **TINY)
+    """``run``: RunConfig fields (or parts) over :data:`TINY_RUN` and the model's :func:`readout`."""
+    single = RunConfig(model=model, **{**TINY_RUN, "readout": readout(model), **run})
+    return MultiTaskConfig(shapes=shapes, run=single, demos_per_step=6, zero_conditioner=False, bptt_lrs=bptt_lrs,
+                           val_every=2, **TINY)
 
 
 def _quiet(*_):
@@ -86,7 +94,7 @@ def test_inner_fold_is_built_like_an_outer_one():
 @pytest.mark.parametrize("model", ["esl", pytest.param("esn", marks=pytest.mark.slow)])
 def test_inner_fold_selection_picks_the_lambda_of_the_lowest_inner_score(model):
     grid = GRID[::2]
-    cfg = tiny(model, shapes=("C",), warm_ridges=grid, ridge_selection="inner_folds")
+    cfg = tiny(model, shapes=("C",), readout=readout(model, warm_ridges=grid, ridge_selection="inner_folds"))
     data = _data(cfg)
     g, tr, fx = mt.init_multitask(cfg)
     lam, rec = select_ridge(cfg, g, tr, fx, data, log=_quiet)
@@ -102,7 +110,8 @@ def test_inner_fold_selection_picks_the_lambda_of_the_lowest_inner_score(model):
             sub = data._replace(inputs=w.inputs.reshape(1, 5, *w.inputs.shape[1:]),
                                 targets=w.targets.reshape(1, 5, *w.targets.shape[1:]),
                                 images=mtt.demo_images(rest, cfg.image_size))
-            m = fit(nnx.merge(g, tr, fx, copy=True), sub, l, run.input_noise, run.noise_from_window, seed=run.seed)
+            m = fit(nnx.merge(g, tr, fx, copy=True), sub, l, run.data.input_noise, run.data.noise_from_window,
+                    seed=run.seed)
             params = make_params(model, g, nnx.split(m, nnx.Param, ...)[1], fx, data.norm, sub.images)
             scores.append(float(evaluate_drawings(policy, params, demos[:, j:j + 1], cfg.shapes)["frechet"].mean()))
         ref[l] = scores
@@ -112,20 +121,21 @@ def test_inner_fold_selection_picks_the_lambda_of_the_lowest_inner_score(model):
     assert lam == rec["ridge"] == min(grid, key=means.get) == min(grid, key=lambda l: np.mean(ref[l]))
     assert (rec["selection"], rec["grid"], rec["score"]) == ("inner_folds", list(grid), means[lam])
     assert len(set(means.values())) == 2  # the grid's scores differ: the choice is a real one
-    fixed = select_ridge(dataclasses.replace(cfg, run=dataclasses.replace(run, warm_ridges=())), g, tr, fx, data)
-    assert fixed == (run.ridge, {"ridge": run.ridge, "selection": "fixed"})
+    fixed_run = dataclasses.replace(run, readout=dataclasses.replace(run.readout, warm_ridges=()))
+    fixed = select_ridge(dataclasses.replace(cfg, run=fixed_run), g, tr, fx, data)
+    assert fixed == (run.readout.ridge, {"ridge": run.readout.ridge, "selection": "fixed"})
     with pytest.raises(InvalidConfigError, match="inner_folds"):
-        select_ridge(dataclasses.replace(cfg, run=dataclasses.replace(run, ridge_selection="training_demos")),
-                     g, tr, fx, data)
+        on_fit = dataclasses.replace(run, readout=dataclasses.replace(run.readout, ridge_selection="training_demos"))
+        select_ridge(dataclasses.replace(cfg, run=on_fit), g, tr, fx, data)
 
 
 def test_recipe_rates_scale_the_schedule_and_need_a_trained_model():
     run = tiny().run
-    scaled = scaled_run(run, 2 * run.lr_peak)
-    assert (scaled.lr_init, scaled.lr_peak, scaled.lr_end) == pytest.approx((2 * run.lr_init, 2 * run.lr_peak,
-                                                                             2 * run.lr_end))
-    assert select_recipe(tiny(steps=4), None, 1.0)[1] == {"selection": "fixed", "lr_init": run.lr_init,
-                                                           "lr_peak": run.lr_peak, "lr_end": run.lr_end, "steps": 4}
+    scaled = scaled_run(run, 2 * run.optimiser.lr_peak)
+    opt, got = run.optimiser, scaled.optimiser
+    assert (got.lr_init, got.lr_peak, got.lr_end) == pytest.approx((2 * opt.lr_init, 2 * opt.lr_peak, 2 * opt.lr_end))
+    assert select_recipe(tiny(optimiser=OptimiserConfig(steps=4)), None, 1.0)[1] == {
+        "selection": "fixed", "lr_init": opt.lr_init, "lr_peak": opt.lr_peak, "lr_end": opt.lr_end, "steps": 4}
     with pytest.raises(InvalidConfigError, match="bptt_lrs"):
         tiny("esn", bptt_lrs=(1e-3,))
     with pytest.raises(InvalidConfigError, match="bptt_lrs"):
@@ -153,7 +163,8 @@ def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_g
     config built with those values by hand; the winner is
     the (reservoir, λ) of the lowest inner score; the run trains at it, as the same run without a grid
     at those values does (same warm start, same scores); a rerun reads the choice back."""
-    cfg = dataclasses.replace(tiny(shapes=("C",), warm_ridges=GRID[::2], ridge_selection="inner_folds", steps=0),
+    inner = readout("esl", warm_ridges=GRID[::2], ridge_selection="inner_folds")
+    cfg = dataclasses.replace(tiny(shapes=("C",), readout=inner, optimiser=OptimiserConfig(steps=0)),
                               reservoir_grid=RESERVOIRS)
     data = _data(cfg)
     with pytest.raises(_Cut):  # cut after 8 of its 12 inner folds: a rerun fits the other 4 only
@@ -164,8 +175,8 @@ def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_g
     assert kept == [True] * 8 + [False] * 4  # each candidate under its own keys: shared ones would fail below
     by_hand = []
     for s, a, k in RESERVOIRS:
-        c = dataclasses.replace(cfg, reservoir_grid=(), run=dataclasses.replace(cfg.run, spectral_radius=s, leak=a,
-                                                                              input_scale=k))
+        at = dataclasses.replace(cfg.run.reservoir, spectral_radius=s, leak=a, input_scale=k)
+        c = dataclasses.replace(cfg, reservoir_grid=(), run=dataclasses.replace(cfg.run, reservoir=at))
         by_hand.append(select_ridge(c, *mt.init_multitask(c), data, log=_quiet))
     assert [(r["ridge"], r["score"]) for r in res["grid"]] == [(h[0], h[1]["score"]) for h in by_hand]
     best = int(np.argmin([h[1]["score"] for h in by_hand]))
@@ -174,8 +185,9 @@ def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_g
     assert abs(by_hand[0][1]["score"] - by_hand[1][1]["score"]) > 1e-3  # the reservoir changes the fits
 
     m = train_and_evaluate(cfg, tmp_path / "grid", log=_quiet)
-    fixed_cfg = dataclasses.replace(cfg, reservoir_grid=(), run=dataclasses.replace(cfg.run, **values, warm_ridges=(),
-                                                                                    ridge=lam))
+    fixed_run = dataclasses.replace(cfg.run, reservoir=dataclasses.replace(cfg.run.reservoir, **values),
+                                    readout=dataclasses.replace(cfg.run.readout, warm_ridges=(), ridge=lam))
+    fixed_cfg = dataclasses.replace(cfg, reservoir_grid=(), run=fixed_run)
     ref = train_and_evaluate(fixed_cfg, tmp_path / "fixed", log=_quiet)
     assert m["reservoir"] == values and m["ridge"] == lam and m["reservoir_selection"] == res
     np.testing.assert_allclose(m["frechet_per_demo"], ref["frechet_per_demo"], rtol=1e-5)
@@ -186,12 +198,13 @@ def test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_g
 
     monkeypatch.setattr(pipeline, "select_reservoir", chosen_again)
     again, _ = pipeline.choose(cfg, None, tmp_path / "grid" / pipeline.CHOICES)
-    assert (again.run.spectral_radius, again.run.leak, again.run.input_scale) == RESERVOIRS[best]
-    assert again.reservoir_grid == () and again.run.warm_ridges == () and again.run.ridge == lam
+    res_again = again.run.reservoir
+    assert (res_again.spectral_radius, res_again.leak, res_again.input_scale) == RESERVOIRS[best]
+    assert again.reservoir_grid == () and again.run.readout.warm_ridges == () and again.run.readout.ridge == lam
 
 
 def test_reservoir_grid_is_refused_when_bad():
-    ok = dict(warm_ridges=GRID, ridge_selection="inner_folds")
+    ok = dict(readout=readout("esl", warm_ridges=GRID, ridge_selection="inner_folds"))
     for grid, match in (([(0.2, 0.0, 0.1)], "leak"), ([(0.2, 0.25)], "triples"), ([(-1, 0.5, 1)], "spectral radius"),
                         ([(0.2, 0.25, -0.1)], "input scale"), ([(0.2, 0.25, 0.1)] * 2, "twice")):
         with pytest.raises(InvalidConfigError, match=match):
@@ -220,7 +233,7 @@ def test_an_interrupted_recipe_choice_resumes_at_the_rate_it_was_in(tmp_path):
     in ``choices_progress.json``; the rerun reads them back, trains only the second rate, makes the
     choice of one uninterrupted call and removes the file. (The ridge folds:
     test_reservoir_and_lambda_are_the_argmin_of_the_inner_score_over_the_whole_grid.)"""
-    cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3, 1e-2))
+    cfg = tiny(shapes=("C",), optimiser=OptimiserConfig(steps=2), bptt_lrs=(1e-3, 1e-2))
     data = _data(cfg)
     whole = tmp_path / "whole" / pipeline.CHOICES
     pipeline.choose(cfg, data, whole, log=_quiet)
@@ -241,7 +254,7 @@ def test_two_validation_demos_choose_on_the_mean_of_their_curves(tmp_path):
     """``val_demos=2``: the last demo's curves are those of the one-demo choice (same keys, same
     numbers), the second-to-last's are its own inner fold's (a warm start on the other demos), and the
     recipe is the argmin of their step-by-step mean; a cut after the second demo's first rate resumes there."""
-    cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3, 1e-1))
+    cfg = tiny(shapes=("C",), optimiser=OptimiserConfig(steps=2), bptt_lrs=(1e-3, 1e-1))
     data = _data(cfg)
     one = select_recipe(cfg, data, 1.0, log=_quiet)[1]
     two_cfg = dataclasses.replace(cfg, val_demos=2)
@@ -263,7 +276,7 @@ def test_two_validation_demos_choose_on_the_mean_of_their_curves(tmp_path):
     for lr, c in mean.items():
         assert rec["curves"][lr]["val_frechet"] == pytest.approx(c)
     best = min((v, k, float(lr)) for lr, c in mean.items() for k, v in enumerate(c))
-    assert (rec["steps"], run.steps) == (best[1] * cfg.val_every, best[1] * cfg.val_every)
+    assert (rec["steps"], run.optimiser.steps) == (best[1] * cfg.val_every, best[1] * cfg.val_every)
     assert best[1] == 0 or rec["lr_peak"] == best[2]
     assert rec["warm_start_val_frechet"] == pytest.approx((mean["0.001"][0]))
     with pytest.raises(InvalidConfigError, match="val_demos=6"):
@@ -276,7 +289,8 @@ def test_score_sensitivity_starts_where_the_recipe_does():
     stays put while the other leaves move."""
     from esl_mjx.multitask.score_sensitivity import perturbed, score_sensitivity
 
-    cfg = tiny(shapes=("C",), steps=2, bptt_lrs=(1e-3,), module_lr=(("readout.linear", 0.0),))
+    cfg = tiny(shapes=("C",), optimiser=OptimiserConfig(steps=2, module_lr=(("readout.linear", 0.0),)),
+               bptt_lrs=(1e-3,))
     rec = select_recipe(cfg, _data(cfg), 1.0, log=_quiet)[1]
     out = score_sensitivity(cfg, 1.0, (1e-9,), draws=2)
     assert out["warm_start"] == [rec["warm_start_val_frechet"]] * 2 and out["validation_demo"] == rec["val_demo"]
@@ -298,7 +312,7 @@ def test_step_probe_follows_the_updates_it_names():
     from esl_mjx.multitask.recipe_selection import InnerFold
     from esl_mjx.multitask.step_probe import parse_spec, probe_steps
 
-    cfg = tiny(shapes=("C",), module_lr=(("readout.linear", 0.0),))
+    cfg = tiny(shapes=("C",), optimiser=OptimiserConfig(module_lr=(("readout.linear", 0.0),)))
     lr, draws = 1e-3, 2
     out = probe_steps(cfg, 1.0, [("sgd", 0.0), ("sgd", lr), ("adam", lr)], at=(1,), draws=draws)
     data, run = _data(cfg), cfg.run
@@ -307,7 +321,7 @@ def test_step_probe_follows_the_updates_it_names():
 
     def loss(t, key):
         return float(mtt.loss_fn(t, inner.fixed, inner.graphdef, "esl", sub.inputs, sub.targets, sub.images, key,
-                                 run.input_noise, run.noise_from_window, mtt.cuts_w_gradient(run)))
+                                 run.data.input_noise, run.data.noise_from_window, mtt.cuts_w_gradient(run)))
 
     def fixed_loss(t):
         return np.mean([loss(t, k) for k in jax.random.split(jax.random.key(0), draws)])
@@ -317,10 +331,10 @@ def test_step_probe_follows_the_updates_it_names():
     assert still["loss"] == [out["warm_start"]["loss"]] and still["val_frechet"] == out["warm_start"]["val_frechet"]
     assert still["max_abs_move"] == 0.0
     g = jax.grad(lambda t: mtt.loss_fn(t, inner.fixed, inner.graphdef, "esl", sub.inputs, sub.targets, sub.images,
-                                       jax.random.fold_in(jax.random.key(1), 0), run.input_noise,
-                                       run.noise_from_window, mtt.cuts_w_gradient(run)))(warm)
+                                       jax.random.fold_in(jax.random.key(1), 0), run.data.input_noise,
+                                       run.data.noise_from_window, mtt.cuts_w_gradient(run)))(warm)
     g = scale_by_module({"readout.linear": 0.0}).update(g, optax.EmptyState())[0]
-    scale = min(1.0, run.clip_norm / float(optax.global_norm(g)))
+    scale = min(1.0, run.optimiser.clip_norm / float(optax.global_norm(g)))
     by_hand = jax.tree.map(lambda p, d: p - lr * scale * d, warm, g)
     assert out["runs"][f"sgd:{lr!r}"]["loss"][0] == pytest.approx(fixed_loss(by_hand), rel=1e-5)
     assert out["runs"][f"sgd:{lr!r}"]["loss"][0] != out["warm_start"]["loss"]

@@ -4,17 +4,20 @@ score the pipeline's held-out Fréchet of that fold (two independent code paths:
 eigendecomposition vs one Cholesky fit and one evaluate per λ); with input noise, each inner fold's
 readout from the Gram matrix's sub-block against a float64 Cholesky fit of its rows."""
 
+import dataclasses
 import json
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import DataConfig, EvaluationConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.nested_grid import nested_choice, nested_fold
 
-BASE = dict(model="esn", shape="Sshape", n_nodes=64, connectivity=0.1, spectral_radius=0.8, leak=0.75,
-            input_scale=1.0, window_stride=48, n_windows=21, input_noise=0.0, noise_from_window=1)
+BASE = RunConfig(model="esn", shape="Sshape",
+                 reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1, spectral_radius=0.8, leak=0.75,
+                                           input_scale=1.0),
+                 data=DataConfig(window_stride=48, n_windows=21, input_noise=0.0, noise_from_window=1))
 
 
 def test_one_point_grid_is_the_pipelines_inner_fold_ridge_selection(tmp_path):
@@ -22,9 +25,11 @@ def test_one_point_grid_is_the_pipelines_inner_fold_ridge_selection(tmp_path):
 
     lams = (0.1, 100.0)
     grid = dict(spectral_radius=(0.8,), leak=(0.75,), input_scale=(1.0,), ridge=lams)
-    out = nested_fold(RunConfig(**BASE), 2, grid, log=lambda s: None)
-    cfg = RunConfig(**BASE, warm_ridges=lams, ridge_selection="inner_folds", protocol="heldout", fold=2,
-                    noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=())
+    out = nested_fold(BASE, 2, grid, log=lambda s: None)
+    cfg = dataclasses.replace(BASE, protocol="heldout", fold=2,
+                              readout=ReadoutConfig(warm_ridges=lams, ridge_selection="inner_folds"),
+                              evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1,
+                                                          start_radii=()))
     m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
     by_ridge = json.loads((tmp_path / "run" / "ridge.json").read_text())["by_ridge"]
     for lam in lams:
@@ -36,7 +41,7 @@ def test_one_point_grid_is_the_pipelines_inner_fold_ridge_selection(tmp_path):
 
 def test_two_reservoirs_choose_by_inner_score_only():
     grid = dict(spectral_radius=(0.2, 0.8), leak=(0.75,), input_scale=(1.0,), ridge=(1.0,))
-    out = nested_fold(RunConfig(**BASE), 0, grid, log=lambda s: None)
+    out = nested_fold(BASE, 0, grid, log=lambda s: None)
     best = min(out["inner"], key=out["inner"].get)
     assert nested_choice(out["inner"]) == tuple(float(v) for v in best.split(","))
     assert out["chosen_heldout"] == out["heldout"][best] and out["chosen_inner"] == out["inner"][best]
@@ -50,7 +55,7 @@ def test_inner_fold_readouts_from_the_gram_blocks_match_a_fit_of_their_rows():
     from esl_mjx.learn.policies import build_model
     from esl_mjx.models.esn import harvest_states, ridge
 
-    cfg = RunConfig(**{**BASE, "input_noise": 0.02})
+    cfg = dataclasses.replace(BASE, data=dataclasses.replace(BASE.data, input_noise=0.02))
     pos = lasa.load("Sshape").pos[:4]
     norm = fit_normaliser(pos)
     model = build_model(cfg)

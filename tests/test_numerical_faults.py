@@ -1,7 +1,6 @@
 """Numerical faults and determinism: reservoir checks at every entry point, clipping counted,
 diverged arms masked, same seed -> same numbers across processes."""
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -16,7 +15,7 @@ import pytest
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import EchoStatePropertyWarning, build_reservoir
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReservoirConfig, RunConfig
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BAD_LEAK = [0.0, -0.1, 1.5, math.nan]
@@ -31,7 +30,7 @@ def test_build_reservoir_refuses_leak_outside_0_1(leak):
 @pytest.mark.parametrize("leak", BAD_LEAK)
 def test_multitask_config_refuses_leak_like_build_reservoir(leak):
     with pytest.raises(InvalidConfigError, match="alpha"):
-        MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl", leak=leak))
+        MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl", reservoir=ReservoirConfig(leak=leak)))
     with pytest.raises(InvalidConfigError, match="alpha"):  # an old run directory's flat config.json
         MultiTaskConfig.from_dict({"model": "esl", "shapes": ["S"], "overrides": [["leak", leak]]})
 
@@ -39,7 +38,7 @@ def test_multitask_config_refuses_leak_like_build_reservoir(leak):
 @pytest.mark.parametrize("leak", [1.5, math.nan])
 def test_run_config_refuses_leak_like_build_reservoir(leak):
     with pytest.raises(InvalidConfigError, match="alpha"):
-        RunConfig(model="esl", leak=leak)
+        RunConfig(model="esl", reservoir=ReservoirConfig(leak=leak))
 
 
 def test_spectral_radius_above_one_warns_at_every_entry_point():
@@ -47,10 +46,12 @@ def test_spectral_radius_above_one_warns_at_every_entry_point():
     from esl_mjx.data.windows import Normaliser
 
     for make in (lambda: build_reservoir(0, 32, 0.2, spectral_radius=1.2),
-                 lambda: MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl", spectral_radius=1.2)),
+                 lambda: MultiTaskConfig(shapes=("S",), run=RunConfig(model="esl",
+                                                                      reservoir=ReservoirConfig(spectral_radius=1.2))),
                  lambda: MultiTaskConfig.from_dict({"model": "esl", "shapes": ["S"],
                                                     "overrides": [["spectral_radius", 1.2]]}),
-                 lambda: init_policy(RunConfig(model="esl", n_nodes=32, connectivity=0.2, spectral_radius=1.2),
+                 lambda: init_policy(RunConfig(model="esl", reservoir=ReservoirConfig(n_nodes=32, connectivity=0.2,
+                                                                                      spectral_radius=1.2)),
                                      Normaliser(np.zeros(2, np.float32), np.ones((), np.float32)))):
         with pytest.warns(EchoStatePropertyWarning, match="1.2"):
             make()
@@ -84,7 +85,8 @@ def test_lasa_training_counts_clipped_steps(tmp_path):
     from esl_mjx.learn.training import init_train_state, make_train_step
     from esl_mjx.data.windows import Normaliser
 
-    cfg = RunConfig(model="ff", n_nodes=8, hidden=4, clip_norm=1e-9)
+    cfg = RunConfig(model="ff", hidden=4, reservoir=ReservoirConfig(n_nodes=8),
+                    optimiser=OptimiserConfig(clip_norm=1e-9))
     _, params, graphdef = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
     out = make_train_step(graphdef, cfg)(init_train_state(cfg, params["trainable"]), params["fixed"],
                                          jnp.ones((1, 2, 2)), jnp.ones((1, 2, 48, 2)))
@@ -93,14 +95,16 @@ def test_lasa_training_counts_clipped_steps(tmp_path):
     # and train_and_evaluate sums them into metrics.json, across a resume
 
     from esl_mjx.learn.pipeline import train_and_evaluate
-    small = dict(model="ff", shape="Sshape", n_nodes=16, hidden=4, steps=4, checkpoint_every=2, noise_scales=(0.0,),
-                 noise_repeats=1, latency_repeats=1)
-    tight = train_and_evaluate(RunConfig(**small, clip_norm=1e-9), tmp_path / "tight", progress=False)
-    loose = train_and_evaluate(RunConfig(**small, clip_norm=1e9), tmp_path / "loose", progress=False)
+    small = dict(model="ff", shape="Sshape", hidden=4, checkpoint_every=2, reservoir=ReservoirConfig(n_nodes=16),
+                 evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1))
+    tight = train_and_evaluate(RunConfig(**small, optimiser=OptimiserConfig(steps=4, clip_norm=1e-9)),
+                               tmp_path / "tight", progress=False)
+    loose = train_and_evaluate(RunConfig(**small, optimiser=OptimiserConfig(steps=4, clip_norm=1e9)),
+                               tmp_path / "loose", progress=False)
     assert tight["clipped_steps"] == 4 and loose["clipped_steps"] == 0
     (tmp_path / "tight" / "metrics.json").unlink()
-    resumed = train_and_evaluate(dataclasses.replace(RunConfig(**small, clip_norm=1e-9), steps=6), tmp_path / "tight",
-                                 progress=False)
+    resumed = train_and_evaluate(RunConfig(**small, optimiser=OptimiserConfig(steps=6, clip_norm=1e-9)),
+                                 tmp_path / "tight", progress=False)
     assert resumed["clipped_steps"] == 6
 
 
@@ -108,7 +112,7 @@ _FINGERPRINT = r"""
 import hashlib, json, sys
 import numpy as np, jax
 from esl_mjx.models.reservoir import build_reservoir
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.data.windows import Normaliser
 out = {}
@@ -117,7 +121,7 @@ for seed in map(int, sys.argv[1:]):
     h = hashlib.sha256()
     for a in jax.tree.leaves(r):
         h.update(np.asarray(a).tobytes())
-    _, params, _ = init_policy(RunConfig(model="esl", n_nodes=64, seed=seed),
+    _, params, _ = init_policy(RunConfig(model="esl", reservoir=ReservoirConfig(n_nodes=64), seed=seed),
                                Normaliser(np.zeros(2, np.float32), np.ones((), np.float32)))
     p = hashlib.sha256()
     for a in jax.tree.leaves(params["trainable"]) + jax.tree.leaves(params["fixed"]):

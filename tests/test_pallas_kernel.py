@@ -13,7 +13,7 @@ import pytest
 from jax import export
 
 from esl_mjx.data.windows import Normaliser
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.rollout import make_rollout
 from esl_mjx.models import pallas_kernel as P
@@ -125,7 +125,7 @@ def test_recurrent_chain_gradient_scan_vs_python_loop(backend):
 
 
 def test_esl_drawing_same_with_pallas(backend):
-    cfg = RunConfig(model="esl", n_nodes=96)
+    cfg = RunConfig(model="esl", reservoir=ReservoirConfig(n_nodes=96))
     pol, params, _ = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
     start = jnp.array([[0.3, -0.2], [0.1, 0.4]])
     outs = []

@@ -10,7 +10,7 @@ import tasks
 from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.errors import CheckpointMissingError, EslMjxError, RunFileError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.models.policy import Policy
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.cli import run_cli
@@ -71,7 +71,7 @@ def test_replayed_demo_is_traced_closely_and_noise_hurts():
 
 
 def test_a_real_esl_runs_through_evaluate():
-    cfg = RunConfig(model="esl", n_nodes=100, hidden=8)
+    cfg = RunConfig(model="esl", hidden=8, reservoir=ReservoirConfig(n_nodes=100))
     policy, params, _ = init_policy(cfg, fit_normaliser(lasa.load("S").pos))
     loaded = runner.LoadedPolicy(policy, params, "esl")
     ep, result = runner.evaluate(loaded, "S", noise=0.005, seed=0)
@@ -108,7 +108,7 @@ def test_load_run_restores_a_saved_checkpoint(tmp_path):
     from esl_mjx.run.checkpoint_store import CheckpointStore
     from esl_mjx.learn.training import init_train_state
 
-    cfg = RunConfig(model="esl", n_nodes=100, hidden=8, seed=3)
+    cfg = RunConfig(model="esl", hidden=8, seed=3, reservoir=ReservoirConfig(n_nodes=100))
     norm = fit_normaliser(lasa.load("S").pos)
     policy, params, _ = init_policy(cfg, norm)
     prepare_run_dir(tmp_path, cfg)

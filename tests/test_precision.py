@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from esl_mjx.data.windows import Normaliser
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.models import esn
 from esl_mjx.learn.policies import init_policy
 
-TINY = dict(n_nodes=64, connectivity=0.1, hidden=8)
+TINY = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
 NORM = Normaliser(jnp.zeros(2), jnp.asarray(1.0))
 
 
@@ -46,12 +46,12 @@ def _dots(lowered_text: str) -> list[str]:
 
 @pytest.mark.parametrize("model,readout", [("esn", "mlp"), ("esl", "linear+mlp")])
 def test_ridge_readout_and_input_products_compile_at_highest(model, readout):
-    cfg = RunConfig(model=model, readout=readout, **TINY)
+    cfg = RunConfig(model=model, readout=ReadoutConfig(kind=readout), **TINY)
     policy, params, _ = init_policy(cfg, NORM)
     carry = policy.init_carry(params, (1,))
     text = jax.jit(policy.policy_step).lower(params, carry, jnp.zeros((1, 2))).as_text()
     dots = _dots(text)
-    n = cfg.n_nodes
+    n = cfg.reservoir.n_nodes
     # W_in u (contracting the input's 2) and the linear readout (contracting the state's N -> 96)
     full = [d for d in dots if "HIGHEST" in d]
     assert len(full) >= 2, "\n".join(dots)

@@ -15,14 +15,15 @@ import similaritymeasures
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn import pipeline
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.evaluation import convergence, start_perturbation
 from esl_mjx.learn.protocol import split, start_offsets
 from esl_mjx.run.run_dir import read_npz
 from closed_form_policies import glide, tamper_demo
 
-TINY = dict(model="ff", shape="S", hidden=8, steps=3, warmup_steps=1, decay_steps=2, noise_scales=(0.0,),
-            noise_repeats=1, latency_repeats=1, start_radii=(2.0,), start_angles=2)
+TINY = dict(model="ff", shape="S", hidden=8, optimiser=OptimiserConfig(steps=3, warmup_steps=1, decay_steps=2),
+            evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=(2.0,),
+                                        start_angles=2))
 
 
 @pytest.mark.parametrize("kw,match", [
@@ -114,9 +115,11 @@ def test_inner_fold_ridge_selection_never_sees_the_scored_demo(tmp_path, monkeyp
         return real_eval(policy, params, demos, *a, **kw)
 
     monkeypatch.setattr(ridge_selection, "evaluate", spy)
-    cfg = RunConfig(model="esn", shape="S", n_nodes=64, connectivity=0.1, protocol="heldout", fold=2,
-                    warm_ridges=(1e-6, 1.0), ridge_selection="inner_folds", noise_scales=(0.0,), noise_repeats=1,
-                    latency_repeats=1, start_radii=(2.0,), start_angles=1)
+    cfg = RunConfig(model="esn", shape="S", protocol="heldout", fold=2,
+                    reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                    readout=ReadoutConfig(warm_ridges=(1e-6, 1.0), ridge_selection="inner_folds"),
+                    evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1,
+                                                start_radii=(2.0,), start_angles=1))
     m = pipeline.train_and_evaluate(cfg, tmp_path, progress=False)
     record = json.loads((tmp_path / "ridge.json").read_text())
     held_start = lasa.load("S").pos[2, 0]

@@ -8,7 +8,7 @@ import pytest
 
 from esl_mjx.data import lasa
 from esl_mjx.data.windows import fit_normaliser
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.cli import run_cli
 from esl_mjx.sim.point_writer import PointWriter
@@ -75,7 +75,7 @@ def test_grid_replay_is_the_closed_loop_and_pads_short_drawings():
     arms = []
     for shape, model in (("Sshape", "esl"), ("LShape", "ff_ens")):
         demos = lasa.load(shape).pos.astype(np.float32)
-        cfg = RunConfig(model=model, n_nodes=32, connectivity=0.2, hidden=8)
+        cfg = RunConfig(model=model, hidden=8, reservoir=ReservoirConfig(n_nodes=32, connectivity=0.2))
         policy, params, _ = init_policy(cfg, fit_normaliser(demos))
         arms.append(GridArm(shape, "-", policy, params))
     d = grid_rollouts(arms, noise=0.05, seed=3, points=50, writer=PointWriter())

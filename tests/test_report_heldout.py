@@ -96,7 +96,8 @@ def test_sweep_of_every_shape_is_shape_major_and_light(monkeypatch, tmp_path):
     assert len(names) == 30 * 2 * 2 and {n.split("/")[1] for n in names} == set(lasa.SHAPES)
     assert names[:4] == [f"{v}/{lasa.SHAPES[0]}/fold{k}_seed0" for k in (0, 1) for v in ("esl_cv", "ff")]
     cfg = seen[names[0]]
-    assert (cfg.noise_scales, cfg.noise_repeats, cfg.latency_repeats, cfg.protocol, cfg.fold) == ((0.0,), 1, 1, "heldout", 0)
+    ev = cfg.evaluation
+    assert (ev.noise_scales, ev.noise_repeats, ev.latency_repeats, cfg.protocol, cfg.fold) == ((0.0,), 1, 1, "heldout", 0)
 
 
 def test_train_protocol_rows_per_shape():

@@ -7,14 +7,14 @@ import pytest
 
 from esl_mjx.errors import ArchitectureMismatchError, CheckpointMissingError, RunFileError, WorkdirError
 from esl_mjx.learn import run_dir as learn_run_dir
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import OptimiserConfig, RunConfig
 from esl_mjx.multitask import run_dir as multitask_run_dir
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.run import run_dir
 from esl_mjx.sim import run_dir as sim_run_dir
 from esl_mjx.sim.config import SimConfig
 
-TINY = RunConfig(model="ff", shape="Sshape", steps=4)
+TINY = RunConfig(model="ff", shape="Sshape", optimiser=OptimiserConfig(steps=4))
 MULTI = MultiTaskConfig(shapes=("S", "C"), run=TINY, heldout=False)
 # The flat multi-task config.json of older runs (the run's values beside the multi-task ones).
 FLAT_MULTI = {"model": "ff", "shapes": ["Sshape", "CShape"], "seed": 0, "steps": 4, "heldout": False}
@@ -31,7 +31,8 @@ def test_pipeline_of_every_layout(tmp_path):
     multi = multitask_run_dir.prepare_run_dir(tmp_path / "multi", MULTI)
     sim = sim_run_dir.prepare_run_dir(tmp_path / "sim", SimConfig(run=TINY))
     old_multi = _written(tmp_path / "old_multi", FLAT_MULTI)
-    old_sim = _written(tmp_path / "old_sim", TINY.to_dict())  # the policy's flat config, the sim's knobs beside
+    old_sim = _written(tmp_path / "old_sim", {"model": "ff", "steps": 4})  # the policy's flat config, the sim's
+    # knobs beside it
     (old_sim / run_dir.LEGACY_SIM_CONFIG).write_text(json.dumps({"model": "ff", "mode": "end_to_end"}))
     got = {p.name: run_dir.pipeline_of(p) for p in (lasa, multi, sim, old_multi, old_sim)}
     assert got == {"lasa": "lasa", "multi": "multitask", "sim": "sim", "old_multi": "multitask", "old_sim": "sim"}
@@ -69,14 +70,22 @@ def test_load_policy_refuses_a_multitask_run_by_name(tmp_path):
     assert sorted(p.name for p in multi.iterdir()) == [run_dir.CONFIG]  # nothing written
 
 
-@pytest.mark.parametrize("module, cfg, free, fixed", [
-    (learn_run_dir, TINY, dict(steps=9), dict(seed=1)),
-    (multitask_run_dir, MULTI, dict(heldout=True), dict(d_model=32)),
-    (sim_run_dir, SimConfig(run=TINY), dict(steps=9), dict(batch=8)),
+def _longer(run: RunConfig) -> RunConfig:
+    return dataclasses.replace(run, optimiser=dataclasses.replace(run.optimiser, steps=9))
+
+
+@pytest.mark.parametrize("module, cfg, free, fixed, named", [
+    (learn_run_dir, TINY, _longer, lambda c: dataclasses.replace(c, seed=1), "seed"),
+    (learn_run_dir, TINY, _longer, lambda c: dataclasses.replace(c, optimiser=OptimiserConfig(lr_peak=0.1)),
+     "optimiser.lr_peak"),
+    (multitask_run_dir, MULTI, lambda c: dataclasses.replace(c, heldout=True, run=_longer(c.run)),
+     lambda c: dataclasses.replace(c, d_model=32), "d_model"),
+    (sim_run_dir, SimConfig(run=TINY), lambda c: dataclasses.replace(c, steps=9, run=_longer(c.run)),
+     lambda c: dataclasses.replace(c, batch=8), "batch"),
 ])  # fmt: skip
-def test_each_pipeline_prepares_its_run_dir_with_its_free_fields(tmp_path, module, cfg, free, fixed):
+def test_each_pipeline_prepares_its_run_dir_with_its_free_fields(tmp_path, module, cfg, free, fixed, named):
     wd = module.prepare_run_dir(tmp_path / "wd", cfg)
-    assert wd.is_absolute() and set(free) <= {k.split(".")[0] for k in module.MAY_DIFFER}
-    module.prepare_run_dir(wd, dataclasses.replace(cfg, **free))
-    with pytest.raises(WorkdirError, match=f"{next(iter(fixed))}: "):
-        module.prepare_run_dir(wd, dataclasses.replace(cfg, **fixed))
+    assert wd.is_absolute()
+    module.prepare_run_dir(wd, free(cfg))
+    with pytest.raises(WorkdirError, match=f"{named}: "):
+        module.prepare_run_dir(wd, fixed(cfg))

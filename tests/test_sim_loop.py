@@ -9,7 +9,7 @@ from esl_mjx.data import lasa
 from esl_mjx.sim import closed_loop as sim_loop
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.policies import init_policy
-from esl_mjx.learn.config import MODELS, RunConfig
+from esl_mjx.learn.config import MODELS, ReservoirConfig, RunConfig
 from esl_mjx.data.windows import fit_normaliser
 from point_writer import PointWriter
 
@@ -22,7 +22,7 @@ def demos():
 
 
 def _policy(model, demos, n=64):
-    cfg = RunConfig(model=model, n_nodes=n, connectivity=0.1, hidden=16)
+    cfg = RunConfig(model=model, hidden=16, reservoir=ReservoirConfig(n_nodes=n, connectivity=0.1))
     policy, params, _ = init_policy(cfg, fit_normaliser(demos))
     return policy, params
 

@@ -192,10 +192,12 @@ def test_noise_matching_arithmetic_on_a_known_case():
     pen, wp = np.zeros((2, 7, 2)), np.zeros((2, 6, 2))
     pen[1, 3], wp[1, 5] = (1.0, 1.0), (0.0, 3.0)  # arm 1: query 1 sees (1, 1), query 2 misses by (0, -3)
     np.testing.assert_array_equal(noise_match.feedback_errors(pen, wp, 3), [[0.0, 0.0], [2.0, 9.0]])
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import OptimiserConfig, RunConfig
 
-    c = noise_match.control_config(RunConfig(steps=200, warmup_steps=10, decay_steps=190), 0.3, 17)
-    assert (c.steps, c.decay_steps, c.input_noise, c.warmup_steps) == (217, 207, 0.3, 10)
+    c = noise_match.control_config(RunConfig(optimiser=OptimiserConfig(steps=200, warmup_steps=10, decay_steps=190)),
+                                   0.3, 17)
+    assert (c.optimiser.steps, c.optimiser.decay_steps, c.data.input_noise, c.optimiser.warmup_steps) == (
+        217, 207, 0.3, 10)
     with pytest.raises(InvalidConfigError):
         noise_match.control_config(c, 0.3, -1)
 
@@ -210,12 +212,13 @@ class _ExactWriter(PointWriter):
 def test_measured_feedback_noise_recovers_a_known_writer_noise():
     from esl_mjx.data import lasa
     from esl_mjx.data.windows import fit_normaliser
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import DataConfig, ReservoirConfig, RunConfig
     from esl_mjx.learn.policies import init_policy
     from esl_mjx.sim.programs import SimPrograms
 
     demos = lasa.load("S").pos[1:]
-    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16, input_noise=0.0)
+    cfg = RunConfig(model="esl", hidden=16, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                    data=DataConfig(input_noise=0.0))
     policy, params, _ = init_policy(cfg, fit_normaliser(demos))
     sigma = 2.0  # LASA units (the point writer's noise is on the pen)
     r = noise_match.measure_feedback_noise(policy, params, cfg, SimPrograms(_ExactWriter()), demos, sigma, arms=24,
@@ -321,9 +324,11 @@ def test_the_chain_on_the_point_writer(tmp_path, monkeypatch):
 
     writer = PointWriter()
     monkeypatch.setattr("esl_mjx.sim.writer.build_writer", lambda xml=None, **kw: writer)
-    small = dict(n_nodes=64, connectivity=0.1, hidden=16)
     kin, ff, e2e, nc = (tmp_path / n for n in ("kin", "ff", "e2e", "nc"))
-    train_lasa(dataclasses.replace(study_config("kinematic", "Sshape", 0, 0, steps=2), **small), kin, progress=False)
+    kin_cfg = study_config("kinematic", "Sshape", 0, 0, steps=2)
+    kin_cfg = dataclasses.replace(kin_cfg, hidden=16, reservoir=dataclasses.replace(kin_cfg.reservoir, n_nodes=64,
+                                                                                    connectivity=0.1))
+    train_lasa(kin_cfg, kin, progress=False)
     train_lasa(dataclasses.replace(study_config("ff", "Sshape", 0, 0, steps=2), hidden=16), ff, progress=False)
     cfg = default_config(steps=2, init_run=str(kin), points=49, batch=4, noise=0.5, eval_noise=(), select_batch=2,
                          select_every=1)

@@ -10,14 +10,15 @@ from esl_mjx.data import lasa
 from esl_mjx.sim import training as sim_training
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.policies import init_policy
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.learn.training import init_train_state, make_optimizer
 from esl_mjx.data.windows import fit_normaliser
 from finite_differences import directional, grad_along
 from point_writer import tiny_sim_setup
 
 POINTS = 97
-CFG = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)  # tiny_sim_setup's policy (seed 0)
+# tiny_sim_setup's policy (seed 0)
+CFG = RunConfig(model="esl", hidden=16, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +115,7 @@ def test_mjx_grad_matches_finite_differences():
     from esl_mjx.sim import writer
 
     demos = lasa.load("S").pos.astype(np.float32)
-    cfg = RunConfig(model="esl", n_nodes=64, connectivity=0.1, hidden=16)
+    cfg = RunConfig(model="esl", hidden=16, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
     policy, params, _ = init_policy(cfg, fit_normaliser(demos))
     env = writer.get_writer(writer.default_config())
     st = sim_training.SimSetup(policy, env, make_optimizer(cfg), 1, True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import BpttConfig, RunConfig
 from esl_mjx.learn.inner_folds import inner_fold_loss
 from esl_mjx.learn.soft_dtw import soft_dtw, soft_dtw_divergence
 
@@ -90,8 +90,8 @@ def test_inner_loss_is_validated():
     with pytest.raises(InvalidConfigError, match="loss='dtw'"):
         inner_fold_loss(trainable, fixed, graphdef, win.inputs, win.targets, jax.random.key(0), 0.1, 0.0, loss="dtw")
     with pytest.raises(InvalidConfigError, match="inner_loss='dtw'"):
-        RunConfig(inner_loss="dtw")
+        RunConfig(bptt=BpttConfig(inner_loss="dtw"))
     with pytest.raises(InvalidConfigError, match="inner_loss"):  # the loss of inner folds only
-        RunConfig(model="esl", inner_loss="soft_dtw")
+        RunConfig(model="esl", bptt=BpttConfig(inner_loss="soft_dtw"))
     with pytest.raises(InvalidConfigError, match="soft_dtw_gamma"):
-        RunConfig(soft_dtw_gamma=0.0)
+        RunConfig(bptt=BpttConfig(soft_dtw_gamma=0.0))

@@ -12,13 +12,18 @@ from train.configs.story import story_config
 
 def test_story_config_shrinks_only_the_budget():
     cfg = story_config("S", 0, nodes=200, steps=30)  # an alias resolves to the task's name
-    assert (cfg.model, cfg.shape, cfg.n_nodes, cfg.steps, cfg.decay_steps) == ("esl", "Sshape", 200, 30, 20)
+    assert (cfg.model, cfg.shape, cfg.reservoir.n_nodes, cfg.optimiser.steps, cfg.optimiser.decay_steps) == (
+        "esl", "Sshape", 200, 30, 20)
     from train.configs import get_config
 
     default = get_config("esl", "Sshape", 0)
-    assert dataclasses.replace(cfg, n_nodes=default.n_nodes, steps=default.steps, decay_steps=default.decay_steps,
-                               checkpoint_every=default.checkpoint_every, noise_scales=default.noise_scales,
-                               noise_repeats=default.noise_repeats, latency_repeats=default.latency_repeats) == default
+    opt, ev = default.optimiser, default.evaluation
+    assert dataclasses.replace(
+        cfg, checkpoint_every=default.checkpoint_every,
+        reservoir=dataclasses.replace(cfg.reservoir, n_nodes=default.reservoir.n_nodes),
+        optimiser=dataclasses.replace(cfg.optimiser, steps=opt.steps, decay_steps=opt.decay_steps),
+        evaluation=dataclasses.replace(cfg.evaluation, noise_scales=ev.noise_scales, noise_repeats=ev.noise_repeats,
+                                       latency_repeats=ev.latency_repeats)) == default
 
 
 @pytest.mark.parametrize("argv,message", [

@@ -9,12 +9,13 @@ import struct
 import jax.numpy as jnp
 import numpy as np
 
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.pipeline import train_and_evaluate
 from esl_mjx.run.tensorboard import ScalarLog
 
-TINY = dict(n_nodes=64, connectivity=0.1, hidden=8, steps=4, checkpoint_every=2, noise_scales=(0.0,),
-            noise_repeats=1, latency_repeats=1, start_radii=())
+TINY = dict(hidden=8, checkpoint_every=2, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+            optimiser=OptimiserConfig(steps=4),
+            evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=()))
 
 
 def _varint(b: bytes, i: int) -> tuple[int, int]:
@@ -94,20 +95,21 @@ def test_lasa_run_logs_every_step_once_with_the_expected_values(tmp_path):
     cfg = RunConfig(model="esl", shape="LShape", **TINY)
     wd = tmp_path / "run"
     train_and_evaluate(cfg, wd, progress=False)
-    m = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(steps=6))), wd, progress=False)
+    m = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(optimiser=OptimiserConfig(steps=6)))),
+                           wd, progress=False)
     tags = read_scalars(wd / "tb")
     assert {"train/loss", "train/lr", "train/grad_norm", "train/clipped", "eval/frechet_mean"} <= set(tags)
     for name in ("train/loss", "train/lr", "train/grad_norm", "train/clipped"):
         assert [s for s, _ in tags[name]] == [1, 2, 3, 4, 5, 6], name  # resumed at 4: each step once
     # lr of update i (logged at i + 1): the linear warmup lr_init -> lr_peak over warmup_steps (10 > 6 steps)
     i = np.arange(6)
-    expect_lr = cfg.lr_init + (cfg.lr_peak - cfg.lr_init) * i / cfg.warmup_steps
+    expect_lr = cfg.optimiser.lr_init + (cfg.optimiser.lr_peak - cfg.optimiser.lr_init) * i / cfg.optimiser.warmup_steps
     np.testing.assert_allclose([v for _, v in tags["train/lr"]], expect_lr, rtol=1e-5)  # float32 schedule
     clipped = json.loads((wd / "clipped_steps.json").read_text())["clipped"]
     assert [v for _, v in tags["train/clipped"]] == [float(c) for c in clipped]
     norms = np.array([v for _, v in tags["train/grad_norm"]])
     assert np.isfinite(norms).all() and (norms > 0).all()
-    assert [float(n > cfg.clip_norm) for n in norms] == [float(c) for c in clipped]
+    assert [float(n > cfg.optimiser.clip_norm) for n in norms] == [float(c) for c in clipped]
     assert all(np.isfinite(v) and v > 0 for _, v in tags["train/loss"])
     assert [s for s, _ in tags["eval/frechet_mean"]] == [4, 6]
     np.testing.assert_allclose(tags["eval/frechet_mean"][-1][1], m["frechet_mean"], rtol=1e-6)

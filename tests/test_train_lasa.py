@@ -12,11 +12,13 @@ from esl_mjx.learn.run_dir import load_policy
 from esl_mjx.errors import ArchitectureMismatchError, WorkdirError
 from esl_mjx.learn.pipeline import train_and_evaluate
 from esl_mjx.learn.rollout import rollout
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import (DataConfig, EvaluationConfig, OptimiserConfig, ReadoutConfig, ReservoirConfig,
+                                  RunConfig)
 from train.lasa import main
 
-TINY = dict(n_nodes=64, connectivity=0.1, hidden=8, steps=4, checkpoint_every=2, noise_scales=(0.0, 1.0),
-            noise_repeats=1, latency_repeats=2)
+TINY = dict(hidden=8, checkpoint_every=2, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+            optimiser=OptimiserConfig(steps=4),
+            evaluation=EvaluationConfig(noise_scales=(0.0, 1.0), noise_repeats=1, latency_repeats=2))
 
 
 @pytest.mark.parametrize("argv", [
@@ -53,11 +55,12 @@ def test_tiny_run_outputs_resume_and_load(tmp_path):
     assert m["frechet_mean"] == pytest.approx(np.mean(oracle), rel=1e-5)
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["steps"] == 4
     # resume: more steps continue from step 4
-    m2 = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(steps=6))), tmp_path / "run", progress=False)
+    m2 = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(optimiser=OptimiserConfig(steps=6)))),
+                            tmp_path / "run", progress=False)
     assert m2["steps"] == 6
     policy, params, cfg2 = load_policy(tmp_path / "run")
     pred = rollout(policy, params, jnp.asarray(r["demo"][:, 0], jnp.float32), 21)
-    assert cfg2.steps == 6 and pred.shape == (7, 1009, 2)
+    assert cfg2.optimiser.steps == 6 and pred.shape == (7, 1009, 2)
     with pytest.raises(ArchitectureMismatchError):
         load_policy(tmp_path / "run", expect_model="esn")
     with pytest.raises(WorkdirError):  # another config in the same workdir
@@ -65,8 +68,10 @@ def test_tiny_run_outputs_resume_and_load(tmp_path):
 
 
 def test_warm_start_run_records_the_picked_ridge(tmp_path):
-    cfg = RunConfig(model="esl", shape="LShape", readout="linear+mlp", warm_start=True, warm_ridges=(1e-6, 10.0),
-                    window_stride=48, n_windows=21, **(TINY | dict(steps=2, lr_peak=1e-6)))
+    cfg = RunConfig(model="esl", shape="LShape",
+                    readout=ReadoutConfig(kind="linear+mlp", warm_start=True, warm_ridges=(1e-6, 10.0)),
+                    data=DataConfig(window_stride=48, n_windows=21),
+                    **(TINY | dict(optimiser=OptimiserConfig(steps=2, lr_peak=1e-6))))
     m = train_and_evaluate(cfg, tmp_path / "run", progress=False)
     ws = json.loads((tmp_path / "run" / "warm_start.json").read_text())
     assert set(ws["by_ridge"]) == {"1e-06", "10.0"}
@@ -75,7 +80,7 @@ def test_warm_start_run_records_the_picked_ridge(tmp_path):
     assert ws["score"] == picked["frechet_mean"] == ws["frechet_mean"]  # default score: the clean drawing
     assert m["warm_start_frechet"] == ws["frechet_mean"] and m["warm_start_ridge"] == ws["ridge"]
     # scored with feedback noise too: the score is the mean Fréchet over the scales
-    cfg_n = dataclasses.replace(cfg, warm_score_noise=(0.0, 2.0))
+    cfg_n = dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, warm_score_noise=(0.0, 2.0)))
     train_and_evaluate(cfg_n, tmp_path / "run_noise", progress=False)
     wn = json.loads((tmp_path / "run_noise" / "warm_start.json").read_text())
     for v in wn["by_ridge"].values():
@@ -83,6 +88,6 @@ def test_warm_start_run_records_the_picked_ridge(tmp_path):
         assert v["noise_sweep"]["0.0"] == pytest.approx(v["frechet_mean"], rel=1e-5)
     assert wn["score"] == min(v["score"] for v in wn["by_ridge"].values())
     with pytest.raises(Exception, match="warm_score_noise"):
-        dataclasses.replace(cfg, warm_score_noise=())
+        dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, warm_score_noise=()))
     with pytest.raises(Exception):  # warm start needs the linear path
-        RunConfig(model="esl", warm_start=True)
+        RunConfig(model="esl", readout=ReadoutConfig(warm_start=True))

@@ -10,7 +10,7 @@ import pytest
 import similaritymeasures
 
 from esl_mjx.errors import WorkdirError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import EvaluationConfig, OptimiserConfig, ReservoirConfig, RunConfig
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
@@ -20,7 +20,8 @@ from esl_mjx.multitask.sweep import plan
 from train import lasa_multi
 
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
-TINY_RUN = dict(hidden=8, noise_scales=(0.0,), latency_repeats=2, n_nodes=64, connectivity=0.1)
+TINY_RUN = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
+                evaluation=EvaluationConfig(noise_scales=(0.0,), latency_repeats=2))
 
 
 def tiny(model: str, heldout: bool = True, demos_per_step: int = 1, **run) -> MultiTaskConfig:
@@ -29,13 +30,13 @@ def tiny(model: str, heldout: bool = True, demos_per_step: int = 1, **run) -> Mu
 
 
 def test_tiny_training_loss_falls_2_5_fold():
-    cfg = tiny("esl", demos_per_step=2, steps=200, decay_steps=190)
+    cfg = tiny("esl", demos_per_step=2, optimiser=OptimiserConfig(steps=200, decay_steps=190))
     data = mtt.prepare_data(cfg)
     g, tr, fx = mt.init_multitask(cfg)
     state = init_train_state(cfg.run, tr)
     step = jax.jit(mtt.make_train_step(g, cfg))
     losses = []
-    for _ in range(cfg.run.steps):
+    for _ in range(cfg.run.optimiser.steps):
         state, loss = step(state, fx, data.inputs, data.targets, data.images)
         losses.append(float(loss))
     assert int(state.step) == 200
@@ -43,7 +44,7 @@ def test_tiny_training_loss_falls_2_5_fold():
 
 
 def test_cli_writes_outputs_and_resumes(tmp_path):
-    cfg = tiny("ff", steps=4, checkpoint_every=2)
+    cfg = tiny("ff", optimiser=OptimiserConfig(steps=4), checkpoint_every=2)
     m = train_and_evaluate(cfg, tmp_path, log=lambda *a: None)
     stored = json.loads((tmp_path / "metrics.json").read_text())
     for key in ("model", "shapes", "seed", "frechet_mean", "frechet_per_demo", "jerk_mean", "dtw_velocity_mean",
@@ -89,8 +90,10 @@ def test_another_run_is_refused_before_compute_and_free_fields_may_change(tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json"]  # nothing computed, nothing written
     from esl_mjx.multitask.run_dir import prepare_run_dir
 
+    run = cfg.run
     longer = dataclasses.replace(cfg, heldout=False, run=dataclasses.replace(
-        cfg.run, steps=30, decay_steps=20, checkpoint_every=5, noise_scales=(0.0, 1.0), latency_repeats=5))
+        run, checkpoint_every=5, optimiser=dataclasses.replace(run.optimiser, steps=30, decay_steps=20),
+        evaluation=dataclasses.replace(run.evaluation, noise_scales=(0.0, 1.0), latency_repeats=5)))
     prepare_run_dir(tmp_path, longer)  # training length and evaluation may differ ...
     assert MultiTaskConfig.from_dict(json.loads((tmp_path / "config.json").read_text())) == longer  # ... and are stored
 
@@ -144,7 +147,7 @@ def test_sweep_runs_what_is_left_and_starts_ff_ens_from_ff(tmp_path, monkeypatch
 
 
 def test_heldout_sweep_sets_the_protocol_and_copies_every_folds_checkpoints(tmp_path, monkeypatch):
-    from esl_mjx.learn.config import RunConfig
+    from esl_mjx.learn.config import ReservoirConfig, RunConfig
     from esl_mjx.multitask import sweep
     from esl_mjx.multitask.config import MultiTaskConfig
 
@@ -158,7 +161,9 @@ def test_heldout_sweep_sets_the_protocol_and_copies_every_folds_checkpoints(tmp_
         (workdir / "metrics.json").write_text("{}")
 
     def make_config(model, shapes, seed, steps, heldout):
-        return MultiTaskConfig(shapes=("C",), run=RunConfig(model=model, n_nodes=64, connectivity=0.1), heldout=heldout)
+        return MultiTaskConfig(shapes=("C",), run=RunConfig(model=model, reservoir=ReservoirConfig(n_nodes=64,
+                                                                                              connectivity=0.1)),
+                               heldout=heldout)
 
     monkeypatch.setattr(sweep, "train_and_evaluate", fake_run)
     sweep.run_plan(tmp_path, "paper", [0], make_config, log=lambda *a: None, protocol="heldout")

@@ -56,13 +56,13 @@ def test_end_to_end_run_is_resumable_and_loadable(tmp_path, programs):
     assert m2["steps"] == 5 and len(m2["loss_history"]) == 5  # resumed at 3 (history kept), not restarted
     assert m2["loss_history"][:3] == m["loss_history"]
     policy, params, cfg = load_policy(wd)
-    assert cfg.model == "esl" and cfg.n_nodes == 64
+    assert cfg.model == "esl" and cfg.reservoir.n_nodes == 64
     saved = json.loads((wd / "metrics.json").read_text())
     assert set(saved["eval"]) == {"0", "0.5"} and saved["mode"] == "end_to_end"
     assert saved["loss_history"] == m2["loss_history"]
     assert json.loads((wd / "sim_metrics.json").read_text()) == saved  # the old name: a copy, for now
     stored = json.loads((wd / "config.json").read_text())  # the SimConfig, the policy's RunConfig inside
-    assert stored["steps"] == 5 and stored["batch"] == 4 and stored["run"]["n_nodes"] == 64
+    assert stored["steps"] == 5 and stored["batch"] == 4 and stored["run"]["reservoir"]["n_nodes"] == 64
     assert stored["run"] == json.loads(json.dumps(default_config(n_nodes=64).run.to_dict()))
     tags = {}
     for f in _events(wd):

@@ -1,7 +1,5 @@
 """Start transplants (esl_mjx.data.transplant) against a Python loop, and how configs use them."""
 
-import dataclasses
-
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -10,7 +8,7 @@ from esl_mjx.data import lasa
 from esl_mjx.data.transplant import transplant_starts
 from esl_mjx.data.windows import WINDOW, fit_normaliser, make_windows, normalise
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import BpttConfig, DataConfig, ReadoutConfig, RunConfig
 from esl_mjx.multitask.config import MultiTaskConfig
 
 
@@ -42,9 +40,10 @@ def test_transplants_commute_with_the_normaliser_and_run_under_jax():
 
 def test_config_windows_hold_the_transplants_of_the_demos_passed_only():
     pos = jnp.asarray(lasa.load("LShape").pos[:5].astype(np.float32))
-    cfg = dataclasses.replace(RunConfig(model="ff", shape="LShape"), start_transplants=True)
+    cfg = RunConfig(model="ff", shape="LShape", data=DataConfig(start_transplants=True))
     w = cfg.windows(pos)
-    ref = make_windows(transplant_starts(pos), WINDOW, stride=cfg.window_stride, n_windows=cfg.n_windows or None)
+    ref = make_windows(transplant_starts(pos), WINDOW, stride=cfg.data.window_stride,
+                       n_windows=cfg.data.n_windows or None)
     np.testing.assert_array_equal(np.asarray(w.inputs), np.asarray(ref.inputs))
     assert w.inputs.shape[0] == 25  # an inner fold of 5 demos transplants among its own 5
     assert RunConfig(model="ff", shape="LShape").windows(pos).inputs.shape[0] == 5
@@ -52,7 +51,7 @@ def test_config_windows_hold_the_transplants_of_the_demos_passed_only():
 
 def test_transplants_refused_where_they_would_leak_or_mix_shapes():
     with pytest.raises(InvalidConfigError, match="start_transplants"):
-        RunConfig(model="esl", shape="Sshape", readout="linear+mlp", warm_start=True, objective="inner_folds",
-                  start_transplants=True)
+        RunConfig(model="esl", shape="Sshape", readout=ReadoutConfig(kind="linear+mlp", warm_start=True),
+                  bptt=BpttConfig(objective="inner_folds"), data=DataConfig(start_transplants=True))
     with pytest.raises(InvalidConfigError, match="start_transplants"):
-        MultiTaskConfig(run=RunConfig(model="esl", start_transplants=True))
+        MultiTaskConfig(run=RunConfig(model="esl", data=DataConfig(start_transplants=True)))

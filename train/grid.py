@@ -43,13 +43,12 @@ def _folds(text: str) -> tuple[int, ...]:
 def _nested(shape: str, seed: int, folds: tuple[int, ...], out: str) -> None:
     import numpy as np
 
-    from esl_mjx.learn.config import RunConfig
     from esl_mjx.learn.nested_grid import NESTED_GRID, nested_fold
     from esl_mjx.run.atomic_write import write_json
     from esl_mjx.run.run_dir import read_json
-    from train.configs import TRAINING_DATA
+    from train.configs import TRAINING_DATA, base_config
 
-    base = RunConfig(model="esn", shape=shape, seed=seed, **TRAINING_DATA)
+    base = base_config("esn", shape, seed)
     head = {"shape": shape, "seed": seed, "grid": {a: list(v) for a, v in NESTED_GRID.items()},
             "training_data": TRAINING_DATA}
     done = []

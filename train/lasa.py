@@ -56,8 +56,9 @@ def _main(argv: list[str] | None) -> None:
     cfg = get_config(args.model, shape, args.seed) if args.variant is None else variant(args.variant, shape, args.seed)
     if cfg.model != args.model:
         raise InvalidConfigError(f"--variant {args.variant!r} is a {cfg.model!r} recipe, not --model {args.model!r}")
-    cfg = dataclasses.replace(cfg, protocol=args.protocol, fold=args.fold,  # validated here, before any file
-                              **({} if args.steps is None else {"steps": args.steps}))
+    # validated here, before any file
+    optimiser = cfg.optimiser if args.steps is None else dataclasses.replace(cfg.optimiser, steps=args.steps)
+    cfg = dataclasses.replace(cfg, protocol=args.protocol, fold=args.fold, optimiser=optimiser)
     m = train_and_evaluate(cfg, args.workdir, progress=not args.no_progress)
     held = f" (folds {', '.join(f'{v:.2f}' for v in m['heldout_frechet_per_fold'])})" if cfg.protocol == "heldout" else ""
     print(f"{m['model']} {m['shape']} seed {m['seed']} {cfg.protocol}: Fréchet {m['frechet_mean']:.3f}{held}, "

@@ -113,12 +113,13 @@ def _noise_control(args) -> None:
     from esl_mjx.learn.pipeline import train_and_evaluate
 
     cfg = control_config(kin, match["input_noise"], sim_steps)
-    match = dict(match, steps=cfg.steps, sim_steps=sim_steps, kinematic_steps=kin.steps, end_to_end=args.end_to_end)
+    match = dict(match, steps=cfg.optimiser.steps, sim_steps=sim_steps, kinematic_steps=kin.optimiser.steps,
+                 end_to_end=args.end_to_end)
     write_json(wd / NOISE_MATCH, match)
     train_and_evaluate(cfg, wd, progress=not args.no_progress)
     write_json(wd / METRICS, dict(read_json(wd / METRICS), noise_match=match))
-    print(f"noise_control seed {kin.seed}: {cfg.steps} LASA steps ({kin.steps} + {sim_steps} sim) at input_noise "
-          f"{cfg.input_noise:.4f}")
+    print(f"noise_control seed {kin.seed}: {cfg.optimiser.steps} LASA steps ({kin.optimiser.steps} + {sim_steps} sim) "
+          f"at input_noise {cfg.data.input_noise:.4f}")
 
 
 def _measured(wd: pathlib.Path, args, kin, sigma: float, train_pos) -> dict:

@@ -43,9 +43,10 @@ def main(argv=None) -> None:
                 for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
                     cfg = dataclasses.replace(variant(name, shape, seed), protocol=a.protocol, fold=fold)
                     if a.light_eval:
-                        cfg = dataclasses.replace(cfg, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1)
+                        cfg = dataclasses.replace(cfg, evaluation=dataclasses.replace(
+                            cfg.evaluation, noise_scales=(0.0,), noise_repeats=1, latency_repeats=1))
                     if a.steps is not None:
-                        cfg = dataclasses.replace(cfg, steps=a.steps)
+                        cfg = dataclasses.replace(cfg, optimiser=dataclasses.replace(cfg.optimiser, steps=a.steps))
                     tag = "train" if a.protocol == "train" else "all" if fold is None else f"fold{fold}"
                     runs[f"{name}/{shape}/{tag}_seed{seed}"] = cfg  # validated above, before any compute
     out = run_sweep(runs, writable_dir(a.workdir, "--workdir"), jobs=a.jobs)

@@ -69,19 +69,19 @@ def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]
     norm = fit_normaliser(data.pos)
     demos = jnp.asarray(data.pos, jnp.float32)
     win = base.windows(normalise(demos, norm))
-    inputs, targets = noisy_copies(win.inputs, win.targets, base.input_noise, base.noise_from_window, NOISE_COPIES,
-                                   base.seed)  # the same copies as esl_mjx.learn.pipeline.fit_esn_readout
+    inputs, targets = noisy_copies(win.inputs, win.targets, base.data.input_noise, base.data.noise_from_window,
+                                   NOISE_COPIES, base.seed)  # the same copies as esl_mjx.learn.pipeline.fit_esn_readout
     lams = tuple(grid["ridge"])
     rows = []
     frechet_b = jax.jit(jax.vmap(jax.vmap(metrics.frechet), in_axes=(0, None)))
     t0 = time.perf_counter()
     for cfg, graphdef, trainable, fixed in grid_esns(base, grid):
-        sr, leak, s_in = cfg.spectral_radius, cfg.leak, cfg.input_scale
+        sr, leak, s_in = cfg.reservoir.spectral_radius, cfg.reservoir.leak, cfg.reservoir.input_scale
         policy = make_policy(cfg, graphdef)
         params = {"trainable": trainable, "fixed": fixed, "norm": norm}
         model = nnx.merge(graphdef, trainable, fixed)
-        xs = harvest_states(model, inputs)[:, cfg.washout:]
-        ys = targets[:, cfg.washout:].reshape(*xs.shape[:2], -1)
+        xs = harvest_states(model, inputs)[:, cfg.readout.washout:]
+        ys = targets[:, cfg.readout.washout:].reshape(*xs.shape[:2], -1)
         fits = ridge_path(np.asarray(xs).reshape(-1, xs.shape[-1]), np.asarray(ys).reshape(-1, ys.shape[-1]), lams)
         kern = jnp.asarray(np.stack([w for w, _ in fits]), jnp.float32)
         bias = jnp.asarray(np.stack([b for _, b in fits]), jnp.float32)
@@ -106,10 +106,12 @@ def grid_esns(base: RunConfig, grid: dict):
     with those values). ``W`` depends on (seed, S) only, so it is built once per S; ``W_in`` of scale
     ``s`` is ``s`` times that of scale 1, the same draw as :func:`build_reservoir` makes at scale ``s``."""
     for sr in grid["spectral_radius"]:
-        base_res = build_reservoir(base.seed, base.n_nodes, base.connectivity, spectral_radius=sr, leak=1.0,
-                                   input_scale=1.0, weight_range=base.weight_range, topology=base.topology)
+        r = base.reservoir
+        base_res = build_reservoir(base.seed, r.n_nodes, r.connectivity, spectral_radius=sr, leak=1.0,
+                                   input_scale=1.0, weight_range=r.weight_range, topology=r.topology)
         for leak, s_in in itertools.product(grid["leak"], grid["input_scale"]):
-            cfg = dataclasses.replace(base, model="esn", spectral_radius=sr, leak=leak, input_scale=s_in)
+            cfg = dataclasses.replace(base, model="esn", reservoir=dataclasses.replace(r, spectral_radius=sr, leak=leak,
+                                                                                       input_scale=s_in))
             res = Reservoir(base_res.w, base_res.w_in * s_in, jnp.asarray(leak, jnp.float32))
             yield (cfg, *split_model(build_esn(res)))
 

@@ -1,6 +1,6 @@
 """Variable projection: f_θ trained by BPTT through closed-loop drawings of demos the readout never saw.
 
-``RunConfig.objective="inner_folds"``. g_θ's linear path is not a parameter of the gradient step
+``RunConfig.bptt.objective="inner_folds"``. g_θ's linear path is not a parameter of the gradient step
 but the ridge solution for the current f_θ (Golub and Pereyra's variable projection). For each
 training demo j, let ``X_{-j}(θ)`` hold the teacher-forced states of the other training demos'
 windows and of their noisy copies, a bias column appended, and ``Y_{-j}`` their chunks; in the

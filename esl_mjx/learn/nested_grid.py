@@ -60,10 +60,10 @@ def _fold_fits(model, cfg: RunConfig, demos: np.ndarray, norm, lams) -> tuple[ja
     for every λ by one eigendecomposition, so the copies' noise is one draw for all folds.
     """
     win = cfg.windows(normalise(jnp.asarray(demos, jnp.float32), norm))
-    inputs, targets = noisy_copies(win.inputs, win.targets, cfg.input_noise, cfg.noise_from_window, NOISE_COPIES,
-                                   cfg.seed)  # (C·D, W, 2): copy-major, demo-minor
-    xs = np.asarray(harvest_states(model, inputs)[:, cfg.washout:], np.float64)  # (C·D, W', N)
-    ys = np.asarray(targets[:, cfg.washout:], np.float64).reshape(*xs.shape[:2], -1)
+    inputs, targets = noisy_copies(win.inputs, win.targets, cfg.data.input_noise, cfg.data.noise_from_window,
+                                   NOISE_COPIES, cfg.seed)  # (C·D, W, 2): copy-major, demo-minor
+    xs = np.asarray(harvest_states(model, inputs)[:, cfg.readout.washout:], np.float64)  # (C·D, W', N)
+    ys = np.asarray(targets[:, cfg.readout.washout:], np.float64).reshape(*xs.shape[:2], -1)
     demo = np.broadcast_to(np.tile(np.arange(len(demos)), len(inputs) // len(demos))[:, None], xs.shape[:2]).ravel()
     xa = np.concatenate([xs.reshape(-1, xs.shape[-1]), np.ones((demo.size, 1))], axis=1)
     y = ys.reshape(demo.size, -1)
@@ -90,7 +90,7 @@ def nested_fold(base: RunConfig, k: int, grid: dict = NESTED_GRID, log=print) ->
     draw = None
     inner, heldout = {}, {}
     for cfg, graphdef, trainable, fixed in grid_esns(base, grid):
-        sr, leak, s_in = cfg.spectral_radius, cfg.leak, cfg.input_scale
+        sr, leak, s_in = cfg.reservoir.spectral_radius, cfg.reservoir.leak, cfg.reservoir.input_scale
         t0 = time.perf_counter()
         model = nnx.merge(graphdef, trainable, fixed)
         if draw is None:  # one compiled drawing for every reservoir: the parameters are its arguments

@@ -45,14 +45,15 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
     """Ridge readout on teacher-forced states; with ``input_noise``, on noisy copies too.
 
     Fits ``readout.linear`` of the model in ``params``: the ESN's readout, or the linear path of
-    an ESL with ``readout="linear+mlp"`` (its f_θ and MLP branch are 0 at init, so the states
+    an ESL with ``readout.kind="linear+mlp"`` (its f_θ and MLP branch are 0 at init, so the states
     are the ESN's); returns the whole trainable state. ``params`` is left untouched: the fit runs
     on a copy (``nnx.merge`` without ``copy=True`` would share the Variables, so fitting several λ
     in turn would rewrite the earlier results and ``params["trainable"]`` itself).
     """
     model = nnx.merge(graphdef, params["trainable"], params["fixed"], copy=True)
-    inputs, targets = noisy_copies(inputs, targets, cfg.input_noise, cfg.noise_from_window, NOISE_COPIES, cfg.seed)
-    fit_readout(model, inputs, targets, cfg.ridge, cfg.washout)
+    inputs, targets = noisy_copies(inputs, targets, cfg.data.input_noise, cfg.data.noise_from_window, NOISE_COPIES,
+                                   cfg.seed)
+    fit_readout(model, inputs, targets, cfg.readout.ridge, cfg.readout.washout)
     return nnx.split(model, nnx.Param, ...)[1]
 
 
@@ -123,15 +124,15 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     if saved is not None:
         state = saved["state"]
     clipped_steps = 0  # gradient steps whose global norm clip_by_global_norm scaled down
-    if cfg.model == "esn" or (cfg.warm_start and store.latest_step() is None):
+    if cfg.model == "esn" or (cfg.readout.warm_start and store.latest_step() is None):
         if store.latest_step() is None:  # the ESN's readout, or an ESL's warm start: a ridge fit of g_θ's linear path
             lam, trainable, record = select_ridge(
                 cfg, lambda c, w: fit_esn_readout(c, graphdef, params, w.inputs, w.targets),
                 lambda pos: cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm)),
-                policy, params, train_pos, data.dt, cfg.ridge_selection)
+                policy, params, train_pos, data.dt, cfg.readout.ridge_selection)
             state = init_train_state(cfg, trainable)
             store.save(0, checkpoint_tree(state, norm))
-            if cfg.warm_start:
+            if cfg.readout.warm_start:
                 r0, _ = evaluate(policy, {**params, "trainable": trainable}, train_pos, data.dt, noise_scales=(),
                                  latency_repeats=1, seed=cfg.seed)
                 record["frechet_mean"] = r0["frechet_mean"]
@@ -139,11 +140,12 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
                     r_s, _ = evaluate(policy, {**params, "trainable": trainable}, scored_pos, data.dt, noise_scales=(),
                                       latency_repeats=1, seed=cfg.seed)
                     record["heldout_frechet_mean"] = r_s["frechet_mean"]
-            write_json(wd / ("warm_start.json" if cfg.warm_start else "ridge.json"), record)
+            write_json(wd / ("warm_start.json" if cfg.readout.warm_start else "ridge.json"), record)
     if cfg.model != "esn":
         step_cfg, project = cfg, (lambda st: st)
-        if cfg.objective == "inner_folds":  # the warm start's λ, and the linear path refitted to each saved drive
-            step_cfg = dataclasses.replace(cfg, ridge=read_json(wd / "warm_start.json")["ridge"])
+        if cfg.bptt.objective == "inner_folds":  # the warm start's λ, and the linear path refitted to each saved drive
+            lam = read_json(wd / "warm_start.json")["ridge"]
+            step_cfg = dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, ridge=lam))
 
             def project(st):
                 return st._replace(trainable=fit_esn_readout(step_cfg, graphdef, {**params, "trainable": st.trainable},
@@ -151,7 +153,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
         step_fn = jax.jit(make_train_step(graphdef, step_cfg), donate_argnums=0)
         start = int(state.step)
         fit_win, selection = win, None
-        if cfg.bptt_selection == "inner_demo":  # the last training demo scores candidates; the objective skips it
+        if cfg.bptt.selection == "inner_demo":  # the last training demo scores candidates; the objective skips it
             fit_win = cfg.windows(normalise(jnp.asarray(train_pos[:-1], jnp.float32), norm))
             selection = StepSelection(wd, int(train_idx[-1]), start)
 
@@ -166,7 +168,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             consider(state)
         counts = wd / "clipped_steps.json"  # per-step clip flags up to the last checkpoint (resume-safe)
         clipped = read_json(counts)["clipped"][:start] if start and counts.is_file() else []
-        bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, disable=not progress,
+        bar = tqdm(range(start, cfg.optimiser.steps), initial=start, total=cfg.optimiser.steps, disable=not progress,
                    desc=f"{cfg.model} {cfg.shape} seed {cfg.seed}", dynamic_ncols=True)
         for i in bar:
             state, m = step_fn(state, params["fixed"], fit_win.inputs, fit_win.targets)
@@ -174,7 +176,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             tb.add(i + 1, m)
             if (i + 1) % 50 == 0:
                 bar.set_postfix(loss=f"{float(m['loss']):.2e}")
-            if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.steps:  # counts first: a kill between
+            if (i + 1) % cfg.checkpoint_every == 0 or i + 1 == cfg.optimiser.steps:  # counts first: a kill between
                 clipped = [int(c) for c in clipped]                          # the two resumes from the older
                 write_json(counts, {"step": i + 1, "clipped": clipped})    # checkpoint and cuts the list there
                 if selection is not None:
@@ -191,18 +193,21 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     store.close()
     train_s = time.perf_counter() - t0
     params = {**params, "trainable": state.trainable}
-    result, pred = evaluate(policy, params, scored_pos, data.dt, noise_scales=cfg.noise_scales,
-                            noise_repeats=cfg.noise_repeats, latency_repeats=cfg.latency_repeats, seed=cfg.seed,
-                            start_radii=cfg.start_radii, start_angles=cfg.start_angles,
-                            convergence_tol=cfg.convergence_tol)
+    ev = cfg.evaluation
+    result, pred = evaluate(policy, params, scored_pos, data.dt, noise_scales=ev.noise_scales,
+                            noise_repeats=ev.noise_repeats, latency_repeats=ev.latency_repeats, seed=cfg.seed,
+                            start_radii=ev.start_radii, start_angles=ev.start_angles,
+                            convergence_tol=ev.convergence_tol)
     tb.write(int(state.step), {"frechet_mean": result["frechet_mean"]}, prefix="eval")
     tb.close()
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, "protocol": cfg.protocol, "fold": cfg.fold,
                "scored_demos": list(scored_idx), **result,
                "train_seconds": train_s, "steps": int(state.step), "clipped_steps": clipped_steps}
-    if cfg.model != "esn" and cfg.steps:
-        metrics["bptt"] = {"objective": cfg.objective, "inner_loss": cfg.inner_loss, "steps": int(state.step), "lr_init": cfg.lr_init,
-                           "lr_peak": cfg.lr_peak, "lr_end": cfg.lr_end, "module_lr": [list(m) for m in cfg.module_lr]}
+    if cfg.model != "esn" and cfg.optimiser.steps:
+        opt = cfg.optimiser
+        metrics["bptt"] = {"objective": cfg.bptt.objective, "inner_loss": cfg.bptt.inner_loss, "steps": int(state.step),
+                           "lr_init": opt.lr_init, "lr_peak": opt.lr_peak, "lr_end": opt.lr_end,
+                           "module_lr": [list(m) for m in opt.module_lr]}
         if (wd / SELECTION_RECORD).is_file():
             metrics["bptt"]["selection"] = read_json(wd / SELECTION_RECORD)
     if cfg.protocol == "heldout":  # the same model on the demos it trained on, beside the held-out one
@@ -213,7 +218,8 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
         metrics["ridge"] = read_json(wd / "ridge.json")["ridge"]
     if (wd / "warm_start.json").is_file():
         ws = read_json(wd / "warm_start.json")
-        metrics["warm_start_frechet"], metrics["warm_start_ridge"] = ws["frechet_mean"], ws.get("ridge", cfg.ridge)
+        metrics["warm_start_frechet"] = ws["frechet_mean"]
+        metrics["warm_start_ridge"] = ws.get("ridge", cfg.readout.ridge)
         if "heldout_frechet_mean" in ws:
             metrics["warm_start_heldout_frechet"] = ws["heldout_frechet_mean"]
     write_json(wd / "metrics.json", metrics)

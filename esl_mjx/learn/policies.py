@@ -22,18 +22,18 @@ __all__ = ["build_model", "make_policy", "init_policy"]
 def build_model(cfg: RunConfig) -> nnx.Module:
     """The cell module of ``cfg.model``, all fixed parts drawn from ``cfg.seed``."""
     if cfg.model in ("ff", "ff_ens"):
-        return build_feedforward(cfg.n_nodes, cfg.hidden, CHUNK, 2, seed=cfg.seed)
-    res = build_reservoir(cfg.seed, cfg.n_nodes, cfg.connectivity, spectral_radius=cfg.spectral_radius,
-                          leak=cfg.leak, input_scale=cfg.input_scale, weight_range=cfg.weight_range,
-                          topology=cfg.topology)
+        return build_feedforward(cfg.reservoir.n_nodes, cfg.hidden, CHUNK, 2, seed=cfg.seed)
+    r = cfg.reservoir
+    res = build_reservoir(cfg.seed, r.n_nodes, r.connectivity, spectral_radius=r.spectral_radius, leak=r.leak,
+                          input_scale=r.input_scale, weight_range=r.weight_range, topology=r.topology)
     if cfg.model == "esn":
         return build_esn(res, CHUNK, 2)
     rngs = nnx.Rngs(cfg.seed)
-    if cfg.readout == "linear+mlp":  # the ESN of this reservoir plus zero-initialised residual branches
-        return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, cfg.n_nodes, rngs=rngs, zero_last=True),
-                              ResidualChunkReadout(cfg.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
-    return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, cfg.n_nodes, rngs=rngs),
-                          ChunkReadout(cfg.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
+    if cfg.readout.kind == "linear+mlp":  # the ESN of this reservoir plus zero-initialised residual branches
+        return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, r.n_nodes, rngs=rngs, zero_last=True),
+                              ResidualChunkReadout(r.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
+    return EchoStateLayer(res, InputEmbedding(2, cfg.hidden, r.n_nodes, rngs=rngs),
+                          ChunkReadout(r.n_nodes, cfg.hidden, CHUNK, 2, rngs=rngs))
 
 
 def make_policy(cfg: RunConfig, graphdef: nnx.GraphDef) -> Policy:

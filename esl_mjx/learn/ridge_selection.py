@@ -27,11 +27,15 @@ SELECTIONS = ("training_demos", "inner_folds")
 
 
 def _score(policy, params, trainable, demos, dt, cfg: RunConfig) -> tuple[float, dict[str, Any]]:
-    """Mean Fréchet over ``cfg.warm_score_noise`` (one noisy drawing per demo each), and the details."""
-    r, _ = evaluate(policy, {**params, "trainable": trainable}, demos, dt, noise_scales=cfg.warm_score_noise,
+    """Mean Fréchet over ``cfg.readout.warm_score_noise`` (one noisy drawing per demo each), and the details."""
+    r, _ = evaluate(policy, {**params, "trainable": trainable}, demos, dt, noise_scales=cfg.readout.warm_score_noise,
                     noise_repeats=1, latency_repeats=1, seed=cfg.seed)
     return float(np.mean(list(r["noise_sweep"].values()))), {"noise_sweep": r["noise_sweep"],
                                                               "frechet_mean": r["frechet_mean"]}
+
+
+def _at_ridge(cfg: RunConfig, lam: float) -> RunConfig:
+    return dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, ridge=lam))
 
 
 def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, jnp.ndarray], Any], windows: Callable[[np.ndarray], Any],
@@ -44,15 +48,14 @@ def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, jnp.ndarray], Any], w
     """
     if selection not in SELECTIONS:
         raise InvalidConfigError(f"ridge_selection={selection!r}: valid: {', '.join(SELECTIONS)}")
-    ridges = cfg.warm_ridges or (cfg.ridge,)
+    ridges = cfg.readout.warm_ridges or (cfg.readout.ridge,)
     if len(ridges) == 1:  # nothing to choose
-        return ridges[0], fit(dataclasses.replace(cfg, ridge=ridges[0]), windows(train_pos)), {
-            "ridge": ridges[0], "selection": "fixed"}
+        return ridges[0], fit(_at_ridge(cfg, ridges[0]), windows(train_pos)), {"ridge": ridges[0], "selection": "fixed"}
     by_ridge: dict[str, dict[str, Any]] = {}
     best = None
     all_windows = windows(train_pos)
     for lam in ridges:
-        c = dataclasses.replace(cfg, ridge=lam)
+        c = _at_ridge(cfg, lam)
         if selection == "inner_folds":
             folds = []
             for j in range(train_pos.shape[0]):
@@ -68,5 +71,5 @@ def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, jnp.ndarray], Any], w
             best = (score, lam, trainable)
     score, lam, trainable = best
     if trainable is None:  # inner folds only scored: refit the chosen λ on every training demo
-        trainable = fit(dataclasses.replace(cfg, ridge=lam), all_windows)
+        trainable = fit(_at_ridge(cfg, lam), all_windows)
     return lam, trainable, {"ridge": lam, "score": score, "selection": selection, "by_ridge": by_ridge}

@@ -41,7 +41,7 @@ from esl_mjx.data.windows import Normaliser
 __all__ = ["MAY_DIFFER", "prepare_run_dir", "read_config", "read_policy_config", "policy_dir", "checkpoint_tree",
            "load_policy"]
 
-MAY_DIFFER = ("steps",)  # train longer (or shorter) from the same run
+MAY_DIFFER = ("optimiser.steps",)  # train longer (or shorter) from the same run
 
 
 def read_config(run_dir: str | os.PathLike) -> RunConfig:

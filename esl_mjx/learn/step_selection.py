@@ -1,6 +1,6 @@
 """How many BPTT steps to keep, chosen on a training demo the objective never saw (nested early stopping).
 
-``RunConfig.bptt_selection="inner_demo"`` (with ``objective="inner_folds"``): the last training demo
+``RunConfig.bptt.selection="inner_demo"`` (with ``bptt.objective="inner_folds"``): the last training demo
 v is taken out of the variable-projection objective, which then runs on the other training demos.
 Every ``checkpoint_every`` steps, and at step 0 (the ridge warm start itself), the candidate f_θ
 is scored by v's closed-loop Fréchet, drawn by the ridge readout fitted on the objective's demos

@@ -49,15 +49,16 @@ class TrainState(NamedTuple):
 
 def make_schedule(cfg: RunConfig) -> optax.Schedule:
     """1e-7 -> 1e-3 (linear, 10 steps) -> 1e-5 (cosine, 2000 steps), then constant."""
-    return optax.warmup_cosine_decay_schedule(cfg.lr_init, cfg.lr_peak, cfg.warmup_steps,
-                                              cfg.warmup_steps + cfg.decay_steps, cfg.lr_end)
+    opt = cfg.optimiser
+    return optax.warmup_cosine_decay_schedule(opt.lr_init, opt.lr_peak, opt.warmup_steps,
+                                              opt.warmup_steps + opt.decay_steps, opt.lr_end)
 
 
 def make_optimizer(cfg: RunConfig) -> optax.GradientTransformation:
-    """AdamW under global-norm clipping (App. C); ``cfg.module_lr`` scales some modules' steps."""
-    tx = optax.chain(optax.clip_by_global_norm(cfg.clip_norm),
-                     optax.adamw(make_schedule(cfg), weight_decay=cfg.weight_decay))
-    return optax.chain(tx, scale_by_module(dict(cfg.module_lr))) if cfg.module_lr else tx
+    """AdamW under global-norm clipping (App. C); ``cfg.optimiser.module_lr`` scales some modules' steps."""
+    tx = optax.chain(optax.clip_by_global_norm(cfg.optimiser.clip_norm),
+                     optax.adamw(make_schedule(cfg), weight_decay=cfg.optimiser.weight_decay))
+    return optax.chain(tx, scale_by_module(dict(cfg.optimiser.module_lr))) if cfg.optimiser.module_lr else tx
 
 
 def scale_by_module(factors: dict[str, float]) -> optax.GradientTransformation:
@@ -216,22 +217,23 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: RunConfig):
     schedule's rate of this update, before any per-module factor).
     """
     tx, schedule = make_optimizer(cfg), make_schedule(cfg)
-    noise = cfg.input_noise
+    noise = cfg.data.input_noise
 
     def train_step(state: TrainState, fixed, inputs, targets):
         key, sub = jax.random.split(jax.random.wrap_key_data(state.key))
-        if cfg.objective == "inner_folds":  # cfg.ridge: the warm start's λ (the pipeline puts it there)
+        if cfg.bptt.objective == "inner_folds":  # cfg.readout.ridge: the warm start's λ (the pipeline puts it there)
             loss, grads = jax.value_and_grad(inner_fold_loss)(state.trainable, fixed, graphdef, inputs, targets,
-                                                              sub, cfg.ridge, noise, cfg.noise_from_window,
-                                                              loss=cfg.inner_loss, gamma=cfg.soft_dtw_gamma)
+                                                              sub, cfg.readout.ridge, noise, cfg.data.noise_from_window,
+                                                              loss=cfg.bptt.inner_loss, gamma=cfg.bptt.soft_dtw_gamma)
         else:
             loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, inputs, targets,
-                                                      sub, cfg.feedback, noise, cfg.noise_from_window,
-                                                      cfg.start_noise, cfg.mixup)
+                                                      sub, cfg.bptt.feedback, noise, cfg.data.noise_from_window,
+                                                      cfg.data.start_noise, cfg.data.mixup)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         grad_norm = optax.global_norm(grads)
-        metrics = {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > cfg.clip_norm, "lr": schedule(state.step)}
+        metrics = {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > cfg.optimiser.clip_norm,
+                   "lr": schedule(state.step)}
         return TrainState(state.step + 1, trainable, opt_state, jax.random.key_data(key)), metrics
 
     return train_step

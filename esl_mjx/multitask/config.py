@@ -10,7 +10,8 @@ table (App. C: 5000 nodes, p 0.01, inputs ±0.1, dynamics ±0.5, S 0.2, α 0.25)
 table (AdamW wd 1e-4, clip 1.0, 1e-7 → 1e-3 → 1e-5, 10 / 2000 steps). The runs' defaults are
 code: ``train/configs/multitask.py``.
 
->>> c = MultiTaskConfig(shapes=("S", "c"), run=RunConfig(model="ff", steps=30))
+>>> from esl_mjx.learn.config import OptimiserConfig
+>>> c = MultiTaskConfig(shapes=("S", "c"), run=RunConfig(model="ff", optimiser=OptimiserConfig(steps=30)))
 >>> c.shapes, c.run.model
 (('Sshape', 'CShape'), 'ff')
 >>> MultiTaskConfig.from_dict(c.to_dict()) == c
@@ -25,7 +26,7 @@ from typing import Any
 from esl_mjx.data import lasa
 from esl_mjx.data.lasa import SHAPE_SETS, resolve_shapes
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig, config_from_dict
+from esl_mjx.learn.config import ReservoirConfig, RunConfig, config_from_dict
 from esl_mjx.learn.protocol import N_DEMOS
 
 __all__ = ["SHAPE_SETS", "MultiTaskConfig", "resolve_shapes"]
@@ -48,8 +49,8 @@ class MultiTaskConfig:
     # model, kept as it was: its character images show all 7 demos); run.protocol "heldout" is the clean one
     heldout: bool = True
     # BPTT recipe chosen on an inner validation demo (esl_mjx/multitask/recipe_selection.py): peak rates tried
-    # (the run's whole schedule scaled to each), scored every ``val_every`` steps up to ``run.steps``; empty:
-    # run.lr_peak and run.steps as they are
+    # (the run's whole schedule scaled to each), scored every ``val_every`` steps up to ``run.optimiser.steps``;
+    # empty: run.optimiser.lr_peak and .steps as they are
     bptt_lrs: tuple[float, ...] = ()
     val_every: int = 50
     val_demos: int = 1  # the last this many training demos validate in turn; a recipe scores their mean
@@ -81,18 +82,22 @@ class MultiTaskConfig:
                                      f"the {n_train} training demos ({self.run.protocol} protocol) to train on")
         if not isinstance(self.refit_every, int) or isinstance(self.refit_every, bool) or self.refit_every < 0:
             raise InvalidConfigError(f"refit_every={self.refit_every!r}: must be an integer >= 0")
-        if self.refit_every and not (self.run.warm_start and self.run.model == "esl"):
+        if self.refit_every and not (self.run.readout.warm_start and self.run.model == "esl"):
             raise InvalidConfigError(f"refit_every={self.refit_every}: refits the linear path of a warm-started ESL "
-                                     f"(run.model={self.run.model!r}, run.warm_start={self.run.warm_start})")
-        if self.run.start_transplants:  # the windows of every shape are made in one batch: transplants would mix shapes
-            raise InvalidConfigError("run.start_transplants=True: single-task only")
-        if self.run.latency_repeats < 1:
-            raise InvalidConfigError(f"run.latency_repeats={self.run.latency_repeats!r}: must be >= 1")
+                                     f"(run.model={self.run.model!r}, "
+                                     f"run.readout.warm_start={self.run.readout.warm_start})")
+        if self.run.data.start_transplants:  # the windows of every shape are made in one batch: transplants mix shapes
+            raise InvalidConfigError("run.data.start_transplants=True: single-task only")
+        if self.run.evaluation.latency_repeats < 1:
+            raise InvalidConfigError(f"run.evaluation.latency_repeats={self.run.evaluation.latency_repeats!r}: "
+                                     "must be >= 1")
         if self.d_model % self.heads:
             raise InvalidConfigError(f"d_model={self.d_model} must be a multiple of heads={self.heads}")
-        if self.reservoir_grid and not (len(self.run.warm_ridges) > 1 and self.run.ridge_selection == "inner_folds"):
-            raise InvalidConfigError(f"reservoir_grid={self.reservoir_grid!r}: is chosen with λ by inner folds, "
-                                     "so it needs run.warm_ridges (several) and run.ridge_selection='inner_folds'")
+        ridge = self.run.readout
+        if self.reservoir_grid and not (len(ridge.warm_ridges) > 1 and ridge.ridge_selection == "inner_folds"):
+            raise InvalidConfigError(f"reservoir_grid={self.reservoir_grid!r}: is chosen with λ by inner folds, so it "
+                                     "needs run.readout.warm_ridges (several) and "
+                                     "run.readout.ridge_selection='inner_folds'")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)  # ``run`` nested as its own dict
@@ -144,4 +149,4 @@ def _from_flat(d: dict[str, Any]) -> dict[str, Any]:
     if run["steps"] < 2010:
         run["decay_steps"] = max(1, run["steps"] - 10)
     overrides = dict(tuple(kv) for kv in d.pop("overrides", ()))  # an unknown name is refused by from_dict
-    return {**d, "run": RunConfig.from_dict({"topology": RunConfig.topology, **run, **overrides})}
+    return {**d, "run": RunConfig.from_dict({"topology": ReservoirConfig.topology, **run, **overrides})}

@@ -68,25 +68,24 @@ class MultiTaskConditioner(nnx.Module):
 def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     """The cell of ``cfg.run.model`` for ``len(cfg.shapes)`` tasks; fixed parts drawn from ``cfg.run.seed``."""
     n_tasks, run = len(cfg.shapes), cfg.run
+    r = run.reservoir
     if run.model == "esn":
-        res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius=run.spectral_radius,
-                              leak=run.leak, input_scale=run.input_scale, in_dim=2 + n_tasks,
-                              weight_range=run.weight_range, topology=run.topology)
-        return EchoStateLayer(res, ZeroEmbedding(run.n_nodes), LinearReadout(run.n_nodes, CHUNK, 2,
-                                                                              rngs=nnx.Rngs(0)))
+        res = build_reservoir(run.seed, r.n_nodes, r.connectivity, spectral_radius=r.spectral_radius, leak=r.leak,
+                              input_scale=r.input_scale, in_dim=2 + n_tasks, weight_range=r.weight_range,
+                              topology=r.topology)
+        return EchoStateLayer(res, ZeroEmbedding(r.n_nodes), LinearReadout(r.n_nodes, CHUNK, 2, rngs=nnx.Rngs(0)))
     rngs = nnx.Rngs(run.seed)
-    embed = MultiTaskConditioner(run.n_nodes, cfg.d_model, cfg.heads, cfg.depth, cfg.widths, rngs=rngs)
-    readout = ChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
-    if run.model == "esl" and run.readout == "linear+mlp":  # starts as the (task-blind) ESN of its reservoir
-        readout = ResidualChunkReadout(run.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
+    embed = MultiTaskConditioner(r.n_nodes, cfg.d_model, cfg.heads, cfg.depth, cfg.widths, rngs=rngs)
+    readout = ChunkReadout(r.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
+    if run.model == "esl" and run.readout.kind == "linear+mlp":  # starts as the (task-blind) ESN of its reservoir
+        readout = ResidualChunkReadout(r.n_nodes, run.hidden, CHUNK, 2, rngs=rngs)
         if cfg.zero_conditioner:
             embed.out.kernel[...] = jnp.zeros_like(embed.out.kernel[...])
             embed.out.bias[...] = jnp.zeros_like(embed.out.bias[...])
     if run.model in ("ff", "ff_ens"):
         return FeedForward(embed, readout)
-    res = build_reservoir(run.seed, run.n_nodes, run.connectivity, spectral_radius=run.spectral_radius,
-                          leak=run.leak, input_scale=run.input_scale, weight_range=run.weight_range,
-                          topology=run.topology)
+    res = build_reservoir(run.seed, r.n_nodes, r.connectivity, spectral_radius=r.spectral_radius, leak=r.leak,
+                          input_scale=r.input_scale, weight_range=r.weight_range, topology=r.topology)
     return EchoStateLayer(res, embed, readout)
 
 

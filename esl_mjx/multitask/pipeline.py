@@ -67,12 +67,13 @@ CHOICES_HELDOUT = "choices_heldout.json"  # ... of the legacy held-out model
 
 
 def _warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, graphdef, trainable, fixed, log: Log):
-    """Ridge fit of the ESL's linear path g_θ (f_θ = 0 at init or random, ``zero_conditioner``) at ``run.ridge``."""
+    """Ridge fit of the ESL's linear path g_θ (f_θ = 0 at init or random, ``zero_conditioner``) at
+    ``run.readout.ridge``."""
     t = time.time()
     run = cfg.run
-    model = mtt.warm_start_esl(nnx.merge(graphdef, trainable, fixed), data, run.ridge, run.input_noise,
-                               run.noise_from_window, seed=run.seed)
-    log(f"warm start: ridge fit (λ {run.ridge:g}) in {time.time() - t:.0f} s")
+    model = mtt.warm_start_esl(nnx.merge(graphdef, trainable, fixed), data, run.readout.ridge, run.data.input_noise,
+                               run.data.noise_from_window, seed=run.seed)
+    log(f"warm start: ridge fit (λ {run.readout.ridge:g}) in {time.time() - t:.0f} s")
     return init_train_state(run, nnx.split(model, nnx.Param, ...)[1])
 
 
@@ -89,7 +90,7 @@ def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, lo
         rec = read_json(path)
     else:
         rec, memo = {}, StageMemo(path.with_name(f"{path.stem}_progress.json"))
-        ridge_fit = cfg.run.model == "esn" or cfg.run.warm_start
+        ridge_fit = cfg.run.model == "esn" or cfg.run.readout.warm_start
         if ridge_fit and cfg.reservoir_grid:
             rec["reservoir"], rec["ridge"], rec["ridge_selection"], rec["reservoir_selection"] = select_reservoir(
                 cfg, data, log, memo.scope("ridge/"))
@@ -97,21 +98,24 @@ def choose(cfg: MultiTaskConfig, data: mtt.MultiTaskData, path: pathlib.Path, lo
             rec["ridge"], rec["ridge_selection"] = select_ridge(cfg, *mt.init_multitask(cfg), data, log,
                                                                 memo.scope("ridge/"))
         else:
-            rec["ridge"] = cfg.run.ridge
+            rec["ridge"] = cfg.run.readout.ridge
         at_ridge = chosen_config(cfg, rec)
         rec["bptt"] = select_recipe(at_ridge, data, rec["ridge"], log, memo.scope("recipe/"))[1]
         write_json(path, rec)
         memo.clear()
     b = rec["bptt"]
     cfg = chosen_config(cfg, rec)
-    run = dataclasses.replace(cfg.run, lr_init=b["lr_init"], lr_peak=b["lr_peak"], lr_end=b["lr_end"], steps=b["steps"])
+    run = dataclasses.replace(cfg.run, optimiser=dataclasses.replace(cfg.run.optimiser, lr_init=b["lr_init"],
+                                                                     lr_peak=b["lr_peak"], lr_end=b["lr_end"],
+                                                                     steps=b["steps"]))
     return dataclasses.replace(cfg, run=run, bptt_lrs=()), rec
 
 
 def chosen_config(cfg: MultiTaskConfig, rec: dict) -> MultiTaskConfig:
     """``cfg`` at the chosen λ (and reservoir values, where they were chosen), with nothing left to choose."""
     cfg = with_reservoir(cfg, rec.get("reservoir", {}))
-    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, ridge=rec["ridge"], warm_ridges=()))
+    readout = dataclasses.replace(cfg.run.readout, ridge=rec["ridge"], warm_ridges=())
+    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, readout=readout))
 
 
 def read_chosen_esl(run_dir: str | os.PathLike) -> tuple[MultiTaskConfig, dict]:
@@ -140,8 +144,8 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
     run = cfg.run
     graphdef, trainable, fixed = mt.init_multitask(cfg)
     if run.model == "esn":
-        model = mtt.fit_esn(nnx.merge(graphdef, trainable, fixed), data, run.ridge, run.input_noise,
-                            run.noise_from_window, seed=run.seed)
+        model = mtt.fit_esn(nnx.merge(graphdef, trainable, fixed), data, run.readout.ridge, run.data.input_noise,
+                            run.data.noise_from_window, seed=run.seed)
         return (*nnx.split(model, nnx.Param, ...),)
     state = init_train_state(run, trainable)
     adopt_old_checkpoint(store.directory.parent, store, state)
@@ -149,26 +153,26 @@ def train_model(cfg: MultiTaskConfig, data: mtt.MultiTaskData, store: Checkpoint
     if start is not None:
         state = saved
         log(f"resumed from step {start}")
-    elif run.warm_start:
+    elif run.readout.warm_start:
         state = _warm_start(cfg, data, graphdef, trainable, fixed, log)
         store.save(0, state)
         if on_warm_start is not None:
             on_warm_start(graphdef, state.trainable, fixed)
     step_fn = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))
     t0 = time.time()
-    for i in range(int(state.step), run.steps):
+    for i in range(int(state.step), run.optimiser.steps):
         state, m = step_fn(state, fixed, data.inputs, data.targets, data.images)
         loss = m["loss"]
         if cfg.refit_every and (i + 1) % cfg.refit_every == 0:  # before the checkpoint: a resume starts refitted
-            state = mtt.refit_state(state, graphdef, fixed, cfg, data, run.ridge)
+            state = mtt.refit_state(state, graphdef, fixed, cfg, data, run.readout.ridge)
         if tb is not None:  # device scalars: read back at checkpoints and log lines only
             tb.add(i + 1, m, prefix=tag)
-        if (i + 1) % run.checkpoint_every == 0 or i + 1 == run.steps:
+        if (i + 1) % run.checkpoint_every == 0 or i + 1 == run.optimiser.steps:
             store.save(i + 1, state)
             if tb is not None:
                 tb.flush()
-        if i % 100 == 0 or i + 1 == run.steps:
-            log(f"step {i + 1}/{run.steps} loss {float(loss):.5f} ({time.time() - t0:.0f} s)")
+        if i % 100 == 0 or i + 1 == run.optimiser.steps:
+            log(f"step {i + 1}/{run.optimiser.steps} loss {float(loss):.5f} ({time.time() - t0:.0f} s)")
     return graphdef, state.trainable, fixed
 
 
@@ -190,7 +194,7 @@ def _score_warm_start(cfg: MultiTaskConfig, data: mtt.MultiTaskData, scored: np.
     def hook(graphdef, trainable, fixed):
         policy = mt.make_multitask_policy(cfg, graphdef)
         params = make_params(cfg.run.model, graphdef, trainable, fixed, data.norm, data.images)
-        record = {"ridge": cfg.run.ridge, "frechet_mean": float(
+        record = {"ridge": cfg.run.readout.ridge, "frechet_mean": float(
             evaluate_drawings(policy, params, mtt.training_demos(data), cfg.shapes)["frechet"].mean())}
         if scored is not None:
             held = evaluate_drawings(policy, params, scored, cfg.shapes)
@@ -289,9 +293,10 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     train_s = time.time() - t0
     policy = mt.make_multitask_policy(cfg, graphdef)
     params = make_params(run.model, graphdef, trainable, fixed, data.norm, data.images)
-    ev = evaluate_drawings(policy, params, scored, cfg.shapes, run.noise_scales, run.noise_repeats, run.seed)
+    ev = evaluate_drawings(policy, params, scored, cfg.shapes, run.evaluation.noise_scales, run.evaluation.noise_repeats,
+                           run.seed)
     lat = drawing_latency_ms(policy, run.model, graphdef, trainable, fixed, data.norm, data.images[:1],
-                             jnp.asarray(data.demos[0, 0, 0]), run.latency_repeats)
+                             jnp.asarray(data.demos[0, 0, 0]), run.evaluation.latency_repeats)
     arrays = {f"pred_{s}": ev["pred"][i] for i, s in enumerate(cfg.shapes)}
     arrays.update({f"demo_{s}": scored[i] for i, s in enumerate(cfg.shapes)})
     held = ev if fold else None  # a fold's scored demo is its held-out one
@@ -304,7 +309,7 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
         held = evaluate_drawings(mt.make_multitask_policy(cfg, hg), hparams, data.demos[:, 6:7], cfg.shapes)
         arrays.update({f"heldout_pred_{s}": held["pred"][i, 0] for i, s in enumerate(cfg.shapes)})
     metrics = {
-        "model": run.model, "shapes": list(cfg.shapes), "seed": run.seed, "steps": fit_cfg.run.steps,
+        "model": run.model, "shapes": list(cfg.shapes), "seed": run.seed, "steps": fit_cfg.run.optimiser.steps,
         "protocol": run.protocol, "fold": run.fold, "scored_demos": list(scored_idx),
         "frechet_mean": float(ev["frechet"].mean()), "frechet_per_demo": ev["frechet"].tolist(),
         "per_shape": _per_shape(cfg.shapes, ev["frechet"]),
@@ -314,9 +319,9 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
         "heldout_frechet_mean": None if held is None else float(held["frechet"].mean()),
         "heldout_per_shape": None if held is None else _per_shape(cfg.shapes, held["frechet"]),
         "heldout_frechet_per_fold": [float(ev["frechet"].mean())] if fold else None,
-        "start_perturbation": start_perturbation(policy, params, scored, run.start_radii, run.start_angles)
-        if run.start_radii else None,
-        "convergence": convergence(policy, params, scored, run.convergence_tol),
+        "start_perturbation": start_perturbation(policy, params, scored, run.evaluation.start_radii,
+                                                 run.evaluation.start_angles) if run.evaluation.start_radii else None,
+        "convergence": convergence(policy, params, scored, run.evaluation.convergence_tol),
     }
     if fold:  # the same model on the demos it trained on, beside the held-out one
         on_train = evaluate_drawings(policy, params, mtt.training_demos(data), cfg.shapes)
@@ -328,12 +333,13 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
     if "warm_start_frechet" in metrics:  # the warm start on the demos the final model is scored on
         metrics["warm_start_scored_frechet"] = metrics["warm_start_heldout_frechet" if fold else "warm_start_frechet"]
     metrics.update(ridge=choices["ridge"], ridge_selection=choices.get("ridge_selection"), bptt=choices["bptt"],
-                   reservoir=None if run.model in ("ff", "ff_ens") else {k: getattr(fit_cfg.run, k)
+                   reservoir=None if run.model in ("ff", "ff_ens") else {k: getattr(fit_cfg.run.reservoir, k)
                                                                          for k in RESERVOIR_KEYS},
                    reservoir_selection=choices.get("reservoir_selection"),
-                   bptt_steps=fit_cfg.run.steps if run.model != "esn" else 0, lr_peak=fit_cfg.run.lr_peak,
+                   bptt_steps=fit_cfg.run.optimiser.steps if run.model != "esn" else 0,
+                   lr_peak=fit_cfg.run.optimiser.lr_peak,
                    train_seconds=train_s, total_seconds=time.time() - t0)
     for name in ("frechet_mean", "heldout_frechet_mean", "latency_ms"):
         if metrics[name] is not None:
-            tb.write(fit_cfg.run.steps, {name: metrics[name]}, prefix="eval")
+            tb.write(fit_cfg.run.optimiser.steps, {name: metrics[name]}, prefix="eval")
     return metrics, arrays

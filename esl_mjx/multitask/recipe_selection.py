@@ -3,7 +3,7 @@
 One inner validation demo: the last training demo of every shape is set aside
 (:func:`esl_mjx.multitask.ridge_selection.inner_data`: windows sliced, images drawn from the rest),
 the model is warm-started on the other demos as the run will be (at the λ already chosen), and each
-peak rate of ``cfg.bptt_lrs`` trains it for ``run.steps`` steps with the run's whole schedule scaled
+peak rate of ``cfg.bptt_lrs`` trains it for ``run.optimiser.steps`` steps with the run's whole schedule scaled
 to that peak (:func:`scaled_run`). Every ``cfg.val_every`` steps it draws the validation demo of
 every shape from its start, closed loop. With ``cfg.val_demos`` = m > 1 the last m training demos
 are validation demos in turn (m inner folds, each its own warm start and fine-tunes) and a
@@ -46,13 +46,15 @@ __all__ = ["scaled_run", "mean_curves", "InnerFold", "select_recipe"]
 
 def scaled_run(run: RunConfig, lr_peak: float) -> RunConfig:
     """``run`` with its whole schedule (init, peak, end rates) scaled so that the peak is ``lr_peak``."""
-    f = lr_peak / run.lr_peak
-    return dataclasses.replace(run, lr_init=run.lr_init * f, lr_peak=lr_peak, lr_end=run.lr_end * f)
+    f = lr_peak / run.optimiser.lr_peak
+    opt = run.optimiser
+    return dataclasses.replace(run, optimiser=dataclasses.replace(opt, lr_init=opt.lr_init * f, lr_peak=lr_peak,
+                                                                  lr_end=opt.lr_end * f))
 
 
 def _fixed(run: RunConfig) -> dict:
-    return {"selection": "fixed", "lr_init": run.lr_init, "lr_peak": run.lr_peak, "lr_end": run.lr_end,
-            "steps": run.steps}
+    opt = run.optimiser
+    return {"selection": "fixed", "lr_init": opt.lr_init, "lr_peak": opt.lr_peak, "lr_end": opt.lr_end, "steps": opt.steps}
 
 
 def mean_curves(per_demo: list[dict]) -> dict:
@@ -73,7 +75,7 @@ def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
     rate curves (``lr<rate>_steps<steps>``), keys prefixed ``val<v>/`` for all but the last demo.
     """
     run = cfg.run
-    if not cfg.bptt_lrs or run.steps == 0:
+    if not cfg.bptt_lrs or run.optimiser.steps == 0:
         return run, _fixed(run)
     n, memo = data.train_ids.shape[1], memo or StageMemo()
     if cfg.val_demos >= n:
@@ -82,7 +84,8 @@ def select_recipe(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float,
     per_demo = [_rate_curves(cfg, data, lam, v, log, memo.scope("" if v == n - 1 else f"val{v}/")) for v in vs]
     curves = mean_curves([c for c, _ in per_demo])
     _, k, lr = min((v_, k_, lr_) for lr_ in cfg.bptt_lrs for k_, v_ in enumerate(curves[str(lr_)]["val_frechet"]))
-    chosen = dataclasses.replace(scaled_run(run, lr), steps=k * cfg.val_every)
+    scaled = scaled_run(run, lr)
+    chosen = dataclasses.replace(scaled, optimiser=dataclasses.replace(scaled.optimiser, steps=k * cfg.val_every))
     return chosen, {**_fixed(chosen), "selection": "inner_val", "val_demo": vs[0], "val_demos": vs,
                     "val_every": cfg.val_every, "lrs": list(cfg.bptt_lrs), "curves": curves,
                     "curves_per_demo": {str(v): c for v, (c, _) in zip(vs, per_demo)},
@@ -109,12 +112,13 @@ class InnerFold:
         return cls(cfg, data, lam, data.train_ids.shape[1] - 1)
 
     def warm(self):
-        """The trainable state after the run's warm start (the initial one without ``run.warm_start``)."""
+        """The trainable state after the run's warm start (the initial one without ``run.readout.warm_start``)."""
         if self._warm is None:
             run = self.cfg.run
             model = nnx.merge(self.graphdef, self._init, self.fixed)
-            if run.warm_start:
-                mtt.warm_start_esl(model, self.sub, self.lam, run.input_noise, run.noise_from_window, seed=run.seed)
+            if run.readout.warm_start:
+                mtt.warm_start_esl(model, self.sub, self.lam, run.data.input_noise, run.data.noise_from_window,
+                                   seed=run.seed)
             self._warm = nnx.split(model, nnx.Param, ...)[1]
         return self._warm
 
@@ -131,9 +135,9 @@ def _rate_curves(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: i
     sub, graphdef, fixed, score = inner.sub, inner.graphdef, inner.fixed, inner.score
 
     def fine_tune(lr: float, s0: float) -> dict:  # the schedule scaled to peak lr; validation every val_every
-        scale = jnp.float32(lr / run.lr_peak)
+        scale = jnp.float32(lr / run.optimiser.lr_peak)
         state, curve, losses = init_train_state(run, inner.warm()), [s0], []
-        for i in range(run.steps):
+        for i in range(run.optimiser.steps):
             state, m = step(state, fixed, sub.inputs, sub.targets, sub.images, scale)
             if cfg.refit_every and (i + 1) % cfg.refit_every == 0:  # as the run will (pipeline.train_model)
                 state = mtt.refit_state(state, graphdef, fixed, cfg, sub, lam)
@@ -145,10 +149,10 @@ def _rate_curves(cfg: MultiTaskConfig, data: mtt.MultiTaskData, lam: float, v: i
     s0, curves = memo("warm_start", lambda: score(inner.warm())), {}
     step = jax.jit(mtt.make_train_step(graphdef, cfg, with_metrics=True))
     for lr in cfg.bptt_lrs:
-        key = f"lr{lr!r}_steps{run.steps}"  # a rerun may train longer (run_dir.MAY_DIFFER): its own curve
+        key = f"lr{lr!r}_steps{run.optimiser.steps}"  # a rerun may train longer (run_dir.MAY_DIFFER): its own curve
         t, kept = time.time(), key in memo
         curves[str(lr)] = memo(key, lambda: fine_tune(lr, s0))
-        log(f"recipe selection: validation demo {v}, peak {lr:g}, {run.steps} steps "
+        log(f"recipe selection: validation demo {v}, peak {lr:g}, {run.optimiser.steps} steps "
             f"({'kept' if kept else f'{time.time() - t:.0f} s'}): validation Fréchet "
             + " ".join(f"{x:.2f}" for x in curves[str(lr)]["val_frechet"]))
     return curves, s0

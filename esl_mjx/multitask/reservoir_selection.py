@@ -30,7 +30,8 @@ RESERVOIR_KEYS = ("spectral_radius", "leak", "input_scale")
 
 def with_reservoir(cfg: MultiTaskConfig, values: dict[str, float]) -> MultiTaskConfig:
     """``cfg`` with the reservoir ``values`` (keys :data:`RESERVOIR_KEYS`) and no grid left to choose."""
-    return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, **values), reservoir_grid=())
+    run = dataclasses.replace(cfg.run, reservoir=dataclasses.replace(cfg.run.reservoir, **values))
+    return dataclasses.replace(cfg, run=run, reservoir_grid=())
 
 
 def select_reservoir(cfg: MultiTaskConfig, data: mtt.MultiTaskData, log: Callable[[str], None] = print,

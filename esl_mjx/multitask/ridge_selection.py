@@ -3,9 +3,9 @@
 The multi-task form of :mod:`esl_mjx.learn.ridge_selection` (its record layout). For each training
 demo position j (the 6 of a held-out fold, the 7 of the train protocol), demo j of *every* shape is
 set aside (:func:`inner_data`); the readout (the ESN's, or the linear path of the ESL's warm start) is
-fitted on the other demos' teacher-forced states at every λ of ``run.warm_ridges``, and the model
+fitted on the other demos' teacher-forced states at every λ of ``run.readout.warm_ridges``, and the model
 draws demo j of every shape closed loop from its start. λ's score is the mean Fréchet over the j
-(and over ``run.warm_score_noise``, one noisy drawing per demo each); the lowest wins (the first of
+(and over ``run.readout.warm_score_noise``, one noisy drawing per demo each); the lowest wins (the first of
 equals). The scored demos never enter; the caller refits the chosen λ on every training demo.
 
 An inner fold is built as an outer one is (:func:`esl_mjx.multitask.training.prepare_data`): the
@@ -54,16 +54,16 @@ def select_ridge(cfg: MultiTaskConfig, graphdef: nnx.GraphDef, trainable: nnx.St
                  data: mtt.MultiTaskData, log: Callable[[str], None] = print, memo: StageMemo | None = None
                  ) -> tuple[float, dict]:
     """``(λ, record)`` for the ridge fit of ``cfg.run.model`` (``"esn"``, or ``"esl"`` with a warm start) whose
-    fresh state is ``(graphdef, trainable, fixed)``. One λ in the grid (or none: ``run.ridge``): that one,
+    fresh state is ``(graphdef, trainable, fixed)``. One λ in the grid (or none: ``run.readout.ridge``): that one,
     record ``{"ridge", "selection": "fixed"}``; else ``{"ridge", "score", "selection": "inner_folds",
     "grid", "by_ridge": {λ: {"score", "inner_fold_frechet": [...]}}}``. ``memo``: the finished inner folds
     (keys ``inner_fold<j>``: one score per λ of the grid), read back instead of refitted."""
     run = cfg.run
-    grid = tuple(run.warm_ridges) or (run.ridge,)
+    grid = tuple(run.readout.warm_ridges) or (run.readout.ridge,)
     if len(grid) == 1:
         return grid[0], {"ridge": grid[0], "selection": "fixed"}
-    if run.ridge_selection != "inner_folds":  # scoring a fit on its own demos is the single-task habit only
-        raise InvalidConfigError(f"ridge_selection={run.ridge_selection!r}: a multi-task λ grid is chosen by "
+    if run.readout.ridge_selection != "inner_folds":  # scoring a fit on its own demos is the single-task habit only
+        raise InvalidConfigError(f"ridge_selection={run.readout.ridge_selection!r}: a multi-task λ grid is chosen by "
                                  "'inner_folds'")
     name, memo = run.model, memo or StageMemo()
     policy = make_multitask_policy(cfg, graphdef)  # one policy object: its drawing compiles once
@@ -72,12 +72,13 @@ def select_ridge(cfg: MultiTaskConfig, graphdef: nnx.GraphDef, trainable: nnx.St
 
     def inner_fold(j: int) -> list[float]:  # one score per λ: fit on the demos but j, draw demo j
         sub = inner_data(cfg, data, j)
-        xs, ys = mtt.readout_states(model, name, sub, run.input_noise, run.noise_from_window, seed=run.seed)
+        xs, ys = mtt.readout_states(model, name, sub, run.data.input_noise, run.data.noise_from_window, seed=run.seed)
         out = []
         for w, b in ridge_path(xs, ys, grid):
             mtt.set_linear(model, w, b)
             params = make_params(name, graphdef, nnx.split(model, nnx.Param, ...)[1], fixed, data.norm, sub.images)
-            ev = evaluate_drawings(policy, params, val[:, j:j + 1], cfg.shapes, run.warm_score_noise, 1, run.seed)
+            ev = evaluate_drawings(policy, params, val[:, j:j + 1], cfg.shapes, run.readout.warm_score_noise, 1,
+                                   run.seed)
             out.append(float(np.mean(list(ev["noise_sweep"].values()))))
         return out
 

@@ -32,8 +32,8 @@ from esl_mjx.run.run_dir import CHECKPOINTS
 __all__ = ["MAY_DIFFER", "HELDOUT_CHECKPOINTS", "OLD_CHECKPOINTS", "prepare_run_dir", "read_config",
            "adopt_old_checkpoint"]
 
-MAY_DIFFER = ("heldout", "run.steps", "run.decay_steps", "run.checkpoint_every", "run.noise_scales",
-              "run.noise_repeats", "run.latency_repeats")
+MAY_DIFFER = ("heldout", "run.optimiser.steps", "run.optimiser.decay_steps", "run.checkpoint_every",
+              "run.evaluation.noise_scales", "run.evaluation.noise_repeats", "run.evaluation.latency_repeats")
 HELDOUT_CHECKPOINTS = CHECKPOINTS + "_heldout"
 OLD_CHECKPOINTS = {CHECKPOINTS: "ckpt", HELDOUT_CHECKPOINTS: "ckpt_heldout"}  # the layout before
 

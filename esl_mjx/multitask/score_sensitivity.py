@@ -5,7 +5,7 @@ Fréchet on a validation demo with its warm start's. If moving the trained param
 than one Adam step already moves that score by as much as a fine-tune does, the comparison selects
 noise. This measures it on one run's inner fold: the warm start fitted on the training demos but
 the last (as the recipe fits it), then ``draws`` perturbations per size ε,
-``θ' = θ + ε z``, z ~ N(0, 1) on every leaf BPTT trains (the frozen modules of ``run.module_lr``
+``θ' = θ + ε z``, z ~ N(0, 1) on every leaf BPTT trains (the frozen modules of ``run.optimiser.module_lr``
 stay put), each scored on the validation demo of every shape. Adam moves each trained leaf by about
 its rate per step, so ε = 1e-4 is about three steps at peak 3e-5. The warm start is scored twice:
 the drawing is deterministic, so any spread is the parameters'.
@@ -44,7 +44,7 @@ def score_sensitivity(cfg: MultiTaskConfig, lam: float, eps: tuple[float, ...], 
     at λ ``lam`` (a config with nothing left to choose: :func:`esl_mjx.multitask.pipeline.chosen_config`)."""
     run, inner = cfg.run, InnerFold.last_of_run(cfg, lam)
     v, warm, score = inner.v, inner.warm(), inner.score
-    frozen = {k: 0.0 for k, f in run.module_lr if f == 0.0}
+    frozen = {k: 0.0 for k, f in run.optimiser.module_lr if f == 0.0}
     keys = jax.random.split(jax.random.key(seed), len(eps) * draws).reshape(len(eps), draws)
     out = {"warm_start": [score(warm), score(warm)], "validation_demo": v, "eps": {}}
     for e, ks in zip(eps, keys):

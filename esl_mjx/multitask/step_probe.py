@@ -7,7 +7,7 @@ inner fold (the last training demo of every shape set aside; :class:`InnerFold`,
 recipe's objective (:func:`esl_mjx.multitask.training.loss_fn`: teacher-forced chunk MSE with input
 noise on the fed-back points) on ``draws`` *fixed* noise draws, so that the step's own noise draw does
 not hide a change of a few percent. As in the recipe, gradients are clipped to the run's global norm
-and the modules ``run.module_lr`` freezes stay put. Optimisers: optax's ``adam`` (the recipe's AdamW
+and the modules ``run.optimiser.module_lr`` freezes stay put. Optimisers: optax's ``adam`` (the recipe's AdamW
 without weight decay or warm-up; the recipe's warm-up makes its second update run at a tenth of the
 peak) and ``sgd``.
 
@@ -69,20 +69,20 @@ def probe_steps(cfg: MultiTaskConfig, lam: float, specs: list[tuple[str, float]]
         raise InvalidConfigError(f"at {at!r}, draws {draws}: want increasing update counts >= 1 and draws >= 1")
     run, inner = cfg.run, InnerFold.last_of_run(cfg, lam)
     sub, graphdef, fixed, warm = inner.sub, inner.graphdef, inner.fixed, inner.warm()
-    frozen = scale_by_module({k: 0.0 for k, f in run.module_lr if f == 0.0})
+    frozen = scale_by_module({k: 0.0 for k, f in run.optimiser.module_lr if f == 0.0})
     mask = [not np.any(x) for x in jax.tree.leaves(frozen.update(jax.tree.map(jnp.ones_like, warm), optax.EmptyState())[0])]
     cut = mtt.cuts_w_gradient(run)
 
     def loss(trainable, key):
         return mtt.loss_fn(trainable, fixed, graphdef, run.model, sub.inputs, sub.targets, sub.images, key,
-                           run.input_noise, run.noise_from_window, cut)
+                           run.data.input_noise, run.data.noise_from_window, cut)
 
     fixed_keys = jax.random.split(jax.random.key(seed), draws)
     fixed_loss = jax.jit(lambda t: jnp.mean(jax.lax.map(lambda k: loss(t, k), fixed_keys)))
     out = {"validation_demo": inner.v, "draws": draws, "at": list(at),
            "warm_start": {"loss": float(fixed_loss(warm)), "val_frechet": inner.score(warm)}, "runs": {}}
     for name, lr in specs:
-        tx = optax.chain(optax.clip_by_global_norm(run.clip_norm), OPTIMIZERS[name](lr))
+        tx = optax.chain(optax.clip_by_global_norm(run.optimiser.clip_norm), OPTIMIZERS[name](lr))
 
         @jax.jit
         def step(trainable, opt_state, key):

@@ -103,11 +103,12 @@ def cuts_w_gradient(run) -> bool:
     """Whether BPTT of a run (a :class:`~esl_mjx.learn.config.RunConfig`) drops the gradient through
     ``W x(t-1)``: its Jacobian's scale αS is small beside the leak path's 1 - α.
 
-    >>> from esl_mjx.learn.config import RunConfig
-    >>> cuts_w_gradient(RunConfig()), cuts_w_gradient(RunConfig(spectral_radius=0.95, leak=0.75))
+    >>> from esl_mjx.learn.config import ReservoirConfig, RunConfig
+    >>> longer = RunConfig(reservoir=ReservoirConfig(spectral_radius=0.95, leak=0.75))
+    >>> cuts_w_gradient(RunConfig()), cuts_w_gradient(longer)
     (True, False)
     """
-    return run.leak * run.spectral_radius <= CUT_MAX_LEAK_RADIUS
+    return run.reservoir.leak * run.reservoir.spectral_radius <= CUT_MAX_LEAK_RADIUS
 
 
 def reservoir_scan(res: Reservoir, drive: jax.Array, cut: bool = True) -> jax.Array:
@@ -157,7 +158,8 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
     """Pure ``(state, fixed, inputs, targets, images) -> (state, loss)`` on the single-task train state
     (:func:`esl_mjx.learn.training.init_train_state`); jit it outside. ``with_metrics``: ``(state, metrics)``
     with ``loss``, ``grad_norm`` (global norm before clipping, of the trained leaves), ``clipped`` and ``lr``,
-    as the single-task step. A module of ``run.module_lr`` at factor 0 is frozen: its leaves stay bit-identical.
+    as the single-task step. A module of ``run.optimiser.module_lr`` at factor 0 is frozen: its leaves stay
+    bit-identical.
 
     Each step draws ``cfg.demos_per_step`` of the D training demos of every shape (without
     replacement); all D when ``demos_per_step >= D``. ``lr_scale`` (a traced scalar, optional) scales
@@ -168,7 +170,7 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
     schedule = make_schedule(run)
     # a frozen module's gradient is zeroed before the optimiser too, so global-norm clipping (and the
     # grad_norm metric) is over the trained leaves alone; the update's factor 0 then also stops weight decay
-    frozen = scale_by_module({k: 0.0 for k, f in run.module_lr if f == 0.0})
+    frozen = scale_by_module({k: 0.0 for k, f in run.optimiser.module_lr if f == 0.0})
 
     def train_step(state, fixed, inputs, targets, images, lr_scale=None):
         key, k_pick, k_noise = jax.random.split(jax.random.wrap_key_data(state.key), 3)
@@ -178,8 +180,8 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
             inputs = jnp.take_along_axis(inputs, pick[:, :, None, None], axis=1)
             targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
         loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, run.model, inputs,
-                                                  targets, images, k_noise, run.input_noise, run.noise_from_window,
-                                                  cut)
+                                                  targets, images, k_noise, run.data.input_noise,
+                                                  run.data.noise_from_window, cut)
         grads = frozen.update(grads, optax.EmptyState())[0]
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         lr = schedule(state.step)  # the rate of this update
@@ -190,7 +192,7 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
         if not with_metrics:
             return state, loss
         grad_norm = optax.global_norm(grads)
-        return state, {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > run.clip_norm, "lr": lr}
+        return state, {"loss": loss, "grad_norm": grad_norm, "clipped": grad_norm > run.optimiser.clip_norm, "lr": lr}
 
     return train_step
 
@@ -233,7 +235,7 @@ def fit_esn(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0
 
 def warm_start_esl(model: nnx.Module, data: MultiTaskData, lam: float, noise: float = 0.0, noise_from: int = 0,
                    copies: int = NOISE_COPIES, seed: int = 0) -> nnx.Module:
-    """Fits the linear path of an ESL with ``readout="linear+mlp"`` (in place) by ridge regression on its
+    """Fits the linear path of an ESL with ``readout.kind="linear+mlp"`` (in place) by ridge regression on its
     teacher-forced states. With ``zero_conditioner`` (the default) the conditioner's contribution is 0
     at init: the ESN of the ESL's own reservoir, driven by ``W_in u`` alone (task-blind); otherwise the
     states carry the randomly initialised conditioner's drive (random features of the image)."""
@@ -263,5 +265,5 @@ def refit_state(state, graphdef: nnx.GraphDef, fixed: nnx.State, cfg: MultiTaskC
     (:func:`refit_linear`, the run's training-data noise); the optimiser state is kept (the path is frozen)."""
     run = cfg.run
     model = nnx.merge(graphdef, state.trainable, fixed, copy=True)
-    refit_linear(model, data, lam, run.input_noise, run.noise_from_window, seed=run.seed)
+    refit_linear(model, data, lam, run.data.input_noise, run.data.noise_from_window, seed=run.seed)
     return state._replace(trainable=nnx.split(model, nnx.Param, ...)[1])

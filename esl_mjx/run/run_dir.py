@@ -29,13 +29,13 @@ The workdir rule (:func:`prepare_run_dir`): a fresh folder gets the config, a us
 run of the same config. A config is any frozen dataclass with ``to_dict()`` and a ``from_dict``
 classmethod (every ``*Config`` of esl_mjx). Rerunning a command in its workdir resumes it; a rerun
 with another config is refused before any compute, except in the fields the pipeline names as free
-(``may_differ``: e.g. ``steps``, to train longer from the same run).
+(``may_differ``: e.g. ``optimiser.steps``, to train longer from the same run).
 
->>> from esl_mjx.learn.config import RunConfig
+>>> from esl_mjx.learn.config import OptimiserConfig, RunConfig
 >>> d = tempfile.mkdtemp()
->>> _ = prepare_run_dir(d, RunConfig(model="ff", steps=10))
->>> _ = prepare_run_dir(d, RunConfig(model="ff", steps=20))   # steps may differ
->>> prepare_run_dir(d, RunConfig(model="ff", seed=1))
+>>> _ = prepare_run_dir(d, RunConfig(model="ff", optimiser=OptimiserConfig(steps=10)), ("optimiser.steps",))
+>>> _ = prepare_run_dir(d, RunConfig(model="ff", optimiser=OptimiserConfig(steps=20)), ("optimiser.steps",))
+>>> prepare_run_dir(d, RunConfig(model="ff", seed=1), ("optimiser.steps",))
 Traceback (most recent call last):
 ...
 esl_mjx.errors.WorkdirError: '...' holds a run of another config (seed: 0 -> 1); use a new --workdir
@@ -133,7 +133,7 @@ def flat_keys(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def prepare_run_dir(workdir: str | os.PathLike, cfg: Any, may_differ: tuple[str, ...] = ("steps",)) -> pathlib.Path:
+def prepare_run_dir(workdir: str | os.PathLike, cfg: Any, may_differ: tuple[str, ...]) -> pathlib.Path:
     """Creates ``workdir`` and writes ``cfg``, or checks that it holds a run of ``cfg``; returns its
     absolute path. Only the fields in ``may_differ`` may change between reruns: dotted names
     reach into a nested config (``"run.steps"``), a plain name frees that field and all below it."""

@@ -8,7 +8,8 @@ defaults (CPU smoke, GPU study) are configs as code in ``train/configs/sim.py``;
 ``from_dict`` round-trip it through the ``config.json`` of a sim run directory, refusing
 unknown keys like every config.
 
->>> c = SimConfig(run=RunConfig(model="ff", n_nodes=8, hidden=4), mode="kinematic")
+>>> from esl_mjx.learn.config import ReservoirConfig
+>>> c = SimConfig(run=RunConfig(model="ff", hidden=4, reservoir=ReservoirConfig(n_nodes=8)), mode="kinematic")
 >>> SimConfig.from_dict(c.to_dict()) == c, c.model, c.seed
 (True, 'ff', 0)
 """
@@ -48,7 +49,7 @@ class SimConfig:
     # end_to_end: each arm draws a random ``points``-long segment of its demo (starting at a policy query,
     # the reservoir burned in on the demo before it): truncated BPTT over the whole drawing.
     segments: bool = False
-    steps: int = 3  # end-to-end gradient steps (the kinematic LASA steps are run.steps)
+    steps: int = 3  # end-to-end gradient steps (the kinematic LASA steps: run.optimiser.steps)
     # End-to-end optimiser: the paper's recipe (AdamW, clip 1.0), warmup-cosine at a fine-tuning peak.
     lr_peak: float = 1e-4
     lr_end: float | None = None  # None: lr_peak / 10 (a fixed floor above a low peak would decay upwards)

@@ -134,10 +134,11 @@ def sim_optimizer(config: SimConfig, trainable) -> optax.GradientTransformation:
 
 def _schedule_run(config: SimConfig):
     """``config.run`` with the sim's optimiser knobs: what :func:`sim_optimizer` (and ``train/lr``) use."""
-    return dataclasses.replace(
-        config.run, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak, lr_end=config.lr_floor,
-        warmup_steps=config.warmup_steps, decay_steps=max(config.steps - config.warmup_steps, 1),
-        weight_decay=config.weight_decay, clip_norm=config.clip_norm)
+    opt = dataclasses.replace(config.run.optimiser, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak,
+                              lr_end=config.lr_floor, warmup_steps=config.warmup_steps,
+                              decay_steps=max(config.steps - config.warmup_steps, 1), weight_decay=config.weight_decay,
+                              clip_norm=config.clip_norm)
+    return dataclasses.replace(config.run, optimiser=opt)
 
 
 def resume(store: CheckpointStore, state: TrainState, params: Params) -> tuple[TrainState, Params]:

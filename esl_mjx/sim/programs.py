@@ -27,7 +27,7 @@ __all__ = ["SimPrograms", "architecture"]
 
 def architecture(cfg: RunConfig) -> tuple:
     """What a policy's compiled program depends on beyond its arrays (the fixed parts are arguments)."""
-    return cfg.model, cfg.n_nodes, cfg.hidden, cfg.readout, cfg.ens_period, cfg.ens_m
+    return cfg.model, cfg.reservoir.n_nodes, cfg.hidden, cfg.readout.kind, cfg.ens_period, cfg.ens_m
 
 
 def _scores(pen, demo, dt):

@@ -14,7 +14,7 @@ Layout (the files of every pipeline, :mod:`esl_mjx.run.run_dir`, plus the sim's 
 command resumes it; a rerun with another config is refused before any compute
 (:func:`prepare_run_dir`) except in the fields of :data:`MAY_DIFFER`, which
 change when or how long a run trains, or how it is scored, not what it has trained so far (and
-``run.steps``, the kinematic LASA steps: train longer). Sim runs of the old layout (the policy's
+``run.optimiser.steps``, the kinematic LASA steps: train longer). Sim runs of the old layout (the policy's
 RunConfig in ``config.json``, the sim's knobs in ``sim_config.json``, scores in ``sim_metrics.json``)
 are still read; ``train.sim`` resumes an old end-to-end run (rewriting its ``config.json``, with a
 one-line notice) and refuses an old kinematic one, whose LASA files sit where the sim's now go.
@@ -33,7 +33,7 @@ from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.run_dir import read_policy_config
 from esl_mjx.run import run_dir as _run_dir
 from esl_mjx.run.atomic_write import write_json
-from esl_mjx.run.run_dir import CONFIG, LEGACY_SIM_CONFIG, METRICS, nests_run, read_config, read_json
+from esl_mjx.run.run_dir import CONFIG, LEGACY_SIM_CONFIG, METRICS, flat_keys, nests_run, read_config, read_json
 from esl_mjx.sim.config import SimConfig
 
 __all__ = ["MAY_DIFFER", "RUN_MAY_DIFFER", "HISTORY", "LEGACY_METRICS", "prepare_run_dir", "sim_fields",
@@ -41,7 +41,7 @@ __all__ = ["MAY_DIFFER", "RUN_MAY_DIFFER", "HISTORY", "LEGACY_METRICS", "prepare
 
 MAY_DIFFER = ("steps", "time_budget", "deadline", "checkpoint_every", "remat", "eval_noise", "eval_repeats",
               "eval_points", "init_run", "model_xml")
-RUN_MAY_DIFFER = ("steps",)
+RUN_MAY_DIFFER = ("optimiser.steps",)
 HISTORY = "train_history.json"
 LEGACY_METRICS = "sim_metrics.json"  # the old name of metrics.json: still written beside it, for now
 # What an old-layout run was checked on, and the values a key missing from its sim_config.json had.
@@ -70,7 +70,7 @@ def _check_legacy(wd: pathlib.Path, config: SimConfig) -> None:
 
 def _check_run(wd: pathlib.Path, old_run, config: SimConfig) -> None:
     """The workdir rule for the policy's config inside the SimConfig: only :data:`RUN_MAY_DIFFER` may change."""
-    old, new = _plain(old_run.to_dict()), _plain(config.run.to_dict())
+    old, new = flat_keys(_plain(old_run.to_dict())), flat_keys(_plain(config.run.to_dict()))
     diff = sorted(k for k in new if k not in RUN_MAY_DIFFER and old.get(k) != new[k])
     if diff:
         shown = ", ".join(f"run.{k}: {old.get(k)!r} -> {new[k]!r}" for k in diff[:4])
@@ -79,7 +79,7 @@ def _check_run(wd: pathlib.Path, old_run, config: SimConfig) -> None:
 
 def prepare_run_dir(workdir: str | os.PathLike, config: SimConfig) -> pathlib.Path:
     """Creates ``workdir`` and writes ``config.json``, or checks that it holds a run of ``config``
-    (:data:`MAY_DIFFER` and ``run.steps`` may change); returns its absolute path."""
+    (:data:`MAY_DIFFER` and ``run.optimiser.steps`` may change); returns its absolute path."""
     wd = pathlib.Path(workdir).absolute()
     if (wd / LEGACY_SIM_CONFIG).is_file() and not nests_run(wd):
         _check_legacy(wd, config)

@@ -5,8 +5,10 @@ W_lin and b fitted by the ESN's ridge regression before BPTT, then a BPTT fine-t
 closed-loop drawing's loss. Why each value: docs/results.md, "Why each value of `train/configs/`".
 """
 
+from dataclasses import replace
+
 from esl_mjx.learn.config import RunConfig
-from train.configs import TRAINING_DATA
+from train.configs import base_config
 
 __all__ = ["WARM_RIDGE", "WARM_RIDGES", "WARM_SCORE_NOISE", "FEEDBACK", "FINETUNE_LR", "FINETUNE", "ESL_RESERVOIR",
            "default_config"]
@@ -26,6 +28,9 @@ ESL_RESERVOIR = dict(spectral_radius=0.95, leak=0.75, input_scale=2.0)
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
-    return RunConfig(model="esl", shape=shape, seed=seed, **TRAINING_DATA, **ESL_RESERVOIR, **FINETUNE,
-                     readout="linear+mlp", warm_start=True, ridge=WARM_RIDGE, warm_ridges=WARM_RIDGES,
-                     warm_score_noise=WARM_SCORE_NOISE, feedback=FEEDBACK, **FINETUNE_LR)
+    base = base_config("esl", shape, seed)
+    return replace(base, reservoir=replace(base.reservoir, **ESL_RESERVOIR),
+                   optimiser=replace(base.optimiser, **FINETUNE, **FINETUNE_LR),
+                   bptt=replace(base.bptt, feedback=FEEDBACK),
+                   readout=replace(base.readout, kind="linear+mlp", warm_start=True, ridge=WARM_RIDGE,
+                                   warm_ridges=WARM_RIDGES, warm_score_noise=WARM_SCORE_NOISE))

@@ -1,10 +1,13 @@
 """Default config of the esn model: the grid search's reservoir and ridge (docs/results.md, grid search)."""
 
+from dataclasses import replace
+
 from esl_mjx.learn.config import RunConfig
-from train.configs import ESN_RIDGE, RESERVOIR, TRAINING_DATA
+from train.configs import ESN_RIDGE, RESERVOIR, base_config
 
 __all__ = ["default_config"]
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
-    return RunConfig(model="esn", shape=shape, seed=seed, **TRAINING_DATA, **RESERVOIR, ridge=ESN_RIDGE)
+    base = base_config("esn", shape, seed)
+    return replace(base, reservoir=replace(base.reservoir, **RESERVOIR), readout=replace(base.readout, ridge=ESN_RIDGE))

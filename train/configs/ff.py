@@ -1,10 +1,13 @@
 """Default config of the ff model: the shared training data and gradient schedule (docs/results.md, "Protocol")."""
 
+from dataclasses import replace
+
 from esl_mjx.learn.config import RunConfig
-from train.configs import SCHEDULE, TRAINING_DATA
+from train.configs import SCHEDULE, base_config
 
 __all__ = ["default_config"]
 
 
 def default_config(shape: str = "Sshape", seed: int = 0) -> RunConfig:
-    return RunConfig(model="ff", shape=shape, seed=seed, **TRAINING_DATA, **SCHEDULE)
+    base = base_config("ff", shape, seed)
+    return replace(base, optimiser=replace(base.optimiser, **SCHEDULE))

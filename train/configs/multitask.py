@@ -7,14 +7,17 @@ of the ridge fits, BPTT rate and steps) is made on its training demos alone
 (``esl_mjx/multitask/{reservoir,ridge,recipe}_selection.py``).
 """
 
+from dataclasses import replace
+
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig
 from esl_mjx.multitask.config import MultiTaskConfig, resolve_shapes
 from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS
-from train.configs import TRAINING_DATA
+from train.configs import base_config
 from train.configs.esl import ESL_RESERVOIR
 
-__all__ = ["ESL_RIDGES", "ESN_RIDGES", "RESERVOIR_GRID", "ESL_BPTT", "BPTT_LRS", "VAL_EVERY", "default_config"]
+__all__ = ["ESL_RIDGES", "ESN_RIDGES", "RESERVOIR_GRID", "ESL_READOUT", "ESL_BPTT", "BPTT_LRS", "VAL_EVERY",
+           "default_config"]
 
 # λ of the ridge fits, chosen by leave-one-demo-out inside the training demos: the ESL warm start's linear
 # path (on the states its random, unzeroed conditioner drives) and the ESN's readout. λ 1e-3 alone (the
@@ -26,12 +29,14 @@ _CV = dict(ridge_selection="inner_folds")
 # The reservoir values of the ridge fits (ESN, ESL warm start), chosen with λ on the same inner folds
 # (esl_mjx/multitask/reservoir_selection.py): the paper's App. C multi-task values (RunConfig's defaults)
 # and the single-task ESL's (train/configs/esl.py), as (spectral radius, leak, input scale).
-RESERVOIR_GRID = (tuple(getattr(RunConfig, k) for k in RESERVOIR_KEYS), tuple(ESL_RESERVOIR[k] for k in RESERVOIR_KEYS))
+RESERVOIR_GRID = (tuple(getattr(ReservoirConfig, k) for k in RESERVOIR_KEYS),
+                  tuple(ESL_RESERVOIR[k] for k in RESERVOIR_KEYS))
 # ESL: BPTT from that warm start with the linear path frozen (Adam moves each of its 5000-wide fan-in
 # weights by ~lr, coherently: every unfrozen fine-tune diverged, even at peak 1e-6), the conditioner
-# (ResNet, attention, pen MLP) and the MLP branch trained, teacher forced with the input noise above.
-ESL_BPTT = dict(readout="linear+mlp", warm_start=True, warm_ridges=ESL_RIDGES, **_CV, steps=600, lr_peak=1e-3,
-                module_lr=(("readout.linear", 0.0),))
+# (ResNet, attention, pen MLP) and the MLP branch trained, teacher forced with the input noise above
+# (ESL_READOUT: the readout's fields, ESL_BPTT: the optimiser's).
+ESL_READOUT = dict(kind="linear+mlp", warm_start=True, warm_ridges=ESL_RIDGES, **_CV)
+ESL_BPTT = dict(steps=600, lr_peak=1e-3, module_lr=(("readout.linear", 0.0),))
 # The peak rate and the step count are chosen on an inner validation demo (the last training demo of every
 # shape), step 0 (the warm start) included: the schedule is App. C's shape scaled to each peak.
 BPTT_LRS = (3e-4, 1e-3, 3e-3)
@@ -55,16 +60,19 @@ def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, ste
     names = resolve_shapes(shapes)
     if model != "esl" and (val_demos != 1 or bptt_lrs is not None):
         raise InvalidConfigError(f"model={model!r}: val_demos and bptt_lrs choose the ESL's BPTT recipe")
-    extra = ESL_BPTT if model == "esl" else dict(warm_ridges=ESN_RIDGES, **_CV) if model == "esn" else {}
-    run = dict(model=model, shape=names[0], seed=seed, latency_repeats=LATENCY_REPEATS, **TRAINING_DATA,
-               **extra, protocol=protocol, fold=fold)
-    run["steps"] = run.get("steps", PAPER_STEPS) if steps is None else steps
-    if run["steps"] < PAPER_STEPS:
-        run["decay_steps"] = max(1, run["steps"] - RunConfig.warmup_steps)
-    bptt = model == "esl" and run["steps"] > 0
-    return MultiTaskConfig(shapes=names, run=RunConfig(**run), demos_per_step=7,
+    base = base_config(model, names[0], seed)
+    readout = ESL_READOUT if model == "esl" else dict(warm_ridges=ESN_RIDGES, **_CV) if model == "esn" else {}
+    optimiser = dict(ESL_BPTT) if model == "esl" else {}
+    optimiser["steps"] = optimiser.get("steps", PAPER_STEPS) if steps is None else steps
+    if optimiser["steps"] < PAPER_STEPS:
+        optimiser["decay_steps"] = max(1, optimiser["steps"] - base.optimiser.warmup_steps)
+    run = replace(base, protocol=protocol, fold=fold, readout=replace(base.readout, **readout),
+                  optimiser=replace(base.optimiser, **optimiser),
+                  evaluation=replace(base.evaluation, latency_repeats=LATENCY_REPEATS))
+    bptt = model == "esl" and run.optimiser.steps > 0
+    return MultiTaskConfig(shapes=names, run=run, demos_per_step=7,
                            reservoir_grid=RESERVOIR_GRID if model in ("esl", "esn") else (),
                            heldout=heldout and protocol == "train", zero_conditioner=model != "esl",
                            bptt_lrs=(BPTT_LRS if bptt_lrs is None else tuple(bptt_lrs)) if bptt else (),
-                           val_every=min(VAL_EVERY, run["steps"]) if bptt else VAL_EVERY,
+                           val_every=min(VAL_EVERY, run.optimiser.steps) if bptt else VAL_EVERY,
                            refit_every=refit_every, val_demos=val_demos)

@@ -27,11 +27,14 @@ def default_config(model: str = "esl", shape: str = "Sshape", seed: int = 0, *, 
     """The CPU smoke configuration (a few minutes on 2 cores), with ``overrides`` of SimConfig fields.
 
     >>> c = default_config("ff", seed=2, lasa_steps=30, batch=8)
-    >>> c.model, c.seed, c.run.steps, c.batch
+    >>> c.model, c.seed, c.run.optimiser.steps, c.batch
     ('ff', 2, 30, 8)
     """
     run = get_config(model, shape, seed)
-    run = dataclasses.replace(run, **{k: v for k, v in (("steps", lasa_steps), ("n_nodes", n_nodes)) if v is not None})
+    if lasa_steps is not None:
+        run = dataclasses.replace(run, optimiser=dataclasses.replace(run.optimiser, steps=lasa_steps))
+    if n_nodes is not None:
+        run = dataclasses.replace(run, reservoir=dataclasses.replace(run.reservoir, n_nodes=n_nodes))
     return SimConfig(run=run, **overrides)
 
 

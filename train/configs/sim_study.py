@@ -28,9 +28,11 @@ def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None
     """The :class:`RunConfig` of a LASA-trained label of the study (``steps``: override, e.g. a dry run's)."""
     if label not in LASA_LABELS:
         raise InvalidConfigError(f"label {label!r} is not trained on LASA alone; those are {', '.join(LASA_LABELS)}")
-    over = dict(protocol="heldout", fold=fold, **LIGHT_EVAL)
+    run = get_config(LASA_LABELS[label], shape, seed)
+    run = dataclasses.replace(run, protocol="heldout", fold=fold,
+                              evaluation=dataclasses.replace(run.evaluation, **LIGHT_EVAL))
     if steps is not None:
-        run = get_config(LASA_LABELS[label], shape, seed)
-        warm = min(run.warmup_steps, steps)  # a dry run's few steps: the cosine still decays over them
-        over.update(steps=steps, warmup_steps=warm, decay_steps=max(steps - warm, 1))
-    return dataclasses.replace(get_config(LASA_LABELS[label], shape, seed), **over)
+        warm = min(run.optimiser.warmup_steps, steps)  # a dry run's few steps: the cosine still decays over them
+        run = dataclasses.replace(run, optimiser=dataclasses.replace(run.optimiser, steps=steps, warmup_steps=warm,
+                                                                     decay_steps=max(steps - warm, 1)))
+    return run

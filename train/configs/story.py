@@ -20,6 +20,8 @@ def story_config(shape: str = "Sshape", seed: int = 0, nodes: int = 1000, steps:
         raise InvalidConfigError(f"--nodes {nodes} must be >= 10 and --steps {steps} >= 0")
     cfg = get_config("esl", tasks.resolve_task("panda_write", shape), seed)
     return dataclasses.replace(
-        cfg, n_nodes=nodes, steps=steps, decay_steps=max(steps - cfg.warmup_steps, 1),
-        checkpoint_every=max(steps, 1), noise_scales=(0.0, 1.0), noise_repeats=1, latency_repeats=10,
+        cfg, checkpoint_every=max(steps, 1), reservoir=dataclasses.replace(cfg.reservoir, n_nodes=nodes),
+        optimiser=dataclasses.replace(cfg.optimiser, steps=steps,
+                                      decay_steps=max(steps - cfg.optimiser.warmup_steps, 1)),
+        evaluation=dataclasses.replace(cfg.evaluation, noise_scales=(0.0, 1.0), noise_repeats=1, latency_repeats=10),
     )  # fmt: skip

@@ -14,34 +14,45 @@ from train.configs import get_config
 __all__ = ["INNER_FOLDS", "VARIANTS", "variant"]
 
 
-def _of(model, **kw):
-    """The variant ``(shape, seed) -> RunConfig``: ``train/configs``' ``model`` config with ``kw`` changed."""
-    return lambda shape, seed: dataclasses.replace(get_config(model, shape, seed), **kw)
+def _of(model, **parts):
+    """The variant ``(shape, seed) -> RunConfig``: ``train/configs``' ``model`` config with each named part's
+    fields changed (``optimiser=dict(steps=0)``: ``replace(cfg, optimiser=replace(cfg.optimiser, steps=0))``);
+    a part given as a value (``hidden=8``) is a field of the RunConfig itself."""
+    def make(shape, seed):
+        cfg = get_config(model, shape, seed)
+        return dataclasses.replace(cfg, **{k: dataclasses.replace(getattr(cfg, k), **v) if isinstance(v, dict) else v
+                                           for k, v in parts.items()})
+    return make
 
 
-def _esl(**kw):
-    return _of("esl", **kw)
+def _esl(**parts):
+    return _of("esl", **parts)
 
 
 # BPTT of the residual branches on the closed-loop drawing: the ridge-fitted linear path frozen
 # (Adam moves each of its 5000-wide fan-in weights by ~lr, which adds up coherently), f_θ and the
 # MLP branch at the paper's peak, with noise on the fed-back points and the start.
-_RESIDUAL = dict(feedback="rollout", lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=1010, warmup_steps=10,
-                 decay_steps=1000, module_lr=(("readout.linear", 0.0),), input_noise=0.05, start_noise=0.1)
+_RESIDUAL_STEPS = dict(lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=1010, warmup_steps=10, decay_steps=1000,
+                       module_lr=(("readout.linear", 0.0),))
+_RESIDUAL = dict(bptt=dict(feedback="rollout"), data=dict(input_noise=0.05, start_noise=0.1))
 
 # λ of a ridge readout chosen by leave-one-out inside the training demos (never the scored ones).
 CV_RIDGES = dict(warm_ridges=(0.1, 1.0, 10.0, 100.0, 1000.0), ridge_selection="inner_folds")
 
 # BPTT of f_θ and the MLP branch from the inner-fold ridge warm start, on the closed-loop drawing's loss
 # (the linear path frozen), 300 steps at peak 1e-4; "_mix" also trains on mixtures of pairs of demos.
-_BPTT = dict(**CV_RIDGES, feedback="rollout", lr_init=1e-7, lr_peak=1e-4, lr_end=1e-5, steps=300, warmup_steps=10,
-             decay_steps=290, module_lr=(("readout.linear", 0.0),))
+_BPTT = dict(readout=CV_RIDGES, bptt=dict(feedback="rollout"),
+             optimiser=dict(lr_init=1e-7, lr_peak=1e-4, lr_end=1e-5, steps=300, warmup_steps=10, decay_steps=290,
+                            module_lr=(("readout.linear", 0.0),)))
 
 # Variable projection (esl_mjx.learn.inner_folds): from the inner-fold ridge warm start, f_θ trained by BPTT
 # through each training demo's closed-loop drawing by the ridge readout of the other training demos;
 # the paper's peak 1e-3 and its schedule's shape over 100 steps (the inner loss flattens by then).
-INNER_FOLDS = dict(**CV_RIDGES, objective="inner_folds", lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=100,
-                   warmup_steps=10, decay_steps=90, module_lr=(("readout", 0.0),))
+# Each entry: a part's fields (``INNER_FOLDS["optimiser"]``: the OptimiserConfig's).
+INNER_FOLDS = dict(readout=CV_RIDGES, bptt=dict(objective="inner_folds"),
+                   optimiser=dict(lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=100, warmup_steps=10, decay_steps=90,
+                                  module_lr=(("readout", 0.0),)))
+_NO_STEPS = dict(steps=0)
 
 VARIANTS = {
     "esl": lambda shape, seed: get_config("esl", shape, seed),
@@ -49,40 +60,45 @@ VARIANTS = {
     "ff": lambda shape, seed: get_config("ff", shape, seed),
     "ff_ens": lambda shape, seed: get_config("ff_ens", shape, seed),
     "paper": lambda shape, seed: RunConfig(model="esl", shape=shape, seed=seed),  # Alg. 1 with App. C's values
-    "esl_cv": _esl(**CV_RIDGES, steps=0),
-    "esn_cv": _of("esn", warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds"),
+    "esl_cv": _esl(readout=CV_RIDGES, optimiser=_NO_STEPS),
+    "esn_cv": _of("esn", readout=dict(warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds")),
     # The demo's end point held for a second drawing's length (42 windows, not 21): trains the stop
     # the paper says its model lacks (docs/results.md, convergence).
-    "esl_cv_stop": _esl(**CV_RIDGES, steps=0, n_windows=42),
-    "ff_stop": _of("ff", n_windows=42),
-    "ff_ens_stop": _of("ff_ens", n_windows=42),
+    "esl_cv_stop": _esl(readout=CV_RIDGES, optimiser=_NO_STEPS, data=dict(n_windows=42)),
+    "ff_stop": _of("ff", data=dict(n_windows=42)),
+    "ff_ens_stop": _of("ff_ens", data=dict(n_windows=42)),
     # Every training demo also moved onto every other's start, the move fading out toward the goal
     # (esl_mjx.data.transplant; 6 demos -> 36): the prior of the no-model "shifted mean" baseline, from
     # the training demos only. Registered, with the FF pair, before any run (docs/results.md).
-    "esl_cv_tp": _esl(**CV_RIDGES, steps=0, start_transplants=True),
-    "ff_tp": _of("ff", start_transplants=True),
-    "ff_ens_tp": _of("ff_ens", start_transplants=True),
+    "esl_cv_tp": _esl(readout=CV_RIDGES, optimiser=_NO_STEPS, data=dict(start_transplants=True)),
+    "ff_tp": _of("ff", data=dict(start_transplants=True)),
+    "ff_ens_tp": _of("ff_ens", data=dict(start_transplants=True)),
     "esl_vp": _esl(**INNER_FOLDS),
     # The same with its steps chosen on an inner demo (esl_mjx.learn.step_selection): every 10 steps and
     # step 0, by the last training demo's closed-loop Fréchet; the objective runs on the other demos.
-    "esl_vp_sel": _esl(**INNER_FOLDS, bptt_selection="inner_demo", checkpoint_every=10),
+    "esl_vp_sel": _esl(**{**INNER_FOLDS, "bptt": dict(objective="inner_folds", selection="inner_demo")},
+                       checkpoint_every=10),
     # The same with f_θ's hidden layer 8 wide instead of 48 (45 k weights instead of 245 k): fewer weights to
     # fit six inner folds with (docs/results.md: "Not tried: fewer weights in f_θ").
     "esl_vp_h8": _esl(**INNER_FOLDS, hidden=8),
     # The same with each inner-fold drawing scored by the soft-DTW divergence of its path (timing not
     # charged, as by the Fréchet score; esl_mjx.learn.soft_dtw), γ 1e-3 model units² (a ~0.03-unit
     # misalignment, about 0.7 LASA units) fixed before any run (docs/results.md).
-    "esl_vp_sdtw": _esl(**INNER_FOLDS, inner_loss="soft_dtw", soft_dtw_gamma=1e-3),
+    "esl_vp_sdtw": _esl(**{**INNER_FOLDS, "bptt": dict(objective="inner_folds", inner_loss="soft_dtw",
+                                                       soft_dtw_gamma=1e-3)}),
     "esl_bptt": _esl(**_BPTT),
-    "esl_bptt_mix": _esl(**_BPTT, mixup=True),
-    "esl_ws_l1": _esl(ridge=1.0, steps=0),
-    "esl_ws_l100": _esl(ridge=100.0, steps=0),
-    "esl_ws_l1e4": _esl(ridge=1e4, steps=0),
-    "esl_res": _esl(**_RESIDUAL),
-    "esl_res_l1_lr4": _esl(**{**_RESIDUAL, "lr_peak": 1e-4}, ridge=1.0),
-    "esl_res_l100_lr4": _esl(**{**_RESIDUAL, "lr_peak": 1e-4}, ridge=100.0),
-    "esl_res_l100_lr5": _esl(**{**_RESIDUAL, "lr_peak": 1e-5, "lr_end": 1e-6}, ridge=100.0),
-    "esl_all_l100_lr4": _esl(**{**_RESIDUAL, "lr_peak": 1e-4, "module_lr": (("readout.linear", 1e-2),)}, ridge=100.0),
+    "esl_bptt_mix": _esl(**_BPTT, data=dict(mixup=True)),
+    "esl_ws_l1": _esl(readout=dict(ridge=1.0), optimiser=_NO_STEPS),
+    "esl_ws_l100": _esl(readout=dict(ridge=100.0), optimiser=_NO_STEPS),
+    "esl_ws_l1e4": _esl(readout=dict(ridge=1e4), optimiser=_NO_STEPS),
+    "esl_res": _esl(**_RESIDUAL, optimiser=_RESIDUAL_STEPS),
+    "esl_res_l1_lr4": _esl(**_RESIDUAL, optimiser={**_RESIDUAL_STEPS, "lr_peak": 1e-4}, readout=dict(ridge=1.0)),
+    "esl_res_l100_lr4": _esl(**_RESIDUAL, optimiser={**_RESIDUAL_STEPS, "lr_peak": 1e-4}, readout=dict(ridge=100.0)),
+    "esl_res_l100_lr5": _esl(**_RESIDUAL, optimiser={**_RESIDUAL_STEPS, "lr_peak": 1e-5, "lr_end": 1e-6},
+                             readout=dict(ridge=100.0)),
+    "esl_all_l100_lr4": _esl(**_RESIDUAL, optimiser={**_RESIDUAL_STEPS, "lr_peak": 1e-4,
+                                                     "module_lr": (("readout.linear", 1e-2),)},
+                             readout=dict(ridge=100.0)),
 }
 
 

@@ -98,7 +98,7 @@ def measure_feedback_noise(policy, params, cfg: RunConfig, programs, demos: np.n
     if not finite.any():
         raise InvalidConfigError(f"every one of the {arms} arms diverged at sigma {sigma} or 0: nothing to measure")
     noisy, clean = (float(e[finite].mean()) for e in errs)
-    out = matched_noise(noisy, clean, float(np.asarray(params["norm"].scale)), cfg.input_noise)
+    out = matched_noise(noisy, clean, float(np.asarray(params["norm"].scale)), cfg.data.input_noise)
     return dict(out, sigma=float(sigma), arms=int(arms), finite_arms=int(finite.sum()), points=int(points),
                 queries=int(errs[0].shape[1]), seed=int(seed))
 
@@ -107,13 +107,16 @@ def control_config(kinematic: RunConfig, input_noise: float, sim_steps: int) -> 
     """The control's :class:`RunConfig`: the kinematic one with ``input_noise`` and ``steps + sim_steps``
     LASA steps, its cosine decaying over all of them (see the module docstring).
 
-    >>> k = RunConfig(model="esl", steps=200, warmup_steps=10, decay_steps=190, input_noise=0.02)
+    >>> from esl_mjx.learn.config import DataConfig, OptimiserConfig
+    >>> k = RunConfig(model="esl", optimiser=OptimiserConfig(steps=200, warmup_steps=10, decay_steps=190),
+    ...               data=DataConfig(input_noise=0.02))
     >>> c = control_config(k, 0.1, 17)
-    >>> c.steps, c.decay_steps, c.input_noise
+    >>> c.optimiser.steps, c.optimiser.decay_steps, c.data.input_noise
     (217, 207, 0.1)
     """
     if not isinstance(sim_steps, int) or sim_steps < 0:
         raise InvalidConfigError(f"the end-to-end run's steps must be an integer >= 0, got {sim_steps!r}")
-    steps = kinematic.steps + sim_steps
-    return dataclasses.replace(kinematic, input_noise=float(input_noise), steps=steps,
-                               decay_steps=kinematic.decay_steps + sim_steps)
+    steps = kinematic.optimiser.steps + sim_steps
+    opt = kinematic.optimiser
+    return dataclasses.replace(kinematic, data=dataclasses.replace(kinematic.data, input_noise=float(input_noise)),
+                               optimiser=dataclasses.replace(opt, steps=steps, decay_steps=opt.decay_steps + sim_steps))
