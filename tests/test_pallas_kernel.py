@@ -13,7 +13,7 @@ import pytest
 from jax import export
 
 from esl_mjx.data.windows import Normaliser
-from esl_mjx.learn.config import RunConfig
+from esl_mjx.learn.config import ReservoirConfig, RunConfig
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.rollout import make_rollout
 from esl_mjx.models import pallas_kernel as P
@@ -125,7 +125,7 @@ def test_recurrent_chain_gradient_scan_vs_python_loop(backend):
 
 
 def test_esl_drawing_same_with_pallas(backend):
-    cfg = RunConfig(model="esl", n_nodes=96)
+    cfg = RunConfig(model="esl", reservoir=ReservoirConfig(n_nodes=96))
     pol, params, _ = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
     start = jnp.array([[0.3, -0.2], [0.1, 0.4]])
     outs = []
@@ -216,7 +216,7 @@ def test_a_tracer_failure_is_never_cached_a_kernel_failure_is(fresh_probe, monke
 
 
 def _esl_step_jaxpr_and_chunk(batch: int):
-    cfg = RunConfig(model="esl", n_nodes=96)
+    cfg = RunConfig(model="esl", reservoir=ReservoirConfig(n_nodes=96))
     pol, params, _ = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
     pos = jax.random.normal(jax.random.key(3), (batch, 2)) * 0.5
     carry = pol.init_carry(params, (batch,))
@@ -241,9 +241,10 @@ def test_esl_matvec_environment_variable_selects_the_kernel():
     import sys
 
     code = ("import jax.numpy as jnp\nfrom esl_mjx.models import reservoir as R\n"
-            "from esl_mjx.data.windows import Normaliser\nfrom esl_mjx.learn.config import RunConfig\n"
+            "from esl_mjx.data.windows import Normaliser\nfrom esl_mjx.learn.config import ReservoirConfig, RunConfig\n"
             "from esl_mjx.learn.policies import init_policy\nimport jax\n"
-            "pol, params, _ = init_policy(RunConfig(model='esl', n_nodes=64), Normaliser(jnp.zeros(2), jnp.ones(())))\n"
+            "cfg = RunConfig(model='esl', reservoir=ReservoirConfig(n_nodes=64))\n"
+            "pol, params, _ = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))\n"
             "c = pol.init_carry(params, (2,))\n"
             "print(R.matvec_backend(), 'pallas_call' in str(jax.make_jaxpr(pol.policy_step)(params, c, jnp.zeros((2, 2)))))\n")
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "ESL_MATVEC": "pallas"},

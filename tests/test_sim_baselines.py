@@ -17,7 +17,7 @@ import pytest
 from esl_mjx.data import lasa
 from esl_mjx.data.metrics import frechet
 from esl_mjx.data.windows import CHUNK, fit_normaliser
-from esl_mjx.learn.config import MODELS, RunConfig
+from esl_mjx.learn.config import MODELS, ReservoirConfig, RunConfig
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.rollout import make_rollout, rollout
 from esl_mjx.models.policy import Policy, with_temporal_ensembling
@@ -37,7 +37,7 @@ def demos():
 def _moving_policy(model, demos):
     """A small policy of ``model`` whose chunks move: its initial parameters (an ESN's readout starts
     at zero) plus Gaussian noise."""
-    cfg = RunConfig(model=model, n_nodes=64, connectivity=0.1, hidden=16)
+    cfg = RunConfig(model=model, hidden=16, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
     policy, params, _ = init_policy(cfg, fit_normaliser(demos))
     leaves, tree = jax.tree.flatten(params["trainable"])
     keys = jax.random.split(jax.random.key(7), len(leaves))

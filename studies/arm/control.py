@@ -81,7 +81,7 @@ def train_control(wd: pathlib.Path, kin: RunConfig, match: dict, sim_steps: int,
     from studies.arm.noise_match import control_config
 
     cfg = control_config(kin, match["input_noise"], sim_steps)
-    match = dict(match, steps=cfg.steps, sim_steps=sim_steps, kinematic_steps=kin.steps, end_to_end=end_to_end)
+    match = dict(match, steps=cfg.optimiser.steps, sim_steps=sim_steps, kinematic_steps=kin.optimiser.steps, end_to_end=end_to_end)
     write_json(wd / NOISE_MATCH, match)
     train_and_evaluate(cfg, wd, progress=progress)
     write_json(wd / METRICS, dict(read_json(wd / METRICS), noise_match=match))

@@ -88,8 +88,8 @@ def _noise_control(args) -> None:
     if sim_steps is None:
         return
     cfg = train_control(wd, kin, match, sim_steps, args.end_to_end, progress=not args.no_progress)
-    print(f"noise_control seed {kin.seed}: {cfg.steps} LASA steps ({kin.steps} + {sim_steps} sim) at input_noise "
-          f"{cfg.input_noise:.4f}")
+    print(f"noise_control seed {kin.seed}: {cfg.optimiser.steps} LASA steps ({kin.optimiser.steps} + {sim_steps} sim) "
+          f"at input_noise {cfg.data.input_noise:.4f}")
 
 
 def _main(argv: list[str] | None) -> None:

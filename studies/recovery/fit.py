@@ -50,9 +50,11 @@ class OuterFold:
         self.train_pos = self.pos[list(self.train_idx)]
         self.demo = self.pos[self.k]
         self.norm = fit_normaliser(self.train_pos)
-        cfg = dataclasses.replace(get_config("esl", self.shape, self.seed), steps=0, protocol="heldout", fold=self.k)
+        cfg = get_config("esl", self.shape, self.seed)
+        cfg = dataclasses.replace(cfg, protocol="heldout", fold=self.k,
+                                  optimiser=dataclasses.replace(cfg.optimiser, steps=0))
         if self.n_nodes:
-            cfg = dataclasses.replace(cfg, n_nodes=self.n_nodes)
+            cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=self.n_nodes))
         self.cfg = cfg
         self.policy, self.params, self.graphdef = init_policy(cfg, self.norm)
         graphdef = self.graphdef
