@@ -2,6 +2,7 @@
 
     python -m bench.control_step [--batch 64 256 1024 4096] [--variants] [--variant-batch 1024] [--scan 20]
         [--repeats 5] [--noise 0.01] [--model-xml PATH] [--out DIR] [--quick]
+    python -m bench.control_step --show RECORDS.jsonl
 
 One control step is :meth:`esl_mjx.sim.writer.Writer.step` (board target, ``ik_iterations`` DLS steps,
 joint noise of ``--noise`` rad, ``substeps`` physics steps, the pen-tip kinematics; default writer: 2 IK
@@ -30,6 +31,7 @@ import argparse
 import functools
 import json
 import os
+import pathlib
 import re
 import statistics
 import sys
@@ -209,6 +211,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=os.environ.get("OUT") or "runs/bench", help="folder of control_step.jsonl")
     p.add_argument("--quick", action="store_true", help="CPU toy sizes: batch 2 4, variant batch 2, K = 3, one "
                    "repeat (where not given)")
+    p.add_argument("--show", default=None, metavar="JSONL", help="print the table of kept records; measure nothing")
     return p
 
 
@@ -234,6 +237,13 @@ def plan(args) -> list[tuple[str, str, int]]:
 
 def _main(argv: list[str] | None = None) -> None:
     args = _parser().parse_args(argv)
+    if args.show:
+        try:
+            lines = pathlib.Path(args.show).read_text().splitlines()
+            print(markdown([json.loads(line) for line in lines if line.strip()]))
+        except (OSError, ValueError, KeyError) as e:
+            raise InvalidConfigError(f"--show {args.show!r}: not a control_step.jsonl ({type(e).__name__}: {e})") from None
+        return
     sizes = dict(batch=[2, 4], variant_batch=2, scan=3, repeats=1) if args.quick else \
         dict(batch=[64, 256, 1024, 4096], variant_batch=1024, scan=20, repeats=5)
     for name, v in sizes.items():  # what the command line leaves out

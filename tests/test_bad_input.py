@@ -76,6 +76,13 @@ CASES = [
                                                       "{tmp}/ss.json"], "/nonexistent/esl", False),
     ("step-probe-opt", "studies.bptt_recipe", ["step-probe", "--run", "/nonexistent/esl", "--opt", "adam:-1", "--json",
                                                "{tmp}/sp.json"], "adam:-1", False),
+    ("program-sigma", "studies", ["arm", "program", "--out", "{tmp}/prog", "--sigma", "0.01,0"], "must be increasing",
+     False),
+    ("program-segment", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-points", "1001"],
+     "--e2e-points 1001: must be 2..1000", False),
+    ("program-seeds", "studies", ["arm", "program", "--out", "{tmp}/prog", "--seeds", "0,0"], "listed twice", False),
+    ("program-arms", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-arms", "0"],
+     "e2e arms 0 is not a positive multiple", False),
     ("study-unknown", "studies", ["bogus"], "unknown command 'bogus'", False),
     ("study-command-unknown", "studies", ["arm", "bogus"], "unknown command 'bogus'", False),
     ("floor-shapes", "studies", ["heldout_floor", "--shapes", "Zzz", "--out", "{tmp}/floor.json"], "Zzz", False),
@@ -133,7 +140,8 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"],
                "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"],
                "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
-               "recovery-shape": ["rec"], "recovery-folds": ["rec"]}
+               "recovery-shape": ["rec"], "recovery-folds": ["rec"], "program-sigma": ["prog"],
+               "program-segment": ["prog"], "program-seeds": ["prog"], "program-arms": ["prog"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

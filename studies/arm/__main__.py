@@ -4,6 +4,7 @@
     python -m studies.arm evaluate --runs DIR... --out STUDY.json ...              # every label on the held-out demo
     python -m studies.arm merge STUDY.json... --out STUDY.json                     # studies evaluated apart, in one
     python -m studies.arm report STUDY.json --out docs/results/sim.md ...          # the report
+    python -m studies.arm program --out DIR ...                                    # all of it, one process
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from studies import dispatch
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS = {"train": "studies.arm.train:main", "evaluate": "studies.arm.evaluate:evaluate_main",
-            "merge": "studies.arm.evaluate:merge_main", "report": "studies.arm.evaluate:report_main"}
+            "merge": "studies.arm.evaluate:merge_main", "report": "studies.arm.evaluate:report_main",
+            "program": "studies.arm.program:main"}
 
 
 def main(argv: list[str] | None = None) -> int:

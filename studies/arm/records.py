@@ -19,7 +19,7 @@ from esl_mjx.errors import InvalidConfigError
 
 __all__ = ["LABELS", "RECORD_KEYS", "NOISE_MATCH", "study_label", "level_record", "run_records"]
 
-LABELS = ("kinematic", "end_to_end", "noise_control", "ff", "ff_ens")
+LABELS = ("kinematic", "end_to_end", "noise_control", "ff", "ff_ens", "ff_end_to_end")
 RECORD_KEYS = ("label", "seed", "sigma", "frechet", "on_board", "jerk")
 NOISE_MATCH = "noise_match.json"  # in a noise_control run: the measured error and the input noise it gave
 
@@ -37,6 +37,8 @@ def study_label(run_dir: str | os.PathLike) -> str:
         return "noise_control" if (pathlib.Path(run_dir) / NOISE_MATCH).is_file() else "kinematic"
     if cfg.model in ("ff", "ff_ens") and mode == "kinematic":
         return cfg.model
+    if cfg.model == "ff" and mode == "end_to_end":
+        return "ff_end_to_end"
     raise InvalidConfigError(f"run {str(run_dir)!r} ({cfg.model}, {mode}) is none of the study's labels "
                              f"({', '.join(LABELS)})")
 

@@ -29,7 +29,7 @@ __all__ = ["main"]
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m studies.arm train", description=__doc__.splitlines()[0])
-    p.add_argument("--label", required=True, choices=[x for x in LABELS if x != "end_to_end"])
+    p.add_argument("--label", required=True, choices=[x for x in LABELS if not x.endswith("end_to_end")])
     p.add_argument("--workdir", required=True)
     p.add_argument("--shape", default=None)
     p.add_argument("--seed", type=int, default=None)

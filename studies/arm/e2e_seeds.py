@@ -1,0 +1,158 @@
+"""The study's end-to-end fine-tune of every seed in one compiled program (:mod:`esl_mjx.sim.seed_stack`).
+
+Each seed fine-tunes its own kinematic run through the arm (MJX + IK + reservoir), exactly as
+``train.sim --mode end_to_end --init-run KIN`` would: the same :class:`~esl_mjx.sim.config.SimConfig`,
+optimiser, batches (arm ``i`` of seed ``s`` at step ``t``: the noise key ``fold_in(state_s.key, t)``),
+fixed validation batch and selection rule (:func:`esl_mjx.sim.selection.selection_score`, step 0
+the kinematic policy itself). What changes is that the seeds are stacked on a leading axis, so one
+compile and one launch per step serve them all, and that the program checkpoints the stacked state
+(``workdir/e2e_program/``: a rerun resumes there). When it stops (its steps done, or ``until``, a Unix
+time after which no step starts) every seed's run folder ``workdir/e2e_<seed>`` is written in train.sim's
+layout: ``config.json``, its selected parameters in ``best_checkpoint/``, the last state in
+``checkpoints/``, ``train_history.json`` and ``metrics.json`` (the curves: training and validation loss).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from esl_mjx.data import lasa
+from esl_mjx.errors import InvalidConfigError
+from esl_mjx.learn.run_dir import checkpoint_tree, load_policy
+from esl_mjx.learn.training import init_train_state
+from esl_mjx.run.atomic_write import write_json
+from esl_mjx.run.checkpoint_store import CheckpointStore
+from esl_mjx.run.run_dir import BEST_CHECKPOINT, METRICS, read_json
+from esl_mjx.sim import seed_stack as ss
+from esl_mjx.sim.closed_loop import sim_queries
+from esl_mjx.sim.config import SimConfig
+from esl_mjx.sim.data_parallel import make_mesh
+from esl_mjx.sim.pipeline import VALIDATION_STREAM, demo_split, resolve_run, sim_optimizer
+from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir
+from esl_mjx.sim.selection import selection_score
+from esl_mjx.sim.training import NOISE_STREAM, SimSetup, make_batch
+
+__all__ = ["PROGRAM", "train_seeds"]
+
+PROGRAM = "program"  # <name>_program: the stacked state's checkpoints and curves, under the workdir
+_CURVES = "curves.json"
+
+
+def _check(configs: list[SimConfig]) -> None:
+    keep = {k: v for k, v in dataclasses.asdict(configs[0]).items() if k not in ("run", "init_run")}
+    for c in configs[1:]:
+        other = {k: v for k, v in dataclasses.asdict(c).items() if k not in ("run", "init_run")}
+        if other != keep or c.seed == configs[0].seed:
+            raise InvalidConfigError(f"one program trains seeds of one setup: seed {c.seed}'s config differs "
+                                     "from the first's in more than its seed and init_run")
+
+
+def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, until: float | None = None,
+                log=print, name: str = "e2e") -> list[pathlib.Path]:
+    """Fine-tunes ``configs`` (end_to_end, one per seed, ``init_run`` each) in one program; their run folders
+    ``workdir/<name>_<seed>``, the program's own state in ``workdir/<name>_program``."""
+    _check(configs)
+    configs = [resolve_run(c) for c in configs]
+    c0, data = configs[0], lasa.load(configs[0].shape)
+    train_pos, _ = demo_split(c0, data)
+    loaded = [load_policy(c.init_run, expect_model=c.model)[:2] for c in configs]
+    policy = loaded[0][0]
+    txs = [sim_optimizer(c, p["trainable"]) for c, (_, p) in zip(configs, loaded)]
+    queries = sim_queries(c0.points, policy.stride)
+    setup = SimSetup(policy, writer, txs[0], queries, c0.remat)
+    mesh = make_mesh()
+    wd = pathlib.Path(workdir) / f"{name}_{PROGRAM}"
+    store = CheckpointStore(wd)
+    start = ss.stack([init_train_state(c.run, p["trainable"], tx, NOISE_STREAM)
+                      for c, (_, p), tx in zip(configs, loaded, txs)])
+    norms = ss.stack([p["norm"] for _, p in loaded])
+    _, saved = store.restore_newest_valid({"state": start, "best": start.trainable})
+    curves = read_json(wd / _CURVES) if saved is not None else dict(loss=[], diverged=[], clipped=[], val=[], best=[None] * len(configs))
+    state, best_params = (saved["state"], saved["best"]) if saved else (start, jax.tree.map(jnp.copy, start.trainable))
+    first = int(np.asarray(state.step)[0])
+    curves = {k: v[:first] if k in ("loss", "diverged", "clipped") else v for k, v in curves.items()}
+    curves["val"] = [v for v in curves["val"] if v["step"] < first]
+    shared = ss.replicate_seeds({"fixed": ss.stack([p["fixed"] for _, p in loaded]), "norm": norms}, mesh)
+    wparams = ss.replicate_seeds(writer.params(qpos_noise=c0.noise, ctrl_noise=c0.ctrl_noise), mesh)
+    state = ss.replicate_seeds(state, mesh)
+    stride = policy.stride if c0.segments else None
+    val = None
+    if c0.select_batch:
+        val = ss.shard_seeds(ss.stack([make_batch(train_pos, c0.select_batch, c0.points, jax.random.fold_in(
+            jax.random.key(c.seed), VALIDATION_STREAM), stride) for c in configs]), mesh)
+    programs = ss.SeedPrograms()
+
+    def save(step: int) -> None:
+        store.save(step, {"state": state, "best": best_params})
+        write_json(wd / _CURVES, curves)
+
+    t0 = time.perf_counter()
+    for i in range(first, c0.steps):
+        if until is not None and i > first and time.time() > until:
+            log(f"end to end: no step after the deadline; stopping at step {i} of {c0.steps}")
+            break
+        keys = np.asarray(state.key)
+        batch = ss.shard_seeds(ss.stack([make_batch(train_pos, c0.batch, c0.points, jax.random.fold_in(
+            jax.random.wrap_key_data(keys[s]), i), stride) for s in range(len(configs))]), mesh)
+        if val is not None and i % c0.select_every == 0:  # the parameters before step i's update compete
+            _, vm = programs.batch_loss(state.trainable, shared, wparams, val, setup=setup)
+            vm = {k: np.asarray(v, float) for k, v in vm.items()}
+            scores = [selection_score({k: float(v[s]) for k, v in vm.items()}, c0.diverged_penalty)
+                      for s in range(len(configs))]
+            better = [b is None or sc < b["score"] for sc, b in zip(scores, curves["best"])]
+            if any(better):
+                mask = jnp.asarray(better)
+                best_params = jax.tree.map(lambda new, old: jnp.where(mask.reshape((-1,) + (1,) * (new.ndim - 1)),
+                                                                      new, old), state.trainable, best_params)
+                curves["best"] = [dict(step=i, loss=float(vm["loss"][s]), score=scores[s]) if better[s] else b
+                                  for s, b in enumerate(curves["best"])]
+            curves["val"].append(dict(step=i, loss=vm["loss"].tolist(), diverged=vm["diverged_arms"].tolist()))
+        ts = time.perf_counter()
+        state, m = programs.train_step(state, shared, wparams, batch, setup=setup)
+        m = {k: np.asarray(v, float).tolist() for k, v in m.items()}
+        curves["loss"].append(m["loss"])
+        curves["diverged"].append([int(x) for x in m["diverged_arms"]])
+        curves["clipped"].append([int(g > c0.clip_norm) for g in m["grad_norm"]])
+        log(f"end to end step {i}: loss {' '.join(f'{x:.4f}' for x in m['loss'])} "
+            f"({time.perf_counter() - ts:.2f} s)")
+        if (i + 1) % c0.checkpoint_every == 0:
+            save(i + 1)
+    steps = int(np.asarray(state.step)[0])
+    save(steps)
+    store.close()
+    seconds = time.perf_counter() - t0
+    return [_write_seed(c, pathlib.Path(workdir) / f"{name}_{c.seed}", s, state, best_params, norms, curves, steps,
+                        seconds) for s, c in enumerate(configs)]
+
+
+def _write_seed(config: SimConfig, run: pathlib.Path, s: int, state, best_params, norms, curves, steps: int,
+                seconds: float) -> pathlib.Path:
+    """Seed ``s``'s run folder in train.sim's layout (its end-to-end policy is what load_policy reads)."""
+    wd = prepare_run_dir(run, config)
+    own, norm = jax.device_get(ss.unstack(state, s)), jax.device_get(ss.unstack(norms, s))
+    store = CheckpointStore(wd)
+    store.save(steps, checkpoint_tree(own, norm))
+    store.close()
+    best = curves["best"][s]
+    if config.select_best and best is not None:
+        kept = own._replace(step=jnp.asarray(best["step"], jnp.int32),
+                            trainable=jax.device_get(ss.unstack(best_params, s)))
+        store = CheckpointStore(wd, max_to_keep=1, subdir=BEST_CHECKPOINT)
+        store.save(best["step"], checkpoint_tree(kept, norm))
+        store.close()
+    loss, diverged, clipped = ([row[s] for row in curves[k]] for k in ("loss", "diverged", "clipped"))
+    val = [dict(step=v["step"], loss=v["loss"][s], diverged=v["diverged"][s]) for v in curves["val"]]
+    write_json(wd / HISTORY, dict(step=steps, loss=loss, diverged_arms=diverged, clipped=clipped, best=best))
+    write_json(wd / METRICS, dict(model=config.model, mode=config.mode, shape=config.shape, seed=config.seed,
+                                  batch=config.batch, noise=config.noise, points=config.points, steps=steps,
+                                  train_seconds=seconds, loss_history=loss, diverged_arms=sum(diverged), clipped_steps=sum(clipped),
+                                  validation=val, selected=best,
+                                  program=dict(seeds=len(curves["best"]))))
+    return wd

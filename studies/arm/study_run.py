@@ -1,0 +1,120 @@
+"""The steps of ``python -m studies.arm program`` (its docstring says what each does), in order, resumable."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import shutil
+import time
+
+from studies.arm.config import study_config
+
+__all__ = ["LASA_ORDER", "run_study"]
+
+LASA_ORDER = ("kinematic", "ff", "ff_ens")
+STUDY, REPORT, TIMING = "study.json", "results_sim.md", "timing.jsonl"
+
+
+def _note(out: pathlib.Path, t_start: float, what: str, **extra) -> None:
+    """One line of progress, printed and appended to ``timing.jsonl`` (seconds since the start)."""
+    rec = dict(at_s=round(time.time() - t_start, 1), what=what, **extra)
+    print(json.dumps(rec), flush=True)
+    with open(out / TIMING, "a") as f:
+        f.write(json.dumps(rec) + "\n")
+
+
+def _lasa_runs(a, seeds, runs: pathlib.Path, note) -> dict[tuple[str, int], pathlib.Path]:
+    from esl_mjx.data.lasa import resolve_name
+    from esl_mjx.learn.pipeline import train_and_evaluate
+
+    dirs = {}
+    for s in seeds:
+        for label in LASA_ORDER:
+            wd = runs / f"{label}_{s}"
+            cfg = study_config(label, resolve_name(a.shape), s, a.fold, a.lasa_steps)
+            if a.nodes:
+                cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=a.nodes))
+            m = train_and_evaluate(cfg, wd, progress=False)
+            note(f"{label} seed {s} trained", lasa_frechet=m["frechet_mean"], steps=m["steps"])
+            dirs[label, s] = wd
+    return dirs
+
+
+def _e2e_configs(a, seeds, kin: dict, model: str = "esl"):
+    from esl_mjx.data.lasa import resolve_name
+    from train.configs.sim import default_config
+
+    modules = tuple(m for m in a.e2e_train.split(",") if m)
+    label = "kinematic" if model == "esl" else model
+    return [default_config(model, resolve_name(a.shape), s, mode="end_to_end", init_run=str(kin[label, s]),
+                           batch=a.e2e_arms, points=a.e2e_points, segments=True, noise=a.e2e_noise, lr_peak=a.e2e_lr,
+                           train_modules=modules, steps=a.e2e_steps, warmup_steps=min(4, a.e2e_steps),
+                           select_batch=a.select_arms, select_every=a.select_every, checkpoint_every=10,
+                           eval_noise=(), model_xml=a.model_xml) for s in seeds]
+
+
+def _evaluate(out: pathlib.Path, dirs, sigmas, a, programs) -> dict:
+    """``dirs`` on the held-out demo, merged into ``study.json`` with what is there."""
+    from studies.arm.scoring import evaluate_study
+    from studies.arm.study_file import merge_studies, read_study, write_study
+
+    study = evaluate_study([str(d) for d in dirs], sigmas, a.repeats, a.points, programs)
+    path = out / STUDY
+    if path.is_file():
+        old = read_study(path)
+        keep = {(r["label"], r["seed"]) for r in study["runs"]}
+        old = dict(old, records=[r for r in old["records"] if (r["label"], r["seed"]) not in keep],
+                   runs=[r for r in old["runs"] if (r["label"], r["seed"]) not in keep],
+                   controls=[c for c in old["controls"] if ("noise_control", c["seed"]) not in keep])
+        study = merge_studies([old, study]) if old["records"] else study
+    write_study(path, study)
+    return study
+
+
+def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None:
+    from esl_mjx.learn.protocol import split
+    from esl_mjx.sim.programs import SimPrograms
+    from esl_mjx.sim.writer import build_writer
+    from studies.arm.control import measured_match, train_control
+    from studies.arm.e2e_seeds import PROGRAM, train_seeds
+    from studies.arm.report import format_report, write_report
+
+    def note(what, **extra):
+        _note(out, t_start, what, **extra)
+
+    runs = pathlib.Path(a.runs) if a.runs else out / "runs"
+    note("start", seeds=seeds, sigmas=sigmas)
+    writer = build_writer(a.model_xml)
+    programs = SimPrograms(writer)
+    kin = _lasa_runs(a, seeds, runs, note)
+    _evaluate(out, [kin[k] for k in sorted(kin, key=lambda k: (k[1], LASA_ORDER.index(k[0])))], sigmas, a, programs)
+    note("kinematic, ff, ff_ens evaluated on the arm")
+    until = None if a.until is None else t_start + a.until
+    e2e = train_seeds(_e2e_configs(a, seeds, kin), runs, writer, until, log=lambda s: note(s))
+    shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
+    note("end to end trained", steps=json.loads((e2e[0] / "metrics.json").read_text())["steps"])
+    train_pos = data.pos[list(split("heldout", a.fold, data.pos.shape[0])[0])]
+    controls = []
+    for s, e in zip(seeds, e2e):
+        from studies.arm.control import end_to_end_steps, kinematic_config
+
+        k = kinematic_config(kin["kinematic", s])
+        nc = runs / f"noise_control_{s}"
+        nc.mkdir(parents=True, exist_ok=True)
+        match = measured_match(nc, str(kin["kinematic", s]), k, a.e2e_noise, train_pos, a.match_arms, a.match_points,
+                               a.model_xml)
+        train_control(nc, k, match, end_to_end_steps(e, k)[0], str(e), progress=False)
+        note(f"noise_control seed {s} trained", input_noise=match["input_noise"])
+        controls.append(nc)
+    _evaluate(out, [*e2e, *controls], sigmas, a, programs)
+    note("end_to_end, noise_control evaluated on the arm")
+    if a.ff_e2e:  # FF through the same program: does the reservoir matter to what end-to-end training buys?
+        ff = train_seeds(_e2e_configs(a, seeds, kin, "ff"), runs, writer, until, log=lambda s: note(s), name="ff_e2e")
+        shutil.copyfile(runs / f"ff_e2e_{PROGRAM}" / "curves.json", out / "ff_e2e_curves.json")
+        _evaluate(out, ff, sigmas, a, programs)
+        note("ff_end_to_end trained and evaluated on the arm")
+    from studies.arm.study_file import read_study
+
+    write_report(out / REPORT, format_report(read_study(out / STUDY), a.resamples, 0))
+    note("report written")

@@ -1,0 +1,75 @@
+"""The whole arm study in one process (``python -m studies.arm program``) at toy sizes on the CPU: the same
+script the GPU call runs, every step to the report; its end-to-end runs read back as the study's labels
+(bad input: tests/test_bad_input.py)."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TOY = ["--seeds", "0,2", "--nodes", "100", "--lasa-steps", "2", "--e2e-steps", "3", "--e2e-arms", "2",
+       "--e2e-points", "49", "--select-arms", "2", "--select-every", "2", "--match-arms", "2", "--match-points", "49",
+       "--repeats", "1", "--points", "49", "--sigma", "0,0.01", "--resamples", "200"]
+
+
+def _program(*args, timeout=1500):
+    # XLA's CPU backend at -O0: the same programs, minutes less compile (a dry run, not a measurement)
+    env = dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0")
+    return subprocess.run([sys.executable, "-m", "studies.arm", "program", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, env=env)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("program")
+    r = _program("--out", str(out), *TOY)
+    assert r.returncode == 0, r.stderr[-4000:]
+    return out
+
+
+def test_every_step_runs_and_the_study_holds_every_label_and_seed(study):
+    from studies.arm.study_file import read_study
+
+    s = read_study(study / "study.json")
+    got = {(r["label"], r["seed"]) for r in s["records"]}
+    assert got == {(label, seed) for label in ("kinematic", "ff", "ff_ens", "end_to_end", "noise_control")
+                   for seed in (0, 2)}
+    assert s["sigmas"] == [0.0, 0.01] and s["points"] == 49 and len(s["controls"]) == 2
+    assert "end_to_end" in (study / "results_sim.md").read_text()
+    steps = [json.loads(line)["what"] for line in (study / "timing.jsonl").read_text().splitlines()]
+    assert steps[0] == "start" and steps[-1] == "report written"
+
+
+def test_the_one_program_trains_each_seed_and_keeps_its_curves(study):
+    from esl_mjx.learn.run_dir import load_policy
+    from studies.arm.records import study_label
+
+    curves = json.loads((study / "e2e_curves.json").read_text())
+    assert len(curves["loss"]) == 3 and all(len(row) == 2 for row in curves["loss"])
+    assert np.all(np.isfinite(curves["loss"])) and curves["loss"][0][0] != curves["loss"][0][1]  # two seeds
+    assert [v["step"] for v in curves["val"]] == [0, 2]
+    for seed in (0, 2):
+        run = study / "runs" / f"e2e_{seed}"
+        assert study_label(run) == "end_to_end"
+        m = json.loads((run / "metrics.json").read_text())
+        assert m["steps"] == 3 and m["seed"] == seed and len(m["loss_history"]) == 3
+        _, params, cfg = load_policy(run)
+        _, kin, _ = load_policy(study / "runs" / f"kinematic_{seed}")
+        moved = [float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in
+                 zip(jax_leaves(params["trainable"]["embed"]), jax_leaves(kin["trainable"]["embed"]))]
+        kept = m["selected"]["step"]
+        assert (max(moved) > 0) == (kept > 0), (moved, kept)  # step 0 kept: the kinematic policy itself
+        frozen = [np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
+                  zip(jax_leaves(params["trainable"]["readout"]), jax_leaves(kin["trainable"]["readout"]))]
+        assert all(frozen)  # --e2e-train embed
+
+
+def jax_leaves(tree):
+    import jax
+
+    return jax.tree.leaves(tree)
