@@ -14,7 +14,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOY = ["--seeds", "0,2", "--nodes", "100", "--lasa-steps", "2", "--e2e-steps", "3", "--e2e-arms", "2",
        "--e2e-points", "49", "--select-arms", "2", "--select-every", "2", "--match-arms", "2", "--match-points", "49",
-       "--repeats", "1", "--points", "49", "--sigma", "0,0.01", "--resamples", "200"]
+       "--repeats", "2", "--points", "49", "--sigma", "0,0.01", "--resamples", "200"]
 
 
 def _program(*args, timeout=1500):

@@ -46,8 +46,10 @@ def end_to_end_steps(run: str | os.PathLike, kin_cfg: RunConfig) -> tuple[int, f
 
 
 def measured_match(wd: pathlib.Path, kinematic: str, kin: RunConfig, sigma: float, train_pos, arms: int,
-                   points: int, model_xml: str | None = None) -> dict:
-    """The match kept in ``wd`` (a rerun), checked against this call, or measured now on the arm and written."""
+                   points: int, model_xml: str | None = None, programs=None) -> dict:
+    """The match kept in ``wd`` (a rerun), checked against this call, or measured now on the arm and written
+    (on ``programs``, a :class:`~esl_mjx.sim.programs.SimPrograms` whose compiled loops it shares, else its own
+    on ``model_xml``'s writer)."""
     from esl_mjx.run.atomic_write import write_json
     from esl_mjx.run.run_dir import read_json
 
@@ -65,7 +67,7 @@ def measured_match(wd: pathlib.Path, kinematic: str, kin: RunConfig, sigma: floa
     from studies.arm.noise_match import measure_feedback_noise
 
     policy, params, cfg = load_policy(kinematic, expect_model="esl")
-    programs = SimPrograms(build_writer(model_xml))
+    programs = programs if programs is not None else SimPrograms(build_writer(model_xml))
     match = measure_feedback_noise(policy, params, cfg, programs, train_pos, sigma, arms, points, kin.seed)
     match = dict(match, kinematic=kinematic, shape=kin.shape, fold=kin.fold)
     write_json(path, match)

@@ -103,7 +103,7 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
         nc = runs / f"noise_control_{s}"
         nc.mkdir(parents=True, exist_ok=True)
         match = measured_match(nc, str(kin["kinematic", s]), k, a.e2e_noise, train_pos, a.match_arms, a.match_points,
-                               a.model_xml)
+                               programs=programs)
         train_control(nc, k, match, end_to_end_steps(e, k)[0], str(e), progress=False)
         note(f"noise_control seed {s} trained", input_noise=match["input_noise"])
         controls.append(nc)
