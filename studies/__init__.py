@@ -6,7 +6,8 @@ A study may use the library (``esl_mjx``, ``robots``, ``tasks``) and the configs
 
 * ``arm``: on the simulated Panda under joint noise, the end-to-end ESL against the kinematic one,
   a kinematic ESL trained with matched feedback noise, and the FF baselines, every policy on one
-  held-out demo with the same noise keys (``train``, ``evaluate``, ``merge``, ``report``; ``gpu.sh``);
+  held-out demo with the same noise keys (``train``, ``evaluate``, ``merge``, ``report``, and ``program``: all of
+  it in one process, every seed's end-to-end fine-tune one compiled program; ``gpu.sh``);
 * ``bptt_recipe``: why BPTT does not move the multi-task ESL's ridge warm start: its first updates
   (``step-probe``), the validation score under tiny random moves (``score-sensitivity``), a recipe
   variant against the default fold by fold (``compare``);

@@ -24,6 +24,11 @@ def _program(*args, timeout=1500):
                           timeout=timeout, cwd=ROOT, env=env)
 
 
+# About ten minutes of CPU (the MJX closed loops of three architectures and the stacked end-to-end step
+# compile): slow, so the default suite stays within its time; run with ``-m slow``.
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("program")
