@@ -31,7 +31,8 @@ def _main(argv: list[str] | None) -> None:
     p = parser("eval.protocols", __doc__)
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
     p.add_argument("--shapes", default="S,C,L")
-    p.add_argument("--metric", default="frechet", help="frechet, final_distance, start_r2, start_r5 or latency_ms")
+    p.add_argument("--metric", default="frechet",
+                   help="frechet, final_distance, start_r2, start_r5, latency_ms, push_tail, push_end or push_frechet")
     p.add_argument("--warm-start", action="store_true", help="instead: each warm start vs its final model, held out")
     p.add_argument("--training-demos", action="store_true", help="with --warm-start: on the demos each run trained on")
     p.add_argument("--per-run", action="store_true", help="with --warm-start: one row per held-out run, both scores")

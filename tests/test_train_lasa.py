@@ -54,6 +54,16 @@ def test_tiny_run_outputs_resume_and_load(tmp_path):
     np.testing.assert_allclose(m["frechet_per_demo"], oracle, rtol=1e-5)
     assert m["frechet_mean"] == pytest.approx(np.mean(oracle), rel=1e-5)
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["steps"] == 4
+    # pushes r 2, 5, 10 after the quarter and half queries: the pipeline's are the library's on the saved policy
+    from esl_mjx.learn.push import push_metrics
+    from esl_mjx.learn.run_dir import load_policy
+
+    policy, params, _ = load_policy(tmp_path / "run")
+    ref = push_metrics(policy, params, lasa.load("LShape").pos, (2.0, 5.0, 10.0), n_angles=8)
+    assert len(ref["after"]) == 2
+    assert sorted(m["push"]["by"]) == sorted(f"r{r}_q{q}" for r in (2, 5, 10) for q in ref["after"])
+    for k, v in ref["by"].items():
+        assert m["push"]["by"][k] == pytest.approx(v, rel=1e-5)
     # resume: more steps continue from step 4
     m2 = train_and_evaluate(RunConfig(model="esl", shape="LShape", **(TINY | dict(optimiser=OptimiserConfig(steps=6)))),
                             tmp_path / "run", progress=False)

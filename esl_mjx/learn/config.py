@@ -203,11 +203,17 @@ class EvaluationConfig:
     noise_scales: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0, 4.0)
     noise_repeats: int = 3
     latency_repeats: int = 50
+    # Pushes (esl_mjx.learn.push): the pen displaced by r after the queries at about a quarter and a half
+    # of the drawing, push_angles directions each, the drawing continued closed loop; () = none.
+    push_radii: tuple[float, ...] = (2.0, 5.0, 10.0)
+    push_angles: int = 8
 
     def __post_init__(self):
         if self.start_angles < 1 or any(not r > 0 for r in self.start_radii) or not self.convergence_tol > 0:
             _bad(self, "start_angles" if self.start_angles < 1 else "convergence_tol" if not self.convergence_tol > 0
                  else "start_radii", "must be > 0")
+        if self.push_angles < 1 or any(not r > 0 for r in self.push_radii):
+            _bad(self, "push_angles" if self.push_angles < 1 else "push_radii", "must be > 0")
 
 
 # part name -> its class, in the order of config.json

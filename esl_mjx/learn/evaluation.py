@@ -104,10 +104,12 @@ def convergence_stats(pred: np.ndarray, goal: np.ndarray, tol: float = 1.0) -> d
 
 def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, noise_scales=(0.0,),
              noise_repeats: int = 3, latency_repeats: int = 50, seed: int = 0, start_radii=(),
-             start_angles: int = 8, convergence_tol: float | None = None) -> tuple[dict[str, Any], np.ndarray]:
+             start_angles: int = 8, convergence_tol: float | None = None, push_radii=(),
+             push_angles: int = 8) -> tuple[dict[str, Any], np.ndarray]:
     """Metrics dict (see module doc) and the noise-free drawings (D, T', 2) in dataset units.
 
-    ``start_radii`` non-empty adds ``start_perturbation``; ``convergence_tol`` adds ``convergence``.
+    ``start_radii`` non-empty adds ``start_perturbation``; ``convergence_tol`` adds ``convergence``;
+    ``push_radii`` non-empty adds ``push`` (:func:`esl_mjx.learn.push.push_metrics`).
     """
     demos = jnp.asarray(demos, jnp.float32)  # (D, T, 2)
     q = n_queries(demos.shape[1], policy.stride)
@@ -133,4 +135,8 @@ def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, no
         result["start_perturbation"] = start_perturbation(policy, params, demos, start_radii, start_angles)
     if convergence_tol is not None:
         result["convergence"] = convergence(policy, params, demos, convergence_tol)
+    if push_radii:
+        from esl_mjx.learn.push import push_metrics  # push builds on this module's rollouts
+
+        result["push"] = push_metrics(policy, params, demos, push_radii, n_angles=push_angles)
     return result, np.asarray(pred)

@@ -197,7 +197,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     result, pred = evaluate(policy, params, scored_pos, data.dt, noise_scales=ev.noise_scales,
                             noise_repeats=ev.noise_repeats, latency_repeats=ev.latency_repeats, seed=cfg.seed,
                             start_radii=ev.start_radii, start_angles=ev.start_angles,
-                            convergence_tol=ev.convergence_tol)
+                            convergence_tol=ev.convergence_tol, push_radii=ev.push_radii, push_angles=ev.push_angles)
     tb.write(int(state.step), {"frechet_mean": result["frechet_mean"]}, prefix="eval")
     tb.close()
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, "protocol": cfg.protocol, "fold": cfg.fold,

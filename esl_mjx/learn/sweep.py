@@ -28,7 +28,7 @@ __all__ = ["SUMMARY_KEYS", "run_one", "run_sweep"]
 SUMMARY_KEYS = ("model", "shape", "seed", "protocol", "fold", "frechet_mean", "frechet_per_demo",
                 "training_demos_frechet_mean", "warm_start_frechet", "warm_start_heldout_frechet", "warm_start_ridge",
                 "jerk_mean", "dtw_velocity_mean", "noise_sweep", "start_perturbation", "convergence", "steps",
-                "clipped_steps", "train_seconds", "latency_ms", "device", "bptt")
+                "clipped_steps", "train_seconds", "latency_ms", "device", "bptt", "push")
 
 
 def _done(wd: pathlib.Path) -> bool:
