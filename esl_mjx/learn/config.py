@@ -96,7 +96,8 @@ class OptimiserConfig:
 
 @dataclasses.dataclass(frozen=True)
 class BpttConfig:
-    """What the gradient steps descend, and which step's parameters are kept (not in the paper; see docs/results/esl_recipe.md)."""
+    """What the gradient steps descend, and which step's parameters are kept (not in the paper; see
+    docs/results/esl_recipe.md)."""
 
     # "teacher": demo inputs (Alg. 1); "closed": own last predicted point, gradient stopped there;
     # "rollout": own last predicted point with the gradient through it (BPTT over the whole drawing)
