@@ -27,7 +27,7 @@ from esl_mjx.data import lasa, metrics
 from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 from esl_mjx.learn.config import NOISE_COPIES, RunConfig
 from esl_mjx.learn.rollout import n_queries, rollout
-from esl_mjx.models.esn import build_esn, harvest_states, ridge_path as esn_ridge_path
+from esl_mjx.models.esn import build_esn, harvest_states, ridge_path as esn_ridge_path, spectral_ridge
 from esl_mjx.models.policy import split_model
 from esl_mjx.learn.policies import make_policy
 from esl_mjx.models.reservoir import Reservoir, build_reservoir
@@ -52,10 +52,9 @@ def ridge_path(x: np.ndarray, y: np.ndarray, lams) -> list[tuple[np.ndarray, np.
 
 def dual_ridge_path(xa: np.ndarray, gram: np.ndarray, y: np.ndarray, lams) -> np.ndarray:
     """``[W; b] = Xₐᵀ (G + λ I)⁻¹ Y`` for every λ from one eigendecomposition of the Gram matrix
-    ``G = Xₐ Xₐᵀ`` of the rows ``xa`` (S, N+1), bias column included: (L, N+1, K), float64."""
-    e, u = np.linalg.eigh(gram)
-    uty = u.T @ y
-    return np.stack([xa.T @ (u @ (uty / (np.maximum(e, 0) + lam)[:, None])) for lam in lams])
+    ``G = Xₐ Xₐᵀ`` of the rows ``xa`` (S, N+1), bias column included (:func:`~esl_mjx.models.esn.spectral_ridge`):
+    (L, N+1, K), float64."""
+    return np.stack([xa.T @ a for a in spectral_ridge(gram, y, lams)])
 
 
 def esn_grid_search(base: RunConfig, grid: dict = GRID, log=print) -> list[dict]:

@@ -21,8 +21,8 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.models.esl import EchoStateLayer, ridge_linear
 from esl_mjx.models.reservoir import Reservoir
 
-__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "ridge_path", "fit_readout",
-           "ROW_CHUNK"]
+__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "ridge_path", "spectral_ridge",
+           "readout_rows", "fit_readout", "fit_readout_path", "set_readout", "ROW_CHUNK"]
 
 
 class ZeroEmbedding(nnx.Module):
@@ -77,7 +77,10 @@ def ridge(x, y, lam: float) -> tuple[np.ndarray, np.ndarray]:
 def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """:func:`ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))], the same numbers.
 
-    The Gram matrix (the costly part: S·N² for the primal) is formed once; each λ adds one solve.
+    The Gram matrix (the costly part: S·N² for the primal) is formed once; each λ adds one Cholesky
+    factorisation of it. One eigendecomposition (:func:`spectral_ridge`) would serve every λ, but it costs
+    more than the 7-8 factorisations of a λ grid here: at N+1 = 5001 in float64 on the 2-core CPU, under
+    load, ``np.linalg.eigh`` took 72 s where one Cholesky took 3-7 s and the Gram of 11 340 rows 10 s.
     ``on_device`` (default: ``ESL_MJX_RIDGE_ON_DEVICE`` = 1 / 0 if set, else when JAX's backend is not
     the CPU) forms it and solves on the accelerator in float64 (:func:`_ridge_path_on_device`);
     otherwise float64 NumPy / LAPACK on the host.
@@ -164,14 +167,58 @@ def _spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
         return np.linalg.solve(gram, rhs)
 
 
-def fit_readout(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array, lam: float,
-                washout: int = 0) -> EchoStateLayer:
-    """Fits the readout in place on windows: inputs (D, W, d), targets (D, W, chunk, d)."""
+def spectral_ridge(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
+    """``(G + λ I)⁻¹ R`` for every λ of ``lams`` from one eigendecomposition: gram (P, P), rhs (P, K) -> (L, P, K).
+
+    With ``G = V diag(e) Vᵀ`` (symmetric positive semi-definite: a Gram matrix ``XᵀX`` or ``XXᵀ``),
+
+        (G + λ I)⁻¹ R = V diag(1 / (e + λ)) Vᵀ R,
+
+    so after one ``eigh`` and one ``Vᵀ R`` each λ is a diagonal rescale and one product with ``V``.
+    Eigenvalues below 0 are rounding of a singular Gram matrix and are taken as 0. Float64 throughout;
+    for ``λ > 0`` it is the direct solve to rounding times the condition number of ``G + λ I``
+    (``tests/test_ridge_path.py``). It pays where λ are many and the factorisation is small (the dual
+    systems of :mod:`esl_mjx.learn.grid_search`); :func:`ridge_path` says why the primal keeps Cholesky.
+
+    >>> g = np.array([[2.0, 1.0], [1.0, 2.0]]); r = np.array([[1.0], [0.0]])
+    >>> w = spectral_ridge(g, r, (0.0, 1.0))
+    >>> bool(np.allclose(w[1], np.linalg.solve(g + np.eye(2), r)))
+    True
+    >>> np.round(w[0].ravel(), 6).tolist()  # λ = 0: G⁻¹ R
+    [0.666667, -0.333333]
+    """
+    e, v = np.linalg.eigh(np.asarray(gram, np.float64))
+    vtr = v.T @ np.asarray(rhs, np.float64)
+    e = np.maximum(e, 0)
+    return np.stack([v @ (vtr / (e + lam)[:, None]) for lam in lams])
+
+
+def readout_rows(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array,
+                 washout: int = 0) -> tuple[jax.Array, jax.Array]:
+    """What the readout is fitted on: teacher-forced states x (S, N) and chunk targets y (S, chunk·d) of
+    windows inputs (D, W, d), targets (D, W, chunk, d), ``washout`` leading windows per demo dropped."""
     if not 0 <= washout < inputs.shape[1]:
         raise InvalidConfigError(f"washout={washout} must be in [0, {inputs.shape[1]}) windows")
     xs = harvest_states(layer, inputs)[:, washout:]  # (D, W', N)
     ys = targets[:, washout:].reshape(*xs.shape[:2], -1)  # (D, W', chunk*d)
-    w, b = ridge(xs.reshape(-1, xs.shape[-1]), ys.reshape(-1, ys.shape[-1]), lam)
+    return xs.reshape(-1, xs.shape[-1]), ys.reshape(-1, ys.shape[-1])
+
+
+def fit_readout_path(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array, lams,
+                     washout: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`fit_readout` at every λ of ``lams`` from one harvest of states and one Gram matrix
+    (:func:`ridge_path`): ``[(W (N, K), b (K,))]``, the numbers of one fit per λ. ``layer`` is not changed."""
+    return ridge_path(*readout_rows(layer, inputs, targets, washout), lams)
+
+
+def set_readout(layer: EchoStateLayer, w: np.ndarray, b: np.ndarray) -> EchoStateLayer:
+    """Writes a ridge solution (W (N, K), b (K,)) into the readout's linear map, in place."""
     layer.readout.linear.kernel[...] = jnp.asarray(w, jnp.float32)
     layer.readout.linear.bias[...] = jnp.asarray(b, jnp.float32)
     return layer
+
+
+def fit_readout(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array, lam: float,
+                washout: int = 0) -> EchoStateLayer:
+    """Fits the readout in place on windows: inputs (D, W, d), targets (D, W, chunk, d)."""
+    return set_readout(layer, *ridge(*readout_rows(layer, inputs, targets, washout), lam))
