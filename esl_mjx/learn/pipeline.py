@@ -27,7 +27,7 @@ from esl_mjx.run.atomic_write import write_json, write_npz
 from esl_mjx.run.run_dir import read_json
 from esl_mjx.learn.run_dir import checkpoint_tree, prepare_run_dir
 from esl_mjx.run.checkpoint_store import CheckpointStore
-from esl_mjx.models.esn import fit_readout
+from esl_mjx.models.esn import fit_readout, fit_readout_path, set_readout
 from esl_mjx.learn.evaluation import evaluate
 from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.ridge_selection import select_ridge
@@ -38,7 +38,7 @@ from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 
-__all__ = ["train_and_evaluate", "fit_esn_readout"]
+__all__ = ["train_and_evaluate", "fit_esn_readout", "fit_esn_readouts"]
 
 
 def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.State:
@@ -55,6 +55,21 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
                                    cfg.seed)
     fit_readout(model, inputs, targets, cfg.readout.ridge, cfg.readout.washout)
     return nnx.split(model, nnx.Param, ...)[1]
+
+
+def fit_esn_readouts(cfg: RunConfig, graphdef, params, inputs, targets, lams) -> list[nnx.State]:
+    """:func:`fit_esn_readout` at every λ of ``lams`` (``cfg.readout.ridge`` unused): the same states, noisy
+    copies and numbers, from one harvest and one Gram matrix (:func:`~esl_mjx.models.esn.fit_readout_path`).
+    Each returned state is its own (a later fit does not rewrite it)."""
+    inputs, targets = noisy_copies(inputs, targets, cfg.data.input_noise, cfg.data.noise_from_window, NOISE_COPIES,
+                                   cfg.seed)
+    fits = fit_readout_path(nnx.merge(graphdef, params["trainable"], params["fixed"]), inputs, targets, lams,
+                            cfg.readout.washout)
+    out = []
+    for w, b in fits:  # a fresh copy per λ: nnx.split shares the Variables a later set_readout would rewrite
+        model = nnx.merge(graphdef, params["trainable"], params["fixed"], copy=True)
+        out.append(nnx.split(set_readout(model, w, b), nnx.Param, ...)[1])
+    return out
 
 
 def train_and_evaluate(cfg: RunConfig, workdir: str | os.PathLike, progress: bool = True) -> dict[str, Any]:
@@ -127,7 +142,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     if cfg.model == "esn" or (cfg.readout.warm_start and store.latest_step() is None):
         if store.latest_step() is None:  # the ESN's readout, or an ESL's warm start: a ridge fit of g_θ's linear path
             lam, trainable, record = select_ridge(
-                cfg, lambda c, w: fit_esn_readout(c, graphdef, params, w.inputs, w.targets),
+                cfg, lambda c, w, lams: fit_esn_readouts(c, graphdef, params, w.inputs, w.targets, lams),
                 lambda pos: cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm)),
                 policy, params, train_pos, data.dt, cfg.readout.ridge_selection)
             state = init_train_state(cfg, trainable)

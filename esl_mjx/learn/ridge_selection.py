@@ -6,6 +6,9 @@ Fréchet over j (optionally also under feedback noise). The best λ is refitted 
 demo. The scored demos of a held-out run never enter: this is the nested selection the
 held-out protocol needs (``selection="inner_folds"``). ``selection="training_demos"`` scores
 each fit on the demos it was fitted on (the paper-protocol habit, kept for comparison).
+
+Every λ of a training set is fitted from one harvest of its states and one Gram matrix
+(:func:`esl_mjx.models.esn.ridge_path`): the numbers of one fit per λ, for one fit's work per fold.
 """
 
 from __future__ import annotations
@@ -38,38 +41,43 @@ def _at_ridge(cfg: RunConfig, lam: float) -> RunConfig:
     return dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, ridge=lam))
 
 
-def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, jnp.ndarray], Any], windows: Callable[[np.ndarray], Any],
-                 policy, params, train_pos: np.ndarray, dt: float, selection: str) -> tuple[float, Any, dict]:
+def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, Any, tuple[float, ...]], list[Any]],
+                 windows: Callable[[np.ndarray], Any], policy, params, train_pos: np.ndarray, dt: float,
+                 selection: str) -> tuple[float, Any, dict]:
     """``(λ, trainable state fitted on every training demo at λ, record)``.
 
-    ``fit(cfg_at_λ, windows) -> trainable`` fits one readout; ``windows(pos)`` makes the training
+    ``fit(cfg, windows, lams) -> [trainable at each λ of lams]`` fits the readout on one set of windows
+    at every λ (the other fields of ``cfg`` give the rest); ``windows(pos)`` makes the training
     windows of demos ``pos`` (D, T, 2) in dataset units. The record holds every λ's score and,
-    for ``"inner_folds"``, its Fréchet on each inner fold.
+    for ``"inner_folds"``, its Fréchet on each inner fold. Equal scores: the first λ of the grid.
     """
     if selection not in SELECTIONS:
         raise InvalidConfigError(f"ridge_selection={selection!r}: valid: {', '.join(SELECTIONS)}")
-    ridges = cfg.readout.warm_ridges or (cfg.readout.ridge,)
-    if len(ridges) == 1:  # nothing to choose
-        return ridges[0], fit(_at_ridge(cfg, ridges[0]), windows(train_pos)), {"ridge": ridges[0], "selection": "fixed"}
-    by_ridge: dict[str, dict[str, Any]] = {}
-    best = None
+    ridges = tuple(cfg.readout.warm_ridges or (cfg.readout.ridge,))
     all_windows = windows(train_pos)
-    for lam in ridges:
-        c = _at_ridge(cfg, lam)
-        if selection == "inner_folds":
-            folds = []
-            for j in range(train_pos.shape[0]):
-                rest = np.delete(train_pos, j, axis=0)
-                folds.append(_score(policy, params, fit(c, windows(rest)), train_pos[j:j + 1], dt, c)[0])
-            score, rec = float(np.mean(folds)), {"inner_fold_frechet": folds}
-            trainable = None
-        else:
-            trainable = fit(c, all_windows)
-            score, rec = _score(policy, params, trainable, train_pos, dt, c)
-        by_ridge[str(lam)] = {"score": score, **rec}
-        if best is None or score < best[0]:
-            best = (score, lam, trainable)
-    score, lam, trainable = best
-    if trainable is None:  # inner folds only scored: refit the chosen λ on every training demo
-        trainable = fit(_at_ridge(cfg, lam), all_windows)
-    return lam, trainable, {"ridge": lam, "score": score, "selection": selection, "by_ridge": by_ridge}
+    if len(ridges) == 1:  # nothing to choose
+        return ridges[0], fit(_at_ridge(cfg, ridges[0]), all_windows, ridges)[0], {"ridge": ridges[0],
+                                                                                   "selection": "fixed"}
+    by_ridge: dict[str, dict[str, Any]] = {}
+    if selection == "inner_folds":  # fit on the training demos but j at every λ, draw demo j
+        folds: list[list[float]] = [[] for _ in ridges]  # [λ][j]
+        for j in range(train_pos.shape[0]):
+            fitted = fit(cfg, windows(np.delete(train_pos, j, axis=0)), ridges)
+            for scores, lam, trainable in zip(folds, ridges, fitted):
+                scores.append(_score(policy, params, trainable, train_pos[j:j + 1], dt, _at_ridge(cfg, lam))[0])
+        for lam, scores in zip(ridges, folds):
+            by_ridge[str(lam)] = {"score": float(np.mean(scores)), "inner_fold_frechet": scores}
+        fits = None
+    else:
+        fits = dict(zip(ridges, fit(cfg, all_windows, ridges)))
+        for lam in ridges:
+            score, rec = _score(policy, params, fits[lam], train_pos, dt, _at_ridge(cfg, lam))
+            by_ridge[str(lam)] = {"score": score, **rec}
+    lam = ridges[0]
+    for r in ridges[1:]:  # the lowest score, the first of equals
+        if by_ridge[str(r)]["score"] < by_ridge[str(lam)]["score"]:
+            lam = r
+    # inner folds only scored: refit the chosen λ on every training demo
+    trainable = fits[lam] if fits is not None else fit(_at_ridge(cfg, lam), all_windows, (lam,))[0]
+    return lam, trainable, {"ridge": lam, "score": by_ridge[str(lam)]["score"], "selection": selection,
+                            "by_ridge": by_ridge}
