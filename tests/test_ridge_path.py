@@ -63,7 +63,8 @@ def test_spectral_ridge_of_float32_inputs_is_the_float64_solve():
     for lam, wl in zip(LAMS[1:], spectral_ridge(g, r, LAMS[1:])):
         assert wl.dtype == np.float64
         assert _rel(wl, np.linalg.solve(g64 + lam * np.eye(20), r64)) < 1e-10
-        assert _rel(wl.astype(np.float32), np.linalg.solve(g + np.float32(lam) * np.eye(20, dtype=np.float32), r)) < 1e-5
+        direct32 = np.linalg.solve(g + np.float32(lam) * np.eye(20, dtype=np.float32), r)  # float32 LAPACK
+        assert _rel(wl.astype(np.float32), direct32) < 1e-5
 
 
 # --- the single-task λ selection: one harvest and one Gram matrix per fold, the numbers of one fit per λ ---
