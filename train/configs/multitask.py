@@ -39,6 +39,7 @@ ESL_READOUT = dict(kind="linear+mlp", warm_start=True, warm_ridges=ESL_RIDGES, *
 ESL_BPTT = dict(steps=600, lr_peak=1e-3, module_lr=(("readout.linear", 0.0),))
 # The peak rate and the step count are chosen on an inner validation demo (the last training demo of every
 # shape), step 0 (the warm start) included: the schedule is App. C's shape scaled to each peak.
+# Run by default: it kept 0 steps on the paper's protocol, 300-500 on 6 of 7 held-out folds (docs/results/multitask.md).
 BPTT_LRS = (3e-4, 1e-3, 3e-3)
 VAL_EVERY = 100
 PAPER_STEPS = 2010
