@@ -78,9 +78,8 @@ def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarr
     """:func:`ridge` at every λ of ``lams``: x (S, N), y (S, K) -> [(W (N, K), b (K,))], the same numbers.
 
     The Gram matrix (the costly part: S·N² for the primal) is formed once; each λ adds one Cholesky
-    factorisation of it. One eigendecomposition (:func:`spectral_ridge`) would serve every λ, but it costs
-    more than the 7-8 factorisations of a λ grid here: at N+1 = 5001 in float64 on the 2-core CPU, under
-    load, ``np.linalg.eigh`` took 72 s where one Cholesky took 3-7 s and the Gram of 11 340 rows 10 s.
+    factorisation of it. One eigendecomposition (:func:`spectral_ridge`) would serve every λ, but at
+    N = 5000 it costs more than a λ grid's factorisations (docs/benchmarks.md, "Ridge over λ").
     ``on_device`` (default: ``ESL_MJX_RIDGE_ON_DEVICE`` = 1 / 0 if set, else when JAX's backend is not
     the CPU) forms it and solves on the accelerator in float64 (:func:`_ridge_path_on_device`);
     otherwise float64 NumPy / LAPACK on the host.
