@@ -6,7 +6,8 @@
     python -m eval.protocols --per-shape --shapes all --floor docs/data/heldout_floor.json --variants esl_cv,ff,shifted_mean SUMMARY.json...
     python -m eval.protocols --metric latency_ms docs/data/protocols/table1_train_cpu.json   # Table 1's latency
 
-Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
+A run in two summary files with different values is refused unless the one to keep is in a file given with
+``--replace`` (read after the others). Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
 ``--floor`` adds the no-model start predictors of ``studies.heldout_floor`` (``start_pair``,
 ``shifted_mean``, ``shifted_nearest``, and ``inner_prior``, the one of them chosen by inner folds) as
 held-out columns that ``--variants`` can name, and counts the shapes where the ESL is at or below the
@@ -30,6 +31,8 @@ __all__ = ["main"]
 def _main(argv: list[str] | None) -> None:
     p = parser("eval.protocols", __doc__)
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
+    p.add_argument("--replace", nargs="+", default=[], metavar="SUMMARY",
+                   help="summary files read last whose runs replace the same runs of SUMMARY files (re-runs)")
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--metric", default="frechet",
                    help="frechet, final_distance, start_r2, start_r5, latency_ms, push_tail, push_end or push_frechet")
@@ -47,7 +50,7 @@ def _main(argv: list[str] | None) -> None:
     if a.floor and not a.per_shape:
         raise InvalidConfigError(f"--floor {a.floor!r} needs --per-shape")
     shapes = lasa.resolve_shapes(a.shapes.strip())
-    runs = load_summaries(a.summaries)
+    runs = load_summaries(a.summaries, a.replace)
     if a.per_shape:
         table = protocol_table(runs, a.metric)
         priors = baselines = ()

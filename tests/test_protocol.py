@@ -154,3 +154,24 @@ def test_protocol_table_statistics_against_a_hand_computation():
     assert f"{per_seed.mean():.2f} ± {per_seed.std(ddof=1):.2f}" in format_protocol_table(protocol_table(runs), ("Sshape",))
     with pytest.raises(InvalidConfigError, match="metric 'bogus'"):
         protocol_table(runs, "bogus")
+
+
+def test_a_run_in_two_summaries_with_different_values_is_refused_unless_replaced(tmp_path, capsys):
+    from eval.protocols import main
+    from esl_mjx.errors import RunFileError
+    from esl_mjx.report.protocols import load_summaries
+
+    run = {"frechet_mean": 2.0, "frechet_per_demo": [2.0]}
+    a, b, same = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "same.json"
+    a.write_text(json.dumps({"ff/Sshape/fold0_seed0": run, "ff/Sshape/fold1_seed0": run}))
+    b.write_text(json.dumps({"ff/Sshape/fold0_seed0": {**run, "frechet_mean": 3.0}}))
+    same.write_text(json.dumps({"ff/Sshape/fold1_seed0": run}))
+    assert load_summaries([a, same])["ff/Sshape/fold1_seed0"] == run  # the same values twice: one run
+    with pytest.raises(RunFileError, match=r"'ff/Sshape/fold0_seed0' differs between .*a\.json and .*b\.json"):
+        load_summaries([a, b])
+    with pytest.raises(RunFileError, match="differs"):
+        load_summaries([b, a])  # whichever comes last
+    kept = load_summaries([a], replace=[b])
+    assert kept["ff/Sshape/fold0_seed0"]["frechet_mean"] == 3.0 and kept["ff/Sshape/fold1_seed0"] == run
+    assert main([str(a), str(b)]) == 2 and "differs between" in capsys.readouterr().err
+    assert main([str(a), "--replace", str(b), "--shapes", "S"]) == 0 and "| ff | 2.50 (1 seed)" in capsys.readouterr().out

@@ -29,15 +29,25 @@ __all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_
            "format_warm_start_runs"]
 
 
-def load_summaries(paths: Iterable[str | os.PathLike]) -> dict[str, dict[str, Any]]:
-    """Every run of the given summary files, by name (a later file's run replaces an earlier one's)."""
+def load_summaries(paths: Iterable[str | os.PathLike],
+                   replace: Iterable[str | os.PathLike] = ()) -> dict[str, dict[str, Any]]:
+    """Every run of the given summary files, by name.
+
+    A run named in two of ``paths`` must hold the same values in both: otherwise which one a table shows
+    would depend on the order of the files, so :class:`RunFileError` names the run and both files. A
+    file of ``replace`` (read after ``paths``, in order) may replace a run read before it: a re-run that
+    the caller chose to prefer, said on the command line rather than implied by the order.
+    """
     runs: dict[str, dict[str, Any]] = {}
-    for p in paths:
-        d = read_json(p)
-        for name, run in d.items():
+    source: dict[str, str] = {}
+    for p, replaces in [(p, False) for p in paths] + [(p, True) for p in replace]:
+        for name, run in read_json(p).items():
             if name.count("/") != 2 or "_seed" not in name or not isinstance(run, dict) or "frechet_mean" not in run:
                 raise RunFileError(f"{p}: {name!r} is not a sweep run (variant/shape/tag_seedN with a frechet_mean)")
-            runs[name] = run
+            if name in runs and runs[name] != run and not replaces:
+                raise RunFileError(f"run {name!r} differs between {source[name]} and {p}: pass one of them, "
+                                   f"or the one to keep with --replace")
+            runs[name], source[name] = run, str(p)
     return runs
 
 
