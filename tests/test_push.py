@@ -59,6 +59,29 @@ def test_open_loop_template_has_rho_one_and_contracting_policy_its_closed_form()
     assert c["by"]["r5_q3"]["rho_end_median"] == pytest.approx(A ** 28, rel=1e-4)
 
 
+def test_multi_task_batch_of_shapes_against_the_closed_form():
+    """Demos (S, D, T, 2) with a task input per shape (S, 1, 1) that broadcasts against positions
+    (S, D, 2), as a multi-task policy's: shape s contracts at rate a_s, so its ρ_tail is the closed
+    form of ``contracting_policy(a_s)`` and the median over 2 shapes × 1 demo × 4 directions is the
+    mean of the two."""
+    rates = np.array([0.9, 0.7], np.float32)
+
+    def step(params, carry, p):
+        powers = params["task"] ** jnp.arange(1, S + 1, dtype=p.dtype)  # (S, 1, s)
+        return carry, GOAL + (p - GOAL)[..., None, :] * powers[..., None]
+
+    pol = Policy("contract_per_task", lambda params, batch: jnp.zeros(batch), step, S)
+    t = np.linspace(0.0, 1.0, 41)[:, None]
+    demo = np.hstack([20 * t, 10 * np.sin(3 * t)]).astype(np.float32)
+    demos = np.stack([demo[None], demo[None] + 3.0])  # (2, 1, 41, 2)
+    out = push.push_metrics(pol, {"task": jnp.asarray(rates)[:, None, None]}, demos, radii=(5.0,), after=(3,),
+                            n_angles=4)
+    n = np.arange(41 - 41 // 4, 41)
+    tails = [np.mean(a ** (n - 12.0)) for a in rates]
+    assert out["by"]["r5_q3"]["rho_tail_median"] == pytest.approx(np.mean(tails), rel=1e-4)
+    assert out["by"]["r5_q3"]["rho_end_median"] == pytest.approx(np.mean(rates.astype(np.float64) ** 28), rel=1e-3)
+
+
 @pytest.mark.parametrize("radii, after, match", [((-1.0,), (3,), "radius -1.0"), ((0.0,), (3,), "radius 0.0"),
                                                  ((2.0,), (10,), "after query 10"), ((2.0,), (0,), "after query 0")])
 def test_bad_push_is_refused_naming_the_value(radii, after, match):

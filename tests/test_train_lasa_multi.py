@@ -56,6 +56,10 @@ def test_cli_writes_outputs_and_resumes(tmp_path):
     assert set(stored["start_perturbation"]) == {"2.0", "5.0"} and stored["convergence"]["points"] >= 2000
     assert np.array(stored["convergence"]["final_distance_per_demo"]).shape == (2, 7)
     assert stored["per_shape"]["CShape"] == pytest.approx(np.mean(stored["frechet_per_demo"][0]))
+    # pushes r 2, 5, 10 after queries 5 and 10 of 21 on every (shape, demo); the math: tests/test_push.py
+    assert (stored["push"]["after"], stored["push"]["n_angles"]) == ([5, 10], 8)
+    assert sorted(stored["push"]["by"]) == sorted(f"r{r}_q{q}" for r in (2, 5, 10) for q in (5, 10))
+    assert all(np.isfinite(v["rho_tail_median"]) and v["rho_tail_median"] >= 0 for v in stored["push"]["by"].values())
     with np.load(tmp_path / "rollouts.npz") as z:
         assert z["pred_CShape"].shape == (7, 1009, 2) and z["demo_LShape"].shape == (7, 1000, 2)
         assert z["heldout_pred_LShape"].shape == (1009, 2)

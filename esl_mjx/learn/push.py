@@ -118,19 +118,21 @@ def template_policy(curve: np.ndarray, stride: int = CHUNK) -> tuple[Policy, Par
 def push_metrics(policy: Policy, params: Params, demos: np.ndarray, radii=RADII, after=None,
                  n_angles: int = 8) -> dict[str, Any]:
     """Pushes of every radius, after every query of ``after`` (default :func:`push_queries`), in
-    ``n_angles`` directions, on drawings from each demo's start (demos (D, T, 2)):
+    ``n_angles`` directions, on drawings from each demo's start (demos (..., T, 2): (D, T, 2) for one
+    shape, (S, D, T, 2) for a multi-task policy whose task inputs broadcast against starts (S, D, 2)):
 
     ``{"radii", "after", "n_angles", "by": {"r<r>_q<q>": {"rho_tail_median", "rho_end_median",
     "pushed_frechet_median", "pushed_frechet_mean"}}}`` (medians over demos × directions).
     """
     demos = jnp.asarray(demos, jnp.float32)
-    queries = n_queries(demos.shape[1], policy.stride)
+    queries = n_queries(demos.shape[-2], policy.stride)
     after = push_queries(queries) if after is None else tuple(int(q) for q in after)
     radii = tuple(float(r) for r in radii)
     check_push(radii, after, queries)
-    starts = demos[:, 0]
+    starts = demos[..., 0, :]
     draw = jax.jit(lambda p, s, q, o: pushed_rollout(policy, p, s, queries, q, o))
-    frechet_b = jax.jit(jax.vmap(metrics.frechet))
+    vm = jax.vmap(metrics.frechet)
+    frechet_b = jax.jit(lambda x, d: vm(x.reshape(-1, *x.shape[-2:]), d.reshape(-1, *d.shape[-2:])))
     base = draw(params, starts, 0, jnp.zeros_like(starts))
     by = {}
     for q in after:

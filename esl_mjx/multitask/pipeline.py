@@ -13,7 +13,8 @@ also the legacy second model on demos 0-5 that draws demo 6: ``heldout_pred_<sha
 (1009, 2)); ``"heldout"`` fold k trains on the other 6 demos of every shape (normaliser,
 character images and the ESL's warm start from those alone) and scores demo k of every shape
 from its own start; no fold runs all 7 folds in ``folds/<k>/`` (each its own resumable run)
-and reports their mean. Every run also scores the start-perturbation and convergence probes.
+and reports their mean. Every run also scores the start-perturbation, convergence and push probes
+(:mod:`esl_mjx.learn.push`; over the folds of a held-out run, the mean of each fold's medians).
 
 Before training, a run makes its choices on its training demos alone (:func:`choose`, kept in
 ``choices.json``): the ridge λ of the ESN and of the ESL's warm start by inner leave-one-demo-out
@@ -41,6 +42,7 @@ from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.protocol import N_DEMOS, split
+from esl_mjx.learn.push import push_metrics
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.multitask import model as mt
 from esl_mjx.multitask import training as mtt
@@ -322,6 +324,8 @@ def _train_and_draw(cfg: MultiTaskConfig, wd: pathlib.Path, log: Log, tb) -> tup
         "start_perturbation": start_perturbation(policy, params, scored, run.evaluation.start_radii,
                                                  run.evaluation.start_angles) if run.evaluation.start_radii else None,
         "convergence": convergence(policy, params, scored, run.evaluation.convergence_tol),
+        "push": push_metrics(policy, params, scored, run.evaluation.push_radii,
+                             n_angles=run.evaluation.push_angles) if run.evaluation.push_radii else None,
     }
     if fold:  # the same model on the demos it trained on, beside the held-out one
         on_train = evaluate_drawings(policy, params, mtt.training_demos(data), cfg.shapes)

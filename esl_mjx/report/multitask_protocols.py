@@ -36,7 +36,7 @@ __all__ = ["RUN_KEYS", "PROTOCOL_HEADER", "PRIOR_ROWS", "gather_runs", "read_gat
 # scores (ridge_selection: every λ per inner fold, for the chosen reservoir) as well as the results
 RUN_KEYS = ("model", "seed", "protocol", "fold", "frechet_mean", "training_demos_frechet_mean", "warm_start_frechet",
             "warm_start_scored_frechet", "ridge", "ridge_selection", "reservoir", "reservoir_selection", "bptt",
-            "bptt_steps", "lr_peak", "latency_ms", "train_seconds", "device", "per_shape")
+            "bptt_steps", "lr_peak", "latency_ms", "train_seconds", "device", "per_shape", "push")
 _ROWS = (("esl", "ESL (warm start + BPTT)"), ("esl_ws", "ESL warm start (0 BPTT steps)"), ("esn", "ESN"),
          ("ff", "FF"), ("ff_ens", "FF + Ensemble"))
 # the no-model rows a floor file adds (esl_mjx.report.heldout_floor's names)
