@@ -18,7 +18,7 @@ import sys
 __all__ = ["SUBCOMMANDS", "summary", "usage", "main"]
 
 SUBCOMMANDS = ("dataset", "export-check", "nested-grid", "paired", "policy", "protocols", "sim", "sim-replay",
-               "sim-tables", "table", "table-multi", "worst-folds")
+               "sim-tables", "table", "table-multi", "templates", "worst-folds")
 
 
 def summary(sub: str) -> str:

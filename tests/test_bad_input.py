@@ -102,6 +102,8 @@ CASES = [
     ("render-qpos", "eval.render", ["--qpos", "/nonexistent.npz", "--out", "{tmp}/x.mp4"], "/nonexistent.npz",
      False),
     ("render-width", "eval.render", ["--qpos", "{tmp}/q.npz", "--out", "{tmp}/x.mp4", "--width", "15"], "15", False),
+    ("templates-name", "eval.templates", ["--templates", "median", "--out", "{tmp}/tpl.json"], "'median'", False),
+    ("templates-folds", "eval.templates", ["--folds", "0,7", "--out", "{tmp}/tpl.json"], "0,7", False),
     ("policy-run", "eval.policy", ["--run", "/nonexistent/run"], "/nonexistent/run", False),
     ("policy-noise", "eval.policy", ["--run", "{tmp}/x", "--noise", "nan"], "nan", False),
     ("bench-latency", "bench.latency", ["--nodes", "-5"], "-5", False),
@@ -141,7 +143,7 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"],
                "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
                "recovery-shape": ["rec"], "recovery-folds": ["rec"], "program-sigma": ["prog"],
-               "program-segment": ["prog"], "program-seeds": ["prog"], "program-arms": ["prog"]}
+               "program-segment": ["prog"], "templates-name": ["tpl.json"], "templates-folds": ["tpl.json"], "program-seeds": ["prog"], "program-arms": ["prog"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 
@@ -149,7 +151,7 @@ XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its che
 SLOW = {"lasa-steps", "multi-steps", "sim-model", "sim-shape", "sim-batch", "story-shape", "story-nodes",
         "evalsim-noise", "replay-noise-on", "replay-demo", "render-width", "policy-noise", "bench-sim-noise",
         "bench-metrics", "lasa-other-run", "bench-latency-unroll", "table-cut-rollouts", "render-cut-qpos",
-        "policy-garbage-config", "multi-bptt-lrs-ff"}
+        "policy-garbage-config", "multi-bptt-lrs-ff", "templates-folds"}
 
 
 def _selected(config) -> list:

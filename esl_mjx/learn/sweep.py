@@ -22,7 +22,7 @@ from esl_mjx.learn.config import RunConfig
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.run_dir import CONFIG, METRICS, read_json
 
-__all__ = ["SUMMARY_KEYS", "run_one", "run_sweep"]
+__all__ = ["SUMMARY_KEYS", "run_one", "summarise", "run_sweep"]
 
 # What summary.json keeps of each run's metrics.json (the per-run files keep everything).
 SUMMARY_KEYS = ("model", "shape", "seed", "protocol", "fold", "frechet_mean", "frechet_per_demo",
@@ -45,8 +45,14 @@ def run_one(cfg: RunConfig, wd: str | os.PathLike) -> dict[str, Any]:
         from esl_mjx.learn.pipeline import train_and_evaluate
 
         m = train_and_evaluate(cfg, wd, progress=False)
-    conv = m.get("convergence") or {}
-    return {k: m.get(k) for k in SUMMARY_KEYS} | {"convergence": {k: v for k, v in conv.items() if "per_demo" not in k}}
+    return summarise(m)
+
+
+def summarise(metrics: dict[str, Any]) -> dict[str, Any]:
+    """A run's ``metrics.json`` reduced to :data:`SUMMARY_KEYS` (the convergence probe without its per-demo lists)."""
+    conv = metrics.get("convergence") or {}
+    return {k: metrics.get(k) for k in SUMMARY_KEYS} | {"convergence": {k: v for k, v in conv.items()
+                                                                         if "per_demo" not in k}}
 
 
 def run_sweep(runs: dict[str, RunConfig], workdir: str | os.PathLike, jobs: int = 1,

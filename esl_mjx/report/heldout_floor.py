@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["START_PREDICTORS", "INNER_PRIOR", "as_table_rows"]
+# the no-model predictors (baselines, unlike the three references), defined with their math in learn
+from esl_mjx.learn.start_predictors import INNER_PRIOR, START_PREDICTORS
 
-START_PREDICTORS = ("start_pair", "shifted_mean", "shifted_nearest")  # baselines, unlike the three references
-INNER_PRIOR = "inner_prior"  # the one of START_PREDICTORS chosen by inner folds
+__all__ = ["START_PREDICTORS", "INNER_PRIOR", "as_table_rows"]
 
 
 def as_table_rows(refs: dict[str, dict[str, Any]], names=(*START_PREDICTORS, INNER_PRIOR)) -> dict[tuple[str, str], dict[str, Any]]:

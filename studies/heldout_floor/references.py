@@ -50,7 +50,7 @@ import numpy as np
 
 from esl_mjx.data.metrics import frechet
 from esl_mjx.report.heldout_floor import INNER_PRIOR
-from esl_mjx.report.start_predictors import choose_start_predictor, start_predictions
+from esl_mjx.learn.start_predictors import choose_start_predictor, start_predictions
 
 __all__ = ["WEIGHTS", "fold_references", "start_predictions", "choose_start_predictor", "shape_references"]
 

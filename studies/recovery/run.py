@@ -19,7 +19,7 @@ import numpy as np
 from esl_mjx.data import lasa
 from esl_mjx.learn.evaluation import device_name
 from esl_mjx.learn.push import template_policy
-from esl_mjx.report.start_predictors import choose_start_predictor, start_predictions
+from esl_mjx.learn.start_predictors import choose_start_predictor, start_predictions
 from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.run_dir import read_json
 

@@ -7,11 +7,11 @@ its start point alone (``s_i`` the start of demo ``i``, ``T`` points, ``τ = t /
 * ``shifted_mean``: the mean demo ``m`` moved onto the start, the shift fading out toward the
   goal: ``m(t) + (1 − τ)(s_k − m(0))`` (:func:`esl_mjx.data.transplant.move_start`);
 * ``shifted_nearest``: the same for the demo whose start is nearest ``s_k``;
-* ``inner_prior`` (:data:`~esl_mjx.report.heldout_floor.INNER_PRIOR`): the one of the three chosen by
-  leave-one-out inside the training demos (:func:`choose_start_predictor`).
+* ``inner_prior`` (:data:`INNER_PRIOR`): the one of the three chosen by leave-one-out inside the
+  training demos (:func:`choose_start_predictor`).
 
-Used by the held-out floor (``studies.heldout_floor``) and, as open-loop template policies
-(:func:`esl_mjx.learn.push.template_policy`), by the recovery study.
+Used by the held-out floor (``studies.heldout_floor``), and as policies that replay them closed loop
+(:mod:`esl_mjx.learn.templates`) by the pipelines' template rows and the recovery study.
 """
 
 from __future__ import annotations
@@ -24,9 +24,11 @@ import numpy as np
 
 from esl_mjx.data.metrics import frechet
 from esl_mjx.data.transplant import move_start
-from esl_mjx.report.heldout_floor import START_PREDICTORS
 
-__all__ = ["start_predictions", "choose_start_predictor"]
+__all__ = ["START_PREDICTORS", "INNER_PRIOR", "start_predictions", "choose_start_predictor"]
+
+START_PREDICTORS = ("start_pair", "shifted_mean", "shifted_nearest")
+INNER_PRIOR = "inner_prior"  # the one of START_PREDICTORS chosen by inner folds
 
 _against = jax.jit(jax.vmap(frechet, in_axes=(0, None)))
 
