@@ -35,7 +35,8 @@ def _main(argv: list[str] | None) -> None:
                    help="summary files read last whose runs replace the same runs of SUMMARY files (re-runs)")
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--metric", default="frechet",
-                   help="frechet, final_distance, start_r2, start_r5, latency_ms, push_tail, push_end or push_frechet")
+                   help="frechet, final_distance, start_r2, start_r5, latency_ms, push_tail, push_end, push_frechet "
+                        "(r 5 after the query at a quarter of the drawing) or push_*_half (at half of it)")
     p.add_argument("--warm-start", action="store_true", help="instead: each warm start vs its final model, held out")
     p.add_argument("--training-demos", action="store_true", help="with --warm-start: on the demos each run trained on")
     p.add_argument("--per-run", action="store_true", help="with --warm-start: one row per held-out run, both scores")

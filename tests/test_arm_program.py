@@ -14,7 +14,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TOY = ["--seeds", "0,2", "--nodes", "100", "--lasa-steps", "2", "--e2e-steps", "3", "--e2e-arms", "2",
        "--e2e-points", "49", "--select-arms", "2", "--select-every", "2", "--match-arms", "2", "--match-points", "49",
-       "--repeats", "2", "--points", "49", "--sigma", "0,0.01", "--resamples", "200"]
+       "--repeats", "2", "--points", "49", "--sigma", "0,0.01", "--resamples", "200", "--ff-e2e"]
 
 
 def _program(*args, timeout=1500):
@@ -42,8 +42,8 @@ def test_every_step_runs_and_the_study_holds_every_label_and_seed(study):
 
     s = read_study(study / "study.json")
     got = {(r["label"], r["seed"]) for r in s["records"]}
-    assert got == {(label, seed) for label in ("kinematic", "ff", "ff_ens", "end_to_end", "noise_control")
-                   for seed in (0, 2)}
+    assert got == {(label, seed) for label in ("kinematic", "ff", "ff_ens", "end_to_end", "noise_control",
+                                               "ff_end_to_end") for seed in (0, 2)}
     assert s["sigmas"] == [0.0, 0.01] and s["points"] == 49 and len(s["controls"]) == 2
     assert "end_to_end" in (study / "results_sim.md").read_text()
     steps = [json.loads(line)["what"] for line in (study / "timing.jsonl").read_text().splitlines()]
@@ -72,6 +72,8 @@ def test_the_one_program_trains_each_seed_and_keeps_its_curves(study):
         frozen = [np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
                   zip(jax_leaves(params["trainable"]["readout"]), jax_leaves(kin["trainable"]["readout"]))]
         assert all(frozen)  # --e2e-train embed
+        ff = json.loads((study / "runs" / f"ff_e2e_{seed}" / "metrics.json").read_text())
+        assert ff["steps"] == m["steps"] and ff["model"] == "ff"  # FF fine-tuned for as many steps as the ESL
 
 
 def jax_leaves(tree):

@@ -175,3 +175,21 @@ def test_a_run_in_two_summaries_with_different_values_is_refused_unless_replaced
     assert kept["ff/Sshape/fold0_seed0"]["frechet_mean"] == 3.0 and kept["ff/Sshape/fold1_seed0"] == run
     assert main([str(a), str(b)]) == 2 and "differs between" in capsys.readouterr().err
     assert main([str(a), "--replace", str(b), "--shapes", "S"]) == 0 and "| ff | 2.50 (1 seed)" in capsys.readouterr().out
+
+
+def test_push_metrics_of_both_push_times_and_a_run_without_them():
+    from esl_mjx.errors import RunFileError
+    from esl_mjx.report.protocols import protocol_table
+
+    def run(k):
+        by = {f"r5_q{q}": {"rho_tail_median": k + q / 100, "rho_end_median": 2 * k, "pushed_frechet_median": 3 * k}
+              for q in (5, 10)}
+        return {"frechet_mean": 1.0, "push": {"after": [5, 10], "by": by}}
+
+    runs = {f"esl/Sshape/fold{k}_seed0": run(k) for k in range(3)}
+    assert protocol_table(runs, "push_tail")[("esl", "Sshape")]["heldout"]["mean"] == pytest.approx(1.05)
+    assert protocol_table(runs, "push_tail_half")[("esl", "Sshape")]["heldout"]["mean"] == pytest.approx(1.10)
+    assert protocol_table(runs, "push_end_half")[("esl", "Sshape")]["heldout"]["mean"] == pytest.approx(2.0)
+    runs["esl/Sshape/fold3_seed0"] = {"frechet_mean": 1.0, "shape": "Sshape", "seed": 0}
+    with pytest.raises(RunFileError, match="no push metrics"):
+        protocol_table(runs, "push_frechet_half")

@@ -64,11 +64,12 @@ def seed_stats(values: list[float]) -> dict[str, Any]:
     return {"mean": float(v.mean()), "std": sd, "ci95": (float(v.mean() - h), float(v.mean() + h)), "n": n}
 
 
-def _push(r: dict[str, Any], key: str) -> float:
-    """``key`` of the r = 5 push after the first push query (about a quarter of the drawing) of a run's ``push``."""
+def _push(r: dict[str, Any], key: str, which: int = 0) -> float:
+    """``key`` of the r = 5 push after push query ``which`` of a run's ``push`` (0: about a quarter of the
+    drawing, 1: about half)."""
     if not r.get("push"):
         raise RunFileError(f"run {r.get('shape')!r} seed {r.get('seed')!r} has no push metrics (trained before them)")
-    return r["push"]["by"][f"r5_q{r['push']['after'][0]}"][key]
+    return r["push"]["by"][f"r5_q{r['push']['after'][which]}"][key]
 
 
 METRICS = {"frechet": lambda r: r["frechet_mean"],
@@ -76,7 +77,9 @@ METRICS = {"frechet": lambda r: r["frechet_mean"],
            "start_r2": lambda r: r["start_perturbation"]["2.0"], "start_r5": lambda r: r["start_perturbation"]["5.0"],
            "latency_ms": lambda r: r["latency_ms"],
            "push_tail": lambda r: _push(r, "rho_tail_median"), "push_end": lambda r: _push(r, "rho_end_median"),
-           "push_frechet": lambda r: _push(r, "pushed_frechet_median")}
+           "push_frechet": lambda r: _push(r, "pushed_frechet_median"),
+           "push_tail_half": lambda r: _push(r, "rho_tail_median", 1), "push_end_half": lambda r: _push(r, "rho_end_median", 1),
+           "push_frechet_half": lambda r: _push(r, "pushed_frechet_median", 1)}
 # Which entry of the paper's (Fréchet, latency ms) pair of :data:`~esl_mjx.report.table1.PAPER` a metric is.
 _PAPER_INDEX = {"frechet": 0, "latency_ms": 1}
 
@@ -87,8 +90,8 @@ def protocol_table(runs: dict[str, dict[str, Any]], metric: str = "frechet") -> 
     convergence probe's distance of the last point to the demo's end after twice its length;
     ``start_r2`` / ``start_r5``: Fréchet from starts displaced by 2 / 5 units; ``latency_ms``: the
     run's drawing latency; ``push_tail`` / ``push_end`` / ``push_frechet``: the median ρ_tail, ρ_end and
-    pushed Fréchet of a push of 5 units after the query at about a quarter of the drawing,
-    :mod:`esl_mjx.learn.push`) from :func:`load_summaries`."""
+    pushed Fréchet of a push of 5 units after the query at about a quarter of the drawing, and with
+    ``_half`` after the query at about half of it, :mod:`esl_mjx.learn.push`) from :func:`load_summaries`."""
     if metric not in METRICS:
         from esl_mjx.errors import InvalidConfigError
 

@@ -26,12 +26,30 @@ from esl_mjx.run.checkpoint_store import CheckpointStore
 from esl_mjx.run.run_dir import BEST_CHECKPOINT
 from esl_mjx.sim.config import SimConfig
 
-__all__ = ["selection_score", "Selection"]
+__all__ = ["selection_score", "improves", "Selection"]
 
 
 def selection_score(m: dict[str, float], diverged_penalty: float) -> float:
     """``loss + diverged_penalty * diverged / (valid + diverged)`` of one candidate's metrics."""
     return m["loss"] + diverged_penalty * m["diverged_arms"] / (m["valid_arms"] + m["diverged_arms"])
+
+
+def improves(step: int, scored: dict[str, float], best: dict[str, Any] | None,
+             diverged_penalty: float) -> dict[str, Any] | None:
+    """The new best record ``{"step", "loss", "score"}`` if the candidate of ``step`` (its metrics ``scored``)
+    beats ``best`` (``None``: nothing yet), else ``None``; a candidate with no valid arm never does.
+
+    >>> improves(5, {"loss": 0.2, "valid_arms": 4.0, "diverged_arms": 0.0}, {"step": 0, "loss": 0.3, "score": 0.3}, 1.0)
+    {'step': 5, 'loss': 0.2, 'score': 0.2}
+    >>> improves(5, {"loss": 0.0, "valid_arms": 0.0, "diverged_arms": 4.0}, None, 1.0) is None
+    True
+    """
+    if not scored["valid_arms"] > 0:
+        return None
+    score = selection_score(scored, diverged_penalty)
+    if best is None or score < best.get("score", best["loss"]):
+        return {"step": step, "loss": scored["loss"], "score": score}
+    return None
 
 
 class Selection:
@@ -52,11 +70,9 @@ class Selection:
 
     def consider(self, step: int, scored: dict[str, float] | None, params: Any) -> None:
         """Keeps ``params`` (the parameters before ``step``'s update) if their metrics ``scored`` beat the best."""
-        if scored is None or not scored["valid_arms"] > 0:
-            return
-        score = selection_score(scored, self.config.diverged_penalty)
-        if self.best is None or score < self.best.get("score", self.best["loss"]):
-            self.best, self.params, self.unsaved = {"step": step, "loss": scored["loss"], "score": score}, params, True
+        new = None if scored is None else improves(step, scored, self.best, self.config.diverged_penalty)
+        if new is not None:
+            self.best, self.params, self.unsaved = new, params, True
 
     def save(self, state: TrainState, norm) -> None:
         """Writes a best found since the last save (call right before a training checkpoint)."""

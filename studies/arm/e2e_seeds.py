@@ -3,7 +3,7 @@
 Each seed fine-tunes its own kinematic run through the arm (MJX + IK + reservoir), exactly as
 ``train.sim --mode end_to_end --init-run KIN`` would: the same :class:`~esl_mjx.sim.config.SimConfig`,
 optimiser, batches (arm ``i`` of seed ``s`` at step ``t``: the noise key ``fold_in(state_s.key, t)``),
-fixed validation batch and selection rule (:func:`esl_mjx.sim.selection.selection_score`, step 0
+fixed validation batch and selection rule (:func:`esl_mjx.sim.selection.improves`, step 0
 the kinematic policy itself). What changes is that the seeds are stacked on a leading axis, so one
 compile and one launch per step serve them all, and that the program checkpoints the stacked state
 (``workdir/e2e_program/``: a rerun resumes there). When it stops (its steps done, or ``until``, a Unix
@@ -34,9 +34,9 @@ from esl_mjx.sim import seed_stack as ss
 from esl_mjx.sim.closed_loop import sim_queries
 from esl_mjx.sim.config import SimConfig
 from esl_mjx.sim.data_parallel import make_mesh
-from esl_mjx.sim.pipeline import VALIDATION_STREAM, demo_split, resolve_run, sim_optimizer
+from esl_mjx.sim.pipeline import VALIDATION_STREAM, demo_split, resolve_run, run_metrics, sim_optimizer
 from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir
-from esl_mjx.sim.selection import selection_score
+from esl_mjx.sim.selection import improves
 from esl_mjx.sim.training import NOISE_STREAM, SimSetup, make_batch
 
 __all__ = ["PROGRAM", "train_seeds"]
@@ -104,15 +104,13 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
         if val is not None and i % c0.select_every == 0:  # the parameters before step i's update compete
             _, vm = programs.batch_loss(state.trainable, shared, wparams, val, setup=setup)
             vm = {k: np.asarray(v, float) for k, v in vm.items()}
-            scores = [selection_score({k: float(v[s]) for k, v in vm.items()}, c0.diverged_penalty)
-                      for s in range(len(configs))]
-            better = [b is None or sc < b["score"] for sc, b in zip(scores, curves["best"])]
-            if any(better):
-                mask = jnp.asarray(better)
+            new = [improves(i, {k: float(v[s]) for k, v in vm.items()}, b, c0.diverged_penalty)
+                   for s, b in enumerate(curves["best"])]  # each seed by the rule of a run of its own
+            if any(n is not None for n in new):
+                mask = jnp.asarray([n is not None for n in new])
                 best_params = jax.tree.map(lambda new, old: jnp.where(mask.reshape((-1,) + (1,) * (new.ndim - 1)),
                                                                       new, old), state.trainable, best_params)
-                curves["best"] = [dict(step=i, loss=float(vm["loss"][s]), score=scores[s]) if better[s] else b
-                                  for s, b in enumerate(curves["best"])]
+                curves["best"] = [b if n is None else n for n, b in zip(new, curves["best"])]
             curves["val"].append(dict(step=i, loss=vm["loss"].tolist(), diverged=vm["diverged_arms"].tolist()))
         ts = time.perf_counter()
         state, m = programs.train_step(state, shared, wparams, batch, setup=setup)
@@ -150,9 +148,8 @@ def _write_seed(config: SimConfig, run: pathlib.Path, s: int, state, best_params
     loss, diverged, clipped = ([row[s] for row in curves[k]] for k in ("loss", "diverged", "clipped"))
     val = [dict(step=v["step"], loss=v["loss"][s], diverged=v["diverged"][s]) for v in curves["val"]]
     write_json(wd / HISTORY, dict(step=steps, loss=loss, diverged_arms=diverged, clipped=clipped, best=best))
-    write_json(wd / METRICS, dict(model=config.model, mode=config.mode, shape=config.shape, seed=config.seed,
-                                  batch=config.batch, noise=config.noise, points=config.points, steps=steps,
-                                  train_seconds=seconds, loss_history=loss, diverged_arms=sum(diverged), clipped_steps=sum(clipped),
-                                  validation=val, selected=best,
-                                  program=dict(seeds=len(curves["best"]))))
+    out = dict(data=lasa.load(config.shape), steps=steps, train_seconds=seconds, loss_history=loss,
+               diverged_arms=sum(diverged), clipped_steps=sum(clipped), best=best)
+    write_json(wd / METRICS, run_metrics(config, out, scores={}) | dict(validation=val,
+                                                                      program=dict(seeds=len(curves["best"]))))
     return wd

@@ -15,7 +15,8 @@ the start); ``noise_control``
 (the feedback noise the joint noise causes, measured on the arm, then the kinematic recipe trained
 with it for as many more steps as the fine-tune took: :mod:`studies.arm.control`); ``end_to_end`` and
 ``noise_control`` on the arm (merged into ``study.json``); with ``--ff-e2e``, every seed's FF fine-tuned
-the same way in a second program and evaluated (``ff_end_to_end``); the report ``results_sim.md``. Every
+the same way in a second program, for as many steps as the ESL's took (``--until`` does not cut it), and
+evaluated (``ff_end_to_end``); the report ``results_sim.md``. Every
 evaluation draws the held-out demo ``--repeats`` times per sigma with the seed's noise keys
 (:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
 increasing, a segment longer than the drawing, a seed listed twice, arms that do not split over the

@@ -41,7 +41,7 @@ def _lasa_runs(a, seeds, runs: pathlib.Path, note) -> dict[tuple[str, int], path
     return dirs
 
 
-def _e2e_configs(a, seeds, kin: dict, model: str = "esl"):
+def _e2e_configs(a, seeds, kin: dict, model: str = "esl", steps: int | None = None):
     from esl_mjx.data.lasa import resolve_name
     from train.configs.sim import default_config
 
@@ -49,7 +49,7 @@ def _e2e_configs(a, seeds, kin: dict, model: str = "esl"):
     label = "kinematic" if model == "esl" else model
     return [default_config(model, resolve_name(a.shape), s, mode="end_to_end", init_run=str(kin[label, s]),
                            batch=a.e2e_arms, points=a.e2e_points, segments=True, noise=a.e2e_noise, lr_peak=a.e2e_lr,
-                           train_modules=modules, steps=a.e2e_steps, warmup_steps=min(4, a.e2e_steps),
+                           train_modules=modules, steps=steps or a.e2e_steps, warmup_steps=min(4, steps or a.e2e_steps),
                            select_batch=a.select_arms, select_every=a.select_every, checkpoint_every=10,
                            eval_noise=(), model_xml=a.model_xml) for s in seeds]
 
@@ -73,10 +73,10 @@ def _evaluate(out: pathlib.Path, dirs, sigmas, a, programs) -> dict:
 
 
 def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None:
-    from esl_mjx.learn.protocol import split
+    from esl_mjx.sim.pipeline import demo_split, resolve_run
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
-    from studies.arm.control import measured_match, train_control
+    from studies.arm.control import end_to_end_steps, kinematic_config, measured_match, train_control
     from studies.arm.e2e_seeds import PROGRAM, train_seeds
     from studies.arm.report import format_report, write_report
 
@@ -91,14 +91,14 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     _evaluate(out, [kin[k] for k in sorted(kin, key=lambda k: (k[1], LASA_ORDER.index(k[0])))], sigmas, a, programs)
     note("kinematic, ff, ff_ens evaluated on the arm")
     until = None if a.until is None else t_start + a.until
-    e2e = train_seeds(_e2e_configs(a, seeds, kin), runs, writer, until, log=lambda s: note(s))
+    configs = _e2e_configs(a, seeds, kin)
+    e2e = train_seeds(configs, runs, writer, until, log=lambda s: note(s))
     shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
-    note("end to end trained", steps=json.loads((e2e[0] / "metrics.json").read_text())["steps"])
-    train_pos = data.pos[list(split("heldout", a.fold, data.pos.shape[0])[0])]
+    e2e_steps = json.loads((e2e[0] / "metrics.json").read_text())["steps"]
+    note("end to end trained", steps=e2e_steps)
+    train_pos, _ = demo_split(resolve_run(configs[0]), data)
     controls = []
     for s, e in zip(seeds, e2e):
-        from studies.arm.control import end_to_end_steps, kinematic_config
-
         k = kinematic_config(kin["kinematic", s])
         nc = runs / f"noise_control_{s}"
         nc.mkdir(parents=True, exist_ok=True)
@@ -109,8 +109,9 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
         controls.append(nc)
     _evaluate(out, [*e2e, *controls], sigmas, a, programs)
     note("end_to_end, noise_control evaluated on the arm")
-    if a.ff_e2e:  # FF through the same program: does the reservoir matter to what end-to-end training buys?
-        ff = train_seeds(_e2e_configs(a, seeds, kin, "ff"), runs, writer, until, log=lambda s: note(s), name="ff_e2e")
+    if a.ff_e2e:  # FF through the same program, as many steps as the ESL's (no deadline: its own budget)
+        ff = train_seeds(_e2e_configs(a, seeds, kin, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
+                         name="ff_e2e")
         shutil.copyfile(runs / f"ff_e2e_{PROGRAM}" / "curves.json", out / "ff_e2e_curves.json")
         _evaluate(out, ff, sigmas, a, programs)
         note("ff_end_to_end trained and evaluated on the arm")
