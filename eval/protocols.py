@@ -5,6 +5,7 @@
     python -m eval.protocols --per-shape --protocol train --shapes all --variants esl,esn,ff,ff_ens SUMMARY.json...
     python -m eval.protocols --per-shape --shapes all --floor docs/data/heldout_floor.json --variants esl_cv,ff,shifted_mean SUMMARY.json...
     python -m eval.protocols --metric latency_ms docs/data/protocols/table1_train_cpu.json   # Table 1's latency
+    python -m eval.protocols --paired inner_prior --shapes all --variants esl_cv,ff SUMMARY.json... TEMPLATES.json
 
 A run in two summary files with different values is refused unless the one to keep is in a file given with
 ``--replace`` (read after the others). Reads ``train.sweep``'s ``summary.json`` files (:mod:`esl_mjx.report.protocols`); prints Markdown.
@@ -20,8 +21,8 @@ import sys
 
 from esl_mjx.data import lasa
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.report.protocols import (format_protocol_table, format_warm_start_runs, format_warm_start_table,
-                                     load_summaries, protocol_table)
+from esl_mjx.report.protocols import (format_paired, format_protocol_table, format_warm_start_runs,
+                                     format_warm_start_table, load_summaries, paired_against, protocol_table)
 from esl_mjx.report.shapes_table import format_shapes_table
 from esl_mjx.run.cli import parser, run_cli
 
@@ -44,15 +45,20 @@ def _main(argv: list[str] | None) -> None:
     p.add_argument("--variants", default="esl_cv,esn_cv,ff,ff_ens", help="with --per-shape: the columns")
     p.add_argument("--esl", default="esl_cv", help="with --per-shape: the ESL recipe the bar is counted for")
     p.add_argument("--protocol", default="heldout", choices=("heldout", "train"), help="with --per-shape: which protocol")
+    p.add_argument("--paired", default=None, metavar="REFERENCE",
+                   help="instead: each of --variants minus REFERENCE (e.g. inner_prior), paired by shape, with a 95%% CI")
     p.add_argument("--floor", default=None, help="with --per-shape: studies.heldout_floor's JSON, its start predictors as columns")
     a = p.parse_args(argv)
     if (a.per_run or a.training_demos) and not a.warm_start:
         raise InvalidConfigError(f"{'--per-run' if a.per_run else '--training-demos'} needs --warm-start")
-    if a.floor and not a.per_shape:
-        raise InvalidConfigError(f"--floor {a.floor!r} needs --per-shape")
+    if a.floor and not (a.per_shape or a.paired):
+        raise InvalidConfigError(f"--floor {a.floor!r} needs --per-shape or --paired")
+    if a.floor and a.metric != "frechet":
+        raise InvalidConfigError(f"--floor holds Fréchet distances only, not --metric {a.metric!r}")
     shapes = lasa.resolve_shapes(a.shapes.strip())
+    variants = [v.strip() for v in a.variants.split(",") if v.strip()]
     runs = load_summaries(a.summaries, a.replace)
-    if a.per_shape:
+    if a.per_shape or a.paired:
         table = protocol_table(runs, a.metric)
         priors = baselines = ()
         if a.floor:
@@ -62,7 +68,12 @@ def _main(argv: list[str] | None) -> None:
             table |= as_table_rows(read_json(a.floor))
             priors, baselines = START_PREDICTORS, (INNER_PRIOR,)
         table = {k: v for k, v in table.items() if k[1] in shapes}
-        print(format_shapes_table(table, [v.strip() for v in a.variants.split(",") if v.strip()], esl=a.esl,
+        if a.paired:
+            if not any(k[0] == a.paired for k in table):
+                raise InvalidConfigError(f"--paired {a.paired!r}: no held-out runs of it in the files given")
+            print(format_paired(paired_against(table, variants, a.paired, shapes), a.paired, a.metric))
+            return
+        print(format_shapes_table(table, variants, esl=a.esl,
                                   protocol=a.protocol, priors=priors, baselines=baselines))
         return
     if a.warm_start and a.per_run:

@@ -193,3 +193,23 @@ def test_push_metrics_of_both_push_times_and_a_run_without_them():
     runs["esl/Sshape/fold3_seed0"] = {"frechet_mean": 1.0, "shape": "Sshape", "seed": 0}
     with pytest.raises(RunFileError, match="no push metrics"):
         protocol_table(runs, "push_frechet_half")
+
+
+def test_paired_against_a_template_by_shape_on_the_command_line(tmp_path, capsys):
+    """Shape by shape differences of held-out fold means; the CI is checked against a by-hand bootstrap."""
+    from eval.protocols import main
+    from esl_mjx.sim.paired import paired_difference
+
+    model = {"S": [2.0, 4.0], "C": [1.0, 1.0], "L": [6.0, 2.0]}  # two folds per shape
+    ref = {"S": [2.5], "C": [2.0], "L": [3.0]}
+    names = {"S": "Sshape", "C": "CShape", "L": "LShape"}
+    runs = {f"{v}/{names[s]}/fold{k}_seed0": {"frechet_mean": x}
+            for v, table in (("esl_cv", model), ("inner_prior", ref)) for s, xs in table.items() for k, x in enumerate(xs)}
+    f = tmp_path / "s.json"
+    f.write_text(json.dumps(runs))
+    assert main(["--paired", "inner_prior", "--variants", "esl_cv", "--shapes", "S,C,L", str(f)]) == 0
+    want = paired_difference([2.5, 2.0, 3.0], [3.0, 1.0, 4.0], 10000)
+    lo, hi = want["ci"]
+    assert f"| esl_cv | 3 | 2.67 | 2.50 | +0.17 | [{lo:+.2f}, {hi:+.2f}] | 1 |" in capsys.readouterr().out
+    assert main(["--paired", "shifted_mean", "--variants", "esl_cv", str(f)]) == 2
+    assert "--paired 'shifted_mean': no held-out runs" in capsys.readouterr().err

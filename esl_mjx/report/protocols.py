@@ -26,7 +26,7 @@ from esl_mjx.report.table1 import PAPER
 from esl_mjx.run.run_dir import read_json
 
 __all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_protocol_table", "format_warm_start_table",
-           "format_warm_start_runs"]
+           "format_warm_start_runs", "paired_against", "format_paired"]
 
 
 def load_summaries(paths: Iterable[str | os.PathLike],
@@ -118,6 +118,41 @@ def protocol_table(runs: dict[str, dict[str, Any]], metric: str = "frechet") -> 
             row["train"] = seed_stats(list(train[key].values()))
         out[key] = row
     return out
+
+
+def paired_against(table: dict[tuple[str, str], dict[str, Any]], variants, reference: str, shapes,
+                   resamples: int = 10000) -> dict[str, dict[str, Any]]:
+    """Per variant, the held-out value of the table's metric paired with ``reference``'s shape by shape:
+    the difference ``variant − reference`` of their held-out means (each the mean over seeds of the
+    fold mean) on the shapes of ``shapes`` that both have, its mean and percentile-bootstrap 95% CI
+    over shapes (:func:`esl_mjx.sim.paired.paired_difference`), and the shapes where the variant is below.
+
+    >>> t = {(v, s): {"heldout": {"mean": m}} for v, s, m in (("a", "X", 1.0), ("a", "Y", 3.0), ("r", "X", 2.0),
+    ...                                                         ("r", "Y", 4.0))}
+    >>> r = paired_against(t, ["a"], "r", ["X", "Y"])["a"]
+    >>> r["diff"], r["ci"], r["other_better"], r["n"]
+    (-1.0, (-1.0, -1.0), 2, 2)
+    """
+    from esl_mjx.sim.paired import paired_difference
+
+    out = {}
+    for v in variants:
+        both = [s for s in shapes if "heldout" in table.get((v, s), {}) and "heldout" in table.get((reference, s), {})]
+        if both:
+            out[v] = paired_difference([table[reference, s]["heldout"]["mean"] for s in both],
+                                       [table[v, s]["heldout"]["mean"] for s in both], resamples)
+    return out
+
+
+def format_paired(paired: dict[str, dict[str, Any]], reference: str, metric: str = "frechet") -> str:
+    """Markdown of :func:`paired_against`: one row per variant."""
+    lines = [f"| variant | shapes | {metric} held out | {reference} | difference (mean over shapes) | 95% CI "
+             f"| shapes below {reference} |", "|---|---|---|---|---|---|---|"]
+    for v, r in paired.items():
+        lo, hi = r["ci"]
+        lines.append(f"| {v} | {r['n']} | {r['other_mean']:.2f} | {r['base_mean']:.2f} | {r['diff']:+.2f} "
+                     f"| [{lo:+.2f}, {hi:+.2f}] | {r['other_better']} |")
+    return "\n".join(lines)
 
 
 def _cell(st: dict[str, Any] | None) -> str:
