@@ -335,7 +335,13 @@ def test_the_chain_on_the_point_writer(tmp_path, monkeypatch):
     assert studies(["arm", "train", "--label", "noise_control", "--end-to-end", str(e2e), "--no-progress", *common]) == 0
     match = json.loads((nc / "noise_match.json").read_text())
     nm = json.loads((nc / "metrics.json").read_text())["noise_match"]
-    assert nm == match and match["steps"] == 2 + 2 and match["sim_steps"] == 2 and match["input_noise"] > 0.02
+    # the kinematic ESL is the ridge recipe (esl_cv): its control is the same ridge fit at the matched noise, no step
+    assert nm == match and match["steps"] == match["kinematic_steps"] == 0 and match["sim_steps"] == 2
+    assert match["input_noise"] > 0.02
+    from esl_mjx.learn.run_dir import read_policy_config
+
+    ctl = read_policy_config(nc)
+    assert ctl.data.input_noise == match["input_noise"] and ctl.readout == kin_cfg.readout
     out = tmp_path / "study.json"
     assert studies(["arm", "evaluate", "--runs", str(kin), str(ff), str(e2e), str(nc), "--out", str(out), "--sigma",
                     "0,0.5", "--repeats", "2", "--points", "49"]) == 0

@@ -1,13 +1,18 @@
 """Configs as code for the arm study (``python -m studies.arm train``): the LASA runs of its labels.
 
-``kinematic``, ``ff`` and ``ff_ens`` are each model's ``train/configs/<model>.py`` default with one demo
-held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep --light-eval``
-(the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
+``kinematic`` is the ``esl_cv`` variant (``train/configs/variants.py``: the ridge ESL, λ chosen by inner
+folds, no BPTT step: the ESL that generalises held out, until a recipe that also recovers becomes the
+default ``esl``), ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
+demo held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep
+--light-eval`` (the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
 kinematic run's (:func:`studies.arm.noise_match.control_config`); ``end_to_end`` is ``train.sim``'s.
 
 >>> c = study_config("ff_ens", "Sshape", 3, 0, steps=2)
 >>> c.model, c.seed, c.protocol, c.fold, c.optimiser.steps, c.evaluation.noise_scales
 ('ff_ens', 3, 'heldout', 0, 2, (0.0,))
+>>> k = study_config("kinematic", "Sshape", 3, 0, steps=2)
+>>> k.model, k.optimiser.steps, k.readout.ridge_selection
+('esl', 0, 'inner_folds')
 """
 
 from __future__ import annotations
@@ -17,21 +22,24 @@ import dataclasses
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
 from train.configs import get_config
+from train.configs.variants import VARIANTS, variant
 
 __all__ = ["LASA_LABELS", "LIGHT_EVAL", "study_config"]
 
-LASA_LABELS = {"kinematic": "esl", "ff": "ff", "ff_ens": "ff_ens"}  # label -> model
+LASA_LABELS = {"kinematic": "esl_cv", "ff": "ff", "ff_ens": "ff_ens"}  # label -> config (model or variant)
 LIGHT_EVAL = dict(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1)  # as train.sweep --light-eval
 
 
 def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None = None) -> RunConfig:
-    """The :class:`RunConfig` of a LASA-trained label of the study (``steps``: override, e.g. a dry run's)."""
+    """The :class:`RunConfig` of a LASA-trained label of the study (``steps``: override of a BPTT recipe's
+    steps, e.g. a dry run's)."""
     if label not in LASA_LABELS:
         raise InvalidConfigError(f"label {label!r} is not trained on LASA alone; those are {', '.join(LASA_LABELS)}")
-    run = get_config(LASA_LABELS[label], shape, seed)
+    name = LASA_LABELS[label]
+    run = variant(name, shape, seed) if name in VARIANTS else get_config(name, shape, seed)
     run = dataclasses.replace(run, protocol="heldout", fold=fold,
                               evaluation=dataclasses.replace(run.evaluation, **LIGHT_EVAL))
-    if steps is not None:
+    if steps is not None and run.optimiser.steps > 0:  # a ridge recipe stays one
         warm = min(run.optimiser.warmup_steps, steps)  # a dry run's few steps: the cosine still decays over them
         run = dataclasses.replace(run, optimiser=dataclasses.replace(run.optimiser, steps=steps, warmup_steps=warm,
                                                                      decay_steps=max(steps - warm, 1)))

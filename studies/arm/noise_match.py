@@ -17,10 +17,14 @@ part the joint noise causes; ``/ 2``: an isotropic 2-D error of per-coordinate s
 ``E|e|² = 2 s²``; ``scale`` is the policy's normaliser (LASA units per model unit); ``base`` the
 kinematic recipe's own input noise, kept (independent noises add in variance).
 
-Equal compute (:func:`control_config`): the control's LASA gradient steps equal the end-to-end
-run's LASA steps plus its sim steps (``metrics.json`` ``steps``, the steps it took, not the planned
-ones), its cosine stretched over them; the ridge warm start, which both share, takes no gradient step.
-Not equal: FLOPs and time (a sim step draws a batch of arms through MJX and costs far more).
+Equal compute (:func:`control_config`), for a kinematic recipe trained by BPTT: the control's LASA
+gradient steps equal the kinematic run's LASA steps plus the end-to-end run's sim steps
+(``metrics.json`` ``steps``, the steps it took, not the planned ones), its cosine stretched over them;
+the ridge warm start, which both share, takes no gradient step. Not equal: FLOPs and time (a sim step
+draws a batch of arms through MJX and costs far more). A ridge recipe (0 BPTT steps, ``esl_cv``) has no
+steps to match: its control is the same ridge fit, λ chosen by the same inner folds, on noisy copies
+of the windows at the matched ``input_noise`` (the fit is the optimum of its loss; adding BPTT would
+be another recipe, not the same one with matched noise).
 
 >>> r = matched_noise(ms_noisy=25.0, ms_clean=9.0, scale=2.0, base=0.0)
 >>> r["rms_induced"], round(r["induced_std"], 4), round(r["input_noise"], 4)
@@ -105,7 +109,8 @@ def measure_feedback_noise(policy, params, cfg: RunConfig, programs, demos: np.n
 
 def control_config(kinematic: RunConfig, input_noise: float, sim_steps: int) -> RunConfig:
     """The control's :class:`RunConfig`: the kinematic one with ``input_noise`` and ``steps + sim_steps``
-    LASA steps, its cosine decaying over all of them (see the module docstring).
+    LASA steps, its cosine decaying over all of them; a ridge recipe (0 steps) with ``input_noise`` alone
+    (see the module docstring).
 
     >>> from esl_mjx.learn.config import DataConfig, OptimiserConfig
     >>> k = RunConfig(model="esl", optimiser=OptimiserConfig(steps=200, warmup_steps=10, decay_steps=190),
@@ -113,10 +118,17 @@ def control_config(kinematic: RunConfig, input_noise: float, sim_steps: int) -> 
     >>> c = control_config(k, 0.1, 17)
     >>> c.optimiser.steps, c.optimiser.decay_steps, c.data.input_noise
     (217, 207, 0.1)
+    >>> r = control_config(dataclasses.replace(k, optimiser=OptimiserConfig(steps=0)), 0.1, 17)  # a ridge recipe
+    >>> r.optimiser.steps, r.data.input_noise
+    (0, 0.1)
     """
     if not isinstance(sim_steps, int) or sim_steps < 0:
         raise InvalidConfigError(f"the end-to-end run's steps must be an integer >= 0, got {sim_steps!r}")
-    steps = kinematic.optimiser.steps + sim_steps
     opt = kinematic.optimiser
-    return dataclasses.replace(kinematic, data=dataclasses.replace(kinematic.data, input_noise=float(input_noise)),
-                               optimiser=dataclasses.replace(opt, steps=steps, decay_steps=opt.decay_steps + sim_steps))
+    data = dataclasses.replace(kinematic.data, input_noise=float(input_noise))
+    if opt.steps == 0:  # a ridge recipe: the same fit with the matched noise, no step to match
+        return dataclasses.replace(kinematic, data=data)
+    steps = opt.steps + sim_steps
+    warm = min(opt.warmup_steps, steps)
+    return dataclasses.replace(kinematic, data=data, optimiser=dataclasses.replace(opt, steps=steps,
+                                                                                 decay_steps=max(steps - warm, 1)))
