@@ -1,4 +1,4 @@
-"""bench.control_step: its records, its scanned program against a loop of single steps, its HLO counter."""
+"""bench.control_step: its records, its scanned program against a loop of single steps, its HLO counter (bench.hlo)."""
 
 import json
 import os
@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bench.control_step import FIELDS, arm_batch, control_steps, hlo_size, main
+from bench.control_step import FIELDS, main
+from bench.hlo import hlo_size
+from esl_mjx.sim.benchmarks import arm_batch, control_steps
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -99,7 +101,7 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, bad):
 def test_docstring_examples():
     import doctest
 
-    import bench.control_step
+    import bench.hlo
 
-    result = doctest.testmod(bench.control_step, optionflags=doctest.NORMALIZE_WHITESPACE)
+    result = doctest.testmod(bench.hlo, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0

@@ -18,8 +18,8 @@ from typing import Any
 
 from esl_mjx.errors import EslMjxError, InvalidConfigError
 
-__all__ = ["run_cli", "parser", "add_progress", "add_compilation_cache", "use_compilation_cache",
-           "add_output_args", "emit", "writable_dir", "parse_floats", "parse_ints"]
+__all__ = ["run_cli", "parser", "add_progress", "add_compilation_cache", "use_compilation_cache", "add_model_xml",
+           "add_output_args", "emit", "writable_dir", "parse_floats", "parse_ints", "parse_onoff"]
 
 
 def run_cli(fn: Callable[[list[str] | None], int | None], argv: list[str] | None = None) -> int:
@@ -86,6 +86,12 @@ def use_compilation_cache(path: str | None, *, min_compile_secs: float | None = 
     jax.config.update("jax_compilation_cache_dir", path)
     if min_compile_secs is not None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_secs)
+
+
+def add_model_xml(p: argparse.ArgumentParser) -> None:
+    """``--model-xml PATH`` (default ``$ESL_MJX_WRITER_XML``): a stripped standalone writer XML
+    (``robots.write_stripped_xml``), for machines without Menagerie (``args.model_xml``)."""
+    p.add_argument("--model-xml", default=os.environ.get("ESL_MJX_WRITER_XML"), help="standalone writer XML")
 
 
 def add_output_args(p: argparse.ArgumentParser, run_help: str) -> None:
@@ -166,3 +172,15 @@ def parse_ints(text: str, flag: str, *, lo: int | None = None, hi: int | None = 
     if not values or any((lo is not None and v < lo) or (hi is not None and v > hi) for v in values):
         raise InvalidConfigError(f"{flag} must be comma-separated integers{bounds}, got {text!r}")
     return values
+
+
+def parse_onoff(text: str, flag: str) -> list[bool]:
+    """Parses ``"on,off"``: a comma-separated list of ``on`` / ``off``, refused if empty or anything else.
+
+    >>> parse_onoff("on, off", "--remat")
+    [True, False]
+    """
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    if not words or any(w not in ("on", "off") for w in words):
+        raise InvalidConfigError(f"{flag} takes a comma-separated list of on/off, got {text!r}")
+    return [w == "on" for w in words]

@@ -8,10 +8,13 @@
   per step after a warm-up call, and the device's peak memory (``None`` on a CPU, which reports none).
 * :func:`writer_agreement`: what a cheaper writer setting (fewer IK iterations or substeps) costs in
   accuracy: the pen traces of two writers replaying the same waypoints, compared point by point.
+* :func:`control_steps` and :func:`arm_batch`: K control steps of a batch of arms as one ``lax.scan``,
+  forward and under ``jax.value_and_grad``, and arms reset on the LASA S demos to run them from.
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -21,7 +24,7 @@ import jax.numpy as jnp
 
 from esl_mjx.learn.config import RunConfig
 
-__all__ = ["best_time", "writer_throughput", "grad_step", "writer_agreement"]
+__all__ = ["best_time", "writer_throughput", "grad_step", "writer_agreement", "control_steps", "arm_batch"]
 
 
 def best_time(fn, *args, repeats: int) -> float:
@@ -132,3 +135,59 @@ def writer_agreement(base, other, waypoints, noise: float = 0.0) -> dict[str, fl
     d = np.linalg.norm(np.asarray(ta.pen, np.float64) - np.asarray(tb.pen, np.float64), axis=-1)  # (B, T)
     return dict(max_pen_diff=float(d.max()), mean_pen_diff=float(d.mean()),
                 max_ik_error=float(np.asarray(tb.ik_error).max()))
+
+
+def control_steps(writer, remat: bool = False):
+    """``(forward, grad)``: K control steps of a batch of arms as one ``lax.scan`` (not jitted).
+
+    ``forward(params, state, waypoints (K, B, 2)) -> (final state, pens (K, B, 2))``;
+    ``grad(params, state, waypoints) -> (loss, (d loss / d waypoints, d loss / d state.data.qpos))`` with
+    ``loss`` the pens' mean squared distance to their waypoints. ``remat``: each control step under
+    ``jax.checkpoint`` (its internals recomputed in the backward pass instead of stored).
+    """
+    step = jax.vmap(writer.step, (None, 0, 0))
+
+    def body(params, state, waypoint):
+        state = step(params, state, waypoint)
+        return state, state.pen
+
+    body = jax.checkpoint(body) if remat else body
+
+    def forward(params, state, waypoints):
+        return jax.lax.scan(lambda s, wp: body(params, s, wp), state, waypoints)
+
+    def loss(waypoints, qpos, params, state):
+        _, pens = forward(params, state.replace(data=state.data.replace(qpos=qpos)), waypoints)
+        return jnp.mean(jnp.sum((pens - waypoints) ** 2, axis=-1))
+
+    def grad(params, state, waypoints):
+        return jax.value_and_grad(loss, argnums=(0, 1))(waypoints, state.data.qpos, params, state)
+
+    return forward, grad
+
+
+RESET_CHUNK = 64  # arms per reset call: one compiled reset serves every batch size (the arms are independent)
+
+
+def arm_batch(writer, params, batch: int, scan: int):
+    """``(state, waypoints (K, B, 2))``: ``batch`` arms reset on points of the LASA S demos and the next
+    ``scan`` points of each arm's demo. Arm i draws demo ``i mod 7`` from point ``97 (i div 7) mod (1000 - K)``."""
+    import numpy as np
+
+    from esl_mjx.data import lasa
+
+    demos = lasa.load("S").pos  # (7, 1000, 2)
+    arm = np.arange(batch)
+    demo, start = arm % len(demos), (arm // len(demos) * 97) % (demos.shape[1] - scan)
+    points = demos[demo[:, None], start[:, None] + np.arange(scan + 1)].astype(np.float32)  # (B, K + 1, 2)
+    n = -(-batch // RESET_CHUNK) * RESET_CHUNK  # padded with the first arms again
+    idx = np.arange(n) % batch
+    keys, starts = jax.random.split(jax.random.key(0), batch)[idx], jnp.asarray(points[idx, 0])
+    chunks = [_reset(writer)(params, keys[i:i + RESET_CHUNK], starts[i:i + RESET_CHUNK]) for i in range(0, n, RESET_CHUNK)]
+    state = jax.tree.map(lambda *c: jnp.concatenate(c)[:batch], *chunks)
+    return state, jnp.asarray(points[:, 1:].transpose(1, 0, 2))
+
+
+@functools.cache
+def _reset(writer):
+    return jax.jit(jax.vmap(writer.reset, (None, 0, 0)))
