@@ -11,18 +11,17 @@ stripped standalone writer XML (``robots.write_stripped_xml``), for machines wit
 
 from __future__ import annotations
 
-import os
 import sys
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.run.cli import parse_floats, parse_ints, parser, run_cli
+from esl_mjx.run.cli import add_model_xml, parse_floats, parse_ints, parser, run_cli
 
 __all__ = ["main"]
 
 
 def _args(argv):
     p = parser("bench.sim", __doc__)
-    p.add_argument("--model-xml", default=os.environ.get("ESL_MJX_WRITER_XML"), help="standalone writer XML")
+    add_model_xml(p)
     p.add_argument("--batches", default="1,64,1024,4096,16384")
     p.add_argument("--steps", type=int, default=20, help="control steps per timed call")
     p.add_argument("--repeats", type=int, default=3)
