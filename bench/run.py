@@ -18,26 +18,16 @@ average before each benchmark (``load``: a shared machine's times are upper boun
 
 from __future__ import annotations
 
-import importlib.util
-import os
 import pathlib
 import shlex
-import signal
-import subprocess
 import sys
 import time
-from typing import NamedTuple
 
+from bench.records import header, row
+from bench.runner import Benchmark, has_gpu, missing, run_benchmark
 from esl_mjx.run.cli import parser, run_cli
 
-__all__ = ["Benchmark", "BENCHMARKS", "markdown_tables", "run_group", "main"]
-
-
-class Benchmark(NamedTuple):
-    name: str  # module bench.<name>
-    quick: tuple[str, ...]  # arguments for --quick
-    full: tuple[str, ...]  # arguments otherwise
-    needs: tuple[str, ...] = ()  # importable modules, or "gpu"
+__all__ = ["BENCHMARKS", "main"]
 
 
 BENCHMARKS: tuple[Benchmark, ...] = (
@@ -56,55 +46,6 @@ BENCHMARKS: tuple[Benchmark, ...] = (
 )
 
 
-def _has_gpu() -> bool:
-    try:
-        out = subprocess.run(["nvidia-smi", "-L"], capture_output=True, text=True, timeout=20)
-        return out.returncode == 0 and "GPU" in out.stdout
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-
-
-def _missing(b: Benchmark, gpu: bool) -> str | None:
-    if not (pathlib.Path(__file__).parent / f"{b.name}.py").is_file():
-        return f"bench/{b.name}.py not present"
-    for need in b.needs:
-        if need == "gpu" and not gpu:
-            return "needs a GPU"
-        if need != "gpu" and importlib.util.find_spec(need) is None:
-            return f"needs {need} (not installed here)"
-    return None
-
-
-def _table_of(output: str, lines: int) -> str:
-    """The benchmark's own table: its last ``lines`` non-empty lines."""
-    kept = [ln for ln in output.splitlines() if ln.strip()]
-    return "\n".join(kept[-lines:])
-
-
-def markdown_tables(text: str) -> list[dict]:
-    r"""The Markdown tables in ``text``: runs of ``|``-lines with a ``|---`` separator second.
-
-    >>> markdown_tables("x\n| a | b |\n|---|---|\n| 1 | 2 |\ny")
-    [{'header': ['a', 'b'], 'rows': [['1', '2']]}]
-    """
-    tables, block = [], []
-    for line in text.splitlines() + [""]:
-        if line.startswith("|"):
-            block.append([c.strip() for c in line.strip().strip("|").split("|")])
-            continue
-        if len(block) >= 2 and set("".join(block[1])) <= set("-: "):
-            tables.append({"header": block[0], "rows": block[2:]})
-        block = []
-    return tables
-
-
-def _load() -> float | None:
-    try:
-        return round(os.getloadavg()[0], 2)
-    except OSError:
-        return None
-
-
 def _print_tables(record: dict) -> None:
     print(f"# bench.run on {record['machine']} ({record['date']})")
     for b in record["benchmarks"]:
@@ -113,28 +54,10 @@ def _print_tables(record: dict) -> None:
         if not b["tables"]:
             print(b.get("tail", ""))
         for t in b["tables"]:
-            print("| " + " | ".join(t["header"]) + " |")
-            print("|---" * len(t["header"]) + "|")
+            print(header(t["header"]))
             for r in t["rows"]:
-                print("| " + " | ".join(r) + " |")
+                print(row(r))
             print()
-
-
-def run_group(cmd: list[str], timeout: float) -> tuple[int | None, str]:
-    """``(exit code, stdout + stderr)`` of ``cmd``; code ``None`` past ``timeout`` seconds.
-
-    The command runs in its own process group and the whole group is killed at the limit: a
-    benchmark's own children (a worker pool) would otherwise run on beside the next benchmarks.
-    """
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy(),
-                         start_new_session=True)
-    try:
-        out, err = p.communicate(timeout=timeout)
-        return p.returncode, out + err
-    except subprocess.TimeoutExpired:
-        os.killpg(p.pid, signal.SIGKILL)
-        out, err = p.communicate()
-        return None, (out or "") + (err or "")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -168,34 +91,25 @@ def _main(argv: list[str] | None = None) -> int:
                                  else "--args needs exactly one benchmark in --only")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    gpu = _has_gpu()
-    rows, tables, record = [], [], []
+    gpu = has_gpu()
+    rows, record = [], []
     for b in BENCHMARKS:
         if only and b.name not in only:
             continue
-        reason = _missing(b, gpu)
+        reason = missing(b, gpu)
         if reason:
             rows.append((b.name, "skipped", "", reason))
             continue
         own = shlex.split(args.args) if args.args is not None else b.quick if args.quick else b.full
-        cmd = [sys.executable, "-m", f"bench.{b.name}", *own]
-        load = _load()
-        t0 = time.perf_counter()
-        code, text = run_group(cmd, args.timeout)
-        status = "timeout" if code is None else "ok" if code == 0 else f"exit {code}"
-        seconds = time.perf_counter() - t0
-        (out / f"{b.name}.txt").write_text(text)
-        rows.append((b.name, status, f"{seconds:.0f}", " ".join(cmd[2:])))
-        record.append({"name": b.name, "status": status, "seconds": round(seconds), "load": load,
-                       "command": " ".join(cmd[2:]),
-                       "tables": markdown_tables(text), "tail": _table_of(text, args.tail)})
-        tables.append(f"== {b.name} ({status})\n{_table_of(text, args.tail)}")
-        print(f"[bench.run] {b.name}: {status} in {seconds:.0f} s", file=sys.stderr, flush=True)
+        record.append(run_benchmark(b, own, args.timeout, args.tail, out))
+        r = record[-1]
+        rows.append((b.name, r["status"], str(r["seconds"]), r["command"]))
+        print(f"[bench.run] {b.name}: {r['status']} in {r['seconds']} s", file=sys.stderr, flush=True)
     print(f"{'benchmark':<18}{'status':<10}{'seconds':>8}  command / reason")
     for name, status, sec, what in rows:
         print(f"{name:<18}{status:<10}{sec:>8}  {what}")
     print()
-    print("\n\n".join(tables))
+    print("\n\n".join(f"== {r['name']} ({r['status']})\n{r['tail']}" for r in record))
     if args.json:
         from esl_mjx.learn.evaluation import device_name
         from esl_mjx.run.atomic_write import write_json

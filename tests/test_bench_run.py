@@ -2,7 +2,8 @@
 
 import json
 
-from bench.run import markdown_tables, main
+from bench.records import markdown_tables
+from bench.run import main
 
 
 TEXT = """compiling...
@@ -46,7 +47,7 @@ def test_a_timeout_kills_the_benchmarks_children_too(tmp_path):
     import sys
     import time
 
-    from bench.run import run_group
+    from bench.runner import run_group
 
     pid_file = tmp_path / "pid"
     child = f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(60)"

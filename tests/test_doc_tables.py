@@ -2,12 +2,14 @@
 bench.run --args / --read (docs/benchmarks.md), on tiny hand-written files."""
 
 import json
+import os
 import subprocess
 
 import pytest
 
 import bench.run as bench_run
-from bench.run import markdown_tables
+import bench.runner
+from bench.records import markdown_tables
 from eval import sim_tables
 
 
@@ -74,9 +76,9 @@ def test_bench_run_args_are_recorded_and_read_back(tmp_path, monkeypatch, capsys
         assert cmd[1:] == ["-m", "bench.matvec", "--batch", "1", "--repeats", "3"] and timeout == 900.0
         return 0, "compiling\n" + table
 
-    monkeypatch.setattr(bench_run.subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, 1, "", ""))
-    monkeypatch.setattr(bench_run, "run_group", fake_benchmark)  # no benchmark runs: its output is given
-    monkeypatch.setattr(bench_run.os, "getloadavg", lambda: (4.25, 3.0, 2.0))
+    monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, 1, "", ""))
+    monkeypatch.setattr(bench.runner, "run_group", fake_benchmark)  # no benchmark runs: its output is given
+    monkeypatch.setattr(os, "getloadavg", lambda: (4.25, 3.0, 2.0))
     out = tmp_path / "b.json"
     assert bench_run.main(["--only", "matvec", "--args=--batch 1 --repeats 3", "--out", str(tmp_path / "o"),
                            "--json", str(out)]) == 0
