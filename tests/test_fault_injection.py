@@ -1,6 +1,6 @@
 """Fault injection: SIGKILL training and output writers, resume, compare; damaged checkpoints.
 
-The runs are the tiny workers of ``bench/reliability.py`` (64 reservoir nodes, frequent
+The runs are the tiny workers of ``bench/reliability_runs.py`` (64 reservoir nodes, frequent
 checkpoints) started as subprocesses; ``python -m bench.reliability`` runs more kills and
 writes docs/reliability.md.
 """
@@ -17,7 +17,9 @@ import time
 import numpy as np
 import pytest
 
-from bench import reliability as rel
+from bench import reliability_runs as rel
+from bench.reliability_report import render
+from esl_mjx.run.fault_injection import same_metrics
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -26,13 +28,13 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def lasa_ref(tmp_path_factory):
     """An uninterrupted tiny train.lasa run, in this process (the resumed ones run in others)."""
     wd = tmp_path_factory.mktemp("lasa") / "ref"
-    return wd, rel._run_worker("lasa", str(wd), progress=False)
+    return wd, rel.run_worker("lasa", str(wd), progress=False)
 
 
 @pytest.fixture(scope="module")
 def sim_ref(tmp_path_factory):
     wd = tmp_path_factory.mktemp("sim") / "ref"
-    return wd, rel._run_worker("sim", str(wd), progress=False)
+    return wd, rel.run_worker("sim", str(wd), progress=False)
 
 
 def _check_records(kind, out):
@@ -49,7 +51,7 @@ def test_lasa_killed_twice_resumes_to_bitwise_same_metrics(lasa_ref, tmp_path):
     _check_records("lasa", out)
     first = out["records"][0]
     assert first["killed"] and first["resume_from"] >= 10  # killed mid-training, resumed past step 10
-    same, worst = rel.same_metrics(ref, out["metrics"])
+    same, worst = same_metrics(ref, out["metrics"])
     assert same and worst == 0.0, worst  # bitwise, CPU
     assert out["metrics"]["steps"] == rel.STEPS["lasa"]
     with np.load(ref_wd / "rollouts.npz") as a, np.load(wd / "rollouts.npz") as b:
@@ -61,7 +63,7 @@ def test_sim_killed_resumes_to_same_metrics(sim_ref, tmp_path):
     out = rel.kill_and_resume("sim", tmp_path / "run", [("ckpt", 4)])
     _check_records("sim", out)
     assert out["records"][0]["killed"] and out["records"][0]["resume_from"] >= 4
-    same, worst = rel.same_metrics(ref, out["metrics"], rtol=1e-5)
+    same, worst = same_metrics(ref, out["metrics"], rtol=1e-5)
     assert same, worst
     # the loss history spans the whole run (steps before the kill come from train_history.json)
     assert len(out["metrics"]["loss_history"]) == rel.STEPS["sim"]
@@ -80,12 +82,12 @@ def test_sim_damaged_latest_checkpoint_falls_back_to_previous(sim_ref, tmp_path,
     ref_wd, ref = sim_ref
     wd = tmp_path / "dmg"
     step = _damage_and_copy(ref_wd, wd, "sim", how)
-    m = rel._run_worker("sim", str(wd), progress=False)
+    m = rel.run_worker("sim", str(wd), progress=False)
     err = capfd.readouterr().err
     assert f"checkpoint {step} is unreadable" in err
     assert (wd / "corrupt_checkpoints" / str(step)).is_dir()
     assert len(m["loss_history"]) == rel.STEPS["sim"]  # whole history, the last interval redone
-    assert rel.same_metrics(ref, m, rtol=1e-5)[0]
+    assert same_metrics(ref, m, rtol=1e-5)[0]
     assert rel.ckpt_steps("sim", wd)[-1] == rel.STEPS["sim"]
 
 
@@ -108,17 +110,17 @@ def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path, capfd):
     assert step == 4 and "checkpoint 4 is unreadable" in capfd.readouterr().err
     assert "resumed from step 2" in logs
     assert (tmp_path / "dmg" / "corrupt_checkpoints" / "4").is_dir() and rel.ckpt_steps("multi", tmp_path / "dmg") == [2, 4]
-    assert rel.same_metrics(ref, m)[0]
+    assert same_metrics(ref, m)[0]
 
 
 def test_lasa_damaged_latest_checkpoint_falls_back(lasa_ref, tmp_path, capfd):
     ref_wd, ref = lasa_ref
     wd = tmp_path / "dmg"
     step = _damage_and_copy(ref_wd, wd, "lasa", "truncate")
-    m = rel._run_worker("lasa", str(wd), progress=False)
+    m = rel.run_worker("lasa", str(wd), progress=False)
     assert f"checkpoint {step} is unreadable" in capfd.readouterr().err
     assert (wd / "corrupt_checkpoints" / str(step)).is_dir()
-    assert rel.same_metrics(ref, m)[0]
+    assert same_metrics(ref, m)[0]
 
 
 def test_killed_dataset_writer_leaves_no_partial_file(tmp_path):
@@ -178,7 +180,7 @@ def test_report_is_printed_from_its_record():
     damage = [dict(run="sim", damage="truncate", step=8, rc=0, warning="warning: checkpoint 8 is unreadable", lost=2,
                    last_stderr_line=""),
               dict(run="multi", damage="delete", step=20, rc=1, warning=None, lost=5, last_stderr_line="KeyError: 'x'")]
-    md = rel.render(_record(kills, damage, [dict(delay=1.5, rc=0, files=["a.png"], partial=[])]))
+    md = render(_record(kills, damage, [dict(delay=1.5, rc=0, files=["a.png"], partial=[])]))
     rows = [ln for ln in md.splitlines() if ln.startswith("| lasa") or ln.startswith("| sim") or ln.startswith("| multi")]
     assert rows[0] == "| lasa | SIGKILL at 1 s | yes | 12 | 10 | 2 | 5 | bitwise equal |"
     assert rows[1] == "| sim | SIGKILL at 1 s | yes | - | 10 | - | 5 | equal to 3.0e-07 |"
@@ -194,4 +196,4 @@ def test_committed_report_is_the_one_its_record_prints():
     # docs/reliability.md is printed from docs/data/reliability.json, not edited by hand.
     root = rel.ROOT
     record = json.loads((root / "docs" / "data" / "reliability.json").read_text())
-    assert (root / "docs" / "reliability.md").read_text() == rel.render(record)
+    assert (root / "docs" / "reliability.md").read_text() == render(record)
