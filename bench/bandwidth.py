@@ -22,14 +22,15 @@ any drawing. The drawing is timed in the same run (median and best of
 from __future__ import annotations
 
 import os
-import time
-from concurrent.futures import ThreadPoolExecutor
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from bench.read_bandwidth import THREADED, read_gbps
+from bench.records import header
+from bench.timing import wall_times
 from esl_mjx.data.windows import Normaliser
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import ReservoirConfig, RunConfig
@@ -39,7 +40,7 @@ from esl_mjx.learn.rollout import make_rollout, n_queries
 from esl_mjx.models import reservoir
 from esl_mjx.run.cli import parser, run_cli
 
-__all__ = ["drawing_bytes", "read_gbps", "main"]
+__all__ = ["drawing_bytes", "main"]
 
 _NOT_READ = ("t_indices", "t_values", "norm")  # the transpose is the backward pass's; norm is 3 floats
 
@@ -53,57 +54,11 @@ def drawing_bytes(params) -> int:
     return total
 
 
-def _best_s(fn, repeats: int) -> float:
-    fn()  # warm-up: caches, compile
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
-
-
-THREADED = ("numpy max, threads", "jax gemv")  # the all-core ways
-
-
-def read_gbps(nbytes: int, repeats: int, inner: int = 21) -> dict:
-    """GB/s of reading a float32 buffer of ``nbytes`` each way, ``inner`` passes per timing (best of repeats)."""
-    cols = 64
-    a = np.random.default_rng(0).random(max(cols, nbytes // 4 // cols * cols), dtype=np.float32)
-    j, m = jnp.asarray(a), jnp.asarray(a.reshape(-1, cols))
-    jmax = jax.jit(lambda x: jax.lax.fori_loop(0, inner, lambda i, s: jnp.maximum(s, jnp.max(x + i)), -jnp.inf))
-    # u (1, R) @ m (R, 64) reads m once; u depends on the last product, so no pass is hoisted or skipped
-    jgemv = jax.jit(lambda m: jax.lax.fori_loop(
-        0, inner, lambda i, s: 1e-3 * jnp.tanh(jnp.sum(jnp.matmul(jnp.full((1, m.shape[0]), s), m))), 0.0))
-    cores = os.cpu_count() or 1
-    halves = np.array_split(a, cores)
-    pool = ThreadPoolExecutor(cores)
-    ways = {"numpy sum": a.sum, "numpy max": a.max, "blas dot": lambda: a.dot(a),
-            "numpy max, threads": lambda: list(pool.map(np.max, halves))}
-
-    def passes(f):
-        def run():
-            for _ in range(inner):
-                f()
-        return run
-
-    out = {name: inner * a.nbytes / _best_s(passes(f), repeats) / 1e9 for name, f in ways.items()}
-    out["jax max"] = inner * a.nbytes / _best_s(lambda: jmax(j).block_until_ready(), repeats) / 1e9
-    out["jax gemv"] = inner * a.nbytes / _best_s(lambda: jgemv(m).block_until_ready(), repeats) / 1e9
-    pool.shutdown()
-    return out
-
-
 def _drawing_ms(cfg: RunConfig, repeats: int) -> tuple[float, float, int, str]:
     pol, params, _ = init_policy(cfg, Normaliser(jnp.zeros(2), jnp.ones(())))
     draw = make_rollout(pol, n_queries(1000, pol.stride), noisy=False)
     start = jnp.zeros((1, 2))
-    jax.block_until_ready(draw(params, start))
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(draw(params, start))
-        times.append(1e3 * (time.perf_counter() - t))
+    times = [1e3 * t for t in wall_times(lambda: jax.block_until_ready(draw(params, start)), repeats)]
     return float(np.median(times)), min(times), drawing_bytes(params), reservoir.matvec_backend()
 
 
@@ -132,7 +87,7 @@ def _main(argv=None) -> None:
     floors = {"one thread": (one, 1e3 * queries * nbytes / (one * 1e9)),
               f"all {os.cpu_count()} cores": (allc, 1e3 * queries * nbytes / (allc * 1e9))}
     ways = list(rows[0][2])
-    print(f"\n| buffer | MB | {' | '.join(f'{w} (GB/s)' for w in ways)} |\n|---|---|{'---|' * len(ways)}")
+    print("\n" + header(["buffer", "MB", *(f"{w} (GB/s)" for w in ways)]))
     for name, nb, r in rows:
         print(f"| {name} | {nb / 1e6:.2f} | {' | '.join(f'{r[w]:.1f}' for w in ways)} |")
     print(f"\n| ESL batch-1 drawing ({device_name()}, {args.topology}, N = {args.nodes}) | value |\n|---|---|")

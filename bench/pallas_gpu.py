@@ -13,22 +13,20 @@ median ms, beside the gather's. Each row is printed as it is measured; ``--json`
 
 from __future__ import annotations
 
-
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 import jax
 import jax.numpy as jnp
 
+from bench.pallas_blocks import sweep
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.learn.evaluation import device_name, median_ms
+from esl_mjx.learn.evaluation import device_name
 from esl_mjx.models import pallas_kernel as P
 from esl_mjx.models import reservoir as R
 from esl_mjx.run.cli import parser, run_cli
 
-__all__ = ["check", "sweep", "main"]
+__all__ = ["check", "main"]
 
 HI = jax.lax.Precision.HIGHEST
-SPMV_CANDIDATES = [(16, 32), (32, 32), (64, 32), (128, 32), (32, 16), (64, 64)]
-SPMM_CANDIDATES = [(16, 8, 32), (32, 8, 32), (16, 16, 32), (8, 8, 64), (16, 8, 64), (32, 4, 32)]
 
 
 def _with_backend(name, fn, *args):
@@ -63,37 +61,6 @@ def check(res, batch: int) -> dict:
     names = ("Wx", "W^T g", "leaky", "d/dx", "d/ddrive", "d/dleak")
     err = lambda a, b: float(jnp.max(jnp.abs(a - b)) / (1.0 if a.ndim else max(1.0, float(jnp.abs(b)))))
     return {name: {"vs_gather": err(g, r), "vs_dense": err(g, q)} for name, g, r, q in zip(names, got, ref, den)}
-
-
-def _chain(x, res):
-    return jax.lax.scan(lambda x, _: (R.leaky_step(res, x, jnp.ones_like(x)), None), x, None, length=21)[0]
-
-
-def sweep(res, batch: int, repeats: int) -> list[dict]:
-    """Median ms of the 21-step fused chain per block shape of the layout this batch uses, and the gather's."""
-    x = jax.random.uniform(jax.random.key(0), (batch, res.w.indices.shape[0]), minval=-1.0, maxval=1.0)
-    spmm = batch >= P.SPMM_MIN_BATCH
-    name, cands = ("_SPMM_BLOCKS", SPMM_CANDIDATES) if spmm else ("_SPMV_BLOCKS", SPMV_CANDIDATES)
-    default = getattr(P, name)
-    rows = []
-    old = R.set_matvec_backend("gather")
-    try:
-        ms = median_ms(jax.jit(lambda x, r: _chain(x, r)), x, res, repeats=repeats)
-        rows.append({"batch": batch, "kernel": "gather", "blocks": "-", "ms": ms})
-        print(rows[-1], flush=True)
-        R.set_matvec_backend("pallas")
-        for blocks in cands:
-            setattr(P, name, blocks)
-            try:
-                ms = median_ms(jax.jit(lambda x, r: _chain(x, r)), x, res, repeats=repeats)  # fresh trace
-            except Exception as e:  # a shape Triton refuses: say so, keep sweeping
-                ms = f"FAILED: {type(e).__name__}: {str(e)[:200]}"
-            rows.append({"batch": batch, "kernel": "pallas", "blocks": str(blocks), "ms": ms})
-            print(rows[-1], flush=True)
-    finally:
-        setattr(P, name, default)
-        R.set_matvec_backend(old)
-    return rows
 
 
 def main(argv=None) -> int:
