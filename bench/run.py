@@ -12,7 +12,8 @@ every benchmark's status and its Markdown tables as data (``{"machine", "date", 
 [{"name", "status", "seconds", "command", "tables": [{"header", "rows"}], "tail"}]}``; ``tail``: the
 last ``--tail`` lines, for benchmarks that print plain-text tables), and ``--read FILE`` prints
 them again: the data behind the tables of ``docs/benchmarks.md``. Each record keeps the 1-minute load
-average before each benchmark (``load``: a shared machine's times are upper bounds; read the ratios).
+average before and after each benchmark (``load``, ``load_after``: a shared machine's times are upper bounds;
+read the ratios).
 ``--only NAME --args "..."`` runs that one benchmark with these arguments instead of its own.
 """
 
@@ -50,6 +51,7 @@ def _print_tables(record: dict) -> None:
     print(f"# bench.run on {record['machine']} ({record['date']})")
     for b in record["benchmarks"]:
         load = f", load {b['load']}" if b.get("load") is not None else ""
+        load += f" -> {b['load_after']}" if b.get("load_after") is not None else ""
         print(f"\n== {b['name']} ({b['status']}, {b['seconds']} s{load}): {b['command']}")
         if not b["tables"]:
             print(b.get("tail", ""))

@@ -72,8 +72,9 @@ def load_average() -> float | None:
 
 def run_benchmark(b: Benchmark, argv: list[str], timeout: float, tail: int, out: pathlib.Path) -> dict:
     """Runs ``python -m bench.<name> argv`` (:func:`run_group`), writes its output to ``out/<name>.txt`` and
-    returns its record: ``name``, ``status``, ``seconds``, ``load`` (before it), ``command``, ``tables`` (its
-    Markdown tables as data) and ``tail`` (its last ``tail`` non-empty lines: a plain-text table)."""
+    returns its record: ``name``, ``status``, ``seconds``, ``load`` and ``load_after`` (the 1-minute load
+    average before and after it), ``command``, ``tables`` (its Markdown tables as data) and ``tail`` (its
+    last ``tail`` non-empty lines: a plain-text table)."""
     cmd = [sys.executable, "-m", f"bench.{b.name}", *argv]
     load = load_average()
     t0 = time.perf_counter()
@@ -82,5 +83,6 @@ def run_benchmark(b: Benchmark, argv: list[str], timeout: float, tail: int, out:
     seconds = time.perf_counter() - t0
     (out / f"{b.name}.txt").write_text(text)
     kept = [ln for ln in text.splitlines() if ln.strip()]
-    return {"name": b.name, "status": status, "seconds": round(seconds), "load": load, "command": " ".join(cmd[2:]),
+    return {"name": b.name, "status": status, "seconds": round(seconds), "load": load, "load_after": load_average(),
+            "command": " ".join(cmd[2:]),
             "tables": markdown_tables(text), "tail": "\n".join(kept[-tail:])}

@@ -78,17 +78,18 @@ def test_bench_run_args_are_recorded_and_read_back(tmp_path, monkeypatch, capsys
 
     monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, 1, "", ""))
     monkeypatch.setattr(bench.runner, "run_group", fake_benchmark)  # no benchmark runs: its output is given
-    monkeypatch.setattr(os, "getloadavg", lambda: (4.25, 3.0, 2.0))
+    loads = iter([(4.25, 3.0, 2.0)])  # before the benchmark; every later call: after it
+    monkeypatch.setattr(os, "getloadavg", lambda: next(loads, (1.5, 3.0, 2.0)))
     out = tmp_path / "b.json"
     assert bench_run.main(["--only", "matvec", "--args=--batch 1 --repeats 3", "--out", str(tmp_path / "o"),
                            "--json", str(out)]) == 0
     rec = json.loads(out.read_text())["benchmarks"][0]
-    assert rec["command"] == "bench.matvec --batch 1 --repeats 3" and rec["load"] == 4.25
+    assert rec["command"] == "bench.matvec --batch 1 --repeats 3" and (rec["load"], rec["load_after"]) == (4.25, 1.5)
     assert rec["tables"] == markdown_tables(table)
     capsys.readouterr()
     assert bench_run.main(["--read", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "== matvec (ok, 0 s, load 4.25): bench.matvec --batch 1 --repeats 3" in printed
+    assert "== matvec (ok, 0 s, load 4.25 -> 1.5): bench.matvec --batch 1 --repeats 3" in printed
     assert "| bernoulli | 1 | 3.50 |" in printed
     assert bench_run.main(["--only", "matvec,latency", "--args=--quick"]) == 2  # --args: one benchmark only
     assert bench_run.main(["--args=--quick"]) == 2
