@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from esl_mjx.data import lasa
+from esl_mjx.data.transplant import move_start
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn import templates
 from esl_mjx.learn.push import push_metrics
@@ -21,8 +22,20 @@ def test_jax_curve_equals_the_numpy_predictor_for_every_start(name):
     starts = np.float32(np.stack([POS[0, 0], POS[0, 0] + [3.0, -4.0], rest[2, 0], [0.0, 0.0]]))
     got = np.asarray(templates.start_curve(jnp.asarray(rest), name, jnp.asarray(starts)))  # batched (4, T, 2)
     for s, g in zip(starts, got):
-        np.testing.assert_allclose(g, start_predictions(rest.astype(np.float64), s.astype(np.float64))[name],
-                                   atol=2e-4)
+        want = start_predictions(rest.astype(np.float64), s.astype(np.float64))[name]
+        np.testing.assert_allclose(g, move_start(want, s.astype(np.float64)), atol=2e-4)  # a no-op but for start_pair
+
+
+@pytest.mark.parametrize("shape, fold", [("Worm", 2), ("BendedLine", 6), ("heee", 0), ("GShape", 3)])
+def test_ties_between_demos_are_broken_as_the_numpy_reference_does(shape, fold):
+    """Folds where demos start at one point (Worm: two training demos 0.32501 from the held-out start) or
+    several pairs pass equally near it: float32 distances alone would pick another demo than float64."""
+    pos = lasa.load(shape).pos
+    rest = pos[[j for j in range(7) if j != fold]]
+    for name in ("shifted_nearest", "start_pair"):
+        got = np.asarray(templates.start_curve(jnp.asarray(rest, jnp.float32), name,
+                                               jnp.asarray(pos[fold, 0], jnp.float32)))
+        np.testing.assert_allclose(got, move_start(start_predictions(rest, pos[fold, 0])[name], pos[fold, 0]), atol=2e-3)
 
 
 def test_drawing_is_the_predictor_and_a_push_stays_pushed():
@@ -30,7 +43,7 @@ def test_drawing_is_the_predictor_and_a_push_stays_pushed():
     pol, par, predictor = templates.template_policy(train, "inner_prior")
     assert predictor == choose_start_predictor(train)
     drawn = np.asarray(rollout(pol, par, jnp.asarray(POS[2, 0], jnp.float32), 21))  # 1 + 21 · 48 points
-    want = start_predictions(train, POS[2, 0])[predictor]
+    want = move_start(start_predictions(train, POS[2, 0])[predictor], POS[2, 0])
     np.testing.assert_allclose(drawn[:1000], want, atol=2e-3)
     np.testing.assert_allclose(drawn[1000:], np.repeat(want[-1:], 9, 0), atol=2e-3)  # held past the end
     out = push_metrics(pol, par, POS[2:3], radii=(2.0, 5.0), n_angles=4)

@@ -45,25 +45,36 @@ __all__ = ["TEMPLATES", "start_curve", "template_policy", "template_run"]
 TEMPLATES: tuple[str, ...] = (*START_PREDICTORS, INNER_PRIOR)
 
 
+def _first_min(d: jax.Array) -> jax.Array:
+    """The first index whose value is within float32 rounding of the smallest: the NumPy reference's
+    ``argmin`` in float64 where values tie exactly (demos that start at one point), which float32 alone
+    would break at random."""
+    m = jnp.min(d)
+    return jnp.argmax(d <= m + 1e-5 * (1.0 + jnp.abs(m)))
+
+
 def start_curve(rest: jax.Array, name: str, start: jax.Array) -> jax.Array:
     """Predictor ``name`` of :data:`START_PREDICTORS` from training demos ``rest`` (D, T, 2) for a drawing
-    that starts at ``start`` (..., 2): (..., T, 2). JAX; the NumPy reference is
-    :func:`esl_mjx.learn.start_predictors.start_predictions` (equal to float32 rounding, a test)."""
+    that starts at ``start`` (..., 2): (..., T, 2), starting there. JAX; the NumPy reference is
+    :func:`esl_mjx.learn.start_predictors.start_predictions` (equal to float32 rounding, a test), except
+    that ``start_pair``'s mixture, which starts where the pair's starts mix (up to the segment's distance
+    from ``start`` away), is moved onto ``start`` as the other two are (``move_start``): a policy draws
+    from the pen."""
     if name == "shifted_mean":
         one = lambda s: move_start(rest.mean(0), s)
     elif name == "shifted_nearest":
-        one = lambda s: move_start(rest[jnp.argmin(jnp.linalg.norm(rest[:, 0] - s, axis=-1))], s)
+        one = lambda s: move_start(rest[_first_min(jnp.linalg.norm(rest[:, 0] - s, axis=-1))], s)
     elif name == "start_pair":
         pairs = jnp.array(list(itertools.combinations(range(rest.shape[0]), 2)), jnp.int32).reshape(-1, 2)
         if not len(pairs):  # one demo: the "pair" is that demo
-            return jnp.broadcast_to(rest[0], (*start.shape[:-1], *rest.shape[1:]))
+            return jnp.vectorize(lambda s: move_start(rest[0], s), signature="(2)->(t,2)")(start)
         si, sj = rest[pairs[:, 0], 0], rest[pairs[:, 1], 0]
 
         def one(s):
             d = si - sj
             w = jnp.clip(jnp.sum((s - sj) * d, -1) / jnp.maximum(jnp.sum(d * d, -1), 1e-12), 0.0, 1.0)
-            b = jnp.argmin(jnp.linalg.norm(w[:, None] * si + (1 - w[:, None]) * sj - s, axis=-1))  # first of ties
-            return w[b] * rest[pairs[b, 0]] + (1 - w[b]) * rest[pairs[b, 1]]
+            b = _first_min(jnp.linalg.norm(w[:, None] * si + (1 - w[:, None]) * sj - s, axis=-1))
+            return move_start(w[b] * rest[pairs[b, 0]] + (1 - w[b]) * rest[pairs[b, 1]], s)
     else:
         raise InvalidConfigError(f"start predictor {name!r}: valid: {', '.join(START_PREDICTORS)}")
     return jnp.vectorize(one, signature="(2)->(t,2)")(start)
