@@ -32,7 +32,7 @@ __all__ = ["main"]
 def _main(argv: list[str] | None) -> None:
     p = parser("eval.protocols", __doc__)
     p.add_argument("summaries", nargs="+", help="summary.json files of train.sweep")
-    p.add_argument("--replace", nargs="+", default=[], metavar="SUMMARY",
+    p.add_argument("--replace", nargs="+", action="extend", default=[], metavar="SUMMARY",
                    help="summary files read last whose runs replace the same runs of SUMMARY files (re-runs)")
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--metric", default="frechet",

@@ -352,3 +352,19 @@ def test_the_chain_on_the_point_writer(tmp_path, monkeypatch):
     md = tmp_path / "r.md"
     assert studies(["arm", "report", str(out), "--out", str(md), "--resamples", "200"]) == 0
     assert "The study's bar" in md.read_text()
+
+
+def test_a_rerun_keeps_the_evaluations_of_an_earlier_call(tmp_path):
+    """studies.arm program: (label, seed) pairs already in OUT/study.json at the same sigmas, repeats and
+    points are not evaluated again; another sigma list, repeats or length evaluates everything."""
+    import types
+
+    from studies.arm.study_run import _evaluated
+
+    runs = [{"label": "kinematic", "seed": 0, "run": "r/k0"}, {"label": "ff", "seed": 2, "run": "r/f2"}]
+    (tmp_path / "study.json").write_text(json.dumps(dict(sigmas=[0.0, 0.01], repeats=8, points=1000, runs=runs)))
+    a = types.SimpleNamespace(repeats=8, points=1000)
+    assert _evaluated(tmp_path, [0.0, 0.01], a) == {("kinematic", 0), ("ff", 2)}
+    assert _evaluated(tmp_path, [0.0, 0.005], a) == set()
+    assert _evaluated(tmp_path, [0.0, 0.01], types.SimpleNamespace(repeats=4, points=1000)) == set()
+    assert _evaluated(tmp_path / "none", [0.0], a) == set()

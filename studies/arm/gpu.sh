@@ -203,6 +203,7 @@ one_seed() {
 program() {
   source bench/gpu_setup.sh || { echo "wheel install failed"; exit 1; }
   OUT="${OUT:-runs/gpu_program}"; W=${W:-runs/arm_program}; mkdir -p "$OUT" "$W"
+  [ -f "${PREV:-}" ] && cp "$PREV" "$OUT/study.json"  # an earlier call's evaluations, kept (its runs are in $W)
   XML="${ESL_MJX_WRITER_XML:+--model-xml $ESL_MJX_WRITER_XML}"
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$OUT/device.txt" 2>&1
   timeout "${CAP:-565}" python3 -m studies.arm program --out "$OUT" --runs "$W" --seeds "${SEEDS:-0,1,2,3,4}" \

@@ -54,6 +54,17 @@ def _e2e_configs(a, seeds, kin: dict, model: str = "esl", steps: int | None = No
                            eval_noise=(), model_xml=a.model_xml) for s in seeds]
 
 
+def _evaluated(out: pathlib.Path, sigmas, a) -> set:
+    """The (label, seed) pairs that ``out``'s study.json already holds at these sigmas, repeats and points."""
+    path = out / STUDY
+    if not path.is_file():
+        return set()
+    s = json.loads(path.read_text())
+    if (s["sigmas"], s["repeats"], s["points"]) != (list(sigmas), a.repeats, a.points):
+        return set()
+    return {(r["label"], r["seed"]) for r in s["runs"]}
+
+
 def _evaluate(out: pathlib.Path, dirs, sigmas, a, programs) -> dict:
     """``dirs`` on the held-out demo, merged into ``study.json`` with what is there."""
     from studies.arm.scoring import evaluate_study
@@ -88,14 +99,19 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     writer = build_writer(a.model_xml)
     programs = SimPrograms(writer)
     kin = _lasa_runs(a, seeds, runs, note)
-    _evaluate(out, [kin[k] for k in sorted(kin, key=lambda k: (k[1], LASA_ORDER.index(k[0])))], sigmas, a, programs)
-    note("kinematic, ff, ff_ens evaluated on the arm")
+    have = _evaluated(out, sigmas, a)  # a rerun keeps what an earlier call evaluated (its study.json in OUT)
+    todo = [kin[k] for k in sorted(kin, key=lambda k: (k[1], LASA_ORDER.index(k[0]))) if k not in have]
+    if todo:
+        _evaluate(out, todo, sigmas, a, programs)
+    note("kinematic, ff, ff_ens evaluated on the arm", kept=len(kin) - len(todo))
     until = None if a.until is None else t_start + a.until
     configs = _e2e_configs(a, seeds, kin)
     e2e = train_seeds(configs, runs, writer, until, log=lambda s: note(s))
     shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
     e2e_steps = json.loads((e2e[0] / "metrics.json").read_text())["steps"]
     note("end to end trained", steps=e2e_steps)
+    _evaluate(out, e2e, sigmas, a, programs)  # before the controls: a call cut short still pairs it with kinematic
+    note("end_to_end evaluated on the arm")
     train_pos, _ = demo_split(resolve_run(configs[0]), data)
     controls = []
     for s, e in zip(seeds, e2e):
@@ -107,8 +123,8 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
         train_control(nc, k, match, end_to_end_steps(e, k)[0], str(e), progress=False)
         note(f"noise_control seed {s} trained", input_noise=match["input_noise"])
         controls.append(nc)
-    _evaluate(out, [*e2e, *controls], sigmas, a, programs)
-    note("end_to_end, noise_control evaluated on the arm")
+    _evaluate(out, controls, sigmas, a, programs)
+    note("noise_control evaluated on the arm")
     if a.ff_e2e:  # FF through the same program, as many steps as the ESL's (no deadline: its own budget)
         ff = train_seeds(_e2e_configs(a, seeds, kin, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
                          name="ff_e2e")
