@@ -28,7 +28,8 @@ from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.protocol import start_offsets
 from esl_mjx.learn.rollout import make_rollout, n_queries
 
-__all__ = ["device_name", "median_ms", "evaluate", "start_perturbation", "convergence", "convergence_stats"]
+__all__ = ["device_name", "median_ms", "evaluate", "evaluate_as_configured", "start_perturbation", "convergence",
+           "convergence_stats"]
 
 
 def device_name() -> str:
@@ -54,6 +55,16 @@ def median_ms(fn: Callable, *args, repeats: int = 50) -> float:
 def _curve_metrics(pred: jax.Array, demo: jax.Array, dt: float):
     return (jax.vmap(metrics.frechet)(pred, demo), jax.vmap(lambda p: metrics.mean_squared_jerk(p, dt))(pred),
             jax.vmap(lambda p, d: metrics.dtw_velocity(p, d, dt))(pred, demo))
+
+
+def evaluate_as_configured(policy: Policy, params: Params, demos: np.ndarray, dt: float, ev, seed: int = 0
+                           ) -> tuple[dict[str, Any], np.ndarray]:
+    """:func:`evaluate` with every probe of an :class:`~esl_mjx.learn.config.EvaluationConfig` ``ev``: what a
+    run's ``metrics.json`` scores (a trained policy's, or a template's)."""
+    return evaluate(policy, params, demos, dt, noise_scales=ev.noise_scales, noise_repeats=ev.noise_repeats,
+                    latency_repeats=ev.latency_repeats, seed=seed, start_radii=ev.start_radii,
+                    start_angles=ev.start_angles, convergence_tol=ev.convergence_tol, push_radii=ev.push_radii,
+                    push_angles=ev.push_angles)
 
 
 def start_perturbation(policy: Policy, params: Params, demos: np.ndarray, radii=(2.0, 5.0),

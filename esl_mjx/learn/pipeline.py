@@ -28,7 +28,7 @@ from esl_mjx.run.run_dir import read_json
 from esl_mjx.learn.run_dir import checkpoint_tree, prepare_run_dir
 from esl_mjx.run.checkpoint_store import CheckpointStore
 from esl_mjx.models.esn import fit_readout, fit_readout_path, set_readout
-from esl_mjx.learn.evaluation import evaluate
+from esl_mjx.learn.evaluation import evaluate, evaluate_as_configured
 from esl_mjx.learn.protocol import N_DEMOS, split
 from esl_mjx.learn.ridge_selection import select_ridge
 from esl_mjx.learn.policies import init_policy
@@ -208,11 +208,7 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     store.close()
     train_s = time.perf_counter() - t0
     params = {**params, "trainable": state.trainable}
-    ev = cfg.evaluation
-    result, pred = evaluate(policy, params, scored_pos, data.dt, noise_scales=ev.noise_scales,
-                            noise_repeats=ev.noise_repeats, latency_repeats=ev.latency_repeats, seed=cfg.seed,
-                            start_radii=ev.start_radii, start_angles=ev.start_angles,
-                            convergence_tol=ev.convergence_tol, push_radii=ev.push_radii, push_angles=ev.push_angles)
+    result, pred = evaluate_as_configured(policy, params, scored_pos, data.dt, cfg.evaluation, cfg.seed)
     tb.write(int(state.step), {"frechet_mean": result["frechet_mean"]}, prefix="eval")
     tb.close()
     metrics = {"model": cfg.model, "shape": data.name, "seed": cfg.seed, "protocol": cfg.protocol, "fold": cfg.fold,

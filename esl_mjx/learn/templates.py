@@ -35,7 +35,7 @@ from esl_mjx.data.transplant import move_start
 from esl_mjx.data.windows import CHUNK
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import EvaluationConfig
-from esl_mjx.learn.evaluation import evaluate
+from esl_mjx.learn.evaluation import evaluate, evaluate_as_configured
 from esl_mjx.learn.protocol import split
 from esl_mjx.learn.start_predictors import INNER_PRIOR, START_PREDICTORS, choose_start_predictor
 from esl_mjx.models.policy import Params, Policy
@@ -112,17 +112,13 @@ def template_run(name: str, shape: str, protocol: str = "heldout", fold: int | N
                  evaluation: EvaluationConfig = EvaluationConfig(), seed: int = 0) -> dict[str, Any]:
     """The metrics of template ``name`` on one training set of ``shape``, keyed as a pipeline run's
     ``metrics.json`` (:func:`esl_mjx.learn.pipeline.train_and_evaluate`; 0 steps, ``predictor`` the resolved
-    start predictor), scored by the same :func:`~esl_mjx.learn.evaluation.evaluate` with ``evaluation``."""
+    start predictor), scored as a pipeline run is (:func:`~esl_mjx.learn.evaluation.evaluate_as_configured`)."""
     data = lasa.load(shape)
     train_idx, scored_idx = split(protocol, fold, data.pos.shape[0])
     train_pos, scored_pos = data.pos[list(train_idx)], data.pos[list(scored_idx)]
     t0 = time.perf_counter()
     policy, params, predictor = template_policy(train_pos, name)
-    ev = evaluation
-    result, _ = evaluate(policy, params, scored_pos, data.dt, noise_scales=ev.noise_scales,
-                         noise_repeats=ev.noise_repeats, latency_repeats=ev.latency_repeats, seed=seed,
-                         start_radii=ev.start_radii, start_angles=ev.start_angles,
-                         convergence_tol=ev.convergence_tol, push_radii=ev.push_radii, push_angles=ev.push_angles)
+    result, _ = evaluate_as_configured(policy, params, scored_pos, data.dt, evaluation, seed)
     metrics = {"model": name, "predictor": predictor, "shape": data.name, "seed": seed,
                "protocol": protocol, "fold": fold, "scored_demos": list(scored_idx), **result,
                "train_seconds": time.perf_counter() - t0, "steps": 0, "clipped_steps": 0}
