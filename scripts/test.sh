@@ -17,4 +17,16 @@ export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="${JAX_PERSISTENT_CACHE_MIN_CO
 export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="${JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES:-0}"
 # Two workers, one test file each at a time (module fixtures stay in one process): most of the suite
 # is XLA compilation, one core per compile. PYTEST_WORKERS=0 runs it in this process.
-.venv/bin/python -m pytest -q -m "not slow" -n "${PYTEST_WORKERS:-2}" --dist loadfile --durations=15 "$@"
+# Two passes: the files marked compile_bound (MJX programs, multi-task selections: compilation
+# dominates) with XLA's CPU backend at -O0, which compiles them faster, then the rest at the default
+# level, where -O0's slower code costs more than it saves (docs/benchmarks.md, "The test suite").
+# Arguments (test files, -k) go to both passes; a pass they leave empty is not a failure.
+run() {
+  .venv/bin/python -m pytest -q -n "${PYTEST_WORKERS:-2}" --dist loadfile --durations=15 "$@"
+  local rc=$?
+  return $(( rc == 5 ? 0 : rc ))  # 5: no test collected
+}
+set +e
+XLA_FLAGS="${XLA_FLAGS:-} --xla_backend_optimization_level=0" run -m "compile_bound and not slow" "$@"; first=$?
+run -m "not compile_bound and not slow" "$@"; second=$?
+exit $(( first != 0 ? first : second ))

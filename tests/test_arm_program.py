@@ -80,3 +80,17 @@ def jax_leaves(tree):
     import jax
 
     return jax.tree.leaves(tree)
+
+
+def test_later_labels_are_drawn_by_the_programs_the_first_compiled(study):
+    """The seeds of one architecture are evaluated by one stacked program: once the kinematic ESL's has
+    compiled, the end-to-end and control ESLs' evaluations (same architecture, same seeds) build nothing;
+    the kinematic and end-to-end ESLs are on the arm before FF is trained (a call cut short keeps them)."""
+    lines = [json.loads(line) for line in (study / "timing.jsonl").read_text().splitlines()]
+    notes = {r["what"]: r for r in lines}
+    built = {k: v["compiles"] + v["cache_hits"] for k, v in notes.items()}
+    assert built["end_to_end evaluated on the arm"] == built["kinematic evaluated on the arm"]
+    assert built["noise_control evaluated on the arm"] == built["noise_control seed 2 trained"]
+    assert built["kinematic evaluated on the arm"] > built["end to end trained"]
+    order = [r["what"] for r in lines]
+    assert order.index("end_to_end evaluated on the arm") < order.index("ff seed 0 trained")

@@ -14,7 +14,10 @@ from bench.control_step import FIELDS, main
 from bench.hlo import hlo_size
 from esl_mjx.sim.benchmarks import arm_batch, control_steps
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+XLA_FAST_COMPILE = {"xla_backend_optimization_level": 0}
 
 
 def _reference_size(compiled) -> dict:
@@ -42,8 +45,9 @@ def test_scanned_forward_equals_a_loop_of_single_steps():
     params = writer.params(qpos_noise=0.01)
     state, waypoints = arm_batch(writer, params, batch=2, scan=3)  # (3, 2, 2)
     forward, _ = control_steps(writer)
-    final, pens = jax.jit(forward)(params, state, waypoints)
-    step = jax.jit(jax.vmap(writer.step, (None, 0, 0)))
+    # both programs without XLA's backend (LLVM) optimisations: the same numbers, a fraction of the compile
+    final, pens = jax.jit(forward).lower(params, state, waypoints).compile(XLA_FAST_COMPILE)(params, state, waypoints)
+    step = jax.jit(jax.vmap(writer.step, (None, 0, 0))).lower(params, state, waypoints[0]).compile(XLA_FAST_COMPILE)
     s, loop = state, []
     for wp in waypoints:
         s = step(params, s, wp)

@@ -233,3 +233,36 @@ def test_the_workdir_rule_of_a_sim_run(runs, tmp_path):
         load_policy(wd)
     with pytest.raises(RunFileError, match="e2e/config.json"):
         eval_sim.run_label(wd)
+
+
+def test_policies_drawn_together_score_as_each_alone(runs, tmp_path):
+    """evaluate_policies (one stacked program per architecture) gives each policy evaluate_policy's
+    record: the same keys, starts and arms; two ESL seeds whose ELL widths differ exercise the padding."""
+    from esl_mjx.models.reservoir import set_matvec_backend
+
+    programs, kin, e2e, ff = runs
+    kin1 = tmp_path / "kin1"
+    sim.train_and_evaluate(default_config(mode="kinematic", lasa_steps=20, seed=1, **SMALL), kin1, programs=programs,
+                           progress=False)
+    data = lasa.load("S")
+    loaded = [load_policy(r) for r in (kin, ff, kin1, e2e)]
+    items = [(p, params, cfg, seed) for (p, params, cfg), seed in zip(loaded, (3, 3, 4, 3))]
+    widths = {x.shape[-1] for _, params, cfg, _ in items if cfg.model == "esl"
+              for path, x in jax.tree_util.tree_flatten_with_path(params["fixed"])[0] if "'indices'" in jax.tree_util.keystr(path)}
+    assert len(widths) == 2
+    together = eval_sim.evaluate_policies(items, programs, data.pos[:2], data.dt, [0.0, 0.3], repeats=2, points=49,
+                                          per_arm=True)
+    old = set_matvec_backend("gather")
+    try:
+        alone = [eval_sim.evaluate_policy(p, params, cfg, programs, data.pos[:2], data.dt, [0.0, 0.3], 2, 49, seed,
+                                          per_arm=True) for p, params, cfg, seed in items]
+    finally:
+        set_matvec_backend(old)
+    assert [set(t) for t in together] == [{"0", "0.3"}] * 4
+    for t, a in zip(together, alone):
+        for level in ("0", "0.3"):
+            x, y = t[level], a[level]
+            assert (x["arms"], x["diverged_arms"], x["on_board"]) == (y["arms"], y["diverged_arms"], y["on_board"])
+            np.testing.assert_allclose(x["per_arm"]["frechet"], y["per_arm"]["frechet"], rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(x["jerk"], y["jerk"], rtol=1e-4)
+    assert together[0]["0.3"]["frechet"] != together[2]["0.3"]["frechet"]  # the seeds' own policies and keys

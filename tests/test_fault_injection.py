@@ -98,7 +98,7 @@ def test_multitask_damaged_latest_checkpoint_falls_back(tmp_path, capfd):
 
     run = RunConfig(model="ff", shape="CShape", checkpoint_every=2, hidden=8,
                     optimiser=OptimiserConfig(steps=4, decay_steps=1),
-                    evaluation=EvaluationConfig(noise_scales=(0.0,), latency_repeats=1),
+                    evaluation=EvaluationConfig(noise_scales=(0.0,), latency_repeats=1, push_radii=(5.0,), push_angles=2),
                     reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
     cfg = MultiTaskConfig(shapes=("C", "L"), run=run, heldout=False, d_model=16, heads=2, depth=1, widths=(4, 8),
                           image_size=16)

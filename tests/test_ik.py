@@ -13,6 +13,8 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.sim.mink_ik import MinkIK
 from finite_differences import along_axes
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 CFG = ik.IKConfig()
 
 

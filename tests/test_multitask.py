@@ -25,6 +25,8 @@ from esl_mjx.multitask.resnet import ResNet
 from train.configs import multitask as mtc
 from train.configs.multitask import default_config
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 SMALL = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 SMALL_RUN = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))
 

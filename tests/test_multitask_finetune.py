@@ -21,13 +21,16 @@ from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.multitask.pipeline import train_and_evaluate
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 TINY_RUN = RunConfig(model="esl", hidden=8, protocol="heldout", fold=2,
                      reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
                      data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1),
                      readout=ReadoutConfig(kind="linear+mlp", warm_start=True),
                      optimiser=OptimiserConfig(module_lr=(("readout.linear", 0.0),)),
-                     evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1))
+                     evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1,
+                                                push_radii=(5.0,), push_angles=2))
 TWO_STEPS = dataclasses.replace(TINY_RUN.optimiser, steps=2, warmup_steps=1, decay_steps=1)
 GRID = (1e-4, 1e-1)
 

@@ -30,7 +30,7 @@ TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 TINY_RUN = dict(hidden=8, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
                 optimiser=OptimiserConfig(steps=2, warmup_steps=1, decay_steps=1),
                 evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=(2.0,),
-                                            start_angles=2))
+                                            start_angles=2, push_radii=(5.0,), push_angles=2))
 SHAPES = ("CShape", "LShape")
 
 

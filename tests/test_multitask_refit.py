@@ -21,6 +21,8 @@ from esl_mjx.multitask import training as mtt
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.run.checkpoint_store import CheckpointStore
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 RUN = RunConfig(model="esl", hidden=8, protocol="heldout", fold=2, checkpoint_every=2,
                 readout=ReadoutConfig(kind="linear+mlp", warm_start=True, ridge=0.5),

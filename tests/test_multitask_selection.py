@@ -35,11 +35,13 @@ from esl_mjx.multitask.reservoir_selection import RESERVOIR_KEYS, select_reservo
 from esl_mjx.multitask.ridge_selection import inner_data, select_ridge
 from esl_mjx.run.stage_memo import StageMemo
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 TINY = dict(d_model=16, heads=2, depth=1, widths=(4, 8), image_size=16)
 TINY_RUN = dict(hidden=8, protocol="heldout", fold=2, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1),
                 data=DataConfig(window_stride=48, n_windows=21, input_noise=0.02, noise_from_window=1),
                 evaluation=EvaluationConfig(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1, start_radii=(2.0,),
-                                            start_angles=2))
+                                            start_angles=2, push_radii=(5.0,), push_angles=2))
 GRID = (1e-4, 1e-1, 1e2)
 LINEAR = ("readout", "linear")
 

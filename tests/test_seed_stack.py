@@ -21,6 +21,8 @@ from esl_mjx.sim import seed_stack as ss
 from esl_mjx.sim import training as sim_training
 from esl_mjx.sim.point_writer import PointWriter
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 POINTS, SEEDS = 97, (0, 2)  # ELL widths 14 and 12 (transposes 13 and 12): the padding is exercised
 

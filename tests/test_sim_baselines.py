@@ -25,6 +25,8 @@ from esl_mjx.sim.closed_loop import sim_queries
 from esl_mjx.sim.point_writer import PointWriter
 from esl_mjx.sim.programs import SimPrograms
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 POINTS = 145  # 3 queries of 48 (6 of 24 for FF + Ens)
 REPLAY_BOUND = 0.5  # Fréchet of a demo replayed through IK + MJX at sigma 0 (tests/test_writer.py)
 

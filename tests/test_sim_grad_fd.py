@@ -28,6 +28,8 @@ from esl_mjx.sim import writer as sim_writer
 from esl_mjx.sim.mink_ik import MinkIK
 from finite_differences import along_axes
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 START = np.array([-30.0, 10.0])  # LASA units: on the board, near the S's start
 RTOL = 1e-4  # relative L2 error of jax.grad vs central differences (measured ~2e-6)
 XLA_FAST_COMPILE = {"xla_backend_optimization_level": 0}  # same numbers, a fraction of the CPU compile time

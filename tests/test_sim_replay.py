@@ -11,6 +11,8 @@ from esl_mjx.data import lasa
 from esl_mjx.data.metrics import frechet
 from eval import sim_replay
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 
 @pytest.mark.parametrize(
     "args, needle",

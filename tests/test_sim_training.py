@@ -16,6 +16,8 @@ from esl_mjx.data.windows import fit_normaliser
 from finite_differences import directional, grad_along
 from point_writer import tiny_sim_setup
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 POINTS = 97
 # tiny_sim_setup's policy (seed 0)
 CFG = RunConfig(model="esl", hidden=16, reservoir=ReservoirConfig(n_nodes=64, connectivity=0.1))

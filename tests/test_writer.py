@@ -14,6 +14,8 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.data.metrics import frechet
 from finite_differences import directional, grad_along
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 B = 4  # one batch shape for every replay below: one compile
 XLA_FAST_COMPILE = {"xla_backend_optimization_level": 0}
 

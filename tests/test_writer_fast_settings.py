@@ -19,6 +19,8 @@ from esl_mjx.sim import ik
 from esl_mjx.sim import writer as sim_writer
 from esl_mjx.sim.mink_ik import MinkIK
 
+pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
+
 
 def test_one_ik_iteration_tracks_the_s_like_two():
     env = sim_writer.get_writer(sim_writer.default_config())

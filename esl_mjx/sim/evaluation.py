@@ -20,7 +20,7 @@ from esl_mjx.run.run_dir import read_json
 from esl_mjx.sim.programs import SimPrograms
 from esl_mjx.sim.run_dir import sim_fields
 
-__all__ = ["run_label", "evaluate_policy", "format_level", "evaluate_runs", "merge_results", "plot_robustness",
+__all__ = ["run_label", "evaluate_policy", "evaluate_policies", "format_level", "evaluate_runs", "merge_results", "plot_robustness",
            "write_evaluation", "EVAL_FILE", "PLOT_FILE"]
 
 EVAL_FILE, PLOT_FILE = "sim_eval.json", "sim_robustness.png"
@@ -62,33 +62,80 @@ def evaluate_policy(policy, params, cfg, programs: SimPrograms, demos, dt: float
     policies scored with the same ``seed`` pair arm for arm (the arm study, ``studies/arm``, pairs them so).
     """
     import jax
-    import jax.numpy as jnp
 
     from esl_mjx.sim.closed_loop import sim_queries
 
-    demos = np.asarray(demos, np.float32)[:, :points]
+    demos, starts, refs = _arms(demos, repeats, points)
     fn, metric = programs.closed_loop(policy, cfg, sim_queries(points, policy.stride))
-    idx = np.tile(np.arange(len(demos)), repeats)
-    starts, refs = jnp.asarray(demos[idx, 0]), jnp.asarray(demos[idx])
     out = {}
     for i, sigma in enumerate(noise):
-        wp = programs.writer.params(qpos_noise=float(sigma))
-        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), len(idx))
-        tr = fn(params, wp, keys, starts)
-        drawn, off = np.asarray(tr.drawn), np.asarray(tr.unreachable)
-        pen = jnp.where(jnp.asarray(drawn)[:, None, None], tr.pen, refs[:, :1])  # diverged arms: not scored
-        fr, jerk, dtwv = (np.asarray(a) for a in metric(pen, refs, float(dt)))
-        on = drawn & ~off
-        out[f"{float(sigma):g}"] = dict(
-            sigma=float(sigma), frechet=fr[drawn].tolist(), on_board=on[drawn].tolist(), frechet_mean=_stat(fr[drawn]),
-            frechet_std=_stat(fr[drawn], np.std), jerk=_stat(jerk[drawn]), dtw_velocity=_stat(dtwv[drawn]),
-            frechet_on_board_mean=_stat(fr[on]), arms=int(len(idx)), diverged_arms=int((~drawn).sum()),
-            unreachable_arms=int((drawn & off).sum()))
-        if per_arm:
-            out[f"{float(sigma):g}"]["per_arm"] = dict(
-                frechet=[float(f) if d else None for f, d in zip(fr, drawn)], on_board=on.tolist(),
-                jerk=[float(j) if d else None for j, d in zip(jerk, drawn)])
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), len(refs))
+        tr = fn(params, programs.writer.params(qpos_noise=float(sigma)), keys, starts)
+        out[f"{float(sigma):g}"] = _level(sigma, tr, refs, metric, dt, per_arm)
     return out
+
+
+def evaluate_policies(items, programs: SimPrograms, demos, dt: float, noise, repeats: int = 1, points: int = 1000,
+                      per_arm: bool = False) -> list[dict]:
+    """:func:`evaluate_policy` of every ``(policy, params, cfg, seed)`` of ``items``, in their order, with
+    the policies of one architecture drawn together: their parameters stacked
+    (:func:`esl_mjx.sim.seed_stack.stack`) through :meth:`SimPrograms.stacked_loop`, one compile and
+    one launch per sigma for all of them. Each policy meets the keys, starts and arms that
+    :func:`evaluate_policy` gives it, so the scores are the same up to the reservoir product's rounding
+    (the gather matvec, its ELL padded to the widest of the stack).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from esl_mjx.sim.closed_loop import sim_queries
+    from esl_mjx.sim.programs import architecture
+    from esl_mjx.sim.seed_stack import stack
+
+    demos, starts, refs = _arms(demos, repeats, points)
+    groups: dict[tuple, list[int]] = {}
+    for j, (_, _, cfg, _) in enumerate(items):
+        groups.setdefault(architecture(cfg), []).append(j)
+    out: list[dict] = [{} for _ in items]
+    for members in groups.values():
+        policy, _, cfg, _ = items[members[0]]
+        fn = programs.stacked_loop(policy, cfg, sim_queries(points, policy.stride))
+        _, metric = programs.closed_loop(policy, cfg, sim_queries(points, policy.stride))
+        params = stack([items[j][1] for j in members])
+        for i, sigma in enumerate(noise):
+            keys = jnp.stack([jax.random.split(jax.random.fold_in(jax.random.key(items[j][3]), i), len(refs))
+                              for j in members])
+            tr = fn(params, programs.writer.params(qpos_noise=float(sigma)), keys, starts)
+            for m, j in enumerate(members):
+                one = jax.tree.map(lambda x: x[m], tr)
+                out[j][f"{float(sigma):g}"] = _level(sigma, one, refs, metric, dt, per_arm)
+    return out
+
+
+def _arms(demos, repeats: int, points: int):
+    """``(demos (D, points, 2), starts (D repeats, 2), refs (D repeats, points, 2))``: arm ``i`` draws demo ``i % D``."""
+    import jax.numpy as jnp
+
+    demos = np.asarray(demos, np.float32)[:, :points]
+    idx = np.tile(np.arange(len(demos)), repeats)
+    return demos, jnp.asarray(demos[idx, 0]), jnp.asarray(demos[idx])
+
+
+def _level(sigma, tr, refs, metric, dt: float, per_arm: bool) -> dict:
+    """One noise level's record from the arms' :class:`~esl_mjx.sim.closed_loop.SimTrace` (see evaluate_policy)."""
+    import jax.numpy as jnp
+
+    drawn, off = np.asarray(tr.drawn), np.asarray(tr.unreachable)
+    pen = jnp.where(jnp.asarray(drawn)[:, None, None], tr.pen, refs[:, :1])  # diverged arms: not scored
+    fr, jerk, dtwv = (np.asarray(a) for a in metric(pen, refs, float(dt)))
+    on = drawn & ~off
+    rec = dict(sigma=float(sigma), frechet=fr[drawn].tolist(), on_board=on[drawn].tolist(),
+               frechet_mean=_stat(fr[drawn]), frechet_std=_stat(fr[drawn], np.std), jerk=_stat(jerk[drawn]),
+               dtw_velocity=_stat(dtwv[drawn]), frechet_on_board_mean=_stat(fr[on]), arms=int(len(refs)),
+               diverged_arms=int((~drawn).sum()), unreachable_arms=int((drawn & off).sum()))
+    if per_arm:
+        rec["per_arm"] = dict(frechet=[float(f) if d else None for f, d in zip(fr, drawn)], on_board=on.tolist(),
+                              jerk=[float(j) if d else None for j, d in zip(jerk, drawn)])
+    return rec
 
 
 def format_level(v: dict) -> str:

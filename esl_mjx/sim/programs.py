@@ -7,6 +7,10 @@ first setup built for each *structure* (architecture, drawing length, remat, opt
 first evaluation closed loop for each (architecture, length), all on one writer; later runs of
 the same structure reuse them, with their own arrays as arguments. Its lifetime is the caller's:
 ``train.sim`` builds one per process (``--seed 0,1,2``: one compile), a test one per module.
+
+:meth:`SimPrograms.stacked_loop` is the closed loop over several policies of one architecture at once
+(seeds stacked on a leading axis, :mod:`esl_mjx.sim.seed_stack`): one compile for every seed, where
+each seed's own loop compiles again (its reservoir's ELL width is its own).
 """
 
 from __future__ import annotations
@@ -18,8 +22,9 @@ import optax
 
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.models.policy import Policy
-from esl_mjx.sim.closed_loop import make_closed_loop
+from esl_mjx.sim.closed_loop import closed_loop, make_closed_loop
 from esl_mjx.sim.config import SimConfig
+from esl_mjx.sim.seed_stack import gather_traced
 from esl_mjx.sim.training import SimSetup, batch_loss, train_step
 
 __all__ = ["SimPrograms", "architecture"]
@@ -51,6 +56,7 @@ class SimPrograms:
         self.batch_loss = jax.jit(batch_loss, static_argnames="setup")
         self._setups: dict[tuple, SimSetup] = {}
         self._loops: dict[tuple, tuple[Callable, Callable]] = {}
+        self._stacked: dict[tuple, Callable] = {}
 
     def train_setup(self, config: SimConfig, policy: Policy, tx: optax.GradientTransformation,
                     queries: int) -> SimSetup:
@@ -67,3 +73,18 @@ class SimPrograms:
             self._loops[key] = (make_closed_loop(policy, self.writer, queries),
                                 jax.jit(jax.vmap(_scores, in_axes=(0, 0, None)), static_argnums=2))
         return self._loops[key]
+
+    def stacked_loop(self, policy: Policy, cfg: RunConfig, queries: int) -> Callable:
+        """``(params (S, ...), wparams, rngs (S, B), starts (B, 2)) -> SimTrace`` with (S, B, ...) leaves: the
+        closed loop of :meth:`closed_loop` for S stacked policies of ``cfg``'s architecture (the writer's
+        parameters and the starts shared), traced with the gather matvec (:func:`~esl_mjx.sim.seed_stack.stack`)."""
+        key = (architecture(cfg), queries)
+        if key not in self._stacked:
+            writer = self.writer
+
+            def one(params, wparams, rng, start):
+                return closed_loop(policy, writer, params, wparams, rng, start, queries, False)
+
+            arms = jax.vmap(one, in_axes=(None, None, 0, 0))
+            self._stacked[key] = jax.jit(gather_traced(jax.vmap(arms, in_axes=(0, None, 0, None))))
+        return self._stacked[key]

@@ -42,7 +42,7 @@ from esl_mjx.models.reservoir import set_matvec_backend
 from esl_mjx.sim.data_parallel import AXIS, check_batch
 from esl_mjx.sim.training import SimSetup, batch_loss, train_step
 
-__all__ = ["ELL_LEAVES", "stack", "unstack", "shard_seeds", "replicate_seeds", "SeedPrograms"]
+__all__ = ["ELL_LEAVES", "gather_traced", "stack", "unstack", "shard_seeds", "replicate_seeds", "SeedPrograms"]
 
 ELL_LEAVES = ("indices", "values", "t_indices", "t_values")  # padded along their last axis (fan-in)
 
@@ -99,7 +99,7 @@ def replicate_seeds(tree: Any, mesh: Mesh) -> Any:
     return jax.device_put(tree, NamedSharding(mesh, PartitionSpec()))
 
 
-def _gather_traced(f):
+def gather_traced(f):
     """``f`` traced with the JAX gather as the reservoir's matvec: the one backend that batches over a stack
     of matrices like any JAX op (the native and host kernels broadcast one matrix against the states' batch
     axes; the Pallas kernel is not tested over a batch of matrices)."""
@@ -115,12 +115,12 @@ def _gather_traced(f):
     return traced
 
 
-@_gather_traced
+@gather_traced
 def _seeds_step(state, params, wparams, batch, setup: SimSetup):
     return jax.vmap(functools.partial(train_step, setup=setup), in_axes=(0, 0, None, 0))(state, params, wparams, batch)
 
 
-@_gather_traced
+@gather_traced
 def _seeds_loss(trainable, params, wparams, batch, setup: SimSetup):
     return jax.vmap(functools.partial(batch_loss, setup=setup), in_axes=(0, 0, None, 0))(trainable, params, wparams,
                                                                                          batch)

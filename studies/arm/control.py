@@ -16,7 +16,7 @@ from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
 from studies.arm.records import NOISE_MATCH, study_label
 
-__all__ = ["kinematic_config", "end_to_end_steps", "measured_match", "train_control"]
+__all__ = ["kinematic_config", "end_to_end_steps", "measured_match", "measured_matches", "train_control"]
 
 
 def kinematic_config(run: str | os.PathLike) -> RunConfig:
@@ -50,28 +50,44 @@ def measured_match(wd: pathlib.Path, kinematic: str, kin: RunConfig, sigma: floa
     """The match kept in ``wd`` (a rerun), checked against this call, or measured now on the arm and written
     (on ``programs``, a :class:`~esl_mjx.sim.programs.SimPrograms` whose compiled loops it shares, else its own
     on ``model_xml``'s writer)."""
+    return measured_matches([wd], [kinematic], [kin], sigma, train_pos, arms, points, model_xml, programs)[0]
+
+
+def measured_matches(wds, kinematics, kins, sigma: float, train_pos, arms: int, points: int,
+                     model_xml: str | None = None, programs=None) -> list[dict]:
+    """:func:`measured_match` of several seeds' control folders ``wds`` and kinematic runs: those not kept
+    are measured together, in one stacked program (:func:`studies.arm.noise_match.measure_feedback_noises`)."""
     from esl_mjx.run.atomic_write import write_json
     from esl_mjx.run.run_dir import read_json
 
-    path = wd / NOISE_MATCH
-    if path.is_file():
-        old = read_json(path)
-        this = dict(sigma=sigma, seed=kin.seed, shape=kin.shape, fold=kin.fold)
-        if any(old.get(k) != v for k, v in this.items()):
-            raise InvalidConfigError(f"{str(path)!r} was measured for another run or sigma "
-                                     f"({ {k: old.get(k) for k in this} }, not {this})")
-        return old
+    out, todo = [], []
+    for i, (wd, kin) in enumerate(zip(wds, kins)):
+        path = pathlib.Path(wd) / NOISE_MATCH
+        if path.is_file():
+            old = read_json(path)
+            this = dict(sigma=sigma, seed=kin.seed, shape=kin.shape, fold=kin.fold)
+            if any(old.get(k) != v for k, v in this.items()):
+                raise InvalidConfigError(f"{str(path)!r} was measured for another run or sigma "
+                                         f"({ {k: old.get(k) for k in this} }, not {this})")
+            out.append(old)
+        else:
+            out.append(None)
+            todo.append(i)
+    if not todo:
+        return out
     from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
-    from studies.arm.noise_match import measure_feedback_noise
+    from studies.arm.noise_match import measure_feedback_noises
 
-    policy, params, cfg = load_policy(kinematic, expect_model="esl")
+    loaded = [load_policy(kinematics[i], expect_model="esl") for i in todo]
     programs = programs if programs is not None else SimPrograms(build_writer(model_xml))
-    match = measure_feedback_noise(policy, params, cfg, programs, train_pos, sigma, arms, points, kin.seed)
-    match = dict(match, kinematic=kinematic, shape=kin.shape, fold=kin.fold)
-    write_json(path, match)
-    return match
+    matches = measure_feedback_noises([(p, params, cfg, kins[i].seed) for i, (p, params, cfg) in zip(todo, loaded)],
+                                      programs, train_pos, sigma, arms, points)
+    for i, match in zip(todo, matches):
+        out[i] = dict(match, kinematic=kinematics[i], shape=kins[i].shape, fold=kins[i].fold)
+        write_json(pathlib.Path(wds[i]) / NOISE_MATCH, out[i])
+    return out
 
 
 def train_control(wd: pathlib.Path, kin: RunConfig, match: dict, sim_steps: int, end_to_end: str,

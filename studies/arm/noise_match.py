@@ -41,7 +41,8 @@ import numpy as np
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.learn.config import RunConfig
 
-__all__ = ["MATCH_STREAM", "feedback_errors", "matched_noise", "measure_feedback_noise", "control_config"]
+__all__ = ["MATCH_STREAM", "feedback_errors", "matched_noise", "measure_feedback_noise", "measure_feedback_noises",
+           "control_config"]
 
 MATCH_STREAM = 77  # fold_in(key(seed), 77): the measurement's arms (never the evaluation's keys)
 
@@ -79,32 +80,49 @@ def measure_feedback_noise(policy, params, cfg: RunConfig, programs, demos: np.n
 
     Arm ``i`` draws demo ``i % D`` from its start for ``points`` pen points, with key
     ``split(fold_in(key(seed), MATCH_STREAM), arms)[i]``, at joint noise ``sigma`` and at 0; arms
-    that diverged at either are left out of both means.
+    that diverged at either are left out of both means. (:func:`measure_feedback_noises` of one policy.)
     """
+    return measure_feedback_noises([(policy, params, cfg, seed)], programs, demos, sigma, arms, points)[0]
+
+
+def measure_feedback_noises(items, programs, demos: np.ndarray, sigma: float, arms: int, points: int) -> list[dict]:
+    """:func:`measure_feedback_noise` of every ``(policy, params, cfg, seed)`` of ``items`` (one architecture,
+    e.g. the seeds of the kinematic ESL), drawn together by one stacked program
+    (:meth:`esl_mjx.sim.programs.SimPrograms.stacked_loop`)."""
     import jax
     import jax.numpy as jnp
 
     from esl_mjx.sim.closed_loop import sim_queries
+    from esl_mjx.sim.seed_stack import stack
 
     demos = np.asarray(demos, np.float32)
     if not 2 <= points <= demos.shape[1] or arms < 1 or not sigma > 0:
         raise InvalidConfigError(f"need 2 <= points <= {demos.shape[1]}, arms >= 1 and sigma > 0, got "
                                  f"points={points!r}, arms={arms!r}, sigma={sigma!r}")
-    loop, _ = programs.closed_loop(policy, cfg, sim_queries(points, policy.stride))
+    policy, _, cfg, _ = items[0]
+    loop = programs.stacked_loop(policy, cfg, sim_queries(points, policy.stride))
     starts = jnp.asarray(demos[np.arange(arms) % len(demos), 0])
-    keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), MATCH_STREAM), arms)
-    errs, finite = [], np.ones(arms, bool)
+    keys = jnp.stack([jax.random.split(jax.random.fold_in(jax.random.key(seed), MATCH_STREAM), arms)
+                      for *_, seed in items])
+    params = stack([p for _, p, _, _ in items])
+    errs, finite = [], np.ones((len(items), arms), bool)
     for s in (sigma, 0.0):
         tr = loop(params, programs.writer.params(qpos_noise=float(s)), keys, starts)
-        e = feedback_errors(np.asarray(tr.pen), np.asarray(tr.waypoints), policy.stride)  # (B, Q)
-        finite &= np.asarray(tr.drawn) & np.isfinite(e).all(axis=1)
+        pen, wps = np.asarray(tr.pen), np.asarray(tr.waypoints)
+        e = np.stack([feedback_errors(pen[m], wps[m], policy.stride) for m in range(len(items))])  # (S, B, Q)
+        finite &= np.asarray(tr.drawn) & np.isfinite(e).all(axis=2)
         errs.append(e)
-    if not finite.any():
-        raise InvalidConfigError(f"every one of the {arms} arms diverged at sigma {sigma} or 0: nothing to measure")
-    noisy, clean = (float(e[finite].mean()) for e in errs)
-    out = matched_noise(noisy, clean, float(np.asarray(params["norm"].scale)), cfg.data.input_noise)
-    return dict(out, sigma=float(sigma), arms=int(arms), finite_arms=int(finite.sum()), points=int(points),
-                queries=int(errs[0].shape[1]), seed=int(seed))
+    out = []
+    for m, (_, p, c, seed) in enumerate(items):
+        ok = finite[m]
+        if not ok.any():
+            raise InvalidConfigError(f"every one of the {arms} arms of seed {seed} diverged at sigma {sigma} or 0: "
+                                     "nothing to measure")
+        noisy, clean = (float(e[m][ok].mean()) for e in errs)
+        r = matched_noise(noisy, clean, float(np.asarray(p["norm"].scale)), c.data.input_noise)
+        out.append(dict(r, sigma=float(sigma), arms=int(arms), finite_arms=int(ok.sum()), points=int(points),
+                        queries=int(errs[0].shape[2]), seed=int(seed)))
+    return out
 
 
 def control_config(kinematic: RunConfig, input_noise: float, sim_steps: int) -> RunConfig:

@@ -6,19 +6,19 @@
         [--e2e-train embed] [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
         [--match-arms 12] [--match-points 1000] [--resamples 10000] [--model-xml PATH] [--compilation-cache DIR]
 
-In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached):
-the held-out LASA runs of ``kinematic``, ``ff`` and ``ff_ens`` for every seed (``RUNS/<label>_<seed>``,
-:func:`studies.arm.config.study_config`); those three on the arm (``study.json``); the end-to-end
-fine-tune of every seed's kinematic ESL through MJX + IK + reservoir in one compiled program
-(:mod:`studies.arm.e2e_seeds`, its curves in ``e2e_curves.json``; no step starts ``--until`` seconds after
-the start); ``noise_control``
-(the feedback noise the joint noise causes, measured on the arm, then the kinematic recipe trained
-with it for as many more steps as the fine-tune took: :mod:`studies.arm.control`); ``end_to_end`` and
-``noise_control`` on the arm (merged into ``study.json``); with ``--ff-e2e``, every seed's FF fine-tuned
-the same way in a second program, for as many steps as the ESL's took (``--until`` does not cut it), and
-evaluated (``ff_end_to_end``); the report ``results_sim.md``. Every
-evaluation draws the held-out demo ``--repeats`` times per sigma with the seed's noise keys
-(:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
+In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached;
+the comparison the study is for comes first): the held-out LASA run of the kinematic ESL for every
+seed (``RUNS/kinematic_<seed>``, :func:`studies.arm.config.study_config`); the end-to-end fine-tune of
+every seed's kinematic ESL through MJX + IK + reservoir in one compiled program
+(:mod:`studies.arm.e2e_seeds`, its curves in ``e2e_curves.json``; no step starts ``--until`` seconds
+after the start); ``kinematic`` and ``end_to_end`` on the arm (``study.json``); the LASA runs of ``ff``
+and ``ff_ens`` and those on the arm; ``noise_control`` (the feedback noise the joint noise causes,
+measured on the arm, then the kinematic recipe trained with it for as many more steps as the fine-tune
+took: :mod:`studies.arm.control`) and it on the arm; with ``--ff-e2e``, every seed's FF fine-tuned the
+same way in a second program, for as many steps as the ESL's took (``--until`` does not cut it), and
+evaluated (``ff_end_to_end``); the report ``results_sim.md``. Every evaluation draws the held-out demo
+``--repeats`` times per sigma with the seed's noise keys, the seeds of one architecture in one compiled
+program (:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
 increasing, a segment longer than the drawing, a seed listed twice, arms that do not split over the
 devices) is one line on stderr and status 2 before anything is written.
 """

@@ -5,8 +5,9 @@ it trained, and an end-to-end run selected, on the other six demos; here it draw
 ``repeats`` times per sigma. Arm ``i`` of seed ``s`` at sigma index ``k`` has the noise key
 ``split(fold_in(key(s), k), repeats)[i]`` (:func:`esl_mjx.sim.evaluation.evaluate_policy` with
 ``seed=s``) under every label, so the labels of one seed pair arm for arm; seeds differ in their
-policies and in their noise draws. Runs may be evaluated in several calls (same sigmas, repeats,
-points) and merged (:func:`studies.arm.study_file.merge_studies`).
+policies and in their noise draws. The runs of one architecture are drawn together, one compiled
+program for all seeds (:func:`esl_mjx.sim.evaluation.evaluate_policies`). Runs may be evaluated in
+several calls (same sigmas, repeats, points) and merged (:func:`studies.arm.study_file.merge_studies`).
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ def evaluate_study(runs, sigmas, repeats: int, points: int, programs) -> dict:
     """The study (:mod:`~studies.arm.study_file`) of ``runs`` on their held-out demo."""
     from esl_mjx.data import lasa
     from esl_mjx.learn.run_dir import load_policy
-    from esl_mjx.sim.evaluation import evaluate_policy
+    from esl_mjx.sim.evaluation import evaluate_policies
 
     sigmas = check_sigmas(sigmas)
     if not isinstance(repeats, int) or repeats < 1:
@@ -89,10 +90,10 @@ def evaluate_study(runs, sigmas, repeats: int, points: int, programs) -> dict:
     check_points(points, data.pos.shape[1], shape)
     demos = data.pos[[fold]]
     records, provenance, controls = [], [], []
-    for run, label, cfg in items:
-        policy, params, _ = load_policy(run)
-        scores = evaluate_policy(policy, params, cfg, programs, demos, data.dt, sigmas, repeats, points, cfg.seed,
-                                 per_arm=True)
+    loaded = [load_policy(run)[:2] for run, _, _ in items]
+    every = evaluate_policies([(p, params, cfg, cfg.seed) for (p, params), (_, _, cfg) in zip(loaded, items)],
+                              programs, demos, data.dt, sigmas, repeats, points, per_arm=True)
+    for (run, label, cfg), scores in zip(items, every):
         records += run_records(label, cfg.seed, scores)
         provenance.append(dict(label=label, seed=cfg.seed, run=run))
         if label == "noise_control":

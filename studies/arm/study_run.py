@@ -17,20 +17,24 @@ STUDY, REPORT, TIMING = "study.json", "results_sim.md", "timing.jsonl"
 
 
 def _note(out: pathlib.Path, t_start: float, what: str, **extra) -> None:
-    """One line of progress, printed and appended to ``timing.jsonl`` (seconds since the start)."""
-    rec = dict(at_s=round(time.time() - t_start, 1), what=what, **extra)
+    """One line of progress, printed and appended to ``timing.jsonl``: seconds since the start, and the
+    process's compilation so far (:mod:`esl_mjx.run.compile_log`: programs built, their seconds, cache hits)."""
+    from esl_mjx.run import compile_log
+
+    built = {k: round(v, 1) if isinstance(v, float) else v for k, v in compile_log.totals().items()}
+    rec = dict(at_s=round(time.time() - t_start, 1), what=what, **extra, **built)
     print(json.dumps(rec), flush=True)
     with open(out / TIMING, "a") as f:
         f.write(json.dumps(rec) + "\n")
 
 
-def _lasa_runs(a, seeds, runs: pathlib.Path, note) -> dict[tuple[str, int], pathlib.Path]:
+def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER) -> dict[tuple[str, int], pathlib.Path]:
     from esl_mjx.data.lasa import resolve_name
     from esl_mjx.learn.pipeline import train_and_evaluate
 
     dirs = {}
     for s in seeds:
-        for label in LASA_ORDER:
+        for label in labels:
             wd = runs / f"{label}_{s}"
             cfg = study_config(label, resolve_name(a.shape), s, a.fold, a.lasa_steps)
             if a.nodes:
@@ -87,49 +91,59 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     from esl_mjx.sim.pipeline import demo_split, resolve_run
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
-    from studies.arm.control import end_to_end_steps, kinematic_config, measured_match, train_control
+    from studies.arm.control import end_to_end_steps, kinematic_config, measured_matches, train_control
     from studies.arm.e2e_seeds import PROGRAM, train_seeds
     from studies.arm.report import format_report, write_report
 
     def note(what, **extra):
         _note(out, t_start, what, **extra)
 
+    from esl_mjx.run import compile_log
+
+    compile_log.start()
     runs = pathlib.Path(a.runs) if a.runs else out / "runs"
     note("start", seeds=seeds, sigmas=sigmas)
     writer = build_writer(a.model_xml)
     programs = SimPrograms(writer)
-    kin = _lasa_runs(a, seeds, runs, note)
     have = _evaluated(out, sigmas, a)  # a rerun keeps what an earlier call evaluated (its study.json in OUT)
-    todo = [kin[k] for k in sorted(kin, key=lambda k: (k[1], LASA_ORDER.index(k[0]))) if k not in have]
-    if todo:
-        _evaluate(out, todo, sigmas, a, programs)
-    note("kinematic, ff, ff_ens evaluated on the arm", kept=len(kin) - len(todo))
+
+    def evaluate_lasa(dirs: dict, what: str) -> None:  # the LASA-trained runs not evaluated yet, seed by seed
+        todo = [dirs[k] for k in sorted(dirs, key=lambda k: (k[1], LASA_ORDER.index(k[0]))) if k not in have]
+        if todo:
+            _evaluate(out, todo, sigmas, a, programs)
+        note(f"{what} evaluated on the arm", kept=len(dirs) - len(todo))
+
+    # The comparison the study is for comes first (kinematic, end to end), so a call cut short holds it.
+    kin = _lasa_runs(a, seeds, runs, note, ("kinematic",))
     until = None if a.until is None else t_start + a.until
     configs = _e2e_configs(a, seeds, kin)
     e2e = train_seeds(configs, runs, writer, until, log=lambda s: note(s))
     shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
     e2e_steps = json.loads((e2e[0] / "metrics.json").read_text())["steps"]
     note("end to end trained", steps=e2e_steps)
-    _evaluate(out, e2e, sigmas, a, programs)  # before the controls: a call cut short still pairs it with kinematic
+    evaluate_lasa(kin, "kinematic")
+    _evaluate(out, e2e, sigmas, a, programs)  # always: a resumed fine-tune may have kept other parameters
     note("end_to_end evaluated on the arm")
+    ff = _lasa_runs(a, seeds, runs, note, ("ff", "ff_ens"))
+    evaluate_lasa(ff, "ff, ff_ens")
+    kin.update(ff)
     train_pos, _ = demo_split(resolve_run(configs[0]), data)
-    controls = []
-    for s, e in zip(seeds, e2e):
-        k = kinematic_config(kin["kinematic", s])
-        nc = runs / f"noise_control_{s}"
+    ncs = [runs / f"noise_control_{s}" for s in seeds]
+    for nc in ncs:
         nc.mkdir(parents=True, exist_ok=True)
-        match = measured_match(nc, str(kin["kinematic", s]), k, a.e2e_noise, train_pos, a.match_arms, a.match_points,
-                               programs=programs)
+    kins = [kinematic_config(kin["kinematic", s]) for s in seeds]
+    matches = measured_matches(ncs, [str(kin["kinematic", s]) for s in seeds], kins, a.e2e_noise, train_pos,
+                               a.match_arms, a.match_points, programs=programs)  # every seed in one program
+    for s, e, k, nc, match in zip(seeds, e2e, kins, ncs, matches):
         train_control(nc, k, match, end_to_end_steps(e, k)[0], str(e), progress=False)
         note(f"noise_control seed {s} trained", input_noise=match["input_noise"])
-        controls.append(nc)
-    _evaluate(out, controls, sigmas, a, programs)
+    _evaluate(out, ncs, sigmas, a, programs)
     note("noise_control evaluated on the arm")
     if a.ff_e2e:  # FF through the same program, as many steps as the ESL's (no deadline: its own budget)
-        ff = train_seeds(_e2e_configs(a, seeds, kin, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
-                         name="ff_e2e")
+        ffe = train_seeds(_e2e_configs(a, seeds, kin, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
+                          name="ff_e2e")
         shutil.copyfile(runs / f"ff_e2e_{PROGRAM}" / "curves.json", out / "ff_e2e_curves.json")
-        _evaluate(out, ff, sigmas, a, programs)
+        _evaluate(out, ffe, sigmas, a, programs)
         note("ff_end_to_end trained and evaluated on the arm")
     from studies.arm.study_file import read_study
 
