@@ -83,6 +83,8 @@ CASES = [
     ("program-seeds", "studies", ["arm", "program", "--out", "{tmp}/prog", "--seeds", "0,0"], "listed twice", False),
     ("program-arms", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-arms", "0"],
      "e2e arms 0 is not a positive multiple", False),
+    ("fit-time-seed", "studies", ["arm", "fit-time", "--seed", "-1"], "seed=-1", False),
+    ("fit-time-shape", "studies", ["arm", "fit-time", "--shape", "Zzz"], "Zzz", False),
     ("study-unknown", "studies", ["bogus"], "unknown command 'bogus'", False),
     ("study-command-unknown", "studies", ["arm", "bogus"], "unknown command 'bogus'", False),
     ("floor-shapes", "studies", ["heldout_floor", "--shapes", "Zzz", "--out", "{tmp}/floor.json"], "Zzz", False),

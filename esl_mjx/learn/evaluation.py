@@ -57,6 +57,10 @@ def _curve_metrics(pred: jax.Array, demo: jax.Array, dt: float):
             jax.vmap(lambda p, d: metrics.dtw_velocity(p, d, dt))(pred, demo))
 
 
+_curve_metrics_jit = jax.jit(_curve_metrics, static_argnums=2)
+_frechet_batch = jax.jit(jax.vmap(metrics.frechet))  # one of each per process: evaluate runs often
+
+
 def evaluate_as_configured(policy: Policy, params: Params, demos: np.ndarray, dt: float, ev, seed: int = 0
                            ) -> tuple[dict[str, Any], np.ndarray]:
     """:func:`evaluate` with every probe of an :class:`~esl_mjx.learn.config.EvaluationConfig` ``ev``: what a
@@ -126,11 +130,11 @@ def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, no
     q = n_queries(demos.shape[1], policy.stride)
     draw = make_rollout(policy, q, noisy=False)
     pred = draw(params, demos[:, 0])  # (D, 1 + q*stride, 2)
-    fr, jerk, dtwv = jax.jit(_curve_metrics, static_argnums=2)(pred, demos, dt)
+    fr, jerk, dtwv = _curve_metrics_jit(pred, demos, dt)
     latency = median_ms(draw, params, demos[:1, 0], repeats=latency_repeats)
 
     noisy = make_rollout(policy, q)
-    frechet_b = jax.jit(jax.vmap(metrics.frechet))
+    frechet_b = _frechet_batch
     sweep = {}
     for i, scale in enumerate(noise_scales):
         keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), noise_repeats)

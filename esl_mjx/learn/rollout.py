@@ -10,6 +10,7 @@ The drawing is complete when it has at least as many points as the demo (1000):
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -57,7 +58,22 @@ def rollout(policy: Policy, params: Params, start: jax.Array, queries: int,
 
 
 def make_rollout(policy: Policy, queries: int, noisy: bool = True, unroll: int | bool = 1) -> Callable:
-    """Jitted ``(params, start, key, noise_scale) -> drawing`` (``noisy=False``: ``(params, start)``)."""
+    """Jitted ``(params, start, key, noise_scale) -> drawing`` (``noisy=False``: ``(params, start)``).
+
+    One jitted function per (policy, queries, noisy, unroll, reservoir matvec backend), so a caller that
+    draws one policy many times with other parameters (the inner-fold λ selection: 30 drawings a run)
+    traces it once, not once a call; the backend is in the key because it is read while tracing.
+    """
+    from esl_mjx.models.reservoir import matvec_backend
+
+    try:
+        return _jitted_rollout(policy, queries, noisy, unroll, matvec_backend())
+    except TypeError:  # a policy with unhashable parts: a jitted function of its own
+        return _jitted_rollout.__wrapped__(policy, queries, noisy, unroll, matvec_backend())
+
+
+@functools.lru_cache(maxsize=64)
+def _jitted_rollout(policy: Policy, queries: int, noisy: bool, unroll: int | bool, backend: str) -> Callable:
     if not noisy:
         return jax.jit(lambda params, start: rollout(policy, params, start, queries, unroll=unroll))
     return jax.jit(lambda params, start, key, noise_scale: rollout(policy, params, start, queries, key, noise_scale,

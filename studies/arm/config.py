@@ -4,12 +4,12 @@
 folds, no BPTT step: the ESL that generalises held out, until a recipe that also recovers becomes the
 default ``esl``), ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
 demo held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep
---light-eval`` (the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
+--light-eval`` without the pushes (the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
 kinematic run's (:func:`studies.arm.noise_match.control_config`); ``end_to_end`` is ``train.sim``'s.
 
 >>> c = study_config("ff_ens", "Sshape", 3, 0, steps=2)
->>> c.model, c.seed, c.protocol, c.fold, c.optimiser.steps, c.evaluation.noise_scales
-('ff_ens', 3, 'heldout', 0, 2, (0.0,))
+>>> c.model, c.seed, c.protocol, c.fold, c.optimiser.steps, c.evaluation.noise_scales, c.evaluation.push_radii
+('ff_ens', 3, 'heldout', 0, 2, (0.0,), ())
 >>> k = study_config("kinematic", "Sshape", 3, 0, steps=2)
 >>> k.model, k.optimiser.steps, k.readout.ridge_selection
 ('esl', 0, 'inner_folds')
@@ -27,7 +27,8 @@ from train.configs.variants import VARIANTS, variant
 __all__ = ["LASA_LABELS", "LIGHT_EVAL", "study_config"]
 
 LASA_LABELS = {"kinematic": "esl_cv", "ff": "ff", "ff_ens": "ff_ens"}  # label -> config (model or variant)
-LIGHT_EVAL = dict(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1)  # as train.sweep --light-eval
+LIGHT_EVAL = dict(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1,  # as train.sweep --light-eval,
+                  push_radii=())  # and no LASA push: its 48 pushed drawings per run are not in the study
 
 
 def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None = None) -> RunConfig:

@@ -1,0 +1,52 @@
+"""Wall time and compilation of one held-out LASA run of an arm-study label, in a fresh process.
+
+    python -m studies.arm fit-time [--label kinematic] [--shape S] [--seed 1] [--fold 0] [--push]
+
+:func:`studies.arm.config.study_config` (``--push``: with the LASA push evaluation the study leaves out)
+through :func:`esl_mjx.learn.pipeline.train_and_evaluate` into a temporary folder; prints one JSON line:
+seconds, the programs compiled and their seconds (:mod:`esl_mjx.run.compile_log`), the held-out Fréchet,
+the load average before and after. Run it with nothing else on the machine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time
+
+import esl_mjx  # noqa: F401  (XLA flags before JAX starts)
+from esl_mjx.run.cli import parser, run_cli
+
+
+def _main(argv):
+    p = parser("studies.arm fit-time", __doc__)
+    p.add_argument("--label", default="kinematic")
+    p.add_argument("--shape", default="S")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--fold", type=int, default=0)
+    p.add_argument("--push", action="store_true")
+    a = p.parse_args(argv)
+    from esl_mjx.data.lasa import resolve_name
+    from esl_mjx.learn.pipeline import train_and_evaluate
+    from esl_mjx.run import compile_log
+    from studies.arm.config import study_config
+
+    compile_log.start()
+    cfg = study_config(a.label, resolve_name(a.shape), a.seed, a.fold)
+    if a.push:
+        cfg = dataclasses.replace(cfg, evaluation=dataclasses.replace(cfg.evaluation, push_radii=(2.0, 5.0, 10.0)))
+    load = os.getloadavg()
+    t = time.perf_counter()
+    with tempfile.TemporaryDirectory() as wd:
+        m = train_and_evaluate(cfg, wd, progress=False)
+    built = compile_log.totals()
+    print(json.dumps(dict(label=a.label, shape=cfg.shape, seed=a.seed, fold=a.fold, push=a.push,
+                          wall_s=round(time.perf_counter() - t, 1), compiles=built["compiles"],
+                          compile_s=round(built["compile_s"], 2), trace_s=round(built["trace_s"], 2),
+                          heldout_frechet=m["frechet_mean"], loadavg_before=load[0], loadavg_after=os.getloadavg()[0])))
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_cli(_main, argv)
