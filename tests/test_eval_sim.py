@@ -248,7 +248,8 @@ def test_policies_drawn_together_score_as_each_alone(runs, tmp_path):
     loaded = [load_policy(r) for r in (kin, ff, kin1, e2e)]
     items = [(p, params, cfg, seed) for (p, params, cfg), seed in zip(loaded, (3, 3, 4, 3))]
     widths = {x.shape[-1] for _, params, cfg, _ in items if cfg.model == "esl"
-              for path, x in jax.tree_util.tree_flatten_with_path(params["fixed"])[0] if "'indices'" in jax.tree_util.keystr(path)}
+              for path, x in jax.tree_util.tree_flatten_with_path(params["fixed"])[0]
+              if "'indices'" in jax.tree_util.keystr(path)}
     assert len(widths) == 2
     together = eval_sim.evaluate_policies(items, programs, data.pos[:2], data.dt, [0.0, 0.3], repeats=2, points=49,
                                           per_arm=True)

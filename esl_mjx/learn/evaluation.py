@@ -77,10 +77,10 @@ def start_perturbation(policy: Policy, params: Params, demos: np.ndarray, radii=
     offsets on a circle of that radius (dataset units), each scored against its demo."""
     demos = jnp.asarray(demos, jnp.float32)
     draw = make_rollout(policy, n_queries(demos.shape[1], policy.stride), noisy=False)
-    frechet_b = jax.jit(jax.vmap(metrics.frechet))
     out = {}
     for r in radii:
-        vals = [frechet_b(draw(params, demos[:, 0] + jnp.asarray(o)), demos) for o in start_offsets((r,), n_angles)]
+        vals = [_frechet_batch(draw(params, demos[:, 0] + jnp.asarray(o)), demos)
+                for o in start_offsets((r,), n_angles)]
         out[str(float(r))] = float(jnp.mean(jnp.stack(vals)))
     return out
 
@@ -134,11 +134,10 @@ def evaluate(policy: Policy, params: Params, demos: np.ndarray, dt: float, *, no
     latency = median_ms(draw, params, demos[:1, 0], repeats=latency_repeats)
 
     noisy = make_rollout(policy, q)
-    frechet_b = _frechet_batch
     sweep = {}
     for i, scale in enumerate(noise_scales):
         keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), noise_repeats)
-        vals = [frechet_b(noisy(params, demos[:, 0], k, jnp.float32(scale)), demos) for k in keys]
+        vals = [_frechet_batch(noisy(params, demos[:, 0], k, jnp.float32(scale)), demos) for k in keys]
         sweep[str(float(scale))] = float(jnp.mean(jnp.stack(vals)))
     result = {
         "frechet_mean": float(fr.mean()), "frechet_per_demo": np.asarray(fr).tolist(),

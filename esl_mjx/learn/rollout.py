@@ -66,10 +66,7 @@ def make_rollout(policy: Policy, queries: int, noisy: bool = True, unroll: int |
     """
     from esl_mjx.models.reservoir import matvec_backend
 
-    try:
-        return _jitted_rollout(policy, queries, noisy, unroll, matvec_backend())
-    except TypeError:  # a policy with unhashable parts: a jitted function of its own
-        return _jitted_rollout.__wrapped__(policy, queries, noisy, unroll, matvec_backend())
+    return _jitted_rollout(policy, queries, noisy, unroll, matvec_backend())
 
 
 @functools.lru_cache(maxsize=64)

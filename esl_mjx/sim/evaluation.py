@@ -20,8 +20,8 @@ from esl_mjx.run.run_dir import read_json
 from esl_mjx.sim.programs import SimPrograms
 from esl_mjx.sim.run_dir import sim_fields
 
-__all__ = ["run_label", "evaluate_policy", "evaluate_policies", "format_level", "evaluate_runs", "merge_results", "plot_robustness",
-           "write_evaluation", "EVAL_FILE", "PLOT_FILE"]
+__all__ = ["run_label", "evaluate_policy", "evaluate_policies", "format_level", "evaluate_runs", "merge_results",
+           "plot_robustness", "write_evaluation", "EVAL_FILE", "PLOT_FILE"]
 
 EVAL_FILE, PLOT_FILE = "sim_eval.json", "sim_robustness.png"
 _NAMES = {"esl": "ESL", "esn": "ESN", "ff": "FF", "ff_ens": "FF + Ens"}
@@ -65,7 +65,7 @@ def evaluate_policy(policy, params, cfg, programs: SimPrograms, demos, dt: float
 
     from esl_mjx.sim.closed_loop import sim_queries
 
-    demos, starts, refs = _arms(demos, repeats, points)
+    starts, refs = _arms(demos, repeats, points)
     fn, metric = programs.closed_loop(policy, cfg, sim_queries(points, policy.stride))
     out = {}
     for i, sigma in enumerate(noise):
@@ -91,7 +91,7 @@ def evaluate_policies(items, programs: SimPrograms, demos, dt: float, noise, rep
     from esl_mjx.sim.programs import architecture
     from esl_mjx.sim.seed_stack import stack
 
-    demos, starts, refs = _arms(demos, repeats, points)
+    starts, refs = _arms(demos, repeats, points)
     groups: dict[tuple, list[int]] = {}
     for j, (_, _, cfg, _) in enumerate(items):
         groups.setdefault(architecture(cfg), []).append(j)
@@ -99,7 +99,6 @@ def evaluate_policies(items, programs: SimPrograms, demos, dt: float, noise, rep
     for members in groups.values():
         policy, _, cfg, _ = items[members[0]]
         fn = programs.stacked_loop(policy, cfg, sim_queries(points, policy.stride))
-        _, metric = programs.closed_loop(policy, cfg, sim_queries(points, policy.stride))
         params = stack([items[j][1] for j in members])
         for i, sigma in enumerate(noise):
             keys = jnp.stack([jax.random.split(jax.random.fold_in(jax.random.key(items[j][3]), i), len(refs))
@@ -107,17 +106,17 @@ def evaluate_policies(items, programs: SimPrograms, demos, dt: float, noise, rep
             tr = fn(params, programs.writer.params(qpos_noise=float(sigma)), keys, starts)
             for m, j in enumerate(members):
                 one = jax.tree.map(lambda x: x[m], tr)
-                out[j][f"{float(sigma):g}"] = _level(sigma, one, refs, metric, dt, per_arm)
+                out[j][f"{float(sigma):g}"] = _level(sigma, one, refs, programs.scores, dt, per_arm)
     return out
 
 
 def _arms(demos, repeats: int, points: int):
-    """``(demos (D, points, 2), starts (D repeats, 2), refs (D repeats, points, 2))``: arm ``i`` draws demo ``i % D``."""
+    """``(starts (D repeats, 2), refs (D repeats, points, 2))`` of demos (D, T, 2): arm ``i`` draws demo ``i % D``."""
     import jax.numpy as jnp
 
     demos = np.asarray(demos, np.float32)[:, :points]
     idx = np.tile(np.arange(len(demos)), repeats)
-    return demos, jnp.asarray(demos[idx, 0]), jnp.asarray(demos[idx])
+    return jnp.asarray(demos[idx, 0]), jnp.asarray(demos[idx])
 
 
 def _level(sigma, tr, refs, metric, dt: float, per_arm: bool) -> dict:

@@ -22,7 +22,7 @@ import optax
 
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.models.policy import Policy
-from esl_mjx.sim.closed_loop import closed_loop, make_closed_loop
+from esl_mjx.sim.closed_loop import make_closed_loop
 from esl_mjx.sim.config import SimConfig
 from esl_mjx.sim.seed_stack import gather_traced
 from esl_mjx.sim.training import SimSetup, batch_loss, train_step
@@ -48,6 +48,7 @@ class SimPrograms:
       writer: the :class:`~esl_mjx.sim.writer.Writer` (or a stand-in with its pure reset/step).
       train_step: ``jit(train_step)``, the state donated; ``setup`` static.
       batch_loss: ``jit(batch_loss)`` (the fixed validation batch of ``select_batch``).
+      scores: ``jit(vmap(frechet, jerk, dtw_velocity))`` of pen traces against their demos, at ``dt``.
     """
 
     def __init__(self, writer: Any):
@@ -55,6 +56,7 @@ class SimPrograms:
         self.train_step = jax.jit(train_step, static_argnames="setup", donate_argnums=0)
         self.batch_loss = jax.jit(batch_loss, static_argnames="setup")
         self._setups: dict[tuple, SimSetup] = {}
+        self.scores = jax.jit(jax.vmap(_scores, in_axes=(0, 0, None)), static_argnums=2)
         self._loops: dict[tuple, tuple[Callable, Callable]] = {}
         self._stacked: dict[tuple, Callable] = {}
 
@@ -70,8 +72,7 @@ class SimPrograms:
         :func:`~esl_mjx.sim.closed_loop.make_closed_loop` and ``jit(vmap(frechet, jerk, dtw_velocity))``."""
         key = (architecture(cfg), queries)
         if key not in self._loops:
-            self._loops[key] = (make_closed_loop(policy, self.writer, queries),
-                                jax.jit(jax.vmap(_scores, in_axes=(0, 0, None)), static_argnums=2))
+            self._loops[key] = (make_closed_loop(policy, self.writer, queries), self.scores)
         return self._loops[key]
 
     def stacked_loop(self, policy: Policy, cfg: RunConfig, queries: int) -> Callable:
@@ -79,12 +80,7 @@ class SimPrograms:
         closed loop of :meth:`closed_loop` for S stacked policies of ``cfg``'s architecture (the writer's
         parameters and the starts shared), traced with the gather matvec (:func:`~esl_mjx.sim.seed_stack.stack`)."""
         key = (architecture(cfg), queries)
-        if key not in self._stacked:
-            writer = self.writer
-
-            def one(params, wparams, rng, start):
-                return closed_loop(policy, writer, params, wparams, rng, start, queries, False)
-
-            arms = jax.vmap(one, in_axes=(None, None, 0, 0))
+        if key not in self._stacked:  # a loop of its own: closed_loop's may have traced with another matvec
+            arms = make_closed_loop(policy, self.writer, queries)
             self._stacked[key] = jax.jit(gather_traced(jax.vmap(arms, in_axes=(0, None, 0, None))))
         return self._stacked[key]

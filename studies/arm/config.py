@@ -4,8 +4,9 @@
 folds, no BPTT step: the ESL that generalises held out, until a recipe that also recovers becomes the
 default ``esl``), ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
 demo held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep
---light-eval`` without the pushes (the study scores every policy on the arm, not on LASA). The ``noise_control`` config derives from the
-kinematic run's (:func:`studies.arm.noise_match.control_config`); ``end_to_end`` is ``train.sim``'s.
+--light-eval`` without the pushes (the study scores every policy on the arm, not on LASA). The
+``noise_control`` config derives from the kinematic run's (:func:`studies.arm.noise_match.control_config`);
+``end_to_end`` is ``train.sim``'s.
 
 >>> c = study_config("ff_ens", "Sshape", 3, 0, steps=2)
 >>> c.model, c.seed, c.protocol, c.fold, c.optimiser.steps, c.evaluation.noise_scales, c.evaluation.push_radii

@@ -88,6 +88,7 @@ def _evaluate(out: pathlib.Path, dirs, sigmas, a, programs) -> dict:
 
 
 def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None:
+    from esl_mjx.run import compile_log
     from esl_mjx.sim.pipeline import demo_split, resolve_run
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
@@ -97,8 +98,6 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
 
     def note(what, **extra):
         _note(out, t_start, what, **extra)
-
-    from esl_mjx.run import compile_log
 
     compile_log.start()
     runs = pathlib.Path(a.runs) if a.runs else out / "runs"
