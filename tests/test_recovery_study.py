@@ -1,35 +1,36 @@
-"""The recovery study's two shortcuts against the library: the inner folds' ridge fits from per-demo
-Gram blocks against esn.ridge on the rows themselves, and the one-compile Scorer against
+"""The recovery study's two shortcuts against the library: the inner folds' ridge fits (primal Gram
+blocks, dual submatrices) against esn.ridge on the rows themselves, and the one-compile Scorer against
 push_metrics and convergence."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from esl_mjx.learn.evaluation import convergence
 from esl_mjx.learn.push import push_metrics
 from esl_mjx.models.esn import ridge
 from esl_mjx.models.policy import Policy
-from studies.recovery.fit import gram_block, solve
+from studies.recovery.fit import ridge_fits
 from studies.recovery.recipes import choose, rule_j
 from studies.recovery.score import Scorer
 
 
-def test_inner_fold_from_gram_blocks_is_the_ridge_of_the_other_demos():
+@pytest.mark.parametrize("n", [7, 40])  # fewer unknowns than rows (primal blocks) / more (the dual's submatrices)
+def test_inner_folds_are_the_ridge_of_the_other_demos(n):
     rng = np.random.default_rng(0)
-    xs = [rng.normal(size=(3, 5, 7)).astype(np.float32) for _ in range(3)]  # 3 demos: (B, W, N)
-    ys = [rng.normal(size=(3, 5, 4)).astype(np.float32) for _ in range(3)]
-    masks = [rng.random((3, 5)) > 0.3 for _ in range(3)]
-    blocks = [gram_block(x, y, m) for x, y, m in zip(xs, ys, masks)]
-    with jax.enable_x64(True):
-        gram, rhs = sum(b[0] for b in blocks), sum(b[1] for b in blocks)
-        w, b = solve(gram - blocks[1][0], rhs - blocks[1][1], 0.5)
-    rows = lambda i: (xs[i].reshape(-1, 7)[masks[i].ravel()], ys[i].reshape(-1, 4)[masks[i].ravel()])
-    x = np.concatenate([rows(0)[0], rows(2)[0]])
-    y = np.concatenate([rows(0)[1], rows(2)[1]])
-    w_ref, b_ref = ridge(x, y, 0.5)
-    np.testing.assert_allclose(w, w_ref, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(b, b_ref, rtol=1e-5, atol=1e-6)
+    xs = [rng.normal(size=(int(rng.integers(4, 9)), n)).astype(np.float32) for _ in range(3)]  # 3 demos' rows
+    ys = [rng.normal(size=(len(x), 4)).astype(np.float32) for x in xs]
+    fits = ridge_fits(xs, ys, lams=(0.5, 3.0))
+    for lam in (0.5, 3.0):
+        w, b = fits["inner"][lam][1]
+        w_ref, b_ref = ridge(np.concatenate([xs[0], xs[2]]), np.concatenate([ys[0], ys[2]]), lam)
+        np.testing.assert_allclose(w, w_ref, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(b, b_ref, rtol=1e-5, atol=1e-6)
+        w, b = fits["outer"][lam]
+        w_ref, b_ref = ridge(np.concatenate(xs), np.concatenate(ys), lam)
+        np.testing.assert_allclose(w, w_ref, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(b, b_ref, rtol=1e-5, atol=1e-6)
 
 
 def contracting(a=0.999, goal=(1.0, -2.0), stride=48):

@@ -19,6 +19,7 @@ def _main(argv=None) -> None:
     r.add_argument("--folds", default="0,1,2,3,4,5,6")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--nodes", type=int, default=None, help="reservoir size (default the config's; smaller: smoke tests)")
+    r.add_argument("--recipes", default=None, help="comma-separated registered recipes (default: all) and only the settings they need")
     r.add_argument("--out", required=True)
     s = sub.add_parser("runs", help="score the held-out runs of a train.sweep workdir the same way")
     s.add_argument("--sweep", required=True)
@@ -43,8 +44,16 @@ def _main(argv=None) -> None:
 
         lasa.load(a.shape)  # an unknown shape, or folds out of range, are refused before anything is written
         folds = parse_ints(a.folds, "--folds", lo=0, hi=6)
+        from studies.recovery.recipes import RECIPES
+
+        wanted = None if a.recipes is None else [r.strip() for r in a.recipes.split(",") if r.strip()]
+        bad = [r for r in wanted or () if r not in RECIPES] + ([] if wanted is None or wanted else ["(none)"])
+        if bad:
+            from esl_mjx.errors import InvalidConfigError
+
+            raise InvalidConfigError(f"--recipes: {bad[0]!r} is not a registered recipe: {', '.join(RECIPES)}")
         writable_dir(str(out.parent), "--out")
-        run_shape(a.shape, folds, out, a.seed, a.nodes)
+        run_shape(a.shape, folds, out, a.seed, a.nodes, recipes=wanted)
     elif a.cmd == "rescore":
         from studies.recovery.recipes import RECIPES
         from studies.recovery.run import rescore_picks

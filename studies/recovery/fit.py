@@ -1,12 +1,19 @@
 """Ridge readouts of one outer fold under every setting, with their inner-fold scores.
 
-The rows of a ridge fit are additive over training demos: ``G = Σ_g X_gᵀ X_g`` (``X_g`` the
-states of demo ``g``'s windows and copies, a bias column appended) and ``R = Σ_g X_gᵀ Y_g``. So
-each demo's block ``(G_g, R_g)`` is formed once per setting, the inner fold that leaves demo ``j``
-out solves ``(G − G_j + λ I) W = R − R_j`` and the outer fit ``(G + λ I) W = R``: the minimiser of
-:func:`esl_mjx.models.esn.ridge` (bias regularised too) on those rows, up to rounding
-(``tests/test_recovery_study.py``). Every copy of a demo is drawn from that demo alone (its noise
-from a key of the demo's index), so an inner fold and the outer fit see the same copies of it.
+The rows of a ridge fit are additive over training demos: with ``X_g`` the states of demo ``g``'s
+windows and copies (a bias column appended) and ``Y_g`` their targets, the inner fold that leaves
+demo ``j`` out and the outer fit solve the normal equations of the rows they keep. Two exact forms,
+whichever system is smaller (:func:`ridge_fits`):
+
+* primal, ``N + 1`` unknowns per output: each demo's block ``(G_g, R_g) = (X_gᵀ X_g, X_gᵀ Y_g)`` is
+  formed once per setting, the inner fold solves ``(G − G_j + λ I) W = R − R_j`` and the outer fit
+  ``(G + λ I) W = R``;
+* dual, one unknown per row (fewer rows than ``N + 1``): ``K = X Xᵀ`` of all rows is formed once, the
+  inner fold's system is its principal submatrix, ``W = X₋ⱼᵀ (K₋ⱼ + λ I)⁻¹ Y₋ⱼ``.
+
+Both give the minimiser of :func:`esl_mjx.models.esn.ridge` (bias regularised too) on those rows, up
+to rounding (``tests/test_recovery_study.py``). Every copy of a demo is drawn from that demo alone (its
+noise from a key of the demo's index), so an inner fold and the outer fit see the same copies of it.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.linalg
 from flax import nnx
 
 from esl_mjx.data import lasa
@@ -29,7 +37,7 @@ from train.configs import get_config
 
 from studies.recovery.recipes import COPIES, LAMBDAS, NOISE_COPIES, PUSH_WINDOWS, Setting
 
-__all__ = ["OuterFold", "demo_rows", "gram_block", "solve", "with_readout", "setting_readouts"]
+__all__ = ["OuterFold", "demo_rows", "ridge_fits", "with_readout", "setting_readouts"]
 
 KERNEL, BIAS = "['readout']['linear']['kernel'].value", "['readout']['linear']['bias'].value"
 
@@ -93,29 +101,60 @@ def demo_rows(fold: OuterFold, setting: Setting, g: int) -> tuple[np.ndarray, np
     return x, y, np.concatenate(mask)
 
 
-def gram_block(states, targets, mask) -> tuple[jax.Array, jax.Array]:
-    """``(Xₐᵀ Xₐ, Xₐᵀ Y)`` in float64 of the masked rows (Xₐ: the states with a ones column)."""
-    m = np.asarray(mask).reshape(-1)
-    x = jnp.asarray(states).reshape(-1, states.shape[-1])[m]
-    y = jnp.asarray(targets).reshape(-1, targets.shape[-1])[m]
-    with jax.enable_x64(True):
-        xa = jnp.concatenate([x.astype(jnp.float64), jnp.ones((x.shape[0], 1), jnp.float64)], axis=1)
-        return xa.T @ xa, xa.T @ y.astype(jnp.float64)
-
-
 @jax.jit
-def _solve(gram, rhs, lam):
-    a = gram + lam * jnp.eye(gram.shape[0], dtype=gram.dtype)
+def _device_cho_solve(a, rhs, lam):
+    a = a + lam * jnp.eye(a.shape[0], dtype=a.dtype)
     return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), rhs)
 
 
-def solve(gram, rhs, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(W (N, K), b (K,))`` of ``(gram + λ I) [W; b] = rhs`` (Cholesky, float64), as float32."""
-    with jax.enable_x64(True):
-        w = np.asarray(_solve(gram, rhs, jnp.float64(lam)))
+def _cho_solve(a: np.ndarray, rhs: np.ndarray, lam: float) -> np.ndarray:
+    """``(a + λ I)⁻¹ rhs`` in float64 (Cholesky; ``a`` is not modified): LAPACK on a CPU backend, else on
+    the accelerator (its float64 units factor a 5001-unknown system far faster than the host)."""
+    if jax.default_backend() == "cpu":
+        a = a + lam * np.eye(a.shape[0])
+        w = scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, overwrite_a=True, check_finite=False), rhs,
+                                   check_finite=False)
+    else:
+        with jax.enable_x64(True):
+            w = np.asarray(_device_cho_solve(jnp.asarray(a), jnp.asarray(rhs), jnp.float64(lam)))
     if not np.isfinite(w).all():
         raise FloatingPointError(f"ridge solve at λ {lam} is not finite")
+    return w
+
+
+def _split(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return w[:-1].astype(np.float32), w[-1].astype(np.float32)
+
+
+def ridge_fits(xs, ys, lams=LAMBDAS, inner_folds: bool = True) -> dict[str, Any]:
+    """Readouts of rows ``xs[g]`` (R_g, N) → ``ys[g]`` (R_g, K), one pair per demo g:
+    ``{"inner": {λ: [(w, b) fitted without demo j, j = 0..]}, "outer": {λ: (w, b) of all rows}}``
+    (``inner_folds=False``: "inner" empty), in the primal or the dual form (module docstring),
+    whichever has fewer unknowns."""
+    xa = [np.concatenate([np.asarray(x, np.float64), np.ones((len(x), 1))], axis=1) for x in xs]
+    ys = [np.asarray(y, np.float64) for y in ys]
+    sizes, n = np.array([len(x) for x in xa]), xa[0].shape[1]
+    if sizes.sum() >= n:  # primal: per-demo Gram blocks, the inner fold's is the total less one
+        blocks = [(x.T @ x, x.T @ y) for x, y in zip(xa, ys)]
+        gram, rhs = sum(b[0] for b in blocks), sum(b[1] for b in blocks)
+        fit = lambda j, lam: (_cho_solve(gram, rhs, lam) if j is None
+                              else _cho_solve(gram - blocks[j][0], rhs - blocks[j][1], lam))
+        path = lambda j: [fit(j, lam) for lam in lams]
+    else:  # dual: one row Gram; the inner fold's system is its principal submatrix
+        x, y = np.concatenate(xa), np.concatenate(ys)
+        k, ends = x @ x.T, np.cumsum(sizes)
+
+        def path(j):  # W = Xᵀ α with α zero on the left-out rows: one product serves every λ
+            keep = np.ones(len(x), bool) if j is None else ~np.isin(np.arange(len(x)), np.r_[ends[j] - sizes[j]:ends[j]])
+            kj = k[np.ix_(keep, keep)]
+            alphas = np.zeros((len(x), len(lams) * y.shape[1]))
+            alphas[keep] = np.concatenate([_cho_solve(kj, y[keep], lam) for lam in lams], axis=1)
+            return np.split(x.T @ alphas, len(lams), axis=1)
+    inner = {}
+    if inner_folds:
+        per_fold = [path(j) for j in range(len(xa))]
+        inner = {lam: [_split(per_fold[j][i]) for j in range(len(xa))] for i, lam in enumerate(lams)}
+    return {"inner": inner, "outer": {lam: _split(w) for lam, w in zip(lams, path(None))}}
 
 
 def with_readout(params: dict, w, b) -> dict:
@@ -129,14 +168,10 @@ def with_readout(params: dict, w, b) -> dict:
 def setting_readouts(fold: OuterFold, setting: Setting, inner_folds: bool = True, lams=LAMBDAS) -> dict[str, Any]:
     """Every λ's readout of ``setting``: ``{"inner": {λ: [(w, b) of inner fold j, j = 0..5]},
     "outer": {λ: (w, b)}, "rows": rows per demo}`` (``inner_folds=False``: "inner" empty)."""
-    blocks, rows = [], []
+    xs, ys = [], []
     for g in range(fold.train_pos.shape[0]):
         x, y, m = demo_rows(fold, setting, g)
-        blocks.append(gram_block(fold.states(x), y, m))
-        rows.append(int(m.sum()))
-    with jax.enable_x64(True):
-        gram = sum(b[0] for b in blocks)
-        rhs = sum(b[1] for b in blocks)
-        inner = {lam: [solve(gram - gj, rhs - rj, lam) for gj, rj in blocks] for lam in lams} if inner_folds else {}
-        outer = {lam: solve(gram, rhs, lam) for lam in lams}
-    return {"inner": inner, "outer": outer, "rows": rows}
+        m = np.asarray(m).reshape(-1)
+        xs.append(np.asarray(fold.states(x)).reshape(m.size, -1)[m])
+        ys.append(np.asarray(y).reshape(m.size, -1)[m])
+    return {**ridge_fits(xs, ys, lams, inner_folds), "rows": [len(x) for x in xs]}

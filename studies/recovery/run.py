@@ -27,7 +27,7 @@ from studies.recovery.fit import OuterFold, setting_readouts, with_readout
 from studies.recovery.recipes import LAMBDAS, RECIPES, SETTINGS, choose
 from studies.recovery.score import Scorer
 
-__all__ = ["inner_scores", "run_fold", "run_shape", "rescore_picks", "score_runs"]
+__all__ = ["needed_settings", "inner_scores", "run_fold", "run_shape", "rescore_picks", "score_runs"]
 
 
 def inner_scores(fold: OuterFold, scorer: Scorer, readouts: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -46,32 +46,46 @@ def inner_scores(fold: OuterFold, scorer: Scorer, readouts: dict[str, Any]) -> d
     return out
 
 
+def needed_settings(recipes) -> list[str]:
+    """The settings that ``recipes`` choose among, in :data:`SETTINGS` order.
+
+    >>> needed_settings(["esl_cv", "dart"])
+    ['plain21', 'dart_s0.05', 'dart_s0.1', 'dart_s0.2']
+    """
+    names = {s for r in recipes for s in RECIPES[r][0]}
+    return [s for s in SETTINGS if s in names]
+
+
 def run_fold(shape: str, k: int, seed: int = 0, n_nodes: int | None = None, scorer: Scorer | None = None,
-             template: tuple | None = None, log=print, existing: dict | None = None) -> tuple[dict[str, Any], Scorer, tuple]:
-    """One outer fold: inner scores of every setting, each recipe's pick and its held-out scores, the
-    templates' held-out scores. Returns the record and the scorers (reused by the next fold: same structure).
-    ``existing`` (this fold's record of an earlier run) is extended: only the settings it lacks are fitted,
-    only the recipes it lacks pick (a pick of a setting fitted earlier is refitted to draw the held-out demo)."""
+             template: tuple | None = None, log=print, existing: dict | None = None,
+             recipes=None) -> tuple[dict[str, Any], Scorer, tuple]:
+    """One outer fold: inner scores of every setting that ``recipes`` (default: all registered) choose
+    among, each recipe's pick and its held-out scores, the templates' held-out scores. Returns the record
+    and the scorers (reused by the next fold: same structure). ``existing`` (this fold's record of an
+    earlier run) is extended: only the settings it lacks are fitted, only the recipes it lacks pick (a
+    pick of a setting fitted earlier is refitted to draw the held-out demo)."""
     t0 = time.perf_counter()
+    wanted = list(recipes or RECIPES)
     fold = OuterFold(shape, k, seed, n_nodes)
     scorer = scorer or Scorer(fold.policy)
     old = existing or {"inner": {}, "recipes": {}, "rows_per_demo": {}, "seconds": 0.0}
     inner, rows, outer = dict(old["inner"]), dict(old["rows_per_demo"]), {}
-    for name, setting in SETTINGS.items():
+    for name in needed_settings(wanted):
         if name in inner:
             continue
-        r = setting_readouts(fold, setting)
+        r = setting_readouts(fold, SETTINGS[name])
         inner[name], outer[name], rows[name] = inner_scores(fold, scorer, r), r["outer"], r["rows"]
         best = min(inner[name].values(), key=lambda v: v["frechet_mean"])
         log(f"  {shape} fold {k} {name}: inner F {best['frechet_mean']:.3f} "
             f"rho {best['rho_tail_q5']:.2f}/{best['rho_tail_q10']:.2f} ({time.perf_counter() - t0:.0f} s)")
     recipes = {r: v for r, v in old["recipes"].items() if "first_step" in v["heldout"]["q5"]}  # older: rescored
-    for recipe, (settings, rule) in RECIPES.items():
+    for recipe in wanted:
         if recipe in recipes:
             continue
+        settings, rule = RECIPES[recipe]
         s, lam, score = choose(inner, settings, rule)
-        if s not in outer:
-            outer[s] = setting_readouts(fold, SETTINGS[s], inner_folds=False)["outer"]
+        if s not in outer or lam not in outer[s]:  # a pick of a setting fitted by an earlier run: that λ only
+            outer.setdefault(s, {}).update(setting_readouts(fold, SETTINGS[s], inner_folds=False, lams=(lam,))["outer"])
         recipes[recipe] = {"setting": s, "ridge": lam, "inner_score": score,
                            "heldout": scorer.heldout(with_readout(fold.params, *outer[s][lam]), fold.demo)}
     if template is None:
@@ -92,23 +106,26 @@ def run_fold(shape: str, k: int, seed: int = 0, n_nodes: int | None = None, scor
     return rec, scorer, template
 
 
-def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int | None = None, log=print) -> dict:
-    """Every fold of ``folds`` in turn, the record rewritten after each (a cut run keeps what finished;
-    a rerun skips the folds already in ``out`` and extends those that lack a setting or a recipe)."""
+def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int | None = None, log=print,
+              recipes=None) -> dict:
+    """Every fold of ``folds`` in turn, ``recipes`` (default: all registered) and the settings they need,
+    the record rewritten after each fold (a cut run keeps what finished; a rerun skips the folds already
+    in ``out`` and extends those that lack a setting or a recipe)."""
+    wanted = list(recipes or RECIPES)
     name = lasa.load(shape).name
     record = read_json(out) if out.is_file() else {"shape": name, "seed": seed, "n_nodes": n_nodes or 5000,
                                                      "device": device_name(), "folds": {}}
     scorer = template = None
     for k in folds:
         old = record["folds"].get(str(k))
-        if (old is not None and set(SETTINGS) <= set(old["inner"]) and set(RECIPES) <= set(old["recipes"])
+        if (old is not None and set(needed_settings(wanted)) <= set(old["inner"]) and set(wanted) <= set(old["recipes"])
                 and all("first_step" in r["heldout"]["q5"] for r in old["recipes"].values())):
             continue
-        rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log, old)
+        rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log, old, wanted)
         record["folds"][str(k)] = rec
         write_json(out, record)
-        r = rec["recipes"]["recover_mix"]
-        log(f"{name} fold {k}: recover_mix -> {r['setting']} λ {r['ridge']:g}: held-out F {r['heldout']['frechet']:.3f}, "
+        r = rec["recipes"][wanted[-1]]
+        log(f"{name} fold {k}: {wanted[-1]} -> {r['setting']} λ {r['ridge']:g}: held-out F {r['heldout']['frechet']:.3f}, "
             f"rho q5 {np.median(r['heldout']['q5']['rho_tail']):.2f} q10 {np.median(r['heldout']['q10']['rho_tail']):.2f} "
             f"({rec['seconds']:.0f} s)")
     return record
