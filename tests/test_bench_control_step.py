@@ -1,4 +1,5 @@
-"""bench.control_step: its records, its scanned program against a loop of single steps, its HLO counter (bench.hlo)."""
+"""bench.control_step: its records and its HLO counter (bench.hlo); its scanned program against a loop of single
+steps is tests/test_control_step_scan.py (a file of its own: the two workers of scripts/test.sh share the compiles)."""
 
 import json
 import os
@@ -7,17 +8,14 @@ import sys
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from bench.control_step import FIELDS, main
 from bench.hlo import hlo_size
-from esl_mjx.sim.benchmarks import arm_batch, control_steps
 
 pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-XLA_FAST_COMPILE = {"xla_backend_optimization_level": 0}
 
 
 def _reference_size(compiled) -> dict:
@@ -36,25 +34,6 @@ def test_hlo_size_of_hand_made_programs():
     assert [s["fusions"] for s in sizes] == [1, 0, 2]
     assert sizes == [_reference_size(c) for c in (chain, sort, both)]
     assert sizes[2]["instructions"] > sizes[1]["instructions"] > sizes[0]["instructions"] > 3
-
-
-def test_scanned_forward_equals_a_loop_of_single_steps():
-    from esl_mjx.sim.writer import build_writer
-
-    writer = build_writer()
-    params = writer.params(qpos_noise=0.01)
-    state, waypoints = arm_batch(writer, params, batch=2, scan=3)  # (3, 2, 2)
-    forward, _ = control_steps(writer)
-    # both programs without XLA's backend (LLVM) optimisations: the same numbers, a fraction of the compile
-    final, pens = jax.jit(forward).lower(params, state, waypoints).compile(XLA_FAST_COMPILE)(params, state, waypoints)
-    step = jax.jit(jax.vmap(writer.step, (None, 0, 0))).lower(params, state, waypoints[0]).compile(XLA_FAST_COMPILE)
-    s, loop = state, []
-    for wp in waypoints:
-        s = step(params, s, wp)
-        loop.append(s.pen)
-    np.testing.assert_allclose(np.asarray(pens), np.stack(loop), rtol=0, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(final.data.qpos), np.asarray(s.data.qpos), rtol=0, atol=1e-6)
-    assert np.abs(np.asarray(pens[-1]) - np.asarray(state.pen)).max() > 1e-3  # the arms did move
 
 
 def _quick(out, *more):

@@ -86,3 +86,26 @@ def test_report_pools_folds_and_directions():
     # Fréchet mean 3.0, worst fold 1; ρ_tail q5 median of the pooled 0.1, 0.5, 0.3, 0.9 = 0.4; q10 of 0.2, 0.2, 0.4, 0.6 = 0.3
     assert row[:7] == ["Sshape", "recover", "2", "3.00", "4.00 (fold 1)", "0.40", "0.30"]
     assert row[-2:] == ["1.00", "dart_s0.2 λ 10 ×2"]
+
+
+def test_report_takes_ff_recorded_where_no_scored_run_is():
+    from studies.recovery.report import gather, report
+
+    push = {"rho_tail": [0.1], "rho_end": [0.0], "pushed_frechet": [2.0], "first_step": [0.1]}
+    scores = lambda f: {"frechet": f, "q5": push, "q10": push, "convergence": {"final_distance_mean": 0.5}}
+    rec = {"shape": "GShape", "folds": {str(k): {"recipes": {"dart": {"setting": "dart_s0.1", "ridge": 1.0,
+                                                                        "heldout": scores(2.0 + k)}},
+                                                "templates": {}} for k in (0, 1)}}
+    run = lambda k, f, shape="GShape": {"model": "ff", "shape": shape, "seed": 0, "protocol": "heldout", "fold": k,
+                                        "frechet_mean": f}
+    protocol = {"ff/GShape/fold0_seed0": run(0, 4.0), "ff/GShape/fold1_seed0": run(1, 1.0),
+                "ff/Sshape/fold0_seed0": run(0, 9.0, "Sshape"), "esl/GShape/fold0_seed0": {**run(0, 7.0), "model": "esl"}}
+    table = gather([rec, protocol])
+    assert set(table) == {"GShape"} and set(table["GShape"]) == {"dart", "ff"}  # no shape or variant the study lacks
+    assert table["GShape"]["ff"] == {0: {"frechet": 4.0, "recorded": True}, 1: {"frechet": 1.0, "recorded": True}}
+    text = report([rec, protocol])
+    assert "| GShape | ff | 2 | 2.50 | 4.00 (fold 0) | – |" in text
+    # dart 2.5 on folds 0, 1 against FF's recorded 2.5: met (≤)
+    assert "Fréchet 2.50 vs 1 × ff (recorded) 2.50 on 2 folds (yes)" in text
+    with pytest.raises(Exception, match="ff/GShape/fold1_seed0"):
+        gather([rec, protocol, {"ff/GShape/fold1_seed0": run(1, 1.5)}])

@@ -10,7 +10,11 @@ pipeline-trained models): per shape and model, over the folds it ran,
 - final distance to the goal when drawn to twice the demo's length: mean over folds;
 - for the recipes, the settings and λ their inner folds picked;
 
-then the question's bar per shape, and what the inner folds offered (:func:`inner_trade_lines`).
+then the question's bar per shape for each candidate recipe present, and what the inner folds offered
+(:func:`inner_trade_lines`). A pipeline protocol record (``docs/data/protocols/*.json``: run keys to
+``metrics.json``) among the files gives *recorded* rows: the held-out Fréchet of its ``ff`` runs on
+folds that no scored run covers (no pushes: those columns are "–"), so that the bar's "≤ FF" can be
+read where FF was not rerun.
 """
 
 from __future__ import annotations
@@ -23,18 +27,42 @@ import numpy as np
 from esl_mjx.errors import RunFileError
 from esl_mjx.report.multitask_table import markdown_table
 
-__all__ = ["HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "inner_trade_lines", "step_rows", "report"]
+__all__ = ["RECORDED", "CANDIDATES", "HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "inner_trade_lines", "step_rows", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
           "ρ_end q10", "pushed Fréchet (mean)", "first step after push", "final distance", "picked by inner folds"]
 ORDER = ("recover", "recover_mix", "dart_mix", "corr", "corr_joint", "dart", "esl_cv_stop", "esl_cv", "esl", "ff", "inner_prior", "shifted_mean")
 
 
+RECORDED = ("ff",)  # the variants a protocol record contributes (recorded held-out Fréchet only)
+CANDIDATES = ("recover", "recover_mix", "dart_mix", "dart")  # the recipes the bar is printed for
+
+
+def _is_protocol(rec: dict) -> bool:
+    return bool(rec) and all(isinstance(v, dict) and "frechet_mean" in v and "model" in v for v in rec.values())
+
+
+def _recorded(records, seed: int = 0) -> dict[tuple[str, str, int], float]:
+    """``{(variant, shape, fold): held-out Fréchet}`` of the protocol records' :data:`RECORDED` runs
+    (seed ``seed``); two records that disagree on one run are refused."""
+    out: dict[tuple[str, str, int], float] = {}
+    for rec in records:
+        for key, m in rec.items() if _is_protocol(rec) else ():
+            if m["model"] in RECORDED and m.get("protocol") == "heldout" and m.get("seed") == seed:
+                k, v = (m["model"], m["shape"], int(m["fold"])), float(m["frechet_mean"])
+                if out.get(k, v) != v:
+                    raise RunFileError(f"run {key}: two protocol records hold it with different values")
+                out[k] = v
+    return out
+
+
 def gather(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[int, dict]]]:
-    """``{shape: {model: {fold: held-out scores (+ "pick")}}}`` of study and pipeline-run records."""
+    """``{shape: {model: {fold: held-out scores (+ "pick")}}}`` of study and pipeline-run records, and
+    the recorded Fréchet of protocol records on the study's shapes and the folds no scored run covers
+    (``{"frechet", "recorded": True}``)."""
     out: dict[str, dict[str, dict[int, dict]]] = {}
     for rec in records:
-        if _is_rescore(rec):
+        if _is_rescore(rec) or _is_protocol(rec):
             continue
         if "folds" in rec:
             for k, f in rec["folds"].items():
@@ -48,13 +76,18 @@ def gather(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[int, dict]
                 out.setdefault(r["shape"], {}).setdefault(r["variant"], {})[int(r["fold"])] = r["heldout"]
         else:
             raise RunFileError("not a recovery record: it holds neither 'folds' nor 'runs'")
+    for (model, shape, k), f in _recorded(records).items():
+        if shape in out and k not in out[shape].get(model, {}):
+            out[shape].setdefault(model, {})[k] = {"frechet": f, "recorded": True}
     return out
 
 
 def _summary(by_fold: dict[int, dict]) -> dict[str, Any]:
     f = [r["frechet"] for r in by_fold.values()]
-    pooled = lambda q, key: float(np.median([v for r in by_fold.values() for v in r[q][key]]))
     worst = max(by_fold, key=lambda k: by_fold[k]["frechet"])
+    if any(r.get("recorded") for r in by_fold.values()):  # recorded Fréchet only
+        return {"n": len(f), "frechet": float(np.mean(f)), "worst": (by_fold[worst]["frechet"], worst), "recorded": True}
+    pooled = lambda q, key: float(np.median([v for r in by_fold.values() for v in r[q][key]]))
     return {"n": len(f), "frechet": float(np.mean(f)), "worst": (by_fold[worst]["frechet"], worst),
             "rho_tail_q5": pooled("q5", "rho_tail"), "rho_tail_q10": pooled("q10", "rho_tail"),
             "rho_end_q5": pooled("q5", "rho_end"), "rho_end_q10": pooled("q10", "rho_end"),
@@ -70,6 +103,10 @@ def rows_of(table: dict[str, dict[str, dict[int, dict]]]) -> list[list[str]]:
     for shape in sorted(table):
         for model in sorted(table[shape], key=lambda m: ORDER.index(m) if m in ORDER else len(ORDER)):
             s = _summary(table[shape][model])
+            if s.get("recorded"):
+                rows.append([shape, model, str(s["n"]), f"{s['frechet']:.2f}", f"{s['worst'][0]:.2f} (fold {s['worst'][1]})",
+                             *["–"] * 7, "recorded (protocol record, no pushes)"])
+                continue
             picks = ", ".join(f"{p} ×{n}" for p, n in s["picks"].most_common()) or "–"
             rows.append([shape, model, str(s["n"]), f"{s['frechet']:.2f}", f"{s['worst'][0]:.2f} (fold {s['worst'][1]})",
                          f"{s['rho_tail_q5']:.2f}", f"{s['rho_tail_q10']:.2f}", f"{s['rho_end_q5']:.2f}",
@@ -93,7 +130,8 @@ def bar_lines(table, model: str = "recover") -> list[str]:
             if common:
                 a = np.mean([mine[k]["frechet"] for k in common])
                 b = factor * np.mean([table[shape][ref][k]["frechet"] for k in common])
-                parts.append(f"Fréchet {a:.2f} vs {factor:g} × {ref} {b:.2f} on {len(common)} folds "
+                label = ref + (" (recorded)" if any(table[shape][ref][k].get("recorded") for k in common) else "")
+                parts.append(f"Fréchet {a:.2f} vs {factor:g} × {label} {b:.2f} on {len(common)} folds "
                              f"({'yes' if a <= b else 'no'})")
         parts.append(f"final distance {s['final']:.2f} (≤ 1: {'yes' if s['final'] <= 1 else 'no'})")
         lines.append(f"{shape}, {model}: " + "; ".join(parts))
@@ -108,22 +146,26 @@ def inner_trade_lines(records: list[dict[str, Any]], recipe: str = "recover") ->
 
     lines = []
     for rec in records:
-        if _is_rescore(rec) or "folds" not in rec:
+        if _is_rescore(rec) or _is_protocol(rec) or "folds" not in rec:
             continue
         cells = []
         for k, f in sorted(rec["folds"].items()):
+            if not set(RECIPES[recipe][0]) <= set(f.get("inner", {})):
+                continue
             cands = [f["inner"][n][str(lam)] for n in RECIPES[recipe][0] for lam in LAMBDAS]
             ok = [c["frechet_mean"] for c in cands if max(c["rho_tail_q5"], c["rho_tail_q10"]) <= RHO_BAR]
             cv = min(f["inner"]["plain21"][str(lam)]["frechet_mean"] for lam in LAMBDAS)
             best = min(c["frechet_mean"] for c in cands)
             cells.append(f"fold {k} {cv:.2f} / {best:.2f} / " + (f"{min(ok):.2f}" if ok else "–"))
+        if not cells:
+            continue
         lines.append(f"{rec['shape']}, inner Fréchet (esl_cv best / {recipe} best / {recipe} best with ρ ≤ {RHO_BAR:g}): "
                      + "; ".join(cells))
     return lines
 
 
 def _is_rescore(rec: dict) -> bool:
-    folds = rec.get("folds") or {}
+    folds = rec.get("folds") if isinstance(rec.get("folds"), dict) else {}
     return bool(folds) and "recipes" not in next(iter(folds.values()))
 
 
@@ -149,7 +191,8 @@ def step_rows(records: list[dict[str, Any]]) -> list[list[str]]:
 
 def report(records: list[dict[str, Any]]) -> str:
     table = gather(records)
-    text = (markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bar_lines(table)) + "\n\n"
+    bars = [line for m in CANDIDATES for line in bar_lines(table, m)]
+    text = (markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bars) + "\n\n"
             + "\n".join(inner_trade_lines(records))) if table else ""
     steps = step_rows(records)
     if steps:
