@@ -42,13 +42,13 @@ def _is_protocol(rec: dict) -> bool:
     return bool(rec) and all(isinstance(v, dict) and "frechet_mean" in v and "model" in v for v in rec.values())
 
 
-def _recorded(records, seed: int = 0) -> dict[tuple[str, str, int], float]:
-    """``{(variant, shape, fold): held-out Fréchet}`` of the protocol records' :data:`RECORDED` runs
-    (seed ``seed``); two records that disagree on one run are refused."""
+def _recorded(records, shapes, seed: int = 0) -> dict[tuple[str, str, int], float]:
+    """``{(variant, shape, fold): held-out Fréchet}`` of the protocol records' :data:`RECORDED` runs on
+    ``shapes`` (seed ``seed``); two records that disagree on one of these runs are refused."""
     out: dict[tuple[str, str, int], float] = {}
     for rec in records:
         for key, m in rec.items() if _is_protocol(rec) else ():
-            if m["model"] in RECORDED and m.get("protocol") == "heldout" and m.get("seed") == seed:
+            if m["model"] in RECORDED and m["shape"] in shapes and m.get("protocol") == "heldout" and m.get("seed") == seed:
                 k, v = (m["model"], m["shape"], int(m["fold"])), float(m["frechet_mean"])
                 if out.get(k, v) != v:
                     raise RunFileError(f"run {key}: two protocol records hold it with different values")
@@ -76,8 +76,8 @@ def gather(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[int, dict]
                 out.setdefault(r["shape"], {}).setdefault(r["variant"], {})[int(r["fold"])] = r["heldout"]
         else:
             raise RunFileError("not a recovery record: it holds neither 'folds' nor 'runs'")
-    for (model, shape, k), f in _recorded(records).items():
-        if shape in out and k not in out[shape].get(model, {}):
+    for (model, shape, k), f in _recorded(records, set(out)).items():
+        if k not in out[shape].get(model, {}):
             out[shape].setdefault(model, {})[k] = {"frechet": f, "recorded": True}
     return out
 
