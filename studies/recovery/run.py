@@ -78,7 +78,8 @@ def run_fold(shape: str, k: int, seed: int = 0, n_nodes: int | None = None, scor
         best = min(inner[name].values(), key=lambda v: v["frechet_mean"])
         log(f"  {shape} fold {k} {name}: inner F {best['frechet_mean']:.3f} "
             f"rho {best['rho_tail_q5']:.2f}/{best['rho_tail_q10']:.2f} ({time.perf_counter() - t0:.0f} s)")
-    recipes = {r: v for r, v in old["recipes"].items() if "first_step" in v["heldout"]["q5"]}  # older: rescored
+    recipes = {r: v for r, v in old["recipes"].items()  # older picks of the wanted recipes: rescored
+               if r not in wanted or "first_step" in v["heldout"]["q5"]}
     for recipe in wanted:
         if recipe in recipes:
             continue
