@@ -180,6 +180,12 @@ class ReadoutConfig:
     # How λ is chosen among warm_ridges (esl_mjx.learn.ridge_selection): "inner_folds" leave-one-out
     # inside the training demos; "training_demos" on the fitted demos themselves.
     ridge_selection: str = "training_demos"
+    # Non-empty: the std (model units) of the ridge fit's noisy copies is chosen with λ among these
+    # (DART-style copies: displaced inputs, clean targets), replacing data.input_noise for the fit.
+    warm_noises: tuple[float, ...] = ()
+    # What "best" is: "frechet" the mean Fréchet above; "recovery" the rule J of docs/recovery.md (the
+    # mean Fréchet plus a cost for ρ_tail above a bar after pushes: esl_mjx.learn.ridge_selection.RECOVERY).
+    ridge_rule: str = "frechet"
 
     def __post_init__(self):
         if self.ridge < 0 or self.washout < 0:
@@ -192,6 +198,10 @@ class ReadoutConfig:
             _bad(self, "warm_ridges", "must be >= 0")
         if not self.warm_score_noise or any(not v >= 0 for v in self.warm_score_noise):
             _bad(self, "warm_score_noise", "needs one or more scales >= 0")
+        if any(not v >= 0 for v in self.warm_noises):
+            _bad(self, "warm_noises", "must be >= 0")
+        if self.ridge_rule not in ("frechet", "recovery"):
+            _bad(self, "ridge_rule", "must be 'frechet' or 'recovery'")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -20,6 +20,7 @@ to the demo.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import jax
@@ -33,7 +34,7 @@ from esl_mjx.learn.protocol import start_offsets
 from esl_mjx.learn.rollout import n_queries, rollout
 from esl_mjx.models.policy import Params, Policy
 
-__all__ = ["RADII", "push_queries", "pushed_rollout", "tail_ratio", "end_ratio", "template_policy", "push_metrics",
+__all__ = ["RADII", "push_queries", "pushed_rollout", "push_drawer", "tail_ratio", "end_ratio", "template_policy", "push_metrics",
            "check_push"]
 
 RADII: tuple[float, ...] = (2.0, 5.0, 10.0)  # dataset units (LASA values span about ±50)
@@ -65,6 +66,13 @@ def pushed_rollout(policy: Policy, params: Params, start: jax.Array, queries: in
     offset = jnp.broadcast_to(jnp.asarray(offset, start.dtype), start.shape)
     at = (jnp.arange(queries) == after).reshape((queries,) + (1,) * start.ndim)
     return rollout(policy, params, start, queries, offsets=jnp.where(at, offset, 0.0))
+
+
+@functools.lru_cache(maxsize=None)
+def push_drawer(policy: Policy, queries: int):
+    """``jit(pushed_rollout)`` of ``policy`` and ``queries`` (arguments ``params, start, after, offset``),
+    one per pair: every push time, direction and parameter set of one structure reuses its compile."""
+    return jax.jit(lambda p, s, q, o: pushed_rollout(policy, p, s, queries, q, o))
 
 
 def tail_ratio(pushed, unpushed, r: float):
@@ -130,7 +138,7 @@ def push_metrics(policy: Policy, params: Params, demos: np.ndarray, radii=RADII,
     radii = tuple(float(r) for r in radii)
     check_push(radii, after, queries)
     starts = demos[..., 0, :]
-    draw = jax.jit(lambda p, s, q, o: pushed_rollout(policy, p, s, queries, q, o))
+    draw = push_drawer(policy, queries)
     vm = jax.vmap(metrics.frechet)
     frechet_b = jax.jit(lambda x, d: vm(x.reshape(-1, *x.shape[-2:]), d.reshape(-1, *d.shape[-2:])))
     base = draw(params, starts, 0, jnp.zeros_like(starts))

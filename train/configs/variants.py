@@ -86,6 +86,11 @@ VARIANTS = {
     # misalignment, about 0.7 LASA units) fixed before any run (docs/results/variants.md).
     "esl_vp_sdtw": _esl(**{**INNER_FOLDS, "bptt": dict(objective="inner_folds", inner_loss="soft_dtw",
                                                        soft_dtw_gamma=1e-3)}),
+    # The recovery study's `dart` (docs/recovery.md): the goal held a second drawing's length, the 8 noisy
+    # copies at σ ∈ {0.05, 0.1, 0.2} model units (displaced inputs, clean targets), (σ, λ) chosen by inner
+    # folds under the rule J (mean Fréchet plus 10 per unit of pushed ρ_tail above 0.2).
+    "esl_dart": _esl(readout={**CV_RIDGES, "warm_noises": (0.05, 0.1, 0.2), "ridge_rule": "recovery"},
+                     optimiser=_NO_STEPS, data=dict(n_windows=42)),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, data=dict(mixup=True)),
     "esl_ws_l1": _esl(readout=dict(ridge=1.0), optimiser=_NO_STEPS),
