@@ -91,3 +91,24 @@ def test_noise_and_ridge_chosen_by_j_as_a_loop_of_fresh_fits_chooses_them():
     ref = fit_esn_readout(c, graphdef, params, w.inputs, w.targets)  # the pick refitted on every training demo
     np.testing.assert_allclose(np.asarray(tr["readout"]["linear"]["kernel"][...]),
                                np.asarray(ref["readout"]["linear"]["kernel"][...]), rtol=1e-4, atol=1e-6)
+
+
+def test_extra_noise_copies_sit_beside_the_input_noise_ones():
+    from esl_mjx.data.windows import noisy_copies
+    from esl_mjx.learn.pipeline import ridge_rows
+
+    rng = np.random.default_rng(0)
+    x, y = jnp.asarray(rng.normal(size=(3, 21, 2)), jnp.float32), jnp.asarray(rng.normal(size=(3, 21, 48, 2)), jnp.float32)
+    cfg = dataclasses.replace(_tiny(), data=DataConfig(input_noise=0.02, noise_from_window=1, extra_noise=0.2))
+    xs, ys = ridge_rows(cfg, x, y)
+    x0, _ = noisy_copies(x, y, 0.02, 1, 8, cfg.seed)
+    assert xs.shape == (3 * 17, 21, 2) and ys.shape == (3 * 17, 21, 48, 2)
+    np.testing.assert_array_equal(xs[:27], x0)  # the input_noise copies are the ones without extra_noise
+    extra = np.asarray(xs[27:] - jnp.concatenate([x] * 8))
+    assert np.all(extra[:, 0] == 0) and 0.18 < extra[:, 1:].std() < 0.22  # from window 1, std 0.2, clean targets
+    np.testing.assert_array_equal(ys, jnp.concatenate([y] * 17))
+    plain, _ = ridge_rows(dataclasses.replace(cfg, data=DataConfig(input_noise=0.02, noise_from_window=1)), x, y)
+    np.testing.assert_array_equal(plain, x0)
+    picked = ridge_selection._at_noise(dataclasses.replace(cfg, readout=dataclasses.replace(
+        cfg.readout, warm_noise_field="extra_noise")), 0.1)
+    assert (picked.data.input_noise, picked.data.extra_noise) == (0.02, 0.1)

@@ -133,10 +133,11 @@ def denormalise(y: jax.Array, norm: Normaliser) -> jax.Array:
 
 
 def noisy_copies(inputs: jax.Array, targets: jax.Array, noise: float, noise_from: int, copies: int,
-                 seed: int) -> tuple[jax.Array, jax.Array]:
+                 seed: int, stream: int = 0) -> tuple[jax.Array, jax.Array]:
     """What every ridge fit with input noise sees: the windows (..., W, d) and ``copies`` copies whose
     inputs carry Gaussian noise of std ``noise`` on every window from ``noise_from``, stacked on axis 0;
-    the targets repeated to match. ``noise <= 0`` or ``copies <= 0``: the windows alone.
+    the targets repeated to match. ``noise <= 0`` or ``copies <= 0``: the windows alone. ``stream`` > 0
+    draws the noise from a stream of ``seed`` of its own (a second set of copies beside the first).
 
     >>> x, y = noisy_copies(jnp.zeros((2, 3, 2)), jnp.ones((2, 3, 4, 2)), 0.1, 1, 2, seed=0)
     >>> x.shape, y.shape, bool((x[:2] == 0).all() and (x[:, 0] == 0).all() and (x[2:, 1:] != 0).all())
@@ -145,6 +146,7 @@ def noisy_copies(inputs: jax.Array, targets: jax.Array, noise: float, noise_from
     if noise <= 0 or copies <= 0:
         return inputs, targets
     mask = (jnp.arange(inputs.shape[-2]) >= noise_from)[:, None]
-    keys = jax.random.split(jax.random.key(seed), copies)
+    key = jax.random.key(seed)
+    keys = jax.random.split(jax.random.fold_in(key, stream) if stream else key, copies)
     noisy = [inputs + mask * noise * jax.random.normal(k, inputs.shape, inputs.dtype) for k in keys]
     return jnp.concatenate([inputs, *noisy]), jnp.concatenate([targets] * (copies + 1))

@@ -143,6 +143,7 @@ class DataConfig:
     window_stride: int = 49
     n_windows: int = 0  # 0: as many as fit
     input_noise: float = 0.0  # std (model units) of Gaussian noise on the training inputs
+    extra_noise: float = 0.0  # > 0: the ridge fits also get as many noisy copies at this std (beside input_noise's)
     noise_from_window: int = 0  # windows before this one get no input noise (1: the exact start point)
     start_noise: float = 0.0  # std (model units) of a random displacement of each training drawing's start
     mixup: bool = False  # also train on random convex combinations of pairs of training demos
@@ -153,8 +154,8 @@ class DataConfig:
     def __post_init__(self):
         if not self.start_noise >= 0:
             _bad(self, "start_noise", "must be >= 0")
-        if self.input_noise < 0:
-            _bad(self, "input_noise", "must be >= 0")
+        if self.input_noise < 0 or not self.extra_noise >= 0:
+            _bad(self, "input_noise" if self.input_noise < 0 else "extra_noise", "must be >= 0")
         if not 1 <= self.window_stride <= 49:
             _bad(self, "window_stride", "must be in [1, 49]")
         if self.n_windows < 0 or self.noise_from_window < 0:
@@ -181,8 +182,10 @@ class ReadoutConfig:
     # inside the training demos; "training_demos" on the fitted demos themselves.
     ridge_selection: str = "training_demos"
     # Non-empty: the std (model units) of the ridge fit's noisy copies is chosen with λ among these
-    # (DART-style copies: displaced inputs, clean targets), replacing data.input_noise for the fit.
+    # (DART-style copies: displaced inputs, clean targets): the value of data.<warm_noise_field> for the fit
+    # ("input_noise": in place of the copies at data.input_noise; "extra_noise": beside them).
     warm_noises: tuple[float, ...] = ()
+    warm_noise_field: str = "input_noise"
     # What "best" is: "frechet" the mean Fréchet above; "recovery" the rule J of docs/recovery.md (the
     # mean Fréchet plus a cost for ρ_tail above a bar after pushes: esl_mjx.learn.ridge_selection.RECOVERY).
     ridge_rule: str = "frechet"
@@ -200,6 +203,8 @@ class ReadoutConfig:
             _bad(self, "warm_score_noise", "needs one or more scales >= 0")
         if any(not v >= 0 for v in self.warm_noises):
             _bad(self, "warm_noises", "must be >= 0")
+        if self.warm_noise_field not in ("input_noise", "extra_noise"):
+            _bad(self, "warm_noise_field", "must be 'input_noise' or 'extra_noise'")
         if self.ridge_rule not in ("frechet", "recovery"):
             _bad(self, "ridge_rule", "must be 'frechet' or 'recovery'")
 

@@ -38,7 +38,19 @@ from esl_mjx.learn.training import init_train_state, make_train_step
 from esl_mjx.run.tensorboard import ScalarLog
 from esl_mjx.data.windows import fit_normaliser, noisy_copies, normalise
 
-__all__ = ["train_and_evaluate", "fit_esn_readout", "fit_esn_readouts"]
+__all__ = ["train_and_evaluate", "ridge_rows", "fit_esn_readout", "fit_esn_readouts"]
+
+
+def ridge_rows(cfg: RunConfig, inputs, targets) -> tuple[jax.Array, jax.Array]:
+    """The windows a ridge fit of ``cfg`` sees: the training windows, ``NOISE_COPIES`` noisy copies at
+    ``data.input_noise`` and, with ``data.extra_noise`` > 0, as many more at that std (a noise stream of
+    their own), all with clean targets (:func:`esl_mjx.data.windows.noisy_copies`)."""
+    d = cfg.data
+    x, y = noisy_copies(inputs, targets, d.input_noise, d.noise_from_window, NOISE_COPIES, cfg.seed)
+    if d.extra_noise > 0:
+        xe, ye = noisy_copies(inputs, targets, d.extra_noise, d.noise_from_window, NOISE_COPIES, cfg.seed, stream=1)
+        x, y = jnp.concatenate([x, xe[inputs.shape[0]:]]), jnp.concatenate([y, ye[targets.shape[0]:]])
+    return x, y
 
 
 def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.State:
@@ -51,8 +63,7 @@ def fit_esn_readout(cfg: RunConfig, graphdef, params, inputs, targets) -> nnx.St
     in turn would rewrite the earlier results and ``params["trainable"]`` itself).
     """
     model = nnx.merge(graphdef, params["trainable"], params["fixed"], copy=True)
-    inputs, targets = noisy_copies(inputs, targets, cfg.data.input_noise, cfg.data.noise_from_window, NOISE_COPIES,
-                                   cfg.seed)
+    inputs, targets = ridge_rows(cfg, inputs, targets)
     fit_readout(model, inputs, targets, cfg.readout.ridge, cfg.readout.washout)
     return nnx.split(model, nnx.Param, ...)[1]
 
@@ -61,8 +72,7 @@ def fit_esn_readouts(cfg: RunConfig, graphdef, params, inputs, targets, lams) ->
     """:func:`fit_esn_readout` at every λ of ``lams`` (``cfg.readout.ridge`` unused): the same states, noisy
     copies and numbers, from one harvest and one Gram matrix (:func:`~esl_mjx.models.esn.fit_readout_path`).
     Each returned state is its own (a later fit does not rewrite it)."""
-    inputs, targets = noisy_copies(inputs, targets, cfg.data.input_noise, cfg.data.noise_from_window, NOISE_COPIES,
-                                   cfg.seed)
+    inputs, targets = ridge_rows(cfg, inputs, targets)
     fits = fit_readout_path(nnx.merge(graphdef, params["trainable"], params["fixed"]), inputs, targets, lams,
                             cfg.readout.washout)
     out = []

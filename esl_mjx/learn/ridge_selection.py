@@ -7,7 +7,8 @@ demo. The scored demos of a held-out run never enter: this is the nested selecti
 held-out protocol needs (``selection="inner_folds"``). ``selection="training_demos"`` scores
 each fit on the demos it was fitted on (the paper-protocol habit, kept for comparison).
 
-With ``readout.warm_noises`` the std σ of the fit's noisy copies is chosen with λ: every (σ, λ)
+With ``readout.warm_noises`` the std σ of the fit's noisy copies (``data.input_noise``, or with
+``readout.warm_noise_field="extra_noise"`` a second set beside them) is chosen with λ: every (σ, λ)
 is a candidate, ties to the first in (σ, λ) order. With ``readout.ridge_rule="recovery"`` a
 candidate's score is the rule J of docs/recovery.md: each scored drawing is also pushed by r
 (:data:`RECOVERY`, dataset units) after queries q ∈ ``after`` in ``n_angles`` directions
@@ -80,7 +81,7 @@ def _at_ridge(cfg: RunConfig, lam: float) -> RunConfig:
 
 
 def _at_noise(cfg: RunConfig, sigma: float) -> RunConfig:
-    return dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, input_noise=sigma))
+    return dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, **{cfg.readout.warm_noise_field: sigma}))
 
 
 def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, Any, tuple[float, ...]], list[Any]],
@@ -93,13 +94,13 @@ def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, Any, tuple[float, ...
     ``windows(pos)`` makes the training windows of demos ``pos`` (D, T, 2) in dataset units. The record
     holds every λ's score and, for ``"inner_folds"``, its Fréchet on each inner fold; with the rule
     ``"recovery"`` also each λ's ``frechet_mean`` and ``rho_tail_q<q>``. With ``readout.warm_noises``:
-    ``input_noise`` (the chosen σ), ``by_noise`` (``{σ: by_ridge}`` of every σ) and ``by_ridge`` of the
+    ``input_noise`` (the chosen σ, of the field ``warm_noise_field``), ``by_noise`` (``{σ: by_ridge}`` of every σ) and ``by_ridge`` of the
     chosen σ. Equal scores: the first (σ, λ) of the grids.
     """
     if selection not in SELECTIONS:
         raise InvalidConfigError(f"ridge_selection={selection!r}: valid: {', '.join(SELECTIONS)}")
     ridges = tuple(cfg.readout.warm_ridges or (cfg.readout.ridge,))
-    noises = tuple(cfg.readout.warm_noises) or (cfg.data.input_noise,)
+    noises = tuple(cfg.readout.warm_noises) or (getattr(cfg.data, cfg.readout.warm_noise_field),)
     all_windows = windows(train_pos)
     if len(ridges) == 1 and len(noises) == 1:  # nothing to choose
         c = _at_noise(cfg, noises[0])

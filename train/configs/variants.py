@@ -91,6 +91,9 @@ VARIANTS = {
     # folds under the rule J (mean Fréchet plus 10 per unit of pushed ρ_tail above 0.2).
     "esl_dart": _esl(readout={**CV_RIDGES, "warm_noises": (0.05, 0.1, 0.2), "ridge_rule": "recovery"},
                      optimiser=_NO_STEPS, data=dict(n_windows=42)),
+    # The recovery study's `dart_mix` (round 2): the 8 copies at 0.02 kept and 8 more at σ ∈ {0.1, 0.2} beside them.
+    "esl_dart_mix": _esl(readout={**CV_RIDGES, "warm_noises": (0.1, 0.2), "warm_noise_field": "extra_noise",
+                                  "ridge_rule": "recovery"}, optimiser=_NO_STEPS, data=dict(n_windows=42)),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, data=dict(mixup=True)),
     "esl_ws_l1": _esl(readout=dict(ridge=1.0), optimiser=_NO_STEPS),
