@@ -109,3 +109,19 @@ def test_report_takes_ff_recorded_where_no_scored_run_is():
     assert "Fréchet 2.50 vs 1 × ff (recorded) 2.50 on 2 folds (yes)" in text
     with pytest.raises(Exception, match="ff/GShape/fold1_seed0"):
         gather([rec, protocol, {"ff/GShape/fold1_seed0": run(1, 1.5)}])
+
+
+def test_paired_lines_pair_each_fold_with_the_template():
+    from studies.recovery.report import gather, paired_lines
+
+    def scores(f, pushed):
+        push = {"rho_tail": [0.1], "rho_end": [0.0], "pushed_frechet": [pushed], "first_step": [0.1]}
+        return {"frechet": f, "q5": push, "q10": push, "convergence": {"final_distance_mean": 0.5}}
+
+    fold = lambda f, p, t: {"recipes": {"dart_mix": {"setting": "dart_mix_s0.1", "ridge": 1.0, "heldout": scores(f, p)}},
+                            "templates": {"inner_prior": scores(t, 2 * t)}}
+    rec = {"shape": "GShape", "folds": {"0": fold(2.0, 2.0, 3.0), "1": fold(4.0, 3.0, 3.0)}}
+    (line,) = paired_lines(gather([rec]))
+    # held out: differences -1, +1 (mean 0, CI from the two); pushed: 2 - 6 and 3 - 6
+    assert line.startswith("dart_mix − inner_prior, 2 folds of GShape: held-out Fréchet 3.00 vs 3.00: +0.00 [-1.00, +1.00], "
+                           "below on 1 of 2; pushed Fréchet 2.50 vs 6.00: -3.50 [-4.00, -3.00], below on 2 of 2")

@@ -27,7 +27,8 @@ import numpy as np
 from esl_mjx.errors import RunFileError
 from esl_mjx.report.multitask_table import markdown_table
 
-__all__ = ["RECORDED", "CANDIDATES", "HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "inner_trade_lines", "step_rows", "report"]
+__all__ = ["RECORDED", "CANDIDATES", "HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "paired_lines",
+           "inner_trade_lines", "step_rows", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
           "ρ_end q10", "pushed Fréchet (mean)", "first step after push", "final distance", "picked by inner folds"]
@@ -138,6 +139,32 @@ def bar_lines(table, model: str = "recover") -> list[str]:
     return lines
 
 
+def paired_lines(table, reference: str = "inner_prior", models=("dart_mix", "dart", "recover", "esl_cv")) -> list[str]:
+    """Per model, paired with ``reference`` fold by fold on every (shape, fold) both scored: the mean
+    difference ``model − reference`` of the held-out Fréchet and of the pushed Fréchet (each fold's mean
+    over directions and both push times), with percentile-bootstrap 95% CIs over those folds
+    (:func:`esl_mjx.sim.paired.paired_difference`) and the folds where the model is below. Folds of one
+    shape share their demos, so the CI is narrower than one over shapes would be."""
+    from esl_mjx.sim.paired import paired_difference
+
+    pushed = lambda r: float(np.mean([v for q in ("q5", "q10") for v in r[q]["pushed_frechet"]]))
+    lines = []
+    for m in models:
+        pairs = [(t[m][k], t[reference][k]) for t in table.values() if m in t and reference in t
+                 for k in sorted(set(t[m]) & set(t[reference])) if not t[m][k].get("recorded")]
+        if not pairs:
+            continue
+        parts = []
+        for what, get in (("held-out Fréchet", lambda r: r["frechet"]), ("pushed Fréchet", pushed)):
+            d = paired_difference([get(b) for _, b in pairs], [get(a) for a, _ in pairs])
+            lo, hi = d["ci"]
+            parts.append(f"{what} {d['other_mean']:.2f} vs {d['base_mean']:.2f}: {d['diff']:+.2f} [{lo:+.2f}, {hi:+.2f}], "
+                         f"below on {d['other_better']} of {d['n']}")
+        lines.append(f"{m} − {reference}, {len(pairs)} folds of {', '.join(sorted(s for s, t in table.items() if m in t))}: "
+                     + "; ".join(parts))
+    return lines
+
+
 def inner_trade_lines(records: list[dict[str, Any]], recipe: str = "recover") -> list[str]:
     """Per shape and outer fold, from the inner folds alone: the best mean inner Fréchet of ``esl_cv``'s
     candidates, of ``recipe``'s, and of ``recipe``'s candidates whose inner ρ_tail is ≤ 0.2 at both push
@@ -192,8 +219,9 @@ def step_rows(records: list[dict[str, Any]]) -> list[list[str]]:
 def report(records: list[dict[str, Any]]) -> str:
     table = gather(records)
     bars = [line for m in CANDIDATES for line in bar_lines(table, m)]
-    text = (markdown_table(HEADER, rows_of(table)) + "\n\n" + "\n".join(bars) + "\n\n"
-            + "\n".join(inner_trade_lines(records))) if table else ""
+    parts = [markdown_table(HEADER, rows_of(table)), "\n".join(bars), "\n".join(paired_lines(table)),
+             "\n".join(inner_trade_lines(records))] if table else []
+    text = "\n\n".join(p for p in parts if p)
     steps = step_rows(records)
     if steps:
         text += ("\n\n" if text else "") + markdown_table(STEP_HEADER, steps)
