@@ -16,7 +16,7 @@ else
 fi
 export PYTHONUNBUFFERED=1 MUJOCO_GL=disable XLA_PYTHON_CLIENT_PREALLOCATE=false
 export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jaxcache} JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
-SHAPES=${SHAPES:-S C L}; FOLDS=${FOLDS:-0,1,2,3,4,5,6}; LIMIT=${LIMIT:-540}; PIPELINE=${PIPELINE-esl,ff}
+SHAPES=${SHAPES-S C L}; FOLDS=${FOLDS:-0,1,2,3,4,5,6}; LIMIT=${LIMIT:-540}; PIPELINE=${PIPELINE-esl,ff}
 mkdir -p "$OUT"
 for f in "${PARTIAL:-partial}"/*.json; do [ -f "$f" ] && cp "$f" "$OUT/"; done
 END=$(( $(date +%s) + LIMIT )); left() { echo $(( END - $(date +%s) > 1 ? END - $(date +%s) : 1 )); }
