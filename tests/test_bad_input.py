@@ -92,6 +92,8 @@ CASES = [
     ("recovery-folds", "studies", ["recovery", "run", "--shape", "S", "--folds", "7", "--out", "{tmp}/rec/S.json"],
      "'7'", False),
     ("recovery-report", "studies", ["recovery", "report", "/nonexistent/r.json"], "/nonexistent/r.json", False),
+    ("recovery-recipes", "studies", ["recovery", "run", "--shape", "S", "--recipes", "esl_cv,bogus", "--out",
+                                     "{tmp}/rec/S.json"], "'bogus'", False),
     ("table-multi-runs", "eval.table_multi", ["--runs", "/nonexistent/multi"], "/nonexistent/multi", False),
     ("evalsim-runs", "eval.sim", ["--runs", "/nonexistent/r", "--shape", "S", "--workdir", "{tmp}/e"],
      "/nonexistent/r", False),
@@ -144,7 +146,7 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "multi-fold-range": ["mp"], "multi-fold-train": ["mp"],
                "multi-val-demos": ["mv"], "multi-bptt-lrs-ff": ["mv"],
                "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
-               "recovery-shape": ["rec"], "recovery-folds": ["rec"], "program-sigma": ["prog"],
+               "recovery-shape": ["rec"], "recovery-folds": ["rec"], "recovery-recipes": ["rec"], "program-sigma": ["prog"],
                "program-segment": ["prog"], "templates-name": ["tpl.json"], "templates-folds": ["tpl.json"], "program-seeds": ["prog"], "program-arms": ["prog"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
