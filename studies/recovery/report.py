@@ -28,7 +28,7 @@ from esl_mjx.errors import RunFileError
 from esl_mjx.report.multitask_table import markdown_table
 
 __all__ = ["RECORDED", "CANDIDATES", "HEADER", "STEP_HEADER", "gather", "rows_of", "bar_lines", "paired_lines",
-           "inner_trade_lines", "step_rows", "report"]
+           "inner_trade_lines", "time_lines", "step_rows", "report"]
 
 HEADER = ["shape", "model", "folds", "held-out Fréchet (mean)", "worst fold", "ρ_tail q5", "ρ_tail q10", "ρ_end q5",
           "ρ_end q10", "pushed Fréchet (mean)", "first step after push", "final distance", "picked by inner folds"]
@@ -191,6 +191,14 @@ def inner_trade_lines(records: list[dict[str, Any]], recipe: str = "recover") ->
     return lines
 
 
+def time_lines(records) -> list[str]:
+    """Per study record: its folds, the seconds they took (summed over folds, every extension included) and the
+    device of its first run (a record extended later names only that one)."""
+    return [f"{rec['shape']}: {len(rec['folds'])} folds, {sum(f.get('seconds', 0.0) for f in rec['folds'].values()):.0f} s "
+            f"(first run on {rec.get('device', '?')})" for rec in records
+            if not _is_rescore(rec) and not _is_protocol(rec) and "folds" in rec]
+
+
 def _is_rescore(rec: dict) -> bool:
     folds = rec.get("folds") if isinstance(rec.get("folds"), dict) else {}
     return bool(folds) and "recipes" not in next(iter(folds.values()))
@@ -220,7 +228,7 @@ def report(records: list[dict[str, Any]]) -> str:
     table = gather(records)
     bars = [line for m in CANDIDATES for line in bar_lines(table, m)]
     parts = [markdown_table(HEADER, rows_of(table)), "\n".join(bars), "\n".join(paired_lines(table)),
-             "\n".join(inner_trade_lines(records))] if table else []
+             "\n".join(inner_trade_lines(records)), "\n".join(time_lines(records))] if table else []
     text = "\n\n".join(p for p in parts if p)
     steps = step_rows(records)
     if steps:
