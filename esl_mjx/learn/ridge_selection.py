@@ -106,8 +106,9 @@ def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, Any, tuple[float, ...
         c = _at_noise(cfg, noises[0])
         return ridges[0], fit(_at_ridge(c, ridges[0]), all_windows, ridges)[0], {"ridge": ridges[0],
                                                                                  "selection": "fixed"}
-    by_noise = {str(sigma): _by_ridge(_at_noise(cfg, sigma), fit, windows, policy, params, train_pos, dt, selection,
-                                      ridges) for sigma in noises}
+    scored = {sigma: _by_ridge(_at_noise(cfg, sigma), fit, windows, all_windows, policy, params, train_pos, dt,
+                               selection, ridges) for sigma in noises}
+    by_noise = {str(sigma): by_ridge for sigma, (by_ridge, _) in scored.items()}
     best = None  # (score, σ, λ): the lowest score, the first of equals
     for sigma in noises:
         for lam in ridges:
@@ -115,11 +116,8 @@ def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, Any, tuple[float, ...
             if best is None or score < best[0]:
                 best = (score, sigma, lam)
     score, sigma, lam = best
-    c = _at_noise(cfg, sigma)
-    fits = by_noise[str(sigma)].pop("_fits", None)  # training_demos: the fits are on every training demo already
-    for rec in by_noise.values():
-        rec.pop("_fits", None)
-    trainable = fits[lam] if fits is not None else fit(_at_ridge(c, lam), all_windows, (lam,))[0]
+    fits = scored[sigma][1]  # training_demos: the fits are on every training demo already
+    trainable = fits[lam] if fits is not None else fit(_at_ridge(_at_noise(cfg, sigma), lam), all_windows, (lam,))[0]
     record = {"ridge": lam, "score": score, "selection": selection, "by_ridge": by_noise[str(sigma)]}
     if cfg.readout.warm_noises:
         record.update(input_noise=sigma, by_noise=by_noise)
@@ -128,9 +126,10 @@ def select_ridge(cfg: RunConfig, fit: Callable[[RunConfig, Any, tuple[float, ...
     return lam, trainable, record
 
 
-def _by_ridge(cfg: RunConfig, fit, windows, policy, params, train_pos, dt, selection, ridges) -> dict[str, Any]:
-    """``{str(λ): {"score", ...}}`` of one σ (``cfg.data.input_noise``), and ``"_fits"`` (λ: trainable) for
-    ``"training_demos"``, whose fits are the final ones."""
+def _by_ridge(cfg: RunConfig, fit, windows, all_windows, policy, params, train_pos, dt, selection, ridges
+              ) -> tuple[dict[str, Any], dict[float, Any] | None]:
+    """``({str(λ): {"score", ...}}, fits)`` of one σ (the noise fields of ``cfg.data``): ``fits`` (λ: trainable)
+    for ``"training_demos"``, whose fits on ``all_windows`` are the final ones, else None."""
     recovery = cfg.readout.ridge_rule == "recovery"
 
     def scored(trainable, demos, lam) -> tuple[float, dict[str, Any]]:
@@ -147,6 +146,7 @@ def _by_ridge(cfg: RunConfig, fit, windows, policy, params, train_pos, dt, selec
         return out
 
     by_ridge: dict[str, Any] = {}
+    fits = None
     if selection == "inner_folds":  # fit on the training demos but j at every λ, draw demo j
         folds = [[] for _ in ridges]  # [λ][j]: (score, details)
         for j in range(train_pos.shape[0]):
@@ -158,9 +158,8 @@ def _by_ridge(cfg: RunConfig, fit, windows, policy, params, train_pos, dt, selec
             fr = [s for s, _ in scores]
             by_ridge[str(lam)] = {**summary(float(np.mean(fr)), tails), "inner_fold_frechet": fr}
     else:
-        fits = dict(zip(ridges, fit(cfg, windows(train_pos), ridges)))
+        fits = dict(zip(ridges, fit(cfg, all_windows, ridges)))
         for lam in ridges:
             score, rec = scored(fits[lam], train_pos, lam)
             by_ridge[str(lam)] = {**summary(score, rec.pop("tails", {})), **rec}
-        by_ridge["_fits"] = fits
-    return by_ridge
+    return by_ridge, fits

@@ -145,7 +145,9 @@ def ridge_fits(xs, ys, lams=LAMBDAS, inner_folds: bool = True) -> dict[str, Any]
         k, ends = x @ x.T, np.cumsum(sizes)
 
         def path(j):  # W = Xᵀ α with α zero on the left-out rows: one product serves every λ
-            keep = np.ones(len(x), bool) if j is None else ~np.isin(np.arange(len(x)), np.r_[ends[j] - sizes[j]:ends[j]])
+            keep = np.ones(len(x), bool)
+            if j is not None:
+                keep[ends[j] - sizes[j]:ends[j]] = False
             kj = k[np.ix_(keep, keep)]
             alphas = np.zeros((len(x), len(lams) * y.shape[1]))
             alphas[keep] = np.concatenate([_cho_solve(kj, y[keep], lam) for lam in lams], axis=1)

@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import dataclasses
 
+from esl_mjx.learn.ridge_selection import RECOVERY, recovery_score
+
 __all__ = ["LAMBDAS", "NOISE_COPIES", "COPIES", "PUSH_WINDOWS", "R_EVAL", "AFTER", "N_ANGLES", "RHO_BAR", "KAPPA",
            "Setting", "SETTINGS", "RECIPES", "rule_j", "choose"]
 
 LAMBDAS = (0.1, 1.0, 10.0, 100.0, 1000.0)  # esl_cv's grid
 NOISE_COPIES = 8  # as the pipeline's ridge fits (esl_mjx.learn.config.NOISE_COPIES)
 COPIES, PUSH_WINDOWS = 32, 20  # corrective copies per training demo, pushed at windows 1..20 in turn
-R_EVAL, AFTER, N_ANGLES = 5.0, (5, 10), 8  # the pushes scored (LASA units, after queries 5 and 10, directions)
-RHO_BAR, KAPPA = 0.2, 10.0  # J = F + KAPPA * max(0, max_q rho_q - RHO_BAR)
+# the pushes scored (LASA units, after queries 5 and 10, directions) and J = F + KAPPA max(0, max_q rho_q - RHO_BAR):
+# the library's rule (esl_mjx.learn.ridge_selection.RECOVERY), which the pipeline's variants use too
+R_EVAL, AFTER, N_ANGLES = RECOVERY["radius"], RECOVERY["after"], RECOVERY["n_angles"]
+RHO_BAR, KAPPA = RECOVERY["bar"], RECOVERY["kappa"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +65,7 @@ def rule_j(frechet_mean: float, rho_q5: float, rho_q10: float) -> float:
     >>> rule_j(3.0, 0.1, 0.15), round(rule_j(3.0, 0.5, 0.3), 9)
     (3.0, 6.0)
     """
-    return frechet_mean + KAPPA * max(0.0, max(rho_q5, rho_q10) - RHO_BAR)
+    return recovery_score(frechet_mean, {5: rho_q5, 10: rho_q10})
 
 
 def choose(inner: dict, settings, rule: str) -> tuple[str, float, float]:

@@ -172,9 +172,7 @@ def inner_trade_lines(records: list[dict[str, Any]], recipe: str = "recover") ->
     from studies.recovery.recipes import LAMBDAS, RECIPES, RHO_BAR
 
     lines = []
-    for rec in records:
-        if _is_rescore(rec) or _is_protocol(rec) or "folds" not in rec:
-            continue
+    for rec in filter(_is_study, records):
         cells = []
         for k, f in sorted(rec["folds"].items()):
             if not set(RECIPES[recipe][0]) <= set(f.get("inner", {})):
@@ -195,8 +193,12 @@ def time_lines(records) -> list[str]:
     """Per study record: its folds, the seconds they took (summed over folds, every extension included) and the
     device of its first run (a record extended later names only that one)."""
     return [f"{rec['shape']}: {len(rec['folds'])} folds, {sum(f.get('seconds', 0.0) for f in rec['folds'].values()):.0f} s "
-            f"(first run on {rec.get('device', '?')})" for rec in records
-            if not _is_rescore(rec) and not _is_protocol(rec) and "folds" in rec]
+            f"(first run on {rec.get('device', '?')})" for rec in filter(_is_study, records)]
+
+
+def _is_study(rec: dict) -> bool:
+    """A ``run`` record (not a rescore, a pipeline-run or a protocol record)."""
+    return "folds" in rec and not _is_rescore(rec) and not _is_protocol(rec)
 
 
 def _is_rescore(rec: dict) -> bool:

@@ -120,7 +120,7 @@ def run_shape(shape: str, folds, out: pathlib.Path, seed: int = 0, n_nodes: int 
     for k in folds:
         old = record["folds"].get(str(k))
         if (old is not None and set(needed_settings(wanted)) <= set(old["inner"]) and set(wanted) <= set(old["recipes"])
-                and all("first_step" in r["heldout"]["q5"] for r in old["recipes"].values())):
+                and all("first_step" in old["recipes"][r]["heldout"]["q5"] for r in wanted)):
             continue
         rec, scorer, template = run_fold(shape, k, seed, n_nodes, scorer, template, log, old, wanted)
         record["folds"][str(k)] = rec
