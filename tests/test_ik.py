@@ -4,7 +4,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from mujoco import mjx
 
 import robots
 from esl_mjx.sim import ik
@@ -44,9 +43,8 @@ def test_one_step_matches_mink_without_active_limits(model, problem, mink_ik):
     qs = robots.HOME_QPOS + rng.normal(0, 0.15, (20, 7))  # (20, 7)
     targets = _board_targets(20, 2)
     with jax.enable_x64(True):
-        mx = mjx.put_model(model)
         prob = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64), problem)
-        step = jax.jit(jax.vmap(lambda q, t: ik.ik_step(mx, mjx.make_data(mx), q, t, prob, CFG)[0]))
+        step = jax.jit(jax.vmap(lambda q, t: ik.ik_step(q, t, prob, CFG)[0]))
         ours = np.asarray(step(jnp.asarray(qs), jnp.asarray(targets)))
     ref = np.stack([mink_ik.step(q, t, limits=False) for q, t in zip(qs, targets)])
     ref_lim = np.stack([mink_ik.step(q, t, limits=True) for q, t in zip(qs, targets)])
@@ -57,8 +55,7 @@ def test_one_step_matches_mink_without_active_limits(model, problem, mink_ik):
 
 @pytest.fixture(scope="module")
 def solve32(model, problem):
-    mx = mjx.put_model(model)
-    fn = jax.jit(jax.vmap(lambda q0, t: ik.solve(mx, mjx.make_data(mx), q0, t, problem, CFG, 30), (None, 0)))
+    fn = jax.jit(jax.vmap(lambda q0, t: ik.solve(q0, t, problem, CFG, 30), (None, 0)))
     return fn
 
 
@@ -96,12 +93,11 @@ def test_limits_hold_and_unreachable_targets_stay_visible(model, solved):
 def test_grad_through_ik_matches_finite_differences(model, problem):
     q0 = robots.HOME_QPOS + 0.05
     with jax.enable_x64(True):
-        mx = mjx.put_model(model)
         prob = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64), problem)
         w = jnp.asarray(np.random.default_rng(4).normal(size=7))
 
         def loss(target):  # a scalar of the joint solution after 3 DLS steps
-            q, _ = ik.solve(mx, mjx.make_data(mx), jnp.asarray(q0), target, prob, CFG, 3)
+            q, _ = ik.solve(jnp.asarray(q0), target, prob, CFG, 3)
             return jnp.sum(w * q) + jnp.sum(q**2)
 
         t0 = jnp.asarray([0.5, 0.1, 0.25])

@@ -11,7 +11,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from mujoco import mjx
 
 import robots
 from esl_mjx.data import lasa
@@ -28,15 +27,12 @@ def test_one_ik_iteration_tracks_the_s_like_two():
     demo = lasa.load("S").pos[0]  # (1000, 2)
     targets = jnp.asarray(c.mapping.to_board(jnp.asarray(demo, jnp.float32)))  # (1000, 3)
     q0, _ = MinkIK(env.mj_model, config=c.ik).solve(robots.HOME_QPOS, np.asarray(targets[0], np.float64))
-    m = mjx.put_model(env.mj_model)
     problem = env.params().problem
 
     def track(q0, targets):
-        d = mjx.make_data(m)
-
         def body(qs, t):  # the writer's IK of one control step, at 1 and at 2 iterations
-            q1, q2 = ik.solve(m, d, qs[0], t, problem, c.ik, 1)[0], ik.solve(m, d, qs[1], t, problem, c.ik, 2)[0]
-            return (q1, q2), (ik.site_pose(m, d, q1, problem)[0], ik.site_pose(m, d, q2, problem)[0])
+            q1, q2 = ik.solve(qs[0], t, problem, c.ik, 1)[0], ik.solve(qs[1], t, problem, c.ik, 2)[0]
+            return (q1, q2), (ik.site_pose(problem, q1)[0], ik.site_pose(problem, q2)[0])
 
         return jax.lax.scan(body, (q0, q0), targets)[1]
 

@@ -13,8 +13,9 @@ form::
 
 With no joint limit active this equals mink's step exactly (its QP has the same
 minimiser); where one is active we clip instead of re-solving the QP, which keeps the
-step a 7x7 solve that ``jit``, ``vmap`` and ``grad`` all go through. ``J_b`` comes from
-``mjx.jac`` after ``mjx.kinematics`` + ``mjx.com_pos`` (docs/environment.md, pitfall 4).
+step a 7x7 solve that ``jit``, ``vmap`` and ``grad`` all go through. The site's pose and
+``J_b`` come from the closed-form chain kinematics of :mod:`esl_mjx.sim.chain` (the numbers of
+``mjx.kinematics`` + ``mjx.jac``, to float rounding, in a small fraction of the operations).
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from esl_mjx.errors import InvalidConfigError
+from esl_mjx.sim import chain as chain_fk
 
 __all__ = ["IKConfig", "IKProblem", "make_problem", "site_pose", "frame_error", "ik_step", "solve"]
 
@@ -62,8 +63,7 @@ class IKProblem:
     q_upper: jax.Array  # (nv,)
     posture: jax.Array  # (nv,)
     rotation: jax.Array  # (3, 3) target orientation of the pen-tip site (pen down)
-    site_id: int = dataclasses.field(metadata=dict(static=True), default=0)
-    body_id: int = dataclasses.field(metadata=dict(static=True), default=0)
+    chain: chain_fk.Chain  # the site's kinematic chain
 
 
 def make_problem(m: mujoco.MjModel, site: str, posture, rotation) -> IKProblem:
@@ -77,7 +77,7 @@ def make_problem(m: mujoco.MjModel, site: str, posture, rotation) -> IKProblem:
     lo[~m.jnt_limited.astype(bool)], hi[~m.jnt_limited.astype(bool)] = -np.inf, np.inf
     return IKProblem(
         q_lower=jnp.asarray(lo), q_upper=jnp.asarray(hi), posture=jnp.asarray(posture),
-        rotation=jnp.asarray(rotation), site_id=int(site_id), body_id=int(m.site_bodyid[site_id]),
+        rotation=jnp.asarray(rotation), chain=chain_fk.make_chain(m, site),
     )  # fmt: skip
 
 
@@ -123,13 +123,10 @@ def _se3_jlog(r: jax.Array, p: jax.Array) -> jax.Array:
     return jax.jacfwd(perturbed)(jnp.zeros(6, dtype=r.dtype))
 
 
-def site_pose(m: mjx.Model, d: mjx.Data, q: jax.Array, problem: IKProblem):
+def site_pose(problem: IKProblem, q: jax.Array):
     """Forward kinematics at ``q``: (position (3,), rotation (3,3), body Jacobian (6, nv))."""
-    d = d.replace(qpos=q)
-    d = mjx.com_pos(m, mjx.kinematics(m, d))
-    pos, rot = d.site_xpos[problem.site_id], d.site_xmat[problem.site_id]
-    jacp, jacr = mjx.jac(m, d, pos, problem.body_id)  # (nv, 3) each, world-aligned
-    jac_b = jnp.concatenate([rot.T @ jacp.T, rot.T @ jacr.T])  # (6, nv) local frame
+    pos, rot, jacp, jacr = chain_fk.site_pose(problem.chain, q)  # world-aligned (3, nv) each
+    jac_b = jnp.concatenate([rot.T @ jacp, rot.T @ jacr])  # (6, nv) local frame
     return pos, rot, jac_b
 
 
@@ -141,14 +138,13 @@ def frame_error(pos, rot, target_pos, target_rot):
 
 
 def ik_step(
-    m: mjx.Model, d: mjx.Data, q: jax.Array, target: jax.Array, problem: IKProblem, config: IKConfig
+    q: jax.Array, target: jax.Array, problem: IKProblem, config: IKConfig
 ) -> tuple[jax.Array, jax.Array]:
     """One damped-least-squares step from ``q`` (nv,) towards pen-tip ``target`` (3,).
 
-    ``d`` is any ``mjx.Data`` of ``m`` (only its buffers are used). Returns the new joint
-    positions (nv,) and the pen-tip position error norm at ``q`` (scalar, metres).
+    Returns the new joint positions (nv,) and the pen-tip position error norm at ``q`` (scalar, metres).
     """
-    pos, rot, jac_b = site_pose(m, d, q, problem)
+    pos, rot, jac_b = site_pose(problem, q)
     e, jfac = frame_error(pos, rot, target, problem.rotation)
     jac = jfac @ jac_b  # (6, nv)
     cost = jnp.array([config.position_cost] * 3 + [config.orientation_cost] * 3, dtype=q.dtype)
@@ -167,8 +163,8 @@ def ik_step(
 
 
 def solve(
-    m: mjx.Model, d: mjx.Data, q0: jax.Array, target: jax.Array, problem: IKProblem,
-    config: IKConfig, iterations: int, unroll: bool = False,
+    q0: jax.Array, target: jax.Array, problem: IKProblem, config: IKConfig, iterations: int,
+    unroll: bool = False,
 ) -> tuple[jax.Array, jax.Array]:
     """``iterations`` IK steps from ``q0`` (``lax.scan``: reverse-differentiable; ``unroll``: no loop).
 
@@ -176,9 +172,9 @@ def solve(
     """
 
     def body(q, _):
-        q, _err = ik_step(m, d, q, target, problem, config)
+        q, _err = ik_step(q, target, problem, config)
         return q, None
 
     q, _ = jax.lax.scan(body, q0, None, length=iterations, unroll=unroll)
-    pos, _, _ = site_pose(m, d, q, problem)
+    pos, _, _ = site_pose(problem, q)
     return q, jnp.linalg.norm(target - pos)

@@ -8,7 +8,9 @@ Timing: one LASA point is one control step of ``ctrl_dt = 0.01 s`` (a 1000-point
 takes 10 s), made of ``ctrl_dt / timestep = 5`` physics steps of 2 ms (``lax.scan``).
 Each control step: waypoint (LASA units) -> board target (m) -> ``ik_iterations`` DLS
 steps warm-started from the previous IK solution -> joint noise (``JointNoise``) ->
-position targets -> physics -> pen tip projected on the board, back in LASA units.
+position targets -> physics (``mjx.step`` with its kinematics in straight-line code,
+:mod:`esl_mjx.sim.physics`) -> pen tip (:mod:`esl_mjx.sim.chain`) projected on the board,
+back in LASA units.
 
 Velocity feedforward: a position servo ``kp (u - q) - kv q'`` on a joint with damping ``b`` trails
 a target moving at ``v`` by ``(kv + b) v / kp`` (:func:`servo_lag`: 60 ms on joints 1-4 of
@@ -38,7 +40,7 @@ from mujoco import mjx
 
 import robots
 import robots.errors
-from esl_mjx.sim import ik
+from esl_mjx.sim import chain, ik, physics
 from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError, MenagerieModelMissingError
 from esl_mjx.sim.joint_noise import JointNoise, perturb
@@ -165,6 +167,7 @@ class Writer:
             raise InvalidConfigError(f"model timestep {mj_model.opt.timestep} != config timestep {c.timestep}")
         if (mj_model.nq, mj_model.nu) != (len(robots.ARM_JOINTS), len(robots.ACTUATORS)):
             raise InvalidConfigError(f"expected the 7-joint writer model, got nq={mj_model.nq} nu={mj_model.nu}")
+        physics.check_model(mj_model)
         self.mj_model = mj_model
         self.site_id = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, robots.PEN_TIP_SITE)
         if self.site_id < 0:
@@ -179,8 +182,9 @@ class Writer:
         )
         return WriterParams(model=mjx.put_model(self.mj_model), problem=self._problem, noise=noise)
 
-    def _pen(self, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
-        tip = data.site_xpos[self.site_id]  # (3,)
+    def _pen(self, params: WriterParams, qpos: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The pen tip at ``qpos`` on the board (LASA units) and its height above it (m)."""
+        tip = chain.site_pose(params.problem.chain, qpos)[0]  # (3,)
         return self.config.mapping.to_lasa(tip), tip[2] - self.config.mapping.board_height
 
     def reset(self, params: WriterParams, rng: jax.Array, start: jax.Array) -> WriterState:
@@ -189,9 +193,9 @@ class Writer:
         d = mjx.make_data(m)
         target = c.mapping.to_board(start)
         q0 = jnp.asarray(robots.HOME_QPOS, d.qpos.dtype)
-        q, err = ik.solve(m, d, q0, target, params.problem, c.ik, c.reset_ik_iterations)
-        d = mjx.kinematics(m, d.replace(qpos=q, ctrl=q))
-        pen, height = self._pen(d)
+        q, err = ik.solve(q0, target, params.problem, c.ik, c.reset_ik_iterations)
+        d = d.replace(qpos=q, ctrl=q)  # the physics step computes its kinematics from qpos
+        pen, height = self._pen(params, q)
         bad = err > c.unreachable_tol
         metrics = dict(ik_error=err, pen_height=height, unreachable=bad, invalid_waypoint=jnp.asarray(False))
         return WriterState(data=d, q_ref=q, target=target, pen=pen, rng=rng, metrics=metrics)
@@ -203,14 +207,13 @@ class Writer:
         safe_wp = jnp.where(finite, waypoint, 0.0)
         target = jnp.where(finite, c.mapping.to_board(safe_wp), state.target)  # (3,)
         on_board = c.mapping.contains(safe_wp) | ~finite
-        q_ref, err = ik.solve(m, state.data, state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
+        q_ref, err = ik.solve(state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
         u = q_ref + servo_lag(m) * (q_ref - state.q_ref) / c.ctrl_dt if c.velocity_feedforward else q_ref
         rng, key = jax.random.split(state.rng)
         qpos, ctrl = perturb(params.noise, key, state.data.qpos, u)
         d = state.data.replace(qpos=qpos, ctrl=ctrl)
-        d, _ = jax.lax.scan(lambda d, _: (mjx.step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
-        d = mjx.kinematics(m, d)  # site positions of the final qpos
-        pen, height = self._pen(d)
+        d, _ = jax.lax.scan(lambda d, _: (physics.step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
+        pen, height = self._pen(params, d.qpos)  # the pen at the final qpos
         unreachable = (err > c.unreachable_tol) | ~on_board
         metrics = dict(
             ik_error=err, pen_height=height,
