@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from esl_mjx.data import lasa
-from esl_mjx.errors import InvalidConfigError
+from esl_mjx.errors import InvalidConfigError, WorkdirError
 from esl_mjx.learn.run_dir import checkpoint_tree, load_policy
 from esl_mjx.learn.training import init_train_state
 from esl_mjx.run.atomic_write import write_json
@@ -39,10 +39,11 @@ from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir
 from esl_mjx.sim.selection import improves
 from esl_mjx.sim.training import NOISE_STREAM, SimSetup, make_batch
 
-__all__ = ["PROGRAM", "train_seeds"]
+__all__ = ["PROGRAM", "prepare_workdirs", "train_seeds"]
 
 PROGRAM = "program"  # <name>_program: the stacked state's checkpoints and curves, under the workdir
 _CURVES = "curves.json"
+_SEEDS = "seeds.json"  # the program folder's seeds, in stacking order
 
 
 def _check(configs: list[SimConfig]) -> None:
@@ -54,12 +55,30 @@ def _check(configs: list[SimConfig]) -> None:
                                      "from the first's in more than its seed and init_run")
 
 
+def prepare_workdirs(configs: list[SimConfig], workdir: pathlib.Path, name: str = "e2e") -> pathlib.Path:
+    """Before any compute: every seed's run folder ``workdir/<name>_<seed>`` takes (or already holds) its
+    config (:func:`~esl_mjx.sim.run_dir.prepare_run_dir`: another config is a
+    :class:`~esl_mjx.errors.WorkdirError`), and the program's folder records its seeds, so a stacked state
+    is resumed only by the seeds, in the order, and (through their folders) the configs that made it.
+    Returns the program's folder."""
+    for c in configs:
+        prepare_run_dir(pathlib.Path(workdir) / f"{name}_{c.seed}", c)
+    wd = pathlib.Path(workdir) / f"{name}_{PROGRAM}"
+    seeds = [c.seed for c in configs]
+    if (wd / _SEEDS).is_file() and (old := read_json(wd / _SEEDS)["seeds"]) != seeds:
+        raise WorkdirError(f"{str(wd)!r} holds the stacked state of seeds {old}, not {seeds}; use a new --runs folder")
+    wd.mkdir(parents=True, exist_ok=True)
+    write_json(wd / _SEEDS, dict(seeds=seeds))
+    return wd
+
+
 def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, until: float | None = None,
                 log=print, name: str = "e2e") -> list[pathlib.Path]:
     """Fine-tunes ``configs`` (end_to_end, one per seed, ``init_run`` each) in one program; their run folders
     ``workdir/<name>_<seed>``, the program's own state in ``workdir/<name>_program``."""
     _check(configs)
     configs = [resolve_run(c) for c in configs]
+    wd = prepare_workdirs(configs, workdir, name)
     c0, data = configs[0], lasa.load(configs[0].shape)
     train_pos, _ = demo_split(c0, data)
     loaded = [load_policy(c.init_run, expect_model=c.model)[:2] for c in configs]
@@ -68,7 +87,6 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
     queries = sim_queries(c0.points, policy.stride)
     setup = SimSetup(policy, writer, txs[0], queries, c0.remat)
     mesh = make_mesh()
-    wd = pathlib.Path(workdir) / f"{name}_{PROGRAM}"
     store = CheckpointStore(wd)
     start = ss.stack([init_train_state(c.run, p["trainable"], tx, NOISE_STREAM)
                       for c, (_, p), tx in zip(configs, loaded, txs)])
