@@ -16,8 +16,10 @@ on any backend a proxy for the kernels a GPU launches). The arms are reset once,
 region, on points of the LASA S demos (arm i: demo i mod 7, a start spread along the drawing); the
 waypoints are the next K demo points (every variant starts from the default writer's reset: a reset
 uses none of their knobs). ``--variants``: at ``--variant-batch`` arms, the writer with
-``unroll=True``, ``ik_iterations=1``, ``timestep=0.005`` (2 substeps) and, for ``grad`` only (the forward
-is the same program), a ``jax.checkpoint`` per control step (``remat``). One JSON record per measurement
+``unroll=True``, ``ik_iterations=1``, ``timestep=0.005`` (2 substeps), ``mjx_step=True`` (the physics of
+``mjx.step`` itself, MJX's generic kinematics inside: the reference of the default's straight-line
+kinematics) and, for ``grad`` only (the forward is the same program), a ``jax.checkpoint`` per control
+step (``remat``). One JSON record per measurement
 is appended to ``--out DIR/control_step.jsonl`` as it is measured (default ``$OUT`` if set, else
 ``runs/bench``); a Markdown table is printed at the end. A failed measurement (out of memory, say) is
 kept with its error and the exit status is 1. ``--quick``: batch 2 and 4 (variants: 2), K = 3, one repeat,

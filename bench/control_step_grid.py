@@ -18,6 +18,7 @@ VARIANTS: dict[str, tuple[dict, bool]] = {
     "ik1": ({"ik_iterations": 1}, False),
     "dt5ms": ({"timestep": 0.005}, False),
     "remat": ({}, True),
+    "mjx_step": ({"mjx_step": True}, False),
 }
 
 

@@ -1,5 +1,7 @@
 """End-to-end gradients: jax.grad vs finite differences, exact masking of diverged arms, training."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -236,3 +238,35 @@ def test_the_sim_trains_the_one_train_state_type(setup):
     out, _ = jax.jit(sim_training.train_step, static_argnames="setup")(state, p, s["wp"], batch, setup=s["setup"])
     assert type(out) is TrainState and int(out.step) == 1
     np.testing.assert_array_equal(out.key, state.key)  # the step's keys derive from it and the step index
+
+
+def test_per_module_rates_scale_each_modules_update_by_its_factor():
+    """sim_optimizer with lr_scale readout=0.25: the readout's update is exactly a quarter of the unscaled
+    optimiser's, f_θ's unchanged (AdamW's update is linear in its rate, decay included)."""
+    from esl_mjx.sim.config import SimConfig
+    from esl_mjx.sim.pipeline import sim_optimizer
+
+    params = {"embed": {"w": jnp.ones((3, 2))}, "readout": {"w": jnp.full((2, 4), 0.5)}}
+    grads = jax.tree.map(lambda p: jnp.arange(p.size, dtype=jnp.float32).reshape(p.shape) - 1.0, params)
+    base = SimConfig(run=RunConfig(seed=0), steps=10)
+    scaled = dataclasses.replace(base, lr_scale=("readout=0.25",))
+    ups = []
+    for cfg in (base, scaled):
+        tx = sim_optimizer(cfg, params)
+        state = tx.init(params)
+        for _ in range(3):  # past the first step, where Adam's update is sign(g) x lr
+            u, state = tx.update(grads, state, params)
+        ups.append(u)
+    np.testing.assert_allclose(np.asarray(ups[1]["readout"]["w"]), 0.25 * np.asarray(ups[0]["readout"]["w"]), rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(ups[1]["embed"]["w"]), np.asarray(ups[0]["embed"]["w"]))
+    assert float(jnp.abs(ups[0]["readout"]["w"]).max()) > 0
+    assert optax.global_norm(ups[1]) < optax.global_norm(ups[0])
+
+
+@pytest.mark.parametrize("entry,why", [("readout", "not module=factor"), ("readout=-1", "finite and > 0"),
+                                       ("embed=x", "not module=factor"), ("lstm=2", "not a trained module")])
+def test_bad_per_module_rates_are_refused(entry, why):
+    from esl_mjx.sim.config import SimConfig
+
+    with pytest.raises(InvalidConfigError, match=why):
+        SimConfig(run=RunConfig(seed=0), lr_scale=(entry,))

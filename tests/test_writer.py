@@ -156,6 +156,23 @@ def test_unrolled_control_step_equals_the_looped_one(demos):
     assert np.abs(np.asarray(a.data.qpos - s0.data.qpos)).max() > 1e-3  # it moved
 
 
+def test_straight_line_physics_draws_what_mjx_step_draws(demos):
+    # The default writer's physics (esl_mjx.sim.physics.step) against mjx.step itself (mjx_step=True), on
+    # the same arm and waypoints with joint noise: the same pen and joints to float32 rounding.
+    env, ref = (writer.get_writer(writer.default_config(ctrl_dt=0.004, mjx_step=r)) for r in (False, True))
+    params = env.params(qpos_noise=0.01)
+    wps = jnp.asarray(demos[0, :6])
+    s0 = jax.jit(env.reset).lower(params, jax.random.key(3), wps[0]).compile(XLA_FAST_COMPILE)(
+        params, jax.random.key(3), wps[0])
+    steps = {w: jax.jit(w.step).lower(params, s0, wps[1]).compile(XLA_FAST_COMPILE) for w in (env, ref)}
+    a = b = s0
+    for wp in wps[1:]:
+        a, b = steps[env](params, a, wp), steps[ref](params, b, wp)
+    np.testing.assert_allclose(a.data.qpos, b.data.qpos, atol=1e-6)
+    np.testing.assert_allclose(a.pen, b.pen, rtol=1e-5)
+    assert np.abs(np.asarray(a.data.qpos - s0.data.qpos)).max() > 1e-3  # it moved
+
+
 def test_invalid_config():
     with pytest.raises(InvalidConfigError, match="multiple"):
         writer.default_config(ctrl_dt=0.003)

@@ -41,6 +41,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lr-peak", type=float, default=None, help="end-to-end peak learning rate")
     p.add_argument("--train", default=None, metavar="MODULES", help="end-to-end: comma-separated top-level "
                    "modules to fine-tune (embed = f_θ, readout = g_θ); default all")
+    p.add_argument("--lr-scale", default=None, metavar="MODULE=FACTOR,...", help="end-to-end: per-module rates, "
+                   "e.g. readout=0.1 trains g_θ at a tenth of the schedule")
     p.add_argument("--select-batch", type=int, default=None, metavar="N",
                    help="end-to-end: choose the kept parameters on one fixed batch of N arms (every 5 steps)")
     p.add_argument("--time-budget", type=float, default=None,
@@ -80,6 +82,8 @@ def _overrides(args) -> dict:
                                   timestep=args.timestep).items() if v is not None}
     if args.train is not None:
         over["train_modules"] = tuple(m.strip() for m in args.train.split(",") if m.strip())
+    if args.lr_scale is not None:
+        over["lr_scale"] = tuple(m.strip() for m in args.lr_scale.split(",") if m.strip())
     if args.steps is not None:
         over["steps" if args.mode == "end_to_end" else "lasa_steps"] = args.steps
     if args.eval_noise is not None:

@@ -59,6 +59,9 @@ class SimConfig:
     # end_to_end: the top-level modules fine-tuned (() = all). ("embed",) trains the input network f_θ
     # alone: its fan-in is 48, so it tolerates a learning rate far above the 5000-wide readout's.
     train_modules: tuple[str, ...] = ()
+    # end_to_end: per-module rates, "module=factor" (module's rate = factor x the schedule; others 1):
+    # ("readout=0.1",) trains g_θ at a tenth of f_θ's rate.
+    lr_scale: tuple[str, ...] = ()
     remat: bool = True  # jax.checkpoint per policy query
     time_budget: float | None = None  # end_to_end: seconds of steps (after the first) before stopping early
     deadline: float | None = None  # end_to_end: Unix time after which no further step starts
@@ -119,6 +122,16 @@ class SimConfig:
         bad_modules = [m for m in self.train_modules if m not in valid_modules]
         if bad_modules:  # here, before any run directory is written
             bad("train_modules", f"{bad_modules[0]!r} is not one of {', '.join(valid_modules)} for model {self.model!r}")
+        try:
+            scales = self.module_lr_scales
+        except ValueError as e:
+            bad("lr_scale", str(e))
+        trained = self.train_modules or valid_modules
+        for m, f in scales.items():
+            if m not in trained:
+                bad("lr_scale", f"{m!r} is not a trained module ({', '.join(trained)})")
+            if not (math.isfinite(f) and f > 0):
+                bad("lr_scale", f"the factor of {m!r} must be finite and > 0, got {f!r}")
         if self.time_budget is not None and not self.time_budget > 0:
             bad("time_budget", "must be > 0 seconds")
         if self.lr_end is not None and not 0 < self.lr_end <= self.lr_peak:
@@ -138,6 +151,20 @@ class SimConfig:
     def seed(self) -> int:
         """The run's one seed: the policy's fixed parts and the arms' noise keys both derive from it."""
         return self.run.seed
+
+    @property
+    def module_lr_scales(self) -> dict[str, float]:
+        """``lr_scale`` as ``{module: factor}`` (ValueError on an entry that is not ``name=number``)."""
+        out = {}
+        for entry in self.lr_scale:
+            name, sep, factor = str(entry).partition("=")
+            try:
+                out[name.strip()] = float(factor)
+            except ValueError:
+                sep = ""
+            if not sep or not name.strip():
+                raise ValueError(f"{entry!r} is not module=factor")
+        return out
 
     @property
     def lr_floor(self) -> float:

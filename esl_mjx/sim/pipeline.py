@@ -27,7 +27,7 @@ from esl_mjx.data.windows import fit_normaliser
 from esl_mjx.errors import ArchitectureMismatchError, InvalidConfigError
 from esl_mjx.learn.run_dir import checkpoint_tree, load_policy, read_policy_config
 from esl_mjx.learn.protocol import split
-from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, make_schedule, train_only
+from esl_mjx.learn.training import TrainState, init_train_state, make_optimizer, make_schedule, scale_by_module, train_only
 from esl_mjx.models.policy import Params, Policy
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.run.checkpoint_store import CheckpointStore
@@ -140,8 +140,11 @@ def start_policy(config: SimConfig, data: lasa.LasaShape) -> tuple[Policy, Param
 
 def sim_optimizer(config: SimConfig, trainable) -> optax.GradientTransformation:
     """AdamW after global-norm clipping, warmup 1e-2 x peak -> ``lr_peak`` -> cosine to ``lr_floor``
-    over the remaining steps, on ``config.train_modules`` only (all when empty)."""
-    return train_only(make_optimizer(_schedule_run(config)), trainable, config.train_modules)
+    over the remaining steps, on ``config.train_modules`` only (all when empty), each module's update
+    times its ``config.lr_scale`` factor."""
+    tx = train_only(make_optimizer(_schedule_run(config)), trainable, config.train_modules)
+    scales = config.module_lr_scales
+    return optax.chain(tx, scale_by_module(scales)) if scales else tx
 
 
 def _schedule_run(config: SimConfig):

@@ -67,6 +67,9 @@ class WriterConfig:
     # the same numbers, no inner loops (a GPU launches fewer, longer runs of kernels).
     unroll: bool = False
     velocity_feedforward: bool = True  # position targets lead by the servo lag (module docstring)
+    # mjx.step itself for the physics (MJX's generic kinematics inside): the reference of
+    # esl_mjx.sim.physics.step, the same numbers in about twice the traced operations.
+    mjx_step: bool = False
 
     @property
     def substeps(self) -> int:
@@ -212,7 +215,8 @@ class Writer:
         rng, key = jax.random.split(state.rng)
         qpos, ctrl = perturb(params.noise, key, state.data.qpos, u)
         d = state.data.replace(qpos=qpos, ctrl=ctrl)
-        d, _ = jax.lax.scan(lambda d, _: (physics.step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
+        physics_step = mjx.step if c.mjx_step else physics.step
+        d, _ = jax.lax.scan(lambda d, _: (physics_step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
         pen, height = self._pen(params, d.qpos)  # the pen at the final qpos
         unreachable = (err > c.unreachable_tol) | ~on_board
         metrics = dict(

@@ -3,7 +3,7 @@
     python -m studies.arm program --out DIR [--runs DIR] [--seeds 0,1,2,3,4] [--shape S] [--fold 0]
         [--sigma 0,0.005,0.01] [--repeats 8] [--points 1000] [--lasa-steps N] [--nodes N]
         [--e2e-steps 200] [--e2e-arms 32] [--e2e-points 97] [--e2e-noise 0.01] [--e2e-lr 1e-5]
-        [--e2e-train embed] [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
+        [--e2e-train embed] [--e2e-lr-scale readout=0.1] [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
         [--match-arms 12] [--match-points 1000] [--resamples 10000] [--model-xml PATH] [--compilation-cache DIR]
 
 In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached;
@@ -53,6 +53,7 @@ def _parser():
     p.add_argument("--e2e-noise", type=float, default=0.01, help="joint noise (rad) in training")
     p.add_argument("--e2e-lr", type=float, default=1e-5)
     p.add_argument("--e2e-train", default="embed", help="modules fine-tuned, comma-separated ('' = all)")
+    p.add_argument("--e2e-lr-scale", default="", help="per-module rates, e.g. readout=0.1 (comma-separated)")
     p.add_argument("--select-arms", type=int, default=32, help="arms of the fixed validation batch per seed")
     p.add_argument("--select-every", type=int, default=5)
     p.add_argument("--ff-e2e", action="store_true", help="also FF fine-tuned end to end through the same program")
@@ -92,6 +93,13 @@ def _checked(a):
     check_batch(a.select_arms, mesh, "select arms")
     if not (a.e2e_noise >= 0 and a.e2e_lr >= 0):
         raise InvalidConfigError(f"--e2e-noise {a.e2e_noise} and --e2e-lr {a.e2e_lr} must be >= 0")
+    from esl_mjx.sim.config import SimConfig
+
+    try:  # the modules and per-module rates of the fine-tune, as its configs will check them
+        SimConfig(train_modules=tuple(m for m in a.e2e_train.split(",") if m),
+                  lr_scale=tuple(m for m in a.e2e_lr_scale.split(",") if m))
+    except InvalidConfigError as e:
+        raise InvalidConfigError(f"--e2e-train {a.e2e_train!r} --e2e-lr-scale {a.e2e_lr_scale!r}: {e}") from None
     return seeds, sigmas, data
 
 

@@ -53,7 +53,8 @@ def _e2e_configs(a, seeds, kin: dict, model: str = "esl", steps: int | None = No
     label = "kinematic" if model == "esl" else model
     return [default_config(model, resolve_name(a.shape), s, mode="end_to_end", init_run=str(kin[label, s]),
                            batch=a.e2e_arms, points=a.e2e_points, segments=True, noise=a.e2e_noise, lr_peak=a.e2e_lr,
-                           train_modules=modules, steps=steps or a.e2e_steps, warmup_steps=min(4, steps or a.e2e_steps),
+                           train_modules=modules, lr_scale=tuple(m for m in a.e2e_lr_scale.split(",") if m),
+                           steps=steps or a.e2e_steps, warmup_steps=min(4, steps or a.e2e_steps),
                            select_batch=a.select_arms, select_every=a.select_every, checkpoint_every=10,
                            eval_noise=(), model_xml=a.model_xml) for s in seeds]
 
