@@ -12,16 +12,20 @@ import numpy as np
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-TOY = ["--seeds", "0,2", "--nodes", "100", "--lasa-steps", "2", "--e2e-steps", "3", "--e2e-arms", "2",
-       "--e2e-points", "49", "--select-arms", "2", "--select-every", "2", "--match-arms", "2", "--match-points", "49",
-       "--repeats", "2", "--points", "49", "--sigma", "0,0.01", "--resamples", "200", "--ff-e2e"]
+# The GPU script's program section at toy sizes: its environment variables, then the flags it passes on.
+TOY = dict(SEEDS="0,2", E2E_STEPS="3", E2E_ARMS="2", E2E_POINTS="49", SELECT_ARMS="2", SELECT_EVERY="2",
+           MATCH_ARMS="2", MATCH_POINTS="49", REPEATS="2", POINTS="49", SIGMAS="0,0.01", UNTIL="100000", CAP="1500",
+           EXTRA="--nodes 100 --lasa-steps 2 --resamples 200 --ff-e2e")
 
 
-def _program(*args, timeout=1500):
-    # XLA's CPU backend at -O0: the same programs, minutes less compile (a dry run, not a measurement)
-    env = dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0")
-    return subprocess.run([sys.executable, "-m", "studies.arm", "program", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, env=env)
+def _gpu_script(out: pathlib.Path, timeout=1600):
+    """``bash studies/arm/gpu.sh program`` on this machine's venv (no wheels installed), XLA's CPU backend at
+    -O0: the same programs, minutes less compile (a dry run, not a measurement)."""
+    env = dict(os.environ, **TOY, OUT=str(out), W=str(out / "runs"), CACHE_DIR=str(out / "jaxcache"),
+               INSTALL_WHEELS="0", PY=sys.executable,
+               XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0")
+    return subprocess.run(["bash", "studies/arm/gpu.sh", "program"], capture_output=True, text=True, timeout=timeout,
+                          cwd=ROOT, env=env)
 
 
 # About ten minutes of CPU (the MJX closed loops of three architectures and the stacked end-to-end step
@@ -32,8 +36,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("program")
-    r = _program("--out", str(out), *TOY)
-    assert r.returncode == 0, r.stderr[-4000:]
+    r = _gpu_script(out)
+    assert r.returncode == 0, r.stdout[-4000:] + (out / "log.txt").read_text()[-4000:]
+    assert (out / "device.txt").read_text().startswith("no GPU")
     return out
 
 

@@ -9,8 +9,9 @@
 #   the per-module factors $E2E_LR_SCALE, e.g. readout=0.1), parameters
 #   kept on $SELECT_ARMS fixed validation arms every $SELECT_EVERY steps; no step after $UNTIL s, then the noise
 #   control and the evaluation (sigma $SIGMAS, $REPEATS draws, $POINTS points). Into $OUT as it goes: study.json,
-#   results_sim.md, e2e_curves.json, timing.jsonl, log.txt. The run folders stay in $W (not returned).
-#   CPU dry run at toy sizes: tests/test_arm_program.py.
+#   results_sim.md, e2e_curves.json, timing.jsonl, log.txt. The run folders stay in $W (not returned; one per
+#   fine-tune recipe). Exit status: the program's (124 at the $CAP-second cap).
+#   CPU dry run of this section at toy sizes: tests/test_arm_program.py (INSTALL_WHEELS=0 PY=python EXTRA=...).
 #
 # study (the default; <= 9.5 min, timeout 590 s): every label of the study on the held-out demo.
 #   CPU dry run of every step at toy sizes (2 seeds, 49 points, 1-2 steps; 26 min on 2 shared cores, the
@@ -202,21 +203,36 @@ one_seed() {
 }
 
 program() {
-  source bench/gpu_setup.sh || { echo "wheel install failed"; exit 1; }
-  OUT="${OUT:-runs/gpu_program}"; W=${W:-runs/arm_program}; mkdir -p "$OUT" "$W"
+  # INSTALL_WHEELS=0 PY=python: this machine's venv (the CPU dry run, tests/test_arm_program.py); EXTRA: more
+  # flags of `studies.arm program` (the dry run's --nodes, --lasa-steps, --resamples, --ff-e2e).
+  PY=${PY:-python3}
+  if [ "${INSTALL_WHEELS:-1}" = 1 ]; then
+    source bench/gpu_setup.sh || { echo "wheel install failed"; exit 1; }
+  else
+    source scripts/env.sh
+    [ -f .gpu/writer.xml ] && export ESL_MJX_WRITER_XML=$(pwd)/.gpu/writer.xml
+    export PYTHONUNBUFFERED=1
+  fi
+  # One runs folder per fine-tune recipe: a warm machine's earlier call of another recipe is never resumed
+  # (the program refuses it, but only once the kinematic fits are done); the compilation cache is shared.
+  OUT="${OUT:-runs/gpu_program}"
+  W=${W:-runs/arm_program/lr${E2E_LR:-1e-5}_${E2E_TRAIN:-embed}_${E2E_LR_SCALE:-x1}}; mkdir -p "$OUT" "$W"
   [ -f "${PREV:-}" ] && cp "$PREV" "$OUT/study.json"  # an earlier call's evaluations, kept (its runs are in $W)
   XML="${ESL_MJX_WRITER_XML:+--model-xml $ESL_MJX_WRITER_XML}"
-  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$OUT/device.txt" 2>&1
-  timeout "${CAP:-565}" python3 -m studies.arm program --out "$OUT" --runs "$W" --seeds "${SEEDS:-0,1,2,3,4}" \
+  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$OUT/device.txt" 2>&1 \
+    || echo "no GPU: $(nproc) CPU cores" > "$OUT/device.txt"
+  timeout "${CAP:-565}" $PY -m studies.arm program --out "$OUT" --runs "$W" --seeds "${SEEDS:-0,1,2,3,4}" \
     --sigma "${SIGMAS:-0,0.005,0.01}" --repeats "${REPEATS:-8}" --points "${POINTS:-1000}" \
     --e2e-steps "${E2E_STEPS:-200}" --e2e-arms "${E2E_ARMS:-32}" --e2e-points "${E2E_POINTS:-97}" \
     --e2e-noise "${E2E_NOISE:-0.01}" --e2e-lr "${E2E_LR:-1e-5}" --e2e-train "${E2E_TRAIN:-embed}" \
-    --e2e-lr-scale "${E2E_LR_SCALE:-}" --select-arms "${SELECT_ARMS:-32}" --select-every "${SELECT_EVERY:-10}" --until "${UNTIL:-400}" \
-    --match-arms "${MATCH_ARMS:-12}" --match-points "${MATCH_POINTS:-1000}" --compilation-cache "$W/jaxcache" $XML \
+    --e2e-lr-scale "${E2E_LR_SCALE:-}" --select-arms "${SELECT_ARMS:-32}" --select-every "${SELECT_EVERY:-10}" \
+    --until "${UNTIL:-400}" --match-arms "${MATCH_ARMS:-12}" --match-points "${MATCH_POINTS:-1000}" \
+    --compilation-cache "${CACHE_DIR:-runs/arm_program/jaxcache}" $XML ${EXTRA:-} \
     2>&1 | grep --line-buffered -v "absl\|warp\|Very slow compile\|cuda_timer\|^note:" > "$OUT/log.txt"
+  rc=${PIPESTATUS[0]}
   tail -n 40 "$OUT/log.txt"
   [ -f "$OUT/results_sim.md" ] && cat "$OUT/results_sim.md"
-  exit 0
+  exit "$rc"
 }
 
 case "$SECTION" in
