@@ -49,6 +49,21 @@ def test_kinematics_equals_cpu_mujoco_in_float64(model):
             np.testing.assert_allclose(np.asarray(getattr(ours, f)), want, atol=1e-12, err_msg=f)
 
 
+def test_velocity_stages_equal_mjx_in_float64(model):
+    from mujoco.mjx._src import smooth
+
+    qpos, qvel, ctrl = _state(model, 3)
+    with jax.enable_x64(True):
+        mx = mjx.put_model(model)
+        d = mjx.forward(mx, mjx.make_data(mx).replace(qpos=jnp.asarray(qpos), qvel=jnp.asarray(qvel)))
+        for ours, ref, fields in ((physics.com_vel, smooth.com_vel, ("cvel", "cdof_dot")),
+                                  (physics.rne, smooth.rne, ("qfrc_bias",))):
+            a, b = jax.jit(ours)(mx, d), jax.jit(ref)(mx, d)
+            for f in fields:
+                assert np.abs(np.asarray(getattr(b, f))).max() > 0.1, f  # not a vacuous comparison
+                np.testing.assert_allclose(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), atol=1e-12, err_msg=f)
+
+
 def test_steps_equal_mjx_steps_in_float64(model):
     """25 steps of 2 ms; MJX's implicitfast itself differs from CPU MuJoCo's by ~4e-5 rad per step here,
     so MJX is the reference for the dynamics and CPU MuJoCo for the kinematics (above)."""

@@ -1,21 +1,24 @@
-"""The writer's physics step: ``mjx.step``, its kinematics stage written body by body.
+"""The writer's physics step: ``mjx.step``, its tree recursions written body by body.
 
-MJX computes every body's frame with a generic tree scan (``scan.body_tree``) that traces about
-7,100 operations for the Panda writer: 60% of the 12,100 of ``mjx.step``, which the end-to-end
-gradient traces, transforms and compiles for every substep. :func:`kinematics` computes the same
-fields in straight-line code with rotation matrices, one body at a time (MuJoCo numbers a parent
-before its children), in about a tenth of the operations; :func:`step` is ``mjx.step`` (MJX 3.17's stages,
-in ``mjx.forward``'s order, and its integrator) with that kinematics. For body ``b`` with parent ``p``
-and at most one hinge (axis ``a``, anchor ``c`` in the body frame, angle ``t = q - qpos0``)::
+MJX walks the body tree with a generic scan (``scan.body_tree``) that traces, for the Panda writer,
+about 7,100 operations in the kinematics, 1,400 in ``com_vel`` and 1,200 in ``rne``: 80% of the 12,100 of
+``mjx.step``, which the end-to-end gradient traces, transforms and compiles for every substep. Here
+the same recursions are straight-line code, one body at a time (MuJoCo numbers a parent before its
+children), and :func:`step` is ``mjx.step`` (MJX 3.17's stages in ``mjx.forward``'s order, and its
+integrator) with them: about 4,300 operations. For body ``b`` with parent ``p`` and at most one hinge
+``j`` (axis ``a``, anchor ``c`` in the body frame, angle ``t = q_j - qpos0_j``)::
 
     x_b = x_p + R_p pos0_b                    R_b = R_p R0_b             (the body's rest frame)
     anchor = x_b + R_b c                      axis = R_b a
     R_b <- R_b rot(a, t)                      x_b <- anchor - R_b c      (rot: Rodrigues)
+    cvel_b = cvel_p + cdof_j qdot_j           cdof_dot_j = cvel_p x cdof_j
+    cacc_b = cacc_p + cdof_dot_j qdot_j       (the world's: -gravity)
+    cfrc_b = I_b cacc_b + cvel_b x* (I_b cvel_b) + sum of the children's cfrc
 
-then the inertial, geom and site frames ``(x_b + R_b local_pos, R_b local_rot)``. Bodies with another joint
-type, or mocap bodies, are refused (:class:`~esl_mjx.errors.InvalidConfigError`): the writer's arm has
-neither. Equal to ``mjx.step`` to float rounding (tests/test_physics.py, with CPU MuJoCo's ``mj_step``
-as the independent reference).
+then the inertial, geom and site frames ``(x_b + R_b local_pos, R_b local_rot)`` and
+``qfrc_bias_j = cdof_j . cfrc_body(j)``. Bodies with another joint type, or mocap bodies, are refused
+(:class:`~esl_mjx.errors.InvalidConfigError`): the writer's arm has neither. Equal to MJX's stages and
+``mjx.step`` to float rounding, and the kinematics to CPU MuJoCo's (tests/test_physics.py).
 """
 
 from __future__ import annotations
@@ -25,13 +28,14 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
-from mujoco.mjx._src import collision_driver, constraint, math, sensor, smooth, solver, support
+from mujoco.mjx._src import collision_driver, constraint, math, passive, sensor, smooth, solver, support
 from mujoco.mjx._src import forward as mjx_forward
+from mujoco.mjx._src.types import DisableBit
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.sim.chain import axis_rotation
 
-__all__ = ["check_model", "kinematics", "forward", "step"]
+__all__ = ["check_model", "kinematics", "com_vel", "rne", "fwd_velocity", "forward", "step"]
 
 
 def check_model(m) -> None:
@@ -102,13 +106,59 @@ def kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     return d
 
 
+def com_vel(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """``smooth.com_vel``: each body's spatial velocity ``cvel_b = cvel_p + cdof_j qdot_j`` (world at rest)
+    and ``cdof_dot_j = cvel_p x cdof_j`` (motion cross product), down the tree."""
+    cvel, cdof_dot = [jnp.zeros(6, d.qvel.dtype)], {}
+    for b in range(1, m.nbody):
+        v = cvel[int(m.body_parentid[b])]
+        if m.body_jntnum[b]:
+            j = int(m.body_dofadr[b])
+            cdof_dot[j] = math.motion_cross(v, d.cdof[j])
+            v = v + d.cdof[j] * d.qvel[j]
+        cvel.append(v)
+    return d.tree_replace({"cvel": jnp.stack(cvel), "cdof_dot": jnp.stack([cdof_dot[j] for j in range(m.nv)])})
+
+
+def rne(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """``smooth.rne(flg_acc=False)``: bias forces by recursive Newton-Euler. Down the tree the bias
+    acceleration ``cacc_b = cacc_p + cdof_dot_j qdot_j`` (the world's is ``-gravity``); each body's force
+    ``I_b cacc_b + cvel_b x* (I_b cvel_b)``; up the tree every body adds its children's; then
+    ``qfrc_bias_j = cdof_j . cfrc_{body(j)}``."""
+    g = jnp.zeros(3, d.qvel.dtype) if m.opt.disableflags & DisableBit.GRAVITY else -m.opt.gravity
+    cacc = [jnp.concatenate([jnp.zeros(3, d.qvel.dtype), g])]
+    for b in range(1, m.nbody):
+        a = cacc[int(m.body_parentid[b])]
+        if m.body_jntnum[b]:
+            j = int(m.body_dofadr[b])
+            a = a + d.cdof_dot[j] * d.qvel[j]
+        cacc.append(a)
+
+    def force(cinert, cacc, cvel):
+        return math.inert_mul(cinert, cacc) + math.motion_cross_force(cvel, math.inert_mul(cinert, cvel))
+
+    loc = jax.vmap(force)(d._impl.cinert, jnp.stack(cacc), d.cvel)
+    cfrc = [loc[b] for b in range(m.nbody)]
+    for b in range(m.nbody - 1, 0, -1):  # children before parents: MuJoCo numbers a parent first
+        p = int(m.body_parentid[b])
+        cfrc[p] = cfrc[p] + cfrc[b]
+    cfrc = jnp.stack(cfrc)
+    return d.replace(qfrc_bias=jax.vmap(jnp.dot)(d.cdof, cfrc[np.asarray(m.dof_bodyid)]))
+
+
+def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+    """``mjx.forward.fwd_velocity`` with :func:`com_vel` and :func:`rne`."""
+    d = d.tree_replace({"_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel,
+                        "_impl.ten_velocity": d._impl.ten_J @ d.qvel})
+    return smooth.tendon_bias(m, rne(m, passive.passive(m, com_vel(m, d))))
+
+
 def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """``mjx.forward``: MJX's stages in its order, :func:`kinematics` first."""
+    """``mjx.forward``: MJX's stages in its order, :func:`kinematics` first, :func:`fwd_velocity` for its own."""
     d = kinematics(m, d)
     for stage in (smooth.com_pos, smooth.camlight, smooth.tendon, smooth.crb, smooth.tendon_armature, smooth.factor_m,
                   collision_driver.collision, constraint.make_constraint, smooth.transmission, sensor.sensor_pos,
-                  mjx_forward.fwd_velocity, sensor.sensor_vel, mjx_forward.fwd_actuation,
-                  mjx_forward.fwd_acceleration):
+                  fwd_velocity, sensor.sensor_vel, mjx_forward.fwd_actuation, mjx_forward.fwd_acceleration):
         d = stage(m, d)
     if d._impl.efc_J.size == 0:
         return d.replace(qacc=d.qacc_smooth)

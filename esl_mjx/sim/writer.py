@@ -8,7 +8,7 @@ Timing: one LASA point is one control step of ``ctrl_dt = 0.01 s`` (a 1000-point
 takes 10 s), made of ``ctrl_dt / timestep = 5`` physics steps of 2 ms (``lax.scan``).
 Each control step: waypoint (LASA units) -> board target (m) -> ``ik_iterations`` DLS
 steps warm-started from the previous IK solution -> joint noise (``JointNoise``) ->
-position targets -> physics (``mjx.step`` with its kinematics in straight-line code,
+position targets -> physics (``mjx.step`` with its tree recursions in straight-line code,
 :mod:`esl_mjx.sim.physics`) -> pen tip (:mod:`esl_mjx.sim.chain`) projected on the board,
 back in LASA units.
 
@@ -68,7 +68,7 @@ class WriterConfig:
     unroll: bool = False
     velocity_feedforward: bool = True  # position targets lead by the servo lag (module docstring)
     # mjx.step itself for the physics (MJX's generic kinematics inside): the reference of
-    # esl_mjx.sim.physics.step, the same numbers in about twice the traced operations.
+    # esl_mjx.sim.physics.step, the same numbers in about three times the traced operations.
     mjx_step: bool = False
 
     @property
