@@ -11,10 +11,9 @@ its offset ``(p0_b, R0_b)`` in the parent frame, then turns its hinge (axis ``a_
 and the world-aligned Jacobian column of hinge ``j`` (its world axis ``w_j = R_j a_j``, anchor
 ``x_j = p_j + R_j c_j``) is ``jacp_j = w_j x (p - x_j)``, ``jacr_j = w_j``.
 
-This is what ``mjx.kinematics`` + ``mjx.jac`` compute for the site, in about 1/30 of the
-operations: MJX's generic tree code traces ~7000 operations for the Panda, this ~300, so the
-IK of every control step (and its reverse pass) is a few small fused kernels instead of
-thousands. Only chains of hinge joints (at most one per body) are accepted: the Panda writer.
+This is what ``mjx.kinematics`` + ``mjx.jac`` compute for the site, in a small fraction of
+the operations MJX's generic tree code traces, so the IK of every control step (and its
+reverse pass) is a few small fused kernels. Only chains of hinge joints (at most one per body) are accepted: the Panda writer.
 
 >>> import mujoco
 >>> m = mujoco.MjModel.from_xml_string('''<mujoco><worldbody><body pos="0 0 1">

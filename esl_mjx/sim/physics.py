@@ -1,11 +1,11 @@
 """The writer's physics step: ``mjx.step``, its tree recursions written body by body.
 
-MJX walks the body tree with a generic scan (``scan.body_tree``) that traces, for the Panda writer,
-about 7,100 operations in the kinematics, 1,400 in ``com_vel`` and 1,200 in ``rne``: 80% of the 12,100 of
-``mjx.step``, which the end-to-end gradient traces, transforms and compiles for every substep. Here
-the same recursions are straight-line code, one body at a time (MuJoCo numbers a parent before its
-children), and :func:`step` is ``mjx.step`` (MJX 3.17's stages in ``mjx.forward``'s order, and its
-integrator) with them: about 4,300 operations. For body ``b`` with parent ``p`` and at most one hinge
+MJX walks the body tree with a generic scan (``scan.body_tree``) whose gathers and regroupings are
+most of what ``mjx.step`` traces for the Panda writer, and the end-to-end gradient traces, transforms
+and compiles it for every substep. Here the same recursions are straight-line code, one body at a time
+(MuJoCo numbers a parent before its children), and :func:`step` is ``mjx.step`` (MJX 3.17's stages in
+``mjx.forward``'s order, and its integrator) with them (the compiled sizes: docs/benchmarks.md, "The
+writer in straight-line kinematics"). For body ``b`` with parent ``p`` and at most one hinge
 ``j`` (axis ``a``, anchor ``c`` in the body frame, angle ``t = q_j - qpos0_j``)::
 
     x_b = x_p + R_p pos0_b                    R_b = R_p R0_b             (the body's rest frame)

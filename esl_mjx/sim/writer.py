@@ -68,7 +68,7 @@ class WriterConfig:
     unroll: bool = False
     velocity_feedforward: bool = True  # position targets lead by the servo lag (module docstring)
     # mjx.step itself for the physics (MJX's generic kinematics inside): the reference of
-    # esl_mjx.sim.physics.step, the same numbers in about three times the traced operations.
+    # esl_mjx.sim.physics.step, the same numbers in a larger program (docs/benchmarks.md).
     mjx_step: bool = False
 
     @property
