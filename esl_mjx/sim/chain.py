@@ -36,7 +36,7 @@ import numpy as np
 
 from esl_mjx.errors import InvalidConfigError
 
-__all__ = ["Chain", "make_chain", "site_pose", "axis_rotation"]
+__all__ = ["Chain", "make_chain", "site_pose", "place_body", "axis_rotation"]
 
 
 @jax.tree_util.register_dataclass
@@ -44,7 +44,7 @@ __all__ = ["Chain", "make_chain", "site_pose", "axis_rotation"]
 class Chain:
     """The constants of one site's chain (a pytree: pass it, never capture it). K bodies, parent first."""
 
-    body_pos: np.ndarray | jax.Array  # (K, 3) p0: offset in the parent frame
+    body_pos: jax.Array  # (K, 3) p0: offset in the parent frame
     body_rot: jax.Array  # (K, 3, 3) R0
     axis: jax.Array  # (K, 3) hinge axis in the body frame (zeros where the body has no joint)
     anchor: jax.Array  # (K, 3) hinge anchor in the body frame
@@ -98,25 +98,37 @@ def axis_rotation(a: jax.Array, t: jax.Array) -> jax.Array:
     return jnp.eye(3, dtype=k.dtype) + jnp.sin(t) * k + (1.0 - jnp.cos(t)) * (k @ k)
 
 
+def place_body(pos: jax.Array, rot: jax.Array, pos0: jax.Array, rot0: jax.Array, axis=None, anchor=None,
+               angle=None):
+    """A body's world frame from its parent's ``(pos, rot)``, its offset ``(pos0, rot0)`` and, with a hinge,
+    the turn by ``angle`` about ``axis`` through ``anchor`` (body frame): ``(pos, rot, world anchor, world
+    axis)``, the last two None without a hinge (module docstring)."""
+    pos, rot = pos + rot @ pos0, rot @ rot0
+    if axis is None:
+        return pos, rot, None, None
+    x, w = pos + rot @ anchor, rot @ axis
+    rot = rot @ axis_rotation(axis, angle)
+    return x - rot @ anchor, rot, x, w
+
+
 def site_pose(chain: Chain, q: jax.Array):
     """The site's world position (3,), rotation (3, 3) and world-aligned Jacobians ``jacp``, ``jacr``
     (3, nv) at joint positions ``q`` (nv,) (module docstring)."""
     dtype = q.dtype
     r, p = jnp.eye(3, dtype=dtype), jnp.zeros(3, dtype)
-    axes, anchors = [], []
+    hinges = []
+
+    def leaf(x, k):
+        return x[k].astype(dtype)
+
     for k, d in enumerate(chain.dof):
-        r0 = r @ chain.body_rot[k].astype(dtype)
-        p = p + r @ chain.body_pos[k].astype(dtype)
-        if d < 0:
-            r = r0
-            continue
-        a, c = chain.axis[k].astype(dtype), chain.anchor[k].astype(dtype)
-        r = r0 @ axis_rotation(a, q[d] - chain.qpos0[k].astype(dtype))
-        p = p + (r0 - r) @ c
-        axes.append((d, r @ a)), anchors.append(p + r @ c)
+        hinge = () if d < 0 else (leaf(chain.axis, k), leaf(chain.anchor, k), q[d] - leaf(chain.qpos0, k))
+        p, r, x, w = place_body(p, r, leaf(chain.body_pos, k), leaf(chain.body_rot, k), *hinge)
+        if d >= 0:
+            hinges.append((d, x, w))
     pos = p + r @ chain.site_pos.astype(dtype)
     rot = r @ chain.site_rot.astype(dtype)
-    cols = {d: (jnp.cross(w, pos - x), w) for (d, w), x in zip(axes, anchors)}
+    cols = {d: (jnp.cross(w, pos - x), w) for d, x, w in hinges}
     zero = jnp.zeros(3, dtype)
     jacp = jnp.stack([cols[d][0] if d in cols else zero for d in range(chain.nv)], axis=1)
     jacr = jnp.stack([cols[d][1] if d in cols else zero for d in range(chain.nv)], axis=1)

@@ -68,16 +68,14 @@ class IKProblem:
 
 def make_problem(m: mujoco.MjModel, site: str, posture, rotation) -> IKProblem:
     """Builds the IK constants for site ``site`` of the CPU model ``m`` (hinge joints only)."""
-    site_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site)
-    if site_id < 0:
-        raise InvalidConfigError(f"model has no site named {site!r}")
+    chain = chain_fk.make_chain(m, site)  # refuses a missing site
     if m.nq != m.nv:
         raise InvalidConfigError(f"IK supports hinge/slide joints only (nq == nv), got nq={m.nq} nv={m.nv}")
     lo, hi = m.jnt_range[:, 0].copy(), m.jnt_range[:, 1].copy()
     lo[~m.jnt_limited.astype(bool)], hi[~m.jnt_limited.astype(bool)] = -np.inf, np.inf
     return IKProblem(
         q_lower=jnp.asarray(lo), q_upper=jnp.asarray(hi), posture=jnp.asarray(posture),
-        rotation=jnp.asarray(rotation), chain=chain_fk.make_chain(m, site),
+        rotation=jnp.asarray(rotation), chain=chain,
     )  # fmt: skip
 
 

@@ -33,7 +33,7 @@ from mujoco.mjx._src import forward as mjx_forward
 from mujoco.mjx._src.types import DisableBit
 
 from esl_mjx.errors import InvalidConfigError
-from esl_mjx.sim.chain import axis_rotation
+from esl_mjx.sim.chain import place_body
 
 __all__ = ["check_model", "kinematics", "com_vel", "rne", "fwd_velocity", "forward", "step"]
 
@@ -81,16 +81,12 @@ def kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     rest = jax.vmap(math.quat_to_mat)(m.body_quat)  # (nbody, 3, 3)
     xpos, xmat, anchors, axes = [m.body_pos[0]], [rest[0]], {}, {}
     for b in range(1, m.nbody):
-        p = int(m.body_parentid[b])
-        pos = xpos[p] + xmat[p] @ m.body_pos[b]
-        r = xmat[p] @ rest[b]
-        if m.body_jntnum[b]:
-            j = int(m.body_jntadr[b])
-            qa = int(m.jnt_qposadr[j])
-            anchor = pos + r @ m.jnt_pos[j]
-            anchors[j], axes[j] = anchor, r @ m.jnt_axis[j]
-            r = r @ axis_rotation(m.jnt_axis[j], d.qpos[qa] - m.qpos0[qa])
-            pos = anchor - r @ m.jnt_pos[j]
+        p, j = int(m.body_parentid[b]), int(m.body_jntadr[b])
+        qa = int(m.jnt_qposadr[j]) if m.body_jntnum[b] else None
+        hinge = () if qa is None else (m.jnt_axis[j], m.jnt_pos[j], d.qpos[qa] - m.qpos0[qa])
+        pos, r, x, w = place_body(xpos[p], xmat[p], m.body_pos[b], rest[b], *hinge)
+        if qa is not None:
+            anchors[j], axes[j] = x, w
         xpos.append(pos), xmat.append(r)
     xpos, xmat = jnp.stack(xpos), jnp.stack(xmat)
     bodies = np.arange(m.nbody)

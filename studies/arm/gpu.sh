@@ -206,13 +206,7 @@ program() {
   # INSTALL_WHEELS=0 PY=python: this machine's venv (the CPU dry run, tests/test_arm_program.py); EXTRA: more
   # flags of `studies.arm program` (the dry run's --nodes, --lasa-steps, --resamples, --ff-e2e).
   PY=${PY:-python3}
-  if [ "${INSTALL_WHEELS:-1}" = 1 ]; then
-    source bench/gpu_setup.sh || { echo "wheel install failed"; exit 1; }
-  else
-    source scripts/env.sh
-    [ -f .gpu/writer.xml ] && export ESL_MJX_WRITER_XML=$(pwd)/.gpu/writer.xml
-    export PYTHONUNBUFFERED=1
-  fi
+  source bench/gpu_setup.sh || { echo "wheel install failed"; exit 1; }
   # One runs folder per fine-tune recipe: a warm machine's earlier call of another recipe is never resumed
   # (the program refuses it, but only once the kinematic fits are done); the compilation cache is shared.
   OUT="${OUT:-runs/gpu_program}"
