@@ -33,7 +33,8 @@ def test_kinematics_equals_mjx(model):
         np.testing.assert_allclose(np.asarray(getattr(ours, f)), np.asarray(getattr(ref, f)), atol=1e-6, err_msg=f)
     q, r = np.asarray(ours.xquat), np.asarray(ref.xquat)  # a quaternion and its negative: one rotation
     np.testing.assert_allclose(np.minimum(np.abs(q - r), np.abs(q + r)).max(), 0.0, atol=1e-6)
-    assert np.abs(q - r).max() > 0 or np.abs(q + r).max() > 0
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)  # unit quaternions
+    assert np.all(q[:, 0] >= 0)  # the sign the docstring promises
 
 
 def test_kinematics_equals_cpu_mujoco_in_float64(model):
