@@ -121,7 +121,7 @@ section kernel_sweep 50 python3 -m bench.pallas_gpu --batch 1 1024 --sweep --no-
 section matvec 45 python3 -m bench.matvec --batch 1 64 1024 --repeats 20
 section train_step 75 python3 -m bench.train_step --kernels pallas gather --steps 5
 section sim 120 python3 -m bench.sim --batches ${SIM_BATCHES:-1,1024,4096,16384} --steps 10 $XML
-section control_step 300 python3 -m bench.control_step --batch 64 256 1024 4096 --variants --out "$OUT" $XML
+section control_step 300 python3 -m bench.control_step --batch 1024 64 --variants --variant-batch 1024 --out "$OUT" $XML
 section grad 200 "${grad[@]}"
 section grad_cb 200 "${with_cb[@]}" "${grad[@]}" --unroll
 section throughput 420 bash -c throughput
