@@ -18,10 +18,10 @@ TOY = dict(SEEDS="0,2", E2E_STEPS="3", E2E_ARMS="2", E2E_POINTS="49", SELECT_ARM
            EXTRA="--nodes 100 --lasa-steps 2 --resamples 200 --ff-e2e")
 
 
-def _gpu_script(out: pathlib.Path, timeout=1600):
+def _gpu_script(out: pathlib.Path, timeout=1600, extra=None):
     """``bash studies/arm/gpu.sh program`` on this machine's venv (no wheels installed), XLA's CPU backend at
-    -O0: the same programs, minutes less compile (a dry run, not a measurement)."""
-    env = dict(os.environ, **TOY, OUT=str(out), W=str(out / "runs"), CACHE_DIR=str(out / "jaxcache"),
+    -O0: the same programs, minutes less compile (a dry run, not a measurement); ``extra``: more variables."""
+    env = dict(os.environ, **dict(TOY, **(extra or {})), OUT=str(out), W=str(out / "runs"), CACHE_DIR=str(out / "jaxcache"),
                INSTALL_WHEELS="0", PY=sys.executable,
                XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0")
     return subprocess.run(["bash", "studies/arm/gpu.sh", "program"], capture_output=True, text=True, timeout=timeout,
@@ -99,3 +99,39 @@ def test_later_labels_are_drawn_by_the_programs_the_first_compiled(study):
     assert built["kinematic evaluated on the arm"] > built["end to end trained"]
     order = [r["what"] for r in lines]
     assert order.index("end_to_end evaluated on the arm") < order.index("ff seed 0 trained")
+
+
+@pytest.fixture(scope="module")
+def from_control(tmp_path_factory):
+    """The same toy study with the fine-tune started from the noise control (``E2E_INIT=noise_control``)."""
+    out = tmp_path_factory.mktemp("program_from_control")
+    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", EXTRA="--nodes 100 --lasa-steps 2 --resamples 200"))
+    assert r.returncode == 0, r.stdout[-4000:] + (out / "log.txt").read_text()[-4000:]
+    return out
+
+
+def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_control):
+    """With ``--e2e-init noise_control`` the control is trained before the fine-tune, matched to the planned
+    steps, and the fine-tune's frozen readout is the control's (a ridge refit on noisy windows: not the
+    kinematic ESL's); every label is still drawn."""
+    from esl_mjx.learn.run_dir import load_policy
+    from studies.arm.study_file import read_study
+
+    order = [json.loads(line)["what"] for line in (from_control / "timing.jsonl").read_text().splitlines()]
+    first_step = next(i for i, w in enumerate(order) if w.startswith("end to end step 0:"))
+    assert order.index("noise_control seed 2 trained") < order.index("end to end starts from noise_control") < first_step
+    for seed in (0, 2):
+        runs = from_control / "runs"
+        match = json.loads((runs / f"noise_control_{seed}" / "noise_match.json").read_text())
+        assert match["sim_steps"] == 3 and match["end_to_end"] == str(runs / f"e2e_{seed}")
+        _, e2e, _ = load_policy(runs / f"e2e_{seed}")
+        _, nc, _ = load_policy(runs / f"noise_control_{seed}")
+        _, kin, _ = load_policy(runs / f"kinematic_{seed}")
+        moved = []
+        for a, b, c in zip(jax_leaves(e2e["trainable"]["readout"]), jax_leaves(nc["trainable"]["readout"]),
+                           jax_leaves(kin["trainable"]["readout"])):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+            moved.append(float(np.max(np.abs(np.asarray(b) - np.asarray(c)))))
+        assert max(moved) > 1e-3, moved  # the control's refit readout, not the kinematic ESL's
+    got = {r["label"] for r in read_study(from_control / "study.json")["records"]}
+    assert got == {"kinematic", "ff", "ff_ens", "end_to_end", "noise_control"}

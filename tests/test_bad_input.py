@@ -85,6 +85,8 @@ CASES = [
      "e2e arms 0 is not a positive multiple", False),
     ("program-lr-scale", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-lr-scale", "readout=0.1"],
      "'readout' is not a trained module (embed)", False),
+    ("program-e2e-init", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-init", "ff"],
+     "--e2e-init 'ff': must be kinematic or noise_control", False),
     ("fit-time-seed", "studies", ["arm", "fit-time", "--seed", "-1"], "seed=-1", False),
     ("fit-time-shape", "studies", ["arm", "fit-time", "--shape", "Zzz"], "Zzz", False),
     ("study-unknown", "studies", ["bogus"], "unknown command 'bogus'", False),
@@ -150,7 +152,7 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
                "recovery-shape": ["rec"], "recovery-folds": ["rec"], "recovery-recipes": ["rec"], "program-sigma": ["prog"],
                "program-segment": ["prog"], "templates-name": ["tpl.json"], "templates-folds": ["tpl.json"], "program-seeds": ["prog"], "program-arms": ["prog"],
-               "program-lr-scale": ["prog"]}
+               "program-lr-scale": ["prog"], "program-e2e-init": ["prog"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

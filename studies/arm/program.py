@@ -3,7 +3,8 @@
     python -m studies.arm program --out DIR [--runs DIR] [--seeds 0,1,2,3,4] [--shape S] [--fold 0]
         [--sigma 0,0.005,0.01] [--repeats 8] [--points 1000] [--lasa-steps N] [--nodes N]
         [--e2e-steps 200] [--e2e-arms 32] [--e2e-points 97] [--e2e-noise 0.01] [--e2e-lr 1e-5]
-        [--e2e-train embed] [--e2e-lr-scale readout=0.1] [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
+        [--e2e-train embed] [--e2e-lr-scale readout=0.1] [--e2e-init kinematic|noise_control]
+        [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
         [--match-arms 12] [--match-points 1000] [--resamples 10000] [--model-xml PATH] [--compilation-cache DIR]
 
 In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached;
@@ -16,7 +17,10 @@ and ``ff_ens`` and those on the arm; ``noise_control`` (the feedback noise the j
 measured on the arm, then the kinematic recipe trained with it for as many more steps as the fine-tune
 took: :mod:`studies.arm.control`) and it on the arm; with ``--ff-e2e``, every seed's FF fine-tuned the
 same way in a second program, for as many steps as the ESL's took (``--until`` does not cut it), and
-evaluated (``ff_end_to_end``); the report ``results_sim.md``. Every evaluation draws the held-out demo
+evaluated (``ff_end_to_end``); the report ``results_sim.md``. With ``--e2e-init noise_control`` the
+control is trained right after the kinematic fits (its steps matched to ``--e2e-steps``, the planned
+fine-tune) and the ESL's fine-tune starts from it instead of the kinematic ESL, so ``end_to_end − noise_control``
+is what training through the arm adds to the control. Every evaluation draws the held-out demo
 ``--repeats`` times per sigma with the seed's noise keys, the seeds of one architecture in one compiled
 program (:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
 increasing, a segment longer than the drawing, a seed listed twice, arms that do not split over the
@@ -56,6 +60,8 @@ def _parser():
     p.add_argument("--e2e-lr-scale", default="", help="per-module rates, e.g. readout=0.1 (comma-separated)")
     p.add_argument("--select-arms", type=int, default=32, help="arms of the fixed validation batch per seed")
     p.add_argument("--select-every", type=int, default=5)
+    p.add_argument("--e2e-init", default="kinematic",
+                   help="the policy the ESL's fine-tune starts from (noise_control: trained first, for --e2e-steps)")
     p.add_argument("--ff-e2e", action="store_true", help="also FF fine-tuned end to end through the same program")
     p.add_argument("--until", type=float, default=None, help="seconds after the start when no e2e step starts")
     p.add_argument("--match-arms", type=int, default=12)
@@ -88,6 +94,8 @@ def _checked(a):
     for flag in ("repeats", "e2e_steps", "select_every", "match_arms"):
         if getattr(a, flag) < 1:
             raise InvalidConfigError(f"--{flag.replace('_', '-')} {getattr(a, flag)}: must be >= 1")
+    if a.e2e_init not in ("kinematic", "noise_control"):
+        raise InvalidConfigError(f"--e2e-init {a.e2e_init!r}: must be kinematic or noise_control")
     mesh = make_mesh()
     check_batch(a.e2e_arms, mesh, "e2e arms")
     check_batch(a.select_arms, mesh, "select arms")

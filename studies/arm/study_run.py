@@ -88,12 +88,31 @@ def _evaluate(out: pathlib.Path, dirs, sigmas, a, programs) -> dict:
     return study
 
 
+def _controls(a, seeds, runs: pathlib.Path, kin: dict, train_pos, sim_steps: list[int], e2e: list[str],
+              programs, note) -> list[pathlib.Path]:
+    """Every seed's ``noise_control`` run (:mod:`studies.arm.control`): the feedback noise that ``--e2e-noise``
+    causes, measured on the arm with the kinematic ESL (every seed in one program), then the kinematic
+    recipe trained with it for ``sim_steps`` more steps; ``e2e``: the fine-tune each is matched to."""
+    from studies.arm.control import kinematic_config, measured_matches, train_control
+
+    ncs = [runs / f"noise_control_{s}" for s in seeds]
+    for nc in ncs:
+        nc.mkdir(parents=True, exist_ok=True)
+    kins = [kinematic_config(kin["kinematic", s]) for s in seeds]
+    matches = measured_matches(ncs, [str(kin["kinematic", s]) for s in seeds], kins, a.e2e_noise, train_pos,
+                               a.match_arms, a.match_points, programs=programs)
+    for s, k, nc, match, n, e in zip(seeds, kins, ncs, matches, sim_steps, e2e):
+        train_control(nc, k, match, n, e, progress=False)
+        note(f"noise_control seed {s} trained", input_noise=match["input_noise"])
+    return ncs
+
+
 def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None:
     from esl_mjx.run import compile_log
     from esl_mjx.sim.pipeline import demo_split, resolve_run
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
-    from studies.arm.control import end_to_end_steps, kinematic_config, measured_matches, train_control
+    from studies.arm.control import end_to_end_steps, kinematic_config
     from studies.arm.e2e_seeds import PROGRAM, train_seeds
     from studies.arm.report import format_report, write_report
 
@@ -117,6 +136,13 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     kin = _lasa_runs(a, seeds, runs, note, ("kinematic",))
     until = None if a.until is None else t_start + a.until
     configs = _e2e_configs(a, seeds, kin)
+    train_pos, _ = demo_split(resolve_run(configs[0]), data)
+    ncs = None
+    if a.e2e_init == "noise_control":  # the control first, matched to the planned fine-tune; it starts there
+        ncs = _controls(a, seeds, runs, kin, train_pos, [a.e2e_steps] * len(seeds),
+                        [str(runs / f"e2e_{s}") for s in seeds], programs, note)
+        configs = _e2e_configs(a, seeds, {("kinematic", s): nc for s, nc in zip(seeds, ncs)})
+    note(f"end to end starts from {a.e2e_init}")
     e2e = train_seeds(configs, runs, writer, until, log=lambda s: note(s))
     shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
     e2e_steps = json.loads((e2e[0] / "metrics.json").read_text())["steps"]
@@ -127,16 +153,9 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     ff = _lasa_runs(a, seeds, runs, note, ("ff", "ff_ens"))
     evaluate_lasa(ff, "ff, ff_ens")
     kin.update(ff)
-    train_pos, _ = demo_split(resolve_run(configs[0]), data)
-    ncs = [runs / f"noise_control_{s}" for s in seeds]
-    for nc in ncs:
-        nc.mkdir(parents=True, exist_ok=True)
-    kins = [kinematic_config(kin["kinematic", s]) for s in seeds]
-    matches = measured_matches(ncs, [str(kin["kinematic", s]) for s in seeds], kins, a.e2e_noise, train_pos,
-                               a.match_arms, a.match_points, programs=programs)  # every seed in one program
-    for s, e, k, nc, match in zip(seeds, e2e, kins, ncs, matches):
-        train_control(nc, k, match, end_to_end_steps(e, k)[0], str(e), progress=False)
-        note(f"noise_control seed {s} trained", input_noise=match["input_noise"])
+    if ncs is None:  # matched to the steps the fine-tune took
+        steps = [end_to_end_steps(e, kinematic_config(kin["kinematic", s]))[0] for s, e in zip(seeds, e2e)]
+        ncs = _controls(a, seeds, runs, kin, train_pos, steps, [str(e) for e in e2e], programs, note)
     _evaluate(out, ncs, sigmas, a, programs)
     note("noise_control evaluated on the arm")
     if a.ff_e2e:  # FF through the same program, as many steps as the ESL's (no deadline: its own budget)
