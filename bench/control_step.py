@@ -18,7 +18,8 @@ waypoints are the next K demo points (every variant starts from the default writ
 uses none of their knobs). ``--variants``: at ``--variant-batch`` arms, the writer with
 ``unroll=True``, ``ik_iterations=1``, ``timestep=0.005`` (2 substeps), ``mjx_step=True`` (the physics of
 ``mjx.step`` itself, MJX's generic kinematics inside: the reference of the default's straight-line
-kinematics) and, for ``grad`` only (the forward is the same program), a ``jax.checkpoint`` per control
+kinematics), ``remat_substeps=False`` (``stacked``: the substeps' internals stacked for the backward
+pass instead of recomputed in it) and, for ``grad`` only (the forward is the same program), a ``jax.checkpoint`` per control
 step (``remat``). One JSON record per measurement
 is appended to ``--out DIR/control_step.jsonl`` as it is measured (default ``$OUT`` if set, else
 ``runs/bench``); a Markdown table is printed at the end. A failed measurement (out of memory, say) is
@@ -46,10 +47,15 @@ FIELDS = ("variant", "mode", "batch", "scan", "repeats", "ik_iterations", "subst
           "noise", "lower_s", "compile_s", "time_s", "ms_per_step", "arm_steps_per_s", "hlo_instructions",
           "hlo_fusions", "device", "backend", "jax")
 COLUMNS = ("variant", "mode", "batch", "K", "IK it.", "substeps", "lower s", "compile s", "ms / step", "arm-steps/s",
-           "HLO instr.", "fusions", "device")
+           "HLO instr.", "fusions", "kernels run / step", "loop it. / step", "device")
 # what the command line leaves out, without and with --quick
 SIZES = {False: dict(batch=[64, 256, 1024, 4096], variant_batch=1024, scan=20, repeats=5),
          True: dict(batch=[2, 4], variant_batch=2, scan=3, repeats=1)}
+
+
+def _per_step(r: dict, key: str) -> float | None:
+    """``r[key]`` per control step (records before the executed counts have none)."""
+    return r[key] / r["scan"] if r.get(key) is not None else None
 
 
 def markdown(records: list[dict]) -> str:
@@ -58,6 +64,7 @@ def markdown(records: list[dict]) -> str:
                             cell(r.get("lower_s"), ".1f"), cell(r.get("compile_s"), ".1f"),
                             cell(r.get("ms_per_step"), ".3f"), cell(r.get("arm_steps_per_s"), ",.0f"),
                             cell(r.get("hlo_instructions"), "d"), cell(r.get("hlo_fusions"), "d"),
+                            cell(_per_step(r, "hlo_kernels_run"), ".0f"), cell(_per_step(r, "hlo_loop_iterations"), ".1f"),
                             f"{r['device']}{' FAILED' if r.get('error') else ''}"] for r in records))
 
 

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from bench.records import attempt
 from esl_mjx.errors import InvalidConfigError
 
-__all__ = ["DRAWING", "VARIANTS", "plan", "measure"]
+__all__ = ["DRAWING", "VARIANTS", "SCOPES", "plan", "measure"]
 
 DRAWING = 1000  # points of every LASA demo
 # name -> (writer overrides, jax.checkpoint per control step)
@@ -19,7 +19,12 @@ VARIANTS: dict[str, tuple[dict, bool]] = {
     "dt5ms": ({"timestep": 0.005}, False),
     "remat": ({}, True),
     "mjx_step": ({"mjx_step": True}, False),
+    "stacked": ({"remat_substeps": False}, False),
 }
+
+# The writer's jax.named_scope names (esl_mjx.sim.writer, esl_mjx.sim.physics): what the executed kernels are counted by.
+SCOPES = ("ik", "noise", "physics", "pen", "kinematics", "com_pos", "crb", "factor_m", "transmission", "fwd_velocity",
+          "fwd_actuation", "fwd_acceleration", "integrate")
 
 
 def plan(args) -> list[tuple[str, str, int]]:
@@ -63,7 +68,7 @@ def measure(rows: list[tuple[str, str, int]], writers: dict, scan: int, repeats:
             arms[batch] = arm_batch(writers["default"], params["default"], batch, scan)
         forward, grad = control_steps(writers[variant], VARIANTS[variant][1])
         return compiled_timing(forward if mode == "fwd" else grad, (params[variant], *arms[batch]), repeats,
-                               compiler_options)
+                               compiler_options, SCOPES)
 
     for variant, mode, batch in rows:
         c = writers[variant].config

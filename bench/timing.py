@@ -25,22 +25,27 @@ def wall_times(call: Callable[[], object], repeats: int) -> list[float]:
     return times
 
 
-def compiled_timing(fn, args: tuple, repeats: int, compiler_options: dict | None = None) -> dict:
+def compiled_timing(fn, args: tuple, repeats: int, compiler_options: dict | None = None,
+                    scopes: tuple[str, ...] = ()) -> dict:
     """Lower, compile and time ``jax.jit(fn)(*args)``: seconds of each, the median wall time of
-    ``repeats`` calls after a warm-up call, and the compiled program's :func:`bench.hlo.hlo_size`."""
+    ``repeats`` calls after a warm-up call, the compiled program's :func:`bench.hlo.hlo_size`, and what
+    one call runs (:func:`bench.hlo.hlo_executed`; ``hlo_by_scope``: kernels per ``"pass/scope"`` of ``scopes``)."""
     import jax
 
-    from bench.hlo import hlo_size
+    from bench.hlo import hlo_executed, hlo_size
 
     t0 = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)
     t1 = time.perf_counter()
     compiled = lowered.compile(compiler_options)
     t2 = time.perf_counter()
-    size = hlo_size(compiled.as_text())
+    text = compiled.as_text()
+    size, run = hlo_size(text), hlo_executed(text, scopes)
     times = wall_times(lambda: jax.block_until_ready(compiled(*args)), repeats)
     return dict(lower_s=t1 - t0, compile_s=t2 - t1, time_s=statistics.median(times), times_s=times,
-                hlo_instructions=size["instructions"], hlo_fusions=size["fusions"])
+                hlo_instructions=size["instructions"], hlo_fusions=size["fusions"], hlo_kernels_run=run["kernels"],
+                hlo_loop_iterations=run["iterations"], hlo_unknown_trips=run["unknown_trips"],
+                hlo_by_scope={"/".join(k): v for k, v in run["by_scope"].items()})
 
 
 def quick_compile_options(quick: bool) -> dict | None:

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import pytest
 
 from bench.control_step import FIELDS, main
-from bench.hlo import hlo_size
+from bench.hlo import hlo_executed, hlo_size
 
 pytestmark = pytest.mark.compile_bound  # scripts/test.sh runs it with XLA's CPU backend at -O0
 
@@ -34,6 +34,23 @@ def test_hlo_size_of_hand_made_programs():
     assert [s["fusions"] for s in sizes] == [1, 0, 2]
     assert sizes == [_reference_size(c) for c in (chain, sort, both)]
     assert sizes[2]["instructions"] > sizes[1]["instructions"] > sizes[0]["instructions"] > 3
+
+
+def test_hlo_executed_weights_loop_bodies_by_their_trip_counts():
+    """A loop of n trips (a sine fusion and a sort each) runs n times its body: 5 and 10 trips differ by 5
+    bodies, the kernels outside the loop the same; a scatter that XLA's CPU backend expands into a loop
+    counts as one scatter kernel, not as iterations."""
+    def program(n):
+        loop = lambda x: jax.lax.fori_loop(0, n, lambda i, x: jnp.sort(jnp.sin(x) * 2 + i), x)
+        return hlo_executed(jax.jit(loop).lower(jnp.ones(8)).compile().as_text())
+
+    a, b = program(5), program(10)
+    assert (a["iterations"], b["iterations"], a["unknown_trips"]) == (5, 10, 0)
+    body = (b["kernels"] - a["kernels"]) / 5
+    assert body >= 2 and a["kernels"] - 5 * body == b["kernels"] - 10 * body >= 0
+    scatter = jax.jit(lambda x, i: x.at[i].add(1.0)).lower(jnp.ones(8), jnp.array([1, 3, 3])).compile().as_text()
+    s = hlo_executed(scatter)
+    assert s["iterations"] == 0 and s["by_scope"].get(("scatter", "fwd", ""), 0) == 1
 
 
 def _quick(out, *more):
@@ -68,11 +85,13 @@ def test_quick_grid_with_the_variants(tmp_path):
     assert got == [("default", m, b) for b in (2, 4) for m in ("fwd", "grad")] + [
         ("unroll", "fwd", 2), ("unroll", "grad", 2), ("ik1", "fwd", 2), ("ik1", "grad", 2),
         ("dt5ms", "fwd", 2), ("dt5ms", "grad", 2), ("remat", "grad", 2), ("mjx_step", "fwd", 2),
-        ("mjx_step", "grad", 2)]
+        ("mjx_step", "grad", 2), ("stacked", "fwd", 2), ("stacked", "grad", 2)]
     by = {(x["variant"], x["mode"]): x for x in recs if x["batch"] == 2}
     assert (by["dt5ms", "fwd"]["substeps"], by["ik1", "fwd"]["ik_iterations"], by["unroll", "fwd"]["unroll"]) == (2, 1, True)
     assert by["remat", "grad"]["remat"] and by["remat", "grad"]["hlo_instructions"] != by["default", "grad"]["hlo_instructions"]
     assert all(by["mjx_step", m]["hlo_instructions"] > by["default", m]["hlo_instructions"] for m in ("fwd", "grad"))
+    # the substeps recomputed in the backward pass run fewer kernels than stacked for it
+    assert by["stacked", "grad"]["hlo_kernels_run"] > by["default", "grad"]["hlo_kernels_run"]
 
 
 @pytest.mark.parametrize("bad", [["--batch", "0"], ["--scan", "0"], ["--repeats", "0"], ["--batch", "2", "-1"]])

@@ -156,6 +156,43 @@ def test_unrolled_control_step_equals_the_looped_one(demos):
     assert np.abs(np.asarray(a.data.qpos - s0.data.qpos)).max() > 1e-3  # it moved
 
 
+def test_substeps_equal_a_python_loop_over_data_values_and_gradients(demos):
+    # Writer._substeps carries (qpos, qvel, act, time, qacc_warmstart) through its loop, the last step
+    # outside it, its body a jax.checkpoint (remat_substeps): against physics.step called substeps times
+    # in Python on the whole Data, the same state after them and the same gradient of the pen height
+    # with respect to the joints before them, with and without the checkpoint.
+    from esl_mjx.sim import physics
+
+    envs = [writer.get_writer(writer.default_config(ctrl_dt=0.006, remat_substeps=r)) for r in (True, False)]
+    env = envs[0]
+    assert env.config.substeps == 3
+    params = env.params(qpos_noise=0.0)
+    m = params.model
+    s0 = jax.jit(env.reset).lower(params, jax.random.key(4), jnp.asarray(demos[0, 0])).compile(XLA_FAST_COMPILE)(
+        params, jax.random.key(4), jnp.asarray(demos[0, 0]))
+    d0 = s0.data.replace(qvel=s0.data.qvel + 0.3, ctrl=s0.data.qpos + 0.05)  # moving, and pulled somewhere
+
+    def loop(q):
+        d = d0.replace(qpos=q)
+        for _ in range(3):
+            d = physics.step(m, d)
+        return d
+
+    def height(run):
+        return lambda q: jnp.sum(run(q).qpos ** 2) + jnp.sum(run(q).xpos[:, 2])
+
+    ref = jax.jit(loop).lower(d0.qpos).compile(XLA_FAST_COMPILE)(d0.qpos)
+    g_ref = jax.jit(jax.grad(height(loop))).lower(d0.qpos).compile(XLA_FAST_COMPILE)(d0.qpos)
+    for e in envs:
+        run = lambda q, e=e: e._substeps(m, d0.replace(qpos=q))
+        got = jax.jit(run).lower(d0.qpos).compile(XLA_FAST_COMPILE)(d0.qpos)
+        for f in ("qpos", "qvel", "xpos", "qacc"):
+            np.testing.assert_allclose(getattr(got, f), getattr(ref, f), rtol=1e-5, atol=1e-6, err_msg=f)
+        g = jax.jit(jax.grad(height(run))).lower(d0.qpos).compile(XLA_FAST_COMPILE)(d0.qpos)
+        np.testing.assert_allclose(g, g_ref, rtol=1e-4, atol=1e-5)
+    assert np.abs(np.asarray(ref.qpos - d0.qpos)).max() > 1e-4 and np.abs(np.asarray(g_ref)).max() > 1e-3
+
+
 def test_straight_line_physics_draws_what_mjx_step_draws(demos):
     # The default writer's physics (esl_mjx.sim.physics.step) against mjx.step itself (mjx_step=True), on
     # the same arm and waypoints with joint noise: the same pen and joints to float32 rounding.

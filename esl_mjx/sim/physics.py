@@ -151,11 +151,13 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
 
 def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     """``mjx.forward``: MJX's stages in its order, :func:`kinematics` first, :func:`fwd_velocity` for its own."""
-    d = kinematics(m, d)
+    with jax.named_scope("kinematics"):  # each stage named, for profiles and bench.hlo.hlo_executed
+        d = kinematics(m, d)
     for stage in (smooth.com_pos, smooth.camlight, smooth.tendon, smooth.crb, smooth.tendon_armature, smooth.factor_m,
                   collision_driver.collision, constraint.make_constraint, smooth.transmission, sensor.sensor_pos,
                   fwd_velocity, sensor.sensor_vel, mjx_forward.fwd_actuation, mjx_forward.fwd_acceleration):
-        d = stage(m, d)
+        with jax.named_scope(stage.__name__):
+            d = stage(m, d)
     if d._impl.efc_J.size == 0:
         return d.replace(qacc=d.qacc_smooth)
     return sensor.sensor_acc(m, solver.solve(m, d))
@@ -164,6 +166,7 @@ def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
 def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     """``mjx.step``: :func:`forward`, then the model's integrator (Euler or implicitfast)."""
     d = forward(m, d)
-    if int(m.opt.integrator) == mujoco.mjtIntegrator.mjINT_EULER:
-        return mjx_forward.euler(m, d)
-    return mjx_forward.implicit(m, d)
+    with jax.named_scope("integrate"):
+        if int(m.opt.integrator) == mujoco.mjtIntegrator.mjINT_EULER:
+            return mjx_forward.euler(m, d)
+        return mjx_forward.implicit(m, d)

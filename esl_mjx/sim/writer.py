@@ -70,6 +70,9 @@ class WriterConfig:
     # mjx.step itself for the physics (MJX's generic kinematics inside): the reference of
     # esl_mjx.sim.physics.step, the same numbers in a larger program (docs/benchmarks.md).
     mjx_step: bool = False
+    # Recompute each physics substep's internals in the backward pass instead of stacking them for it
+    # (jax.checkpoint; the same numbers; fewer kernels per gradient step: docs/benchmarks.md).
+    remat_substeps: bool = True
 
     @property
     def substeps(self) -> int:
@@ -210,14 +213,17 @@ class Writer:
         safe_wp = jnp.where(finite, waypoint, 0.0)
         target = jnp.where(finite, c.mapping.to_board(safe_wp), state.target)  # (3,)
         on_board = c.mapping.contains(safe_wp) | ~finite
-        q_ref, err = ik.solve(state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
+        with jax.named_scope("ik"):  # the scopes name the parts in profiles and bench.hlo.hlo_executed
+            q_ref, err = ik.solve(state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
         u = q_ref + servo_lag(m) * (q_ref - state.q_ref) / c.ctrl_dt if c.velocity_feedforward else q_ref
         rng, key = jax.random.split(state.rng)
-        qpos, ctrl = perturb(params.noise, key, state.data.qpos, u)
+        with jax.named_scope("noise"):
+            qpos, ctrl = perturb(params.noise, key, state.data.qpos, u)
         d = state.data.replace(qpos=qpos, ctrl=ctrl)
-        physics_step = mjx.step if c.mjx_step else physics.step
-        d, _ = jax.lax.scan(lambda d, _: (physics_step(m, d), None), d, None, length=c.substeps, unroll=c.unroll)
-        pen, height = self._pen(params, d.qpos)  # the pen at the final qpos
+        with jax.named_scope("physics"):
+            d = self._substeps(m, d)
+        with jax.named_scope("pen"):
+            pen, height = self._pen(params, d.qpos)  # the pen at the final qpos
         unreachable = (err > c.unreachable_tol) | ~on_board
         metrics = dict(
             ik_error=err, pen_height=height,
@@ -225,6 +231,27 @@ class Writer:
             invalid_waypoint=state.metrics["invalid_waypoint"] | ~finite,
         )  # fmt: skip
         return WriterState(data=d, q_ref=q_ref, target=target, pen=pen, rng=rng, metrics=metrics)
+
+    def _substeps(self, m: mjx.Model, d: mjx.Data) -> mjx.Data:
+        """``substeps`` physics steps from ``d``. The loop carries only the state a step reads (every other
+        field of ``mjx.Data`` it recomputes first), and the last step runs outside it to give the whole
+        ``Data``: the same numbers as a loop over ``Data``. With ``remat_substeps`` the loop's body is a
+        ``jax.checkpoint``, so the backward pass stacks only that carry per substep."""
+        c = self.config
+        physics_step = mjx.step if c.mjx_step else physics.step
+
+        def state(d):
+            return d.qpos, d.qvel, d.act, d.time, d.qacc_warmstart
+
+        def full(s):
+            return d.replace(qpos=s[0], qvel=s[1], act=s[2], time=s[3], qacc_warmstart=s[4])
+
+        def body(s, _):
+            return state(physics_step(m, full(s))), None
+
+        s, _ = jax.lax.scan(jax.checkpoint(body) if c.remat_substeps else body, state(d), None,
+                            length=c.substeps - 1, unroll=c.unroll)
+        return physics_step(m, full(s))
 
     def rollout(self, params: WriterParams, state: WriterState, waypoints: jax.Array) -> tuple[WriterState, Trace]:
         """Replays LASA ``waypoints`` (T, 2) with ``lax.scan``: final state and a (T, ...) trace.
