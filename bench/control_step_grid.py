@@ -14,12 +14,12 @@ DRAWING = 1000  # points of every LASA demo
 # name -> (writer overrides, jax.checkpoint per control step)
 VARIANTS: dict[str, tuple[dict, bool]] = {
     "default": ({}, False),
+    "stacked": ({"remat_substeps": False}, False),
     "unroll": ({"unroll": True}, False),
     "ik1": ({"ik_iterations": 1}, False),
     "dt5ms": ({"timestep": 0.005}, False),
     "remat": ({}, True),
     "mjx_step": ({"mjx_step": True}, False),
-    "stacked": ({"remat_substeps": False}, False),
 }
 
 # The writer's jax.named_scope names (esl_mjx.sim.writer, esl_mjx.sim.physics): what the executed kernels are counted by.
