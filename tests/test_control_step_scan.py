@@ -26,6 +26,7 @@ def test_scanned_forward_equals_a_loop_of_single_steps():
     for wp in waypoints:
         s = step(params, s, wp)
         loop.append(s.pen)
-    np.testing.assert_allclose(np.asarray(pens), np.stack(loop), rtol=0, atol=1e-6)
+    # float32 rounding only: the two programs fuse differently (pens ~40 LASA units, an ulp ~4e-6)
+    np.testing.assert_allclose(np.asarray(pens), np.stack(loop), rtol=2e-6, atol=1e-6)
     np.testing.assert_allclose(np.asarray(final.data.qpos), np.asarray(s.data.qpos), rtol=0, atol=1e-6)
     assert np.abs(np.asarray(pens[-1]) - np.asarray(state.pen)).max() > 1e-3  # the arms did move
