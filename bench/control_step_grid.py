@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from bench.records import attempt
 from esl_mjx.errors import InvalidConfigError
 
-__all__ = ["DRAWING", "VARIANTS", "SCOPES", "plan", "measure"]
+__all__ = ["DRAWING", "VARIANTS", "plan", "measure"]
 
 DRAWING = 1000  # points of every LASA demo
 # name -> (writer overrides, jax.checkpoint per control step)
@@ -21,10 +21,6 @@ VARIANTS: dict[str, tuple[dict, bool]] = {
     "remat": ({}, True),
     "mjx_step": ({"mjx_step": True}, False),
 }
-
-# The writer's jax.named_scope names (esl_mjx.sim.writer, esl_mjx.sim.physics): what the executed kernels are counted by.
-SCOPES = ("ik", "noise", "physics", "pen", "kinematics", "com_pos", "crb", "factor_m", "transmission", "fwd_velocity",
-          "fwd_actuation", "fwd_acceleration", "integrate")
 
 
 def plan(args) -> list[tuple[str, str, int]]:
@@ -57,9 +53,11 @@ def measure(rows: list[tuple[str, str, int]], writers: dict, scan: int, repeats:
 
     from bench.timing import compiled_timing
     from esl_mjx.learn.evaluation import device_name
+    from esl_mjx.sim import physics, writer as sim_writer
     from esl_mjx.sim.benchmarks import arm_batch, control_steps
 
     info = dict(device=device_name(), backend=jax.default_backend(), jax=jax.__version__)
+    scopes = sim_writer.SCOPES + physics.SCOPES  # what the executed kernels are counted by
     params = {name: w.params(qpos_noise=noise) for name, w in writers.items()}
     arms = {}
 
@@ -68,7 +66,7 @@ def measure(rows: list[tuple[str, str, int]], writers: dict, scan: int, repeats:
             arms[batch] = arm_batch(writers["default"], params["default"], batch, scan)
         forward, grad = control_steps(writers[variant], VARIANTS[variant][1])
         return compiled_timing(forward if mode == "fwd" else grad, (params[variant], *arms[batch]), repeats,
-                               compiler_options, SCOPES)
+                               compiler_options, scopes)
 
     for variant, mode, batch in rows:
         c = writers[variant].config

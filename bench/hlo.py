@@ -5,6 +5,7 @@ a GPU launches and the loop iterations it waits on."""
 from __future__ import annotations
 
 import re
+from collections import Counter
 
 __all__ = ["hlo_size", "hlo_executed"]
 
@@ -123,20 +124,19 @@ def hlo_executed(text: str, scopes: tuple[str, ...] = ()) -> dict:
     comps, entry = _computations(text)
     memo: dict[str, tuple] = {}
 
-    def run(name: str) -> tuple[int, int, int, dict]:
+    def run(name: str) -> tuple[int, int, int, Counter]:
         if name in memo:
             return memo[name]
-        memo[name] = (0, 0, 0, {})  # a recursive reference (none in XLA's output) counts nothing
+        memo[name] = (0, 0, 0, Counter())  # a recursive reference (none in XLA's output) counts nothing
         kernels = iterations = unknown = 0
-        scoped: dict = {}
+        scoped: Counter = Counter()
 
         def add(sub: tuple, times: int) -> None:
             nonlocal kernels, iterations, unknown
             kernels += times * sub[0]
             iterations += times * sub[1]
             unknown += sub[2]
-            for k, v in sub[3].items():
-                scoped[k] = scoped.get(k, 0) + times * v
+            scoped.update({k: times * v for k, v in sub[3].items()})
 
         for line in comps.get(name, ()):
             m = _INSTRUCTION.match(line)
@@ -146,31 +146,28 @@ def hlo_executed(text: str, scopes: tuple[str, ...] = ()) -> dict:
             op = _opcode(rhs)
             if op == "while" and _expanded_scatter(rhs):  # XLA's CPU scatter expander: one kernel on a GPU
                 kernels += 1
-                key = ("scatter",) + _scope(rhs, scopes)
-                scoped[key] = scoped.get(key, 0) + 1
+                scoped[("scatter",) + _scope(rhs, scopes)] += 1
             elif op == "while":
                 trips = _TRIPS.search(rhs)
                 n = int(trips.group(1)) if trips else 1
                 unknown += trips is None
                 iterations += n
-                key = ("loop",) + _scope(rhs, scopes)
-                scoped[key] = scoped.get(key, 0) + n
+                scoped[("loop",) + _scope(rhs, scopes)] += n
                 add(run(_callee(rhs, "body")), n)
                 add(run(_callee(rhs, "condition")), n + 1)
             elif op == "conditional":
-                names = re.findall(r"%?([\w.\-]+)", (re.search(r"branch_computations=\{([^}]*)\}", rhs) or
-                                                      re.search(r"(true_computation=[^,]*, false_computation=[^,]*)", rhs)
-                                                      ).group(1).replace("true_computation=", "").replace(
-                                                          "false_computation=", ""))
+                listed = re.search(r"branch_computations=\{([^}]*)\}", rhs)
+                names = (re.findall(r"%?([\w.\-]+)", listed.group(1)) if listed else
+                         [_callee(rhs, "true_computation"), _callee(rhs, "false_computation")])
                 add(max((run(b) for b in names), key=lambda r: r[0]), 1)
             elif op == "call":
                 add(run(_callee(rhs, "to_apply")), 1)
             elif op not in _NO_KERNEL:
                 kernels += 1
                 key = _scope(rhs, scopes)
-                scoped[key] = scoped.get(key, 0) + 1
+                scoped[key] += 1
                 if op in ("scatter", "gather"):
-                    scoped[(op,) + key] = scoped.get((op,) + key, 0) + 1
+                    scoped[(op,) + key] += 1
         memo[name] = (kernels, iterations, unknown, scoped)
         return memo[name]
 

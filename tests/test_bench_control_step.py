@@ -38,8 +38,8 @@ def test_hlo_size_of_hand_made_programs():
 
 def test_hlo_executed_weights_loop_bodies_by_their_trip_counts():
     """A loop of n trips (a sine fusion and a sort each) runs n times its body: 5 and 10 trips differ by 5
-    bodies, the kernels outside the loop the same; a scatter that XLA's CPU backend expands into a loop
-    counts as one scatter kernel, not as iterations."""
+    bodies, the kernels outside the loop the same; a conditional runs its larger branch; a scatter that
+    XLA's CPU backend expands into a loop counts as one scatter kernel, not as iterations."""
     def program(n):
         loop = lambda x: jax.lax.fori_loop(0, n, lambda i, x: jnp.sort(jnp.sin(x) * 2 + i), x)
         return hlo_executed(jax.jit(loop).lower(jnp.ones(8)).compile().as_text())
@@ -48,6 +48,14 @@ def test_hlo_executed_weights_loop_bodies_by_their_trip_counts():
     assert (a["iterations"], b["iterations"], a["unknown_trips"]) == (5, 10, 0)
     body = (b["kernels"] - a["kernels"]) / 5
     assert body >= 2 and a["kernels"] - 5 * body == b["kernels"] - 10 * body >= 0
+    # a conditional runs its larger branch: each order of the two branches counts as that branch run alone,
+    # plus what a conditional of two small branches adds to a small one (the predicate)
+    def kernels(f):
+        return hlo_executed(jax.jit(f).lower(jnp.ones(8)).compile().as_text())["kernels"]
+
+    big, small = (lambda x: jnp.sort(jnp.sin(jnp.sort(jnp.cos(x))))), (lambda x: x * 2)
+    both = [kernels(lambda x, f=f, g=g: jax.lax.cond(x[0] > 0, f, g, x)) for f, g in ((big, small), (small, big), (small, small))]
+    assert both[0] == both[1] == kernels(big) + both[2] - kernels(small) > both[2]
     scatter = jax.jit(lambda x, i: x.at[i].add(1.0)).lower(jnp.ones(8), jnp.array([1, 3, 3])).compile().as_text()
     s = hlo_executed(scatter)
     assert s["iterations"] == 0 and s["by_scope"].get(("scatter", "fwd", ""), 0) == 1

@@ -35,7 +35,7 @@ from mujoco.mjx._src.types import DisableBit
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.sim.chain import place_body
 
-__all__ = ["check_model", "kinematics", "com_vel", "rne", "fwd_velocity", "forward", "step"]
+__all__ = ["SCOPES", "check_model", "kinematics", "com_vel", "rne", "fwd_velocity", "forward", "step"]
 
 
 def check_model(m) -> None:
@@ -149,13 +149,19 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     return smooth.tendon_bias(m, rne(m, passive.passive(m, com_vel(m, d))))
 
 
+# mjx.forward's stages after the kinematics, in its order (fwd_velocity this module's)
+_STAGES = (smooth.com_pos, smooth.camlight, smooth.tendon, smooth.crb, smooth.tendon_armature, smooth.factor_m,
+           collision_driver.collision, constraint.make_constraint, smooth.transmission, sensor.sensor_pos,
+           fwd_velocity, sensor.sensor_vel, mjx_forward.fwd_actuation, mjx_forward.fwd_acceleration)
+# The jax.named_scope of each part of step: for profiles and bench.hlo.hlo_executed.
+SCOPES = ("kinematics", *(s.__name__ for s in _STAGES), "integrate")
+
+
 def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     """``mjx.forward``: MJX's stages in its order, :func:`kinematics` first, :func:`fwd_velocity` for its own."""
-    with jax.named_scope("kinematics"):  # each stage named, for profiles and bench.hlo.hlo_executed
+    with jax.named_scope("kinematics"):
         d = kinematics(m, d)
-    for stage in (smooth.com_pos, smooth.camlight, smooth.tendon, smooth.crb, smooth.tendon_armature, smooth.factor_m,
-                  collision_driver.collision, constraint.make_constraint, smooth.transmission, sensor.sensor_pos,
-                  fwd_velocity, sensor.sensor_vel, mjx_forward.fwd_actuation, mjx_forward.fwd_acceleration):
+    for stage in _STAGES:
         with jax.named_scope(stage.__name__):
             d = stage(m, d)
     if d._impl.efc_J.size == 0:

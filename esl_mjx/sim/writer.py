@@ -45,8 +45,11 @@ from esl_mjx.sim.board import BoardMapping
 from esl_mjx.errors import InvalidConfigError, MenagerieModelMissingError
 from esl_mjx.sim.joint_noise import JointNoise, perturb
 
-__all__ = ["WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer",
+__all__ = ["SCOPES", "WriterConfig", "WriterParams", "WriterState", "Trace", "Writer", "default_config", "check_waypoints", "get_writer",
            "build_writer", "robot_model", "require_menagerie", "servo_lag"]
+# The jax.named_scope of each part of Writer.step (physics.SCOPES inside "physics"): for profiles and
+# bench.hlo.hlo_executed.
+SCOPES = ("ik", "noise", "physics", "pen")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,7 +216,7 @@ class Writer:
         safe_wp = jnp.where(finite, waypoint, 0.0)
         target = jnp.where(finite, c.mapping.to_board(safe_wp), state.target)  # (3,)
         on_board = c.mapping.contains(safe_wp) | ~finite
-        with jax.named_scope("ik"):  # the scopes name the parts in profiles and bench.hlo.hlo_executed
+        with jax.named_scope("ik"):  # SCOPES
             q_ref, err = ik.solve(state.q_ref, target, params.problem, c.ik, c.ik_iterations, c.unroll)
         u = q_ref + servo_lag(m) * (q_ref - state.q_ref) / c.ctrl_dt if c.velocity_feedforward else q_ref
         rng, key = jax.random.split(state.rng)

@@ -45,18 +45,18 @@ def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER) -> dict[tu
     return dirs
 
 
-def _e2e_configs(a, seeds, kin: dict, model: str = "esl", steps: int | None = None):
+def _e2e_configs(a, inits: dict[int, pathlib.Path], model: str = "esl", steps: int | None = None):
+    """The fine-tune config of every seed of ``inits`` (seed -> the run it starts from), in its order."""
     from esl_mjx.data.lasa import resolve_name
     from train.configs.sim import default_config
 
     modules = tuple(m for m in a.e2e_train.split(",") if m)
-    label = "kinematic" if model == "esl" else model
-    return [default_config(model, resolve_name(a.shape), s, mode="end_to_end", init_run=str(kin[label, s]),
+    return [default_config(model, resolve_name(a.shape), s, mode="end_to_end", init_run=str(init),
                            batch=a.e2e_arms, points=a.e2e_points, segments=True, noise=a.e2e_noise, lr_peak=a.e2e_lr,
                            train_modules=modules, lr_scale=tuple(m for m in a.e2e_lr_scale.split(",") if m),
                            steps=steps or a.e2e_steps, warmup_steps=min(4, steps or a.e2e_steps),
                            select_batch=a.select_arms, select_every=a.select_every, checkpoint_every=10,
-                           eval_noise=(), model_xml=a.model_xml) for s in seeds]
+                           eval_noise=(), model_xml=a.model_xml) for s, init in inits.items()]
 
 
 def _evaluated(out: pathlib.Path, sigmas, a) -> set:
@@ -135,13 +135,13 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     # The comparison the study is for comes first (kinematic, end to end), so a call cut short holds it.
     kin = _lasa_runs(a, seeds, runs, note, ("kinematic",))
     until = None if a.until is None else t_start + a.until
-    configs = _e2e_configs(a, seeds, kin)
+    configs = _e2e_configs(a, {s: kin["kinematic", s] for s in seeds})
     train_pos, _ = demo_split(resolve_run(configs[0]), data)
     ncs = None
     if a.e2e_init == "noise_control":  # the control first, matched to the planned fine-tune; it starts there
         ncs = _controls(a, seeds, runs, kin, train_pos, [a.e2e_steps] * len(seeds),
                         [str(runs / f"e2e_{s}") for s in seeds], programs, note)
-        configs = _e2e_configs(a, seeds, {("kinematic", s): nc for s, nc in zip(seeds, ncs)})
+        configs = _e2e_configs(a, dict(zip(seeds, ncs)))
     note(f"end to end starts from {a.e2e_init}")
     e2e = train_seeds(configs, runs, writer, until, log=lambda s: note(s))
     shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
@@ -159,7 +159,7 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     _evaluate(out, ncs, sigmas, a, programs)
     note("noise_control evaluated on the arm")
     if a.ff_e2e:  # FF through the same program, as many steps as the ESL's (no deadline: its own budget)
-        ffe = train_seeds(_e2e_configs(a, seeds, kin, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
+        ffe = train_seeds(_e2e_configs(a, {s: kin["ff", s] for s in seeds}, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
                           name="ff_e2e")
         shutil.copyfile(runs / f"ff_e2e_{PROGRAM}" / "curves.json", out / "ff_e2e_curves.json")
         _evaluate(out, ffe, sigmas, a, programs)
