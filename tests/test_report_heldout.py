@@ -100,6 +100,17 @@ def test_sweep_of_every_shape_is_shape_major_and_light(monkeypatch, tmp_path):
     assert (ev.noise_scales, ev.noise_repeats, ev.latency_repeats, cfg.protocol, cfg.fold) == ((0.0,), 1, 1, "heldout", 0)
 
 
+def test_sweep_rotates_one_fold_per_shape(monkeypatch, tmp_path):
+    import train.sweep as sweep
+
+    seen = {}
+    monkeypatch.setattr(sweep, "run_sweep", lambda runs, wd, jobs=1: seen.update(runs) or {})
+    sweep.main(["--variants", "esl_cv", "--shapes", "all", "--folds", "rotate", "--workdir", str(tmp_path)])
+    assert list(seen) == [f"esl_cv/{s}/fold{i % 7}_seed0" for i, s in enumerate(lasa.SHAPES)]
+    assert [c.fold for c in seen.values()] == [i % 7 for i in range(30)]
+    assert sweep.main(["--variants", "esl_cv", "--folds", "7", "--workdir", str(tmp_path)]) == 2
+
+
 def test_train_protocol_rows_per_shape():
     runs = {f"{v}/{s}/train_seed{k}": {"frechet_mean": x + k} for v, s, x in (("esl", "A", 1.0), ("ff", "A", 3.0),
                                                                            ("esl", "B", 2.0)) for k in (0, 1)}
