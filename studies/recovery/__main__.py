@@ -1,4 +1,4 @@
-"""``python -m studies recovery ...`` == ``python -m studies.recovery {run,runs,rescore,report}`` (module docstring of :mod:`studies.recovery`)."""
+"""``python -m studies recovery ...`` == ``python -m studies.recovery {run,runs,rescore,report,table}`` (module docstring of :mod:`studies.recovery`)."""
 
 from __future__ import annotations
 
@@ -31,7 +31,35 @@ def _main(argv=None) -> None:
     q.add_argument("--out", required=True)
     t = sub.add_parser("report", help="the table from JSON records")
     t.add_argument("files", nargs="+")
+    w = sub.add_parser("table", help="pipeline sweeps against the templates and FF's records, and the rule for the default")
+    w.add_argument("files", nargs="+", help="train.sweep summaries (the candidates' and the templates')")
+    w.add_argument("--recorded", nargs="*", default=[], help="protocol records whose ff and ff_ens runs are read (no pushes)")
+    w.add_argument("--replace", nargs="*", default=[], help="protocol records read last whose FF runs replace those (re-runs)")
+    w.add_argument("--candidates", default="esl_dart_mix")
+    w.add_argument("--models", default="esl_dart_mix,esl_cv,inner_prior,shifted_mean,ff,ff_ens")
+    w.add_argument("--leave-out", default="", help="shapes also left out of a second set (e.g. the ones that gave the idea)")
     a = p.parse_args(argv)
+    if a.cmd == "table":
+        from esl_mjx.data import lasa
+        from esl_mjx.report.protocols import load_summaries
+        from studies.recovery.table import table_text
+
+        names = lambda text: [x.strip() for x in text.split(",") if x.strip()]
+        left = lasa.resolve_shapes(a.leave_out) if a.leave_out else []
+        rest = [s for s in lasa.SHAPES if s not in left]
+        from esl_mjx.errors import RunFileError
+
+        runs, seen = load_summaries(a.files), {}
+        for f, replaces in [(f, False) for f in a.recorded] + [(f, True) for f in a.replace]:
+            for k, r in read_json(f).items():  # only FF's runs: the records' ESL runs are other recipes'
+                if k.split("/")[0] in ("ff", "ff_ens") and k not in runs:
+                    if k in seen and seen[k][1] != r and not replaces:
+                        raise RunFileError(f"run {k!r} differs between {seen[k][0]} and {f}")
+                    seen[k] = (f, r)
+        runs |= {k: r for k, (_, r) in seen.items()}
+        print(table_text(runs, names(a.candidates), names(a.models),
+                         subsets={f"the {len(rest)} shapes without {', '.join(left)}": rest} if left else None))
+        return
     if a.cmd == "report":
         from studies.recovery.report import report
 
