@@ -3,8 +3,9 @@
     python -m train.story --workdir runs/story
 
 1. trains an ESL on LASA ``Sshape`` (a small CPU default: 1000 reservoir nodes; the model's
-   recipe, a ridge warm start and 200 BPTT steps of the closed-loop loss; ``--nodes 5000`` is
-   the paper's size; ``train/configs/story.py``) in ``WORKDIR/train``;
+   recipe, a ridge readout with corrective copies chosen on inner folds, ``--steps N`` BPTT steps
+   after it (default the model's: none); ``--nodes 5000`` is the paper's size;
+   ``train/configs/story.py``) in ``WORKDIR/train``;
 2. deploys it on the simulated Panda (dm_control suite task ``panda_write``, mink IK,
    closed loop on the observed pen) without and with joint noise;
 3. writes ``WORKDIR/story.json`` (training and deployment metrics, timings),
@@ -35,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--shape", default="Sshape")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--nodes", type=int, default=1000, help="reservoir nodes (paper: 5000)")
-    p.add_argument("--steps", type=int, default=200, help="BPTT fine-tune steps after the warm start")
+    p.add_argument("--steps", type=int, default=None, help="BPTT steps after the ridge fit (default: the model's, 0)")
     p.add_argument("--noise", default="0.005", help="joint noise sigma (rad) of the deployment")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)

@@ -10,6 +10,7 @@ import dataclasses
 
 from esl_mjx.learn.config import RunConfig
 from train.configs import get_config
+from train.configs.esl import CV_RIDGES, RECOVERY_DATA, RECOVERY_READOUT, warm_bptt_config
 
 __all__ = ["INNER_FOLDS", "VARIANTS", "variant"]
 
@@ -17,16 +18,17 @@ __all__ = ["INNER_FOLDS", "VARIANTS", "variant"]
 def _of(model, **parts):
     """The variant ``(shape, seed) -> RunConfig``: ``train/configs``' ``model`` config with each named part's
     fields changed (``optimiser=dict(steps=0)``: ``replace(cfg, optimiser=replace(cfg.optimiser, steps=0))``);
-    a part given as a value (``hidden=8``) is a field of the RunConfig itself."""
+    a part given as a value (``hidden=8``) is a field of the RunConfig itself. ``model`` may also be a
+    function ``(shape, seed) -> RunConfig``."""
     def make(shape, seed):
-        cfg = get_config(model, shape, seed)
+        cfg = model(shape, seed) if callable(model) else get_config(model, shape, seed)
         return dataclasses.replace(cfg, **{k: dataclasses.replace(getattr(cfg, k), **v) if isinstance(v, dict) else v
                                            for k, v in parts.items()})
     return make
 
 
-def _esl(**parts):
-    return _of("esl", **parts)
+def _esl(**parts):  # the ESL variants change the earlier default, so that each names all it changes
+    return _of(warm_bptt_config, **parts)
 
 
 # BPTT of the residual branches on the closed-loop drawing: the ridge-fitted linear path frozen
@@ -35,9 +37,6 @@ def _esl(**parts):
 _RESIDUAL_STEPS = dict(lr_init=1e-7, lr_peak=1e-3, lr_end=1e-5, steps=1010, warmup_steps=10, decay_steps=1000,
                        module_lr=(("readout.linear", 0.0),))
 _RESIDUAL = dict(bptt=dict(feedback="rollout"), data=dict(input_noise=0.05, start_noise=0.1))
-
-# λ of a ridge readout chosen by leave-one-out inside the training demos (never the scored ones).
-CV_RIDGES = dict(warm_ridges=(0.1, 1.0, 10.0, 100.0, 1000.0), ridge_selection="inner_folds")
 
 # BPTT of f_θ and the MLP branch from the inner-fold ridge warm start, on the closed-loop drawing's loss
 # (the linear path frozen), 300 steps at peak 1e-4; "_mix" also trains on mixtures of pairs of demos.
@@ -55,7 +54,8 @@ INNER_FOLDS = dict(readout=CV_RIDGES, bptt=dict(objective="inner_folds"),
 _NO_STEPS = dict(steps=0)
 
 VARIANTS = {
-    "esl": lambda shape, seed: get_config("esl", shape, seed),
+    "esl": lambda shape, seed: get_config("esl", shape, seed),  # = esl_dart_mix
+    "esl_warm_bptt": warm_bptt_config,  # the default before the recovery study's table (docs/recovery.md)
     "esn": lambda shape, seed: get_config("esn", shape, seed),
     "ff": lambda shape, seed: get_config("ff", shape, seed),
     "ff_ens": lambda shape, seed: get_config("ff_ens", shape, seed),
@@ -92,8 +92,7 @@ VARIANTS = {
     "esl_dart": _esl(readout={**CV_RIDGES, "warm_noises": (0.05, 0.1, 0.2), "ridge_rule": "recovery"},
                      optimiser=_NO_STEPS, data=dict(n_windows=42)),
     # The recovery study's `dart_mix` (round 2): the 8 copies at 0.02 kept and 8 more at σ ∈ {0.1, 0.2} beside them.
-    "esl_dart_mix": _esl(readout={**CV_RIDGES, "warm_noises": (0.1, 0.2), "warm_noise_field": "extra_noise",
-                                  "ridge_rule": "recovery"}, optimiser=_NO_STEPS, data=dict(n_windows=42)),
+    "esl_dart_mix": _esl(readout=RECOVERY_READOUT, optimiser=_NO_STEPS, data=RECOVERY_DATA),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, data=dict(mixup=True)),
     "esl_ws_l1": _esl(readout=dict(ridge=1.0), optimiser=_NO_STEPS),
