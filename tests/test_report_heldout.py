@@ -108,6 +108,9 @@ def test_sweep_rotates_one_fold_per_shape(monkeypatch, tmp_path):
     sweep.main(["--variants", "esl_cv", "--shapes", "all", "--folds", "rotate", "--workdir", str(tmp_path)])
     assert list(seen) == [f"esl_cv/{s}/fold{i % 7}_seed0" for i, s in enumerate(lasa.SHAPES)]
     assert [c.fold for c in seen.values()] == [i % 7 for i in range(30)]
+    seen.clear()
+    sweep.main(["--variants", "esl_cv", "--shapes", "Worm,Angle", "--folds", "rotate", "--workdir", str(tmp_path)])
+    assert list(seen) == [f"esl_cv/Worm/fold{lasa.SHAPES.index('Worm') % 7}_seed0", "esl_cv/Angle/fold0_seed0"]
     assert sweep.main(["--variants", "esl_cv", "--folds", "7", "--workdir", str(tmp_path)]) == 2
 
 

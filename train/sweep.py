@@ -3,8 +3,8 @@
     python -m train.sweep --variants esl,ff --shapes S,C,L --protocol heldout --folds 0,3,6 \\
         --seeds 0 --workdir DIR [--jobs N] [--steps N] [--light-eval]
 
-``--folds rotate`` scores one fold per shape, the i-th shape's fold i mod 7, so that a table over many shapes
-touches every fold at a seventh of the cost. ``--shapes all`` is the 30 LASA shapes (``paper``: the paper's letters). ``--light-eval`` scores the clean drawing, start perturbation and
+``--folds rotate`` scores one fold per shape, the i-th shape of ``lasa.SHAPES`` on fold i mod 7 (whichever
+shapes are asked for), so that a table over many shapes touches every fold at a seventh of the cost. ``--shapes all`` is the 30 LASA shapes (``paper``: the paper's letters). ``--light-eval`` scores the clean drawing, start perturbation and
 convergence only (no feedback-noise sweep, one latency repeat): the same ``frechet_mean``, in about
 half the time, for tables of many shapes.
 
@@ -33,7 +33,7 @@ def _main(argv: list[str] | None) -> None:
     p.add_argument("--shapes", default="S,C,L")
     p.add_argument("--protocol", default="heldout", help="train or heldout")
     p.add_argument("--folds", default="",
-                   help="held-out folds, comma-separated, or 'rotate' (shape i: fold i mod 7; default: all 7 in one run)")
+                   help="held-out folds, comma-separated, or 'rotate' (the i-th LASA shape: fold i mod 7; default: all 7 in one run)")
     p.add_argument("--seeds", default="0")
     p.add_argument("--steps", type=int, default=None, help="override every run's gradient steps")
     p.add_argument("--light-eval", action="store_true", help="no noise sweep, one latency repeat")
@@ -44,9 +44,9 @@ def _main(argv: list[str] | None) -> None:
     folds = [None] if rotate or not a.folds else parse_ints(a.folds, "--folds", lo=0, hi=N_FOLDS - 1)
     shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = {}
-    for i, shape in enumerate(shapes):  # shape-major: a sweep cut short still has every variant of its first shapes
+    for shape in shapes:  # shape-major: a sweep cut short still has every variant of its first shapes
         for seed in parse_ints(a.seeds, "--seeds"):
-            for fold in [None] if a.protocol != "heldout" else [i % N_FOLDS] if rotate else folds:
+            for fold in [None] if a.protocol != "heldout" else [lasa.SHAPES.index(shape) % N_FOLDS] if rotate else folds:
                 for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
                     cfg = dataclasses.replace(variant(name, shape, seed), protocol=a.protocol, fold=fold)
                     if a.light_eval:

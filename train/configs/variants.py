@@ -93,6 +93,9 @@ VARIANTS = {
                      optimiser=_NO_STEPS, data=dict(n_windows=42)),
     # The recovery study's `dart_mix` (round 2): the 8 copies at 0.02 kept and 8 more at σ ∈ {0.1, 0.2} beside them.
     "esl_dart_mix": _esl(readout=RECOVERY_READOUT, optimiser=_NO_STEPS, data=RECOVERY_DATA),
+    # What BPTT adds to it (docs/recovery.md): _BPTT's 300 closed-loop steps of f_θ and the MLP branch
+    # (the ridge-fitted linear path frozen) from the dart_mix readout, with its fed-back noise.
+    "esl_dart_bptt": _esl(readout=RECOVERY_READOUT, data=RECOVERY_DATA, bptt=_BPTT["bptt"], optimiser=_BPTT["optimiser"]),
     "esl_bptt": _esl(**_BPTT),
     "esl_bptt_mix": _esl(**_BPTT, data=dict(mixup=True)),
     "esl_ws_l1": _esl(readout=dict(ridge=1.0), optimiser=_NO_STEPS),
