@@ -72,3 +72,12 @@ def test_cli_table_reads_only_ff_from_records(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| cand | 4 | 3.38 | 0.10 | 0.15 | 3.50 | 4.00 | 0.10 |" in out and "the rule for cand (all shapes): met" in out
     assert "| ff | 4 | 1.00 | – | – | – | – | – |" in out
+
+
+def test_cli_table_refuses_a_model_with_no_runs(tmp_path, capsys):
+    from studies.recovery.__main__ import main
+
+    (tmp_path / "s.json").write_text(json.dumps(_runs([1.5, 3.5, 3.0, 5.5])))
+    assert main(["table", str(tmp_path / "s.json"), "--candidates", "cand", "--reference", "bogus"]) == 2
+    err = capsys.readouterr().err
+    assert "'bogus' has no held-out runs" in err and err.count("\n") == 1

@@ -37,6 +37,7 @@ def _main(argv=None) -> None:
     w.add_argument("--replace", nargs="*", default=[], help="protocol records read last whose FF runs replace those (re-runs)")
     w.add_argument("--candidates", default="esl_dart_mix")
     w.add_argument("--models", default="esl_dart_mix,esl_cv,inner_prior,shifted_mean,ff,ff_ens")
+    w.add_argument("--reference", default="inner_prior", help="the model the others are paired with")
     w.add_argument("--leave-out", default="", help="shapes also left out of a second set (e.g. the ones that gave the idea)")
     a = p.parse_args(argv)
     if a.cmd == "table":
@@ -57,7 +58,7 @@ def _main(argv=None) -> None:
                         raise RunFileError(f"run {k!r} differs between {seen[k][0]} and {f}")
                     seen[k] = (f, r)
         runs |= {k: r for k, (_, r) in seen.items()}
-        print(table_text(runs, names(a.candidates), names(a.models),
+        print(table_text(runs, names(a.candidates), names(a.models), a.reference,
                          subsets={f"the {len(rest)} shapes without {', '.join(left)}": rest} if left else None))
         return
     if a.cmd == "report":

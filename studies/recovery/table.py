@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from esl_mjx.errors import RunFileError
+from esl_mjx.errors import InvalidConfigError, RunFileError
 from esl_mjx.report.multitask_table import markdown_table
 from esl_mjx.report.protocols import METRICS
 
@@ -135,6 +135,10 @@ def table_text(runs: dict[str, dict[str, Any]], candidates, models, reference: s
     the table of ``models`` on the candidate's folds, each model minus ``reference`` paired by shape, and
     the rule."""
     by_metric = {m: fold_values(runs, m) for _, m, _ in COLUMNS}
+    have = {v for v, _ in by_metric["frechet"]}
+    for name in [*candidates, reference]:
+        if name not in have:
+            raise InvalidConfigError(f"{name!r} has no held-out runs in the files given (they hold {', '.join(sorted(have))})")
     parts = []
     for label, shapes in {"all shapes": None, **(subsets or {})}.items():
         for cand in candidates:
