@@ -1,8 +1,8 @@
 """Configs as code for the arm study (``python -m studies.arm train``): the LASA runs of its labels.
 
 ``kinematic`` is the ``esl_cv`` variant (``train/configs/variants.py``: the ridge ESL, λ chosen by inner
-folds, no BPTT step: the ESL that generalises held out, until a recipe that also recovers becomes the
-default ``esl``), ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
+folds, no BPTT step: the ESL that generalises held out; the default ``esl``, which also comes back after a
+push, replaces it when a GPU round registers the change: docs/results/sim.md), ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
 demo held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep
 --light-eval`` without the pushes (the study scores every policy on the arm, not on LASA). The
 ``noise_control`` config derives from the kinematic run's (:func:`studies.arm.noise_match.control_config`);
