@@ -349,6 +349,8 @@ def test_the_chain_on_the_point_writer(tmp_path, monkeypatch):
     assert {(r["label"], r["sigma"]) for r in study["records"]} == {
         (lab, s) for lab in ("kinematic", "ff", "end_to_end", "noise_control") for s in (0.0, 0.5)}
     assert study["arms"] == 2 and study["controls"][0]["input_noise"] == match["input_noise"]
+    assert [(r["label"], r.get("from")) for r in study["runs"]] == [
+        ("kinematic", None), ("ff", None), ("end_to_end", str(kin)), ("noise_control", None)]
     md = tmp_path / "r.md"
     assert studies(["arm", "report", str(out), "--out", str(md), "--resamples", "200"]) == 0
     assert "The study's bar" in md.read_text()

@@ -81,6 +81,7 @@ def evaluate_study(runs, sigmas, repeats: int, points: int, programs) -> dict:
     from esl_mjx.data import lasa
     from esl_mjx.learn.run_dir import load_policy
     from esl_mjx.sim.evaluation import evaluate_policies
+    from esl_mjx.sim.run_dir import sim_fields
 
     sigmas = check_sigmas(sigmas)
     if not isinstance(repeats, int) or repeats < 1:
@@ -95,7 +96,8 @@ def evaluate_study(runs, sigmas, repeats: int, points: int, programs) -> dict:
                               programs, demos, data.dt, sigmas, repeats, points, per_arm=True)
     for (run, label, cfg), scores in zip(items, every):
         records += run_records(label, cfg.seed, scores)
-        provenance.append(dict(label=label, seed=cfg.seed, run=run))
+        provenance.append(dict(label=label, seed=cfg.seed, run=run,  # and what a fine-tune started from
+                               **({"from": sim_fields(run).get("init_run")} if label == "end_to_end" else {})))
         if label == "noise_control":
             controls.append(_control(run, cfg.seed))
     return validate(new_study(shape, fold, sigmas, repeats, points, len(demos) * repeats, records, provenance, controls))

@@ -4,7 +4,8 @@ Layout (:func:`new_study`)::
 
     {"schema": "esl_mjx.sim_study/1", "shape": "Sshape", "fold": 0,    # the held-out demo scored
      "sigmas": [0.0, ...], "repeats": 8, "points": 1000, "arms": 8,    # arms = held-out demos x repeats
-     "runs": [{"label", "seed", "run"}, ...],                          # where each policy came from
+     "runs": [{"label", "seed", "run"[, "from"]}, ...],                # where each policy came from (and
+                                                                       # the run an end-to-end fine-tune started from)
      "controls": [{"seed", "input_noise", "rms_induced", ..., "steps"}, ...],   # noise_control's matching
      "records": [{"label", "seed", "sigma", "frechet", "on_board", "jerk"}, ...]}
 
