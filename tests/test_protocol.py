@@ -173,6 +173,13 @@ def test_a_run_in_two_summaries_with_different_values_is_refused_unless_replaced
         load_summaries([b, a])  # whichever comes last
     kept = load_summaries([a], replace=[b])
     assert kept["ff/Sshape/fold0_seed0"]["frechet_mean"] == 3.0 and kept["ff/Sshape/fold1_seed0"] == run
+    other = tmp_path / "other.json"  # runs of other variants are neither read nor compared
+    other.write_text(json.dumps({"ff/Sshape/fold1_seed0": run, "esl/Sshape/fold0_seed0": {**run, "frechet_mean": 9.0}}))
+    esl = tmp_path / "esl.json"
+    esl.write_text(json.dumps({"esl/Sshape/fold0_seed0": run}))
+    assert load_summaries([other, esl], variants=("ff",)) == {"ff/Sshape/fold1_seed0": run}
+    with pytest.raises(RunFileError, match="differs"):
+        load_summaries([other, esl])
     assert main([str(a), str(b)]) == 2 and "differs between" in capsys.readouterr().err
     assert main([str(a), "--replace", str(b), "--shapes", "S"]) == 0 and "| ff | 2.50 (1 seed)" in capsys.readouterr().out
 

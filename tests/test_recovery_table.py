@@ -81,3 +81,8 @@ def test_cli_table_refuses_a_model_with_no_runs(tmp_path, capsys):
     assert main(["table", str(tmp_path / "s.json"), "--candidates", "cand", "--reference", "bogus"]) == 2
     err = capsys.readouterr().err
     assert "'bogus' has no held-out runs" in err and err.count("\n") == 1
+    runs = {k: v for k, v in _runs([1.5, 3.5, 3.0, 5.5]).items() if not k.startswith("inner_prior/")}
+    runs["inner_prior/A/fold6_seed0"] = _run(2.0)  # on a fold the candidate did not run
+    (tmp_path / "t.json").write_text(json.dumps(runs))
+    assert main(["table", str(tmp_path / "t.json"), "--candidates", "cand", "--models", "cand,inner_prior"]) == 2
+    assert "'inner_prior' has none of the folds 'cand' ran" in capsys.readouterr().err

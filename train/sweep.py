@@ -18,13 +18,12 @@ import dataclasses
 import sys
 
 from esl_mjx.data import lasa
+from esl_mjx.learn.protocol import N_DEMOS
 from esl_mjx.learn.sweep import run_sweep
 from esl_mjx.run.cli import parse_ints, parser, run_cli, writable_dir
 from train.configs.variants import variant
 
 __all__ = ["main"]
-
-N_FOLDS = 7  # held-out folds: one per LASA demo of a shape
 
 
 def _main(argv: list[str] | None) -> None:
@@ -41,12 +40,12 @@ def _main(argv: list[str] | None) -> None:
     p.add_argument("--workdir", required=True)
     a = p.parse_args(argv)
     rotate = a.folds.strip() == "rotate"
-    folds = [None] if rotate or not a.folds else parse_ints(a.folds, "--folds", lo=0, hi=N_FOLDS - 1)
+    folds = [None] if rotate or not a.folds else parse_ints(a.folds, "--folds")
     shapes = lasa.resolve_shapes(a.shapes.strip())
     runs = {}
     for shape in shapes:  # shape-major: a sweep cut short still has every variant of its first shapes
         for seed in parse_ints(a.seeds, "--seeds"):
-            for fold in [None] if a.protocol != "heldout" else [lasa.SHAPES.index(shape) % N_FOLDS] if rotate else folds:
+            for fold in [None] if a.protocol != "heldout" else [lasa.SHAPES.index(shape) % N_DEMOS] if rotate else folds:
                 for name in [v.strip() for v in a.variants.split(",") if v.strip()]:
                     cfg = dataclasses.replace(variant(name, shape, seed), protocol=a.protocol, fold=fold)
                     if a.light_eval:

@@ -29,9 +29,9 @@ __all__ = ["METRICS", "load_summaries", "seed_stats", "protocol_table", "format_
            "format_warm_start_runs", "paired_against", "format_paired"]
 
 
-def load_summaries(paths: Iterable[str | os.PathLike],
-                   replace: Iterable[str | os.PathLike] = ()) -> dict[str, dict[str, Any]]:
-    """Every run of the given summary files, by name.
+def load_summaries(paths: Iterable[str | os.PathLike], replace: Iterable[str | os.PathLike] = (),
+                   variants: Iterable[str] | None = None) -> dict[str, dict[str, Any]]:
+    """Every run of the given summary files, by name (``variants``: only those variants' runs).
 
     A run named in two of ``paths`` must hold the same values in both: otherwise which one a table shows
     would depend on the order of the files, so :class:`RunFileError` names the run and both files. A
@@ -40,8 +40,11 @@ def load_summaries(paths: Iterable[str | os.PathLike],
     """
     runs: dict[str, dict[str, Any]] = {}
     source: dict[str, str] = {}
+    wanted = None if variants is None else set(variants)
     for p, replaces in [(p, False) for p in paths] + [(p, True) for p in replace]:
         for name, run in read_json(p).items():
+            if wanted is not None and name.split("/", 1)[0] not in wanted:
+                continue
             if name.count("/") != 2 or "_seed" not in name or not isinstance(run, dict) or "frechet_mean" not in run:
                 raise RunFileError(f"{p}: {name!r} is not a sweep run (variant/shape/tag_seedN with a frechet_mean)")
             if name in runs and runs[name] != run and not replaces:

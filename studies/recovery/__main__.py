@@ -48,16 +48,8 @@ def _main(argv=None) -> None:
         names = lambda text: [x.strip() for x in text.split(",") if x.strip()]
         left = lasa.resolve_shapes(a.leave_out) if a.leave_out else []
         rest = [s for s in lasa.SHAPES if s not in left]
-        from esl_mjx.errors import RunFileError
-
-        runs, seen = load_summaries(a.files), {}
-        for f, replaces in [(f, False) for f in a.recorded] + [(f, True) for f in a.replace]:
-            for k, r in read_json(f).items():  # only FF's runs: the records' ESL runs are other recipes'
-                if k.split("/")[0] in ("ff", "ff_ens") and k not in runs:
-                    if k in seen and seen[k][1] != r and not replaces:
-                        raise RunFileError(f"run {k!r} differs between {seen[k][0]} and {f}")
-                    seen[k] = (f, r)
-        runs |= {k: r for k, (_, r) in seen.items()}
+        runs = load_summaries(a.files)  # and FF's runs of the records (their ESL runs are other recipes')
+        runs |= {k: r for k, r in load_summaries(a.recorded, a.replace, variants=("ff", "ff_ens")).items() if k not in runs}
         print(table_text(runs, names(a.candidates), names(a.models), a.reference,
                          subsets={f"the {len(rest)} shapes without {', '.join(left)}": rest} if left else None))
         return

@@ -83,6 +83,13 @@ def paired(values, model: str, reference: str, folds, shapes=None) -> dict[str, 
     return paired_difference([a[s] for s in both], [b[s] for s in both]) if both else None
 
 
+def _paired_or_refused(values, candidate, reference, folds, shapes) -> dict[str, Any]:
+    d = paired(values, candidate, reference, folds, shapes)
+    if d is None:
+        raise InvalidConfigError(f"{reference!r} has none of the folds {candidate!r} ran")
+    return d
+
+
 def _ci(d) -> str:
     lo, hi = d["ci"]
     return f"{d['diff']:+.2f} [{lo:+.2f}, {hi:+.2f}] over {d['n']} shapes, below on {d['other_better']}"
@@ -93,9 +100,9 @@ def rule(by_metric, candidate: str, reference: str = "inner_prior", shapes=None)
     folds = folds_of(by_metric["frechet"], candidate)
     out = []
     for metric, when in (("push_frechet", "¼"), ("push_frechet_half", "½")):
-        d = paired(by_metric[metric], candidate, reference, folds, shapes)
+        d = _paired_or_refused(by_metric[metric], candidate, reference, folds, shapes)
         out.append((f"pushed Fréchet, push at {when}, below {reference}'s (CI < 0)", d["ci"][1] < 0, _ci(d)))
-    d = paired(by_metric["frechet"], candidate, reference, folds, shapes)
+    d = _paired_or_refused(by_metric["frechet"], candidate, reference, folds, shapes)
     out.append((f"held-out Fréchet not above {reference}'s (CI's lower end ≤ 0)", d["ci"][0] <= 0, _ci(d)))
     for metric, when in (("push_tail", "¼"), ("push_tail_half", "½")):
         rho = [x for (v, s), fs in by_metric[metric].items() if v == candidate and (shapes is None or s in shapes)

@@ -64,9 +64,9 @@ VARIANTS = {
     "esn_cv": _of("esn", readout=dict(warm_ridges=(1e-8, 1e-6, 1e-4, 1e-2, 1.0, 100.0), ridge_selection="inner_folds")),
     # The demo's end point held for a second drawing's length (42 windows, not 21): trains the stop
     # the paper says its model lacks (docs/results/heldout.md, "Convergence").
-    "esl_cv_stop": _esl(readout=CV_RIDGES, optimiser=_NO_STEPS, data=dict(n_windows=42)),
-    "ff_stop": _of("ff", data=dict(n_windows=42)),
-    "ff_ens_stop": _of("ff_ens", data=dict(n_windows=42)),
+    "esl_cv_stop": _esl(readout=CV_RIDGES, optimiser=_NO_STEPS, data=RECOVERY_DATA),
+    "ff_stop": _of("ff", data=RECOVERY_DATA),
+    "ff_ens_stop": _of("ff_ens", data=RECOVERY_DATA),
     # Every training demo also moved onto every other's start, the move fading out toward the goal
     # (esl_mjx.data.transplant; 6 demos -> 36): the prior of the no-model "shifted mean" baseline, from
     # the training demos only. Registered, with the FF pair, before any run (docs/results/variants.md).
@@ -90,7 +90,7 @@ VARIANTS = {
     # copies at σ ∈ {0.05, 0.1, 0.2} model units (displaced inputs, clean targets), (σ, λ) chosen by inner
     # folds under the rule J (mean Fréchet plus 10 per unit of pushed ρ_tail above 0.2).
     "esl_dart": _esl(readout={**CV_RIDGES, "warm_noises": (0.05, 0.1, 0.2), "ridge_rule": "recovery"},
-                     optimiser=_NO_STEPS, data=dict(n_windows=42)),
+                     optimiser=_NO_STEPS, data=RECOVERY_DATA),
     # The recovery study's `dart_mix` (round 2): the 8 copies at 0.02 kept and 8 more at σ ∈ {0.1, 0.2} beside them.
     "esl_dart_mix": _esl(readout=RECOVERY_READOUT, optimiser=_NO_STEPS, data=RECOVERY_DATA),
     # What BPTT adds to it (docs/recovery.md): _BPTT's 300 closed-loop steps of f_θ and the MLP branch
