@@ -1,8 +1,9 @@
 """Configs as code for the arm study (``python -m studies.arm train``): the LASA runs of its labels.
 
-``kinematic`` is the ``esl_cv`` variant (``train/configs/variants.py``: the ridge ESL, λ chosen by inner
-folds, no BPTT step: the ESL that generalises held out; the default ``esl``, which also comes back after a
-push, replaces it when a GPU round registers the change: docs/results/sim.md), ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
+``kinematic`` is the ``esl_cv`` variant by default (``train/configs/variants.py``: the ridge ESL, λ chosen by
+inner folds, no BPTT step: the ESL that generalises held out), or the ESL variant named by ``kinematic``
+(the default ``esl``, which also comes back after a push, once a GPU round registers it:
+docs/results/sim.md); ``ff`` and ``ff_ens`` each model's ``train/configs/<model>.py`` default; each with one
 demo held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation of ``train.sweep
 --light-eval`` without the pushes (the study scores every policy on the arm, not on LASA). The
 ``noise_control`` config derives from the kinematic run's (:func:`studies.arm.noise_match.control_config`);
@@ -14,6 +15,13 @@ demo held out (``protocol="heldout"``, ``fold``) and the light LASA evaluation o
 >>> k = study_config("kinematic", "Sshape", 3, 0, steps=2)
 >>> k.model, k.optimiser.steps, k.readout.ridge_selection
 ('esl', 0, 'inner_folds')
+>>> d = study_config("kinematic", "Sshape", 3, 0, kinematic="esl")
+>>> d.readout.ridge_rule, d.readout.warm_noises, d.data.n_windows
+('recovery', (0.1, 0.2), 42)
+>>> study_config("kinematic", "Sshape", 3, 0, kinematic="ff")
+Traceback (most recent call last):
+...
+esl_mjx.errors.InvalidConfigError: kinematic 'ff': not an ESL variant of train/configs/variants.py
 """
 
 from __future__ import annotations
@@ -32,12 +40,15 @@ LIGHT_EVAL = dict(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1,  # as
                   push_radii=())  # and no LASA push: its 48 pushed drawings per run are not in the study
 
 
-def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None = None) -> RunConfig:
+def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None = None,
+                 kinematic: str = LASA_LABELS["kinematic"]) -> RunConfig:
     """The :class:`RunConfig` of a LASA-trained label of the study (``steps``: override of a BPTT recipe's
-    steps, e.g. a dry run's)."""
+    steps, e.g. a dry run's; ``kinematic``: the ESL variant the ``kinematic`` label trains)."""
     if label not in LASA_LABELS:
         raise InvalidConfigError(f"label {label!r} is not trained on LASA alone; those are {', '.join(LASA_LABELS)}")
-    name = LASA_LABELS[label]
+    if kinematic not in VARIANTS or variant(kinematic, shape, seed).model != "esl":
+        raise InvalidConfigError(f"kinematic {kinematic!r}: not an ESL variant of train/configs/variants.py")
+    name = kinematic if label == "kinematic" else LASA_LABELS[label]
     run = variant(name, shape, seed) if name in VARIANTS else get_config(name, shape, seed)
     run = dataclasses.replace(run, protocol="heldout", fold=fold,
                               evaluation=dataclasses.replace(run.evaluation, **LIGHT_EVAL))

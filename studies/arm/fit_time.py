@@ -1,6 +1,6 @@
 """Wall time and compilation of one held-out LASA run of an arm-study label, in a fresh process.
 
-    python -m studies.arm fit-time [--label kinematic] [--shape S] [--seed 1] [--fold 0] [--push]
+    python -m studies.arm fit-time [--label kinematic] [--kinematic esl_cv] [--shape S] [--seed 1] [--fold 0] [--push]
 
 :func:`studies.arm.config.study_config` (``--push``: with the LASA push evaluation the study leaves out)
 through :func:`esl_mjx.learn.pipeline.train_and_evaluate` into a temporary folder; prints one JSON line:
@@ -23,6 +23,7 @@ from esl_mjx.run.cli import parser, run_cli
 def _main(argv):
     p = parser("studies.arm fit-time", __doc__)
     p.add_argument("--label", default="kinematic")
+    p.add_argument("--kinematic", default="esl_cv", help="the ESL variant of the kinematic label")
     p.add_argument("--shape", default="S")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--fold", type=int, default=0)
@@ -34,7 +35,7 @@ def _main(argv):
     from studies.arm.config import study_config
 
     compile_log.start()
-    cfg = study_config(a.label, resolve_name(a.shape), a.seed, a.fold)
+    cfg = study_config(a.label, resolve_name(a.shape), a.seed, a.fold, kinematic=a.kinematic)
     if a.push:
         cfg = dataclasses.replace(cfg, evaluation=dataclasses.replace(cfg.evaluation, push_radii=(2.0, 5.0, 10.0)))
     load = os.getloadavg()

@@ -1,6 +1,6 @@
 """The whole arm study in one process: every label, every seed, the end-to-end fine-tune as one program.
 
-    python -m studies.arm program --out DIR [--runs DIR] [--seeds 0,1,2,3,4] [--shape S] [--fold 0]
+    python -m studies.arm program --out DIR [--runs DIR] [--seeds 0,1,2,3,4] [--shape S] [--fold 0] [--kinematic esl_cv]
         [--sigma 0,0.005,0.01] [--repeats 8] [--points 1000] [--lasa-steps N] [--nodes N]
         [--e2e-steps 200] [--e2e-arms 32] [--e2e-points 97] [--e2e-noise 0.01] [--e2e-lr 1e-5]
         [--e2e-train embed] [--e2e-lr-scale readout=0.1] [--e2e-init kinematic|noise_control]
@@ -9,7 +9,7 @@
 
 In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached;
 the comparison the study is for comes first): the held-out LASA run of the kinematic ESL for every
-seed (``RUNS/kinematic_<seed>``, :func:`studies.arm.config.study_config`); the end-to-end fine-tune of
+seed (``RUNS/kinematic_<seed>``, :func:`studies.arm.config.study_config`, the ESL variant ``--kinematic``); the end-to-end fine-tune of
 every seed's kinematic ESL through MJX + IK + reservoir in one compiled program
 (:mod:`studies.arm.e2e_seeds`, its curves in ``e2e_curves.json``; no step starts ``--until`` seconds
 after the start); ``kinematic`` and ``end_to_end`` on the arm (``study.json``); the LASA runs of ``ff``
@@ -24,7 +24,7 @@ is what training through the arm adds to the control. Every evaluation draws the
 ``--repeats`` times per sigma with the seed's noise keys, the seeds of one architecture in one compiled
 program (:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
 increasing, a segment longer than the drawing, a seed listed twice, arms that do not split over the
-devices) is one line on stderr and status 2 before anything is written.
+devices, a ``--kinematic`` that is no ESL variant) is one line on stderr and status 2 before anything is written.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ def _parser():
     p.add_argument("--seeds", default="0,1,2,3,4")
     p.add_argument("--shape", default="S")
     p.add_argument("--fold", type=int, default=0)
+    p.add_argument("--kinematic", default="esl_cv", help="the ESL variant of the kinematic label (and its control)")
     p.add_argument("--sigma", default="0,0.005,0.01")
     p.add_argument("--repeats", type=int, default=8)
     p.add_argument("--points", type=int, default=1000)
@@ -76,6 +77,7 @@ def _checked(a):
     """The arguments' values, every one checked before anything is written."""
     from esl_mjx.data import lasa
     from esl_mjx.sim.data_parallel import check_batch, make_mesh
+    from studies.arm.config import study_config
     from studies.arm.scoring import check_points, check_sigmas
 
     seeds = parse_ints(a.seeds, "--seeds", lo=0)
@@ -91,6 +93,10 @@ def _checked(a):
     check_points(a.match_points, length, data.name, "--match-points")
     if not 0 <= a.fold < data.pos.shape[0]:
         raise InvalidConfigError(f"--fold {a.fold}: must be 0..{data.pos.shape[0] - 1}")
+    try:
+        study_config("kinematic", data.name, seeds[0], a.fold, kinematic=a.kinematic)
+    except InvalidConfigError as e:
+        raise InvalidConfigError(f"--{e}") from None
     for flag in ("repeats", "e2e_steps", "select_every", "match_arms"):
         if getattr(a, flag) < 1:
             raise InvalidConfigError(f"--{flag.replace('_', '-')} {getattr(a, flag)}: must be >= 1")

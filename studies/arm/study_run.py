@@ -36,7 +36,7 @@ def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER) -> dict[tu
     for s in seeds:
         for label in labels:
             wd = runs / f"{label}_{s}"
-            cfg = study_config(label, resolve_name(a.shape), s, a.fold, a.lasa_steps)
+            cfg = study_config(label, resolve_name(a.shape), s, a.fold, a.lasa_steps, a.kinematic)
             if a.nodes:
                 cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=a.nodes))
             m = train_and_evaluate(cfg, wd, progress=False)
