@@ -103,9 +103,11 @@ def test_later_labels_are_drawn_by_the_programs_the_first_compiled(study):
 
 @pytest.fixture(scope="module")
 def from_control(tmp_path_factory):
-    """The same toy study with the fine-tune started from the noise control (``E2E_INIT=noise_control``)."""
+    """The same toy study with the fine-tune started from the noise control (``E2E_INIT=noise_control``) and
+    the default ``esl`` as the kinematic ESL (``KINEMATIC=esl``)."""
     out = tmp_path_factory.mktemp("program_from_control")
-    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", EXTRA="--nodes 100 --lasa-steps 2 --resamples 200"))
+    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", KINEMATIC="esl",
+                                    EXTRA="--nodes 100 --lasa-steps 2 --resamples 200"))
     assert r.returncode == 0, r.stdout[-4000:] + (out / "log.txt").read_text()[-4000:]
     return out
 
@@ -113,7 +115,8 @@ def from_control(tmp_path_factory):
 def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_control):
     """With ``--e2e-init noise_control`` the control is trained before the fine-tune, matched to the planned
     steps, and the fine-tune's frozen readout is the control's (a ridge refit on noisy windows: not the
-    kinematic ESL's); every label is still drawn."""
+    kinematic ESL's); the kinematic ESL and its control are the default ``esl``'s recipe; every label is
+    still drawn."""
     from esl_mjx.learn.run_dir import load_policy
     from studies.arm.study_file import read_study
 
@@ -127,6 +130,9 @@ def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_c
         _, e2e, _ = load_policy(runs / f"e2e_{seed}")
         _, nc, _ = load_policy(runs / f"noise_control_{seed}")
         _, kin, _ = load_policy(runs / f"kinematic_{seed}")
+        for label in ("kinematic", "noise_control"):
+            readout = json.loads((runs / f"{label}_{seed}" / "config.json").read_text())["readout"]
+            assert readout["ridge_rule"] == "recovery" and readout["warm_noises"] == [0.1, 0.2], (label, readout)
         moved = []
         for a, b, c in zip(jax_leaves(e2e["trainable"]["readout"]), jax_leaves(nc["trainable"]["readout"]),
                            jax_leaves(kin["trainable"]["readout"])):
