@@ -89,6 +89,8 @@ def test_warm_start_run_records_the_picked_ridge(tmp_path):
     assert ws["score"] == min(v["score"] for v in ws["by_ridge"].values()) == picked["score"]
     assert ws["score"] == picked["frechet_mean"] == ws["frechet_mean"]  # default score: the clean drawing
     assert m["warm_start_frechet"] == ws["frechet_mean"] and m["warm_start_ridge"] == ws["ridge"]
+    t = ws["seconds"]  # one fit of both λ on the training demos, timed inside the selection
+    assert t["fits"] == 1 and 0 < t["ridge_fits"] < t["selection"] <= m["train_seconds"]
     # scored with feedback noise too: the score is the mean Fréchet over the scales
     cfg_n = dataclasses.replace(cfg, readout=dataclasses.replace(cfg.readout, warm_score_noise=(0.0, 2.0)))
     train_and_evaluate(cfg_n, tmp_path / "run_noise", progress=False)

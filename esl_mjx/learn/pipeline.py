@@ -151,10 +151,18 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
     clipped_steps = 0  # gradient steps whose global norm clip_by_global_norm scaled down
     if cfg.model == "esn" or (cfg.readout.warm_start and store.latest_step() is None):
         if store.latest_step() is None:  # the ESN's readout, or an ESL's warm start: a ridge fit of g_θ's linear path
+            fits = {"n": 0, "s": 0.0}  # the ridge fits' share of the selection's time (NumPy: synchronous)
+
+            def fit(c, w, lams):
+                t = time.perf_counter()
+                out = fit_esn_readouts(c, graphdef, params, w.inputs, w.targets, lams)
+                fits.update(n=fits["n"] + 1, s=fits["s"] + time.perf_counter() - t)
+                return out
+            t_sel = time.perf_counter()
             lam, trainable, record = select_ridge(
-                cfg, lambda c, w, lams: fit_esn_readouts(c, graphdef, params, w.inputs, w.targets, lams),
-                lambda pos: cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm)),
+                cfg, fit, lambda pos: cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm)),
                 policy, params, train_pos, data.dt, cfg.readout.ridge_selection)
+            record["seconds"] = {"selection": time.perf_counter() - t_sel, "ridge_fits": fits["s"], "fits": fits["n"]}
             state = init_train_state(cfg, trainable)
             store.save(0, checkpoint_tree(state, norm))
             if cfg.readout.warm_start:
