@@ -162,7 +162,8 @@ def _one_run(cfg: RunConfig, workdir: str | os.PathLike, progress: bool) -> dict
             lam, trainable, record = select_ridge(
                 cfg, fit, lambda pos: cfg.windows(normalise(jnp.asarray(pos, jnp.float32), norm)),
                 policy, params, train_pos, data.dt, cfg.readout.ridge_selection)
-            record["seconds"] = {"selection": time.perf_counter() - t_sel, "ridge_fits": fits["s"], "fits": fits["n"]}
+            record["seconds"] = {"selection": time.perf_counter() - t_sel, "ridge_fits": fits["s"],
+                                 "fits": fits["n"]}
             state = init_train_state(cfg, trainable)
             store.save(0, checkpoint_tree(state, norm))
             if cfg.readout.warm_start:

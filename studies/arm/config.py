@@ -46,9 +46,11 @@ def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None
     steps, e.g. a dry run's; ``kinematic``: the ESL variant the ``kinematic`` label trains)."""
     if label not in LASA_LABELS:
         raise InvalidConfigError(f"label {label!r} is not trained on LASA alone; those are {', '.join(LASA_LABELS)}")
-    if kinematic not in VARIANTS or variant(kinematic, shape, seed).model != "esl":
-        raise InvalidConfigError(f"kinematic {kinematic!r}: not an ESL variant of train/configs/variants.py")
-    name = kinematic if label == "kinematic" else LASA_LABELS[label]
+    name = LASA_LABELS[label]
+    if label == "kinematic":
+        if kinematic not in VARIANTS or variant(kinematic, shape, seed).model != "esl":
+            raise InvalidConfigError(f"kinematic {kinematic!r}: not an ESL variant of train/configs/variants.py")
+        name = kinematic
     run = variant(name, shape, seed) if name in VARIANTS else get_config(name, shape, seed)
     run = dataclasses.replace(run, protocol="heldout", fold=fold,
                               evaluation=dataclasses.replace(run.evaluation, **LIGHT_EVAL))

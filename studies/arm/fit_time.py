@@ -1,11 +1,13 @@
 """Wall time and compilation of one held-out LASA run of an arm-study label, in a fresh process.
 
-    python -m studies.arm fit-time [--label kinematic] [--kinematic esl_cv] [--shape S] [--seed 1] [--fold 0] [--push]
+    python -m studies.arm fit-time [--label kinematic] [--kinematic esl_cv] [--shape S] [--seed 1] [--fold 0]
+        [--push]
 
 :func:`studies.arm.config.study_config` (``--push``: with the LASA push evaluation the study leaves out)
 through :func:`esl_mjx.learn.pipeline.train_and_evaluate` into a temporary folder; prints one JSON line:
 seconds, the programs compiled and their seconds (:mod:`esl_mjx.run.compile_log`), the ridge selection's
-seconds and its ridge fits' share (``warm_start.json``), the held-out Fréchet, the load average before and after. Run it with nothing else on the machine.
+seconds and its ridge fits' share (``warm_start.json``), the held-out Fréchet, the load average before and
+after. Run it with nothing else on the machine.
 """
 
 from __future__ import annotations
@@ -45,11 +47,12 @@ def _main(argv):
         m = train_and_evaluate(cfg, wd, progress=False)
         warm = json.loads((pathlib.Path(wd) / "warm_start.json").read_text()).get("seconds", {})
     built = compile_log.totals()
-    print(json.dumps(dict(label=a.label, kinematic=a.kinematic, shape=cfg.shape, seed=a.seed, fold=a.fold, push=a.push,
-                          wall_s=round(time.perf_counter() - t, 1), compiles=built["compiles"],
+    print(json.dumps(dict(label=a.label, kinematic=a.kinematic, shape=cfg.shape, seed=a.seed, fold=a.fold,
+                          push=a.push, wall_s=round(time.perf_counter() - t, 1), compiles=built["compiles"],
                           compile_s=round(built["compile_s"], 2), trace_s=round(built["trace_s"], 2),
-                          selection_s=round(warm.get("selection", 0.0), 1), ridge_fits_s=round(warm.get("ridge_fits", 0.0), 1),
-                          ridge_fits=warm.get("fits", 0), heldout_frechet=m["frechet_mean"], loadavg_before=load[0],
+                          selection_s=round(warm.get("selection", 0.0), 1),
+                          ridge_fits_s=round(warm.get("ridge_fits", 0.0), 1), ridge_fits=warm.get("fits", 0),
+                          heldout_frechet=m["frechet_mean"], loadavg_before=load[0],
                           loadavg_after=os.getloadavg()[0])))
 
 

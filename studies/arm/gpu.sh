@@ -216,8 +216,8 @@ program() {
   XML="${ESL_MJX_WRITER_XML:+--model-xml $ESL_MJX_WRITER_XML}"
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$OUT/device.txt" 2>&1 \
     || echo "no GPU: $(nproc) CPU cores" > "$OUT/device.txt"
-  timeout "${CAP:-565}" $PY -m studies.arm program --out "$OUT" --runs "$W" --seeds "${SEEDS:-0,1,2,3,4}" --kinematic "${KINEMATIC:-esl_cv}" \
-    --sigma "${SIGMAS:-0,0.005,0.01}" --repeats "${REPEATS:-8}" --points "${POINTS:-1000}" \
+  timeout "${CAP:-565}" $PY -m studies.arm program --out "$OUT" --runs "$W" --seeds "${SEEDS:-0,1,2,3,4}" \
+    --kinematic "${KINEMATIC:-esl_cv}" --sigma "${SIGMAS:-0,0.005,0.01}" --repeats "${REPEATS:-8}" --points "${POINTS:-1000}" \
     --e2e-steps "${E2E_STEPS:-200}" --e2e-arms "${E2E_ARMS:-32}" --e2e-points "${E2E_POINTS:-97}" \
     --e2e-noise "${E2E_NOISE:-0.01}" --e2e-lr "${E2E_LR:-1e-5}" --e2e-train "${E2E_TRAIN:-embed}" \
     --e2e-lr-scale "${E2E_LR_SCALE:-}" --e2e-init "${E2E_INIT:-kinematic}" --select-arms "${SELECT_ARMS:-32}" --select-every "${SELECT_EVERY:-10}" \

@@ -1,7 +1,7 @@
 """The whole arm study in one process: every label, every seed, the end-to-end fine-tune as one program.
 
-    python -m studies.arm program --out DIR [--runs DIR] [--seeds 0,1,2,3,4] [--shape S] [--fold 0] [--kinematic esl_cv]
-        [--sigma 0,0.005,0.01] [--repeats 8] [--points 1000] [--lasa-steps N] [--nodes N]
+    python -m studies.arm program --out DIR [--runs DIR] [--seeds 0,1,2,3,4] [--shape S] [--fold 0]
+        [--kinematic esl_cv] [--sigma 0,0.005,0.01] [--repeats 8] [--points 1000] [--lasa-steps N] [--nodes N]
         [--e2e-steps 200] [--e2e-arms 32] [--e2e-points 97] [--e2e-noise 0.01] [--e2e-lr 1e-5]
         [--e2e-train embed] [--e2e-lr-scale readout=0.1] [--e2e-init kinematic|noise_control]
         [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
@@ -9,8 +9,8 @@
 
 In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached;
 the comparison the study is for comes first): the held-out LASA run of the kinematic ESL for every
-seed (``RUNS/kinematic_<seed>``, :func:`studies.arm.config.study_config`, the ESL variant ``--kinematic``); the end-to-end fine-tune of
-every seed's kinematic ESL through MJX + IK + reservoir in one compiled program
+seed (``RUNS/kinematic_<seed>``, :func:`studies.arm.config.study_config`: the ESL variant ``--kinematic``);
+the end-to-end fine-tune of every seed's kinematic ESL through MJX + IK + reservoir in one compiled program
 (:mod:`studies.arm.e2e_seeds`, its curves in ``e2e_curves.json``; no step starts ``--until`` seconds
 after the start); ``kinematic`` and ``end_to_end`` on the arm (``study.json``); the LASA runs of ``ff``
 and ``ff_ens`` and those on the arm; ``noise_control`` (the feedback noise the joint noise causes,
@@ -24,7 +24,8 @@ is what training through the arm adds to the control. Every evaluation draws the
 ``--repeats`` times per sigma with the seed's noise keys, the seeds of one architecture in one compiled
 program (:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
 increasing, a segment longer than the drawing, a seed listed twice, arms that do not split over the
-devices, a ``--kinematic`` that is no ESL variant) is one line on stderr and status 2 before anything is written.
+devices, a ``--kinematic`` that is no ESL variant) is one line on stderr and status 2 before anything is
+written.
 """
 
 from __future__ import annotations
