@@ -1,6 +1,6 @@
 """Latency of one control step of the simulated writer, forward and forward + backward, against batch.
 
-    python -m bench.control_step [--batch 64 256 1024 4096] [--variants] [--variant-batch 1024] [--scan 20]
+    python -m bench.control_step [--batch 64 256 1024 4096] [--variants [all|NAMES]] [--variant-batch 1024] [--scan 20]
         [--repeats 5] [--noise 0.01] [--model-xml PATH] [--out DIR] [--quick]
     python -m bench.control_step --show RECORDS.jsonl
 
@@ -15,7 +15,8 @@ a warm-up call, / K), arm-steps/s (batch x K / median), tracing (``lower s``) an
 on any backend a proxy for the kernels a GPU launches). The arms are reset once, outside the timed
 region, on points of the LASA S demos (arm i: demo i mod 7, a start spread along the drawing); the
 waypoints are the next K demo points (every variant starts from the default writer's reset: a reset
-uses none of their knobs). ``--variants``: at ``--variant-batch`` arms, the writer with
+uses none of their knobs). ``--variants`` (all, or comma-separated names in the order to measure, the
+default writer at the same batch always beside them): at ``--variant-batch`` arms, the writer with
 ``unroll=True``, ``ik_iterations=1``, ``timestep=0.005`` (2 substeps), ``mjx_step=True`` (the physics of
 ``mjx.step`` itself, MJX's generic kinematics inside: the reference of the default's straight-line
 kinematics), ``remat_substeps=False`` (``stacked``: the substeps' internals stacked for the backward
@@ -71,7 +72,8 @@ def markdown(records: list[dict]) -> str:
 def _parser() -> argparse.ArgumentParser:
     p = parser("bench.control_step", __doc__)
     p.add_argument("--batch", type=int, nargs="+", default=None, help="arms, default writer (64 256 1024 4096)")
-    p.add_argument("--variants", action="store_true", help="also the writer variants, at --variant-batch arms")
+    p.add_argument("--variants", nargs="?", const="all", default=None,
+                   help="also the writer variants at --variant-batch arms: all, or names in the order to measure")
     p.add_argument("--variant-batch", type=int, default=None, help="arms of the variants (1024)")
     p.add_argument("--scan", type=int, default=None, help="K control steps per timed call (20)")
     p.add_argument("--repeats", type=int, default=None, help="timed calls, median (5)")

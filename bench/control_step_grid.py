@@ -24,7 +24,13 @@ VARIANTS: dict[str, tuple[dict, bool]] = {
 
 
 def plan(args) -> list[tuple[str, str, int]]:
-    """``(variant, mode, batch)`` of every measurement, in order; bad values refused before any compute."""
+    """``(variant, mode, batch)`` of every measurement, in order; bad values refused before any compute.
+    ``args.variants``: None, ``"all"`` or comma-separated names (measured in that order).
+
+    >>> from argparse import Namespace
+    >>> plan(Namespace(batch=[64], variant_batch=1024, scan=20, repeats=5, noise=0.0, variants="remat,ik1"))
+    [('default', 'fwd', 64), ('default', 'grad', 64), ('default', 'fwd', 1024), ('default', 'grad', 1024), ('remat', 'grad', 1024), ('ik1', 'fwd', 1024), ('ik1', 'grad', 1024)]
+    """
     for flag, vals, lo, hi in (("--batch", args.batch, 1, None), ("--variant-batch", [args.variant_batch], 1, None),
                                ("--scan", [args.scan], 1, DRAWING - 1), ("--repeats", [args.repeats], 1, None)):
         for v in vals:
@@ -34,12 +40,16 @@ def plan(args) -> list[tuple[str, str, int]]:
         raise InvalidConfigError(f"--noise must be finite and >= 0, got {args.noise}")
     rows = [("default", mode, b) for b in dict.fromkeys(args.batch) for mode in ("fwd", "grad")]
     if args.variants:
+        others = [n for n in VARIANTS if n != "default"]
+        names = others if args.variants == "all" else args.variants.split(",")
+        for name in names:
+            if name not in others:
+                raise InvalidConfigError(f"--variants {args.variants!r}: {name!r} is none of all, {', '.join(others)}")
         vb = args.variant_batch
-        if vb not in args.batch:
+        if vb not in args.batch:  # the default beside them, in the same run
             rows += [("default", "fwd", vb), ("default", "grad", vb)]
-        for name, (_, remat) in VARIANTS.items():
-            if name != "default":
-                rows += [(name, mode, vb) for mode in (("grad",) if remat else ("fwd", "grad"))]
+        for name in dict.fromkeys(names):
+            rows += [(name, mode, vb) for mode in (("grad",) if VARIANTS[name][1] else ("fwd", "grad"))]
     return rows
 
 

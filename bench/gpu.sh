@@ -8,7 +8,8 @@
 #   matvec        21 dependent reservoir products, Bernoulli and fixed fan-in, pallas vs gather (bench.matvec)
 #   train_step    one LASA BPTT step, teacher forcing and own predictions, pallas vs gather (bench.train_step)
 #   sim           writer env-steps/s against batch, bare mjx.step vs the full control step (bench.sim)
-#   control_step  one writer control step, forward and forward + backward, against batch and variants (bench.control_step)
+#   control_step  one writer control step, forward and forward + backward, against batch and variants
+#                 (bench.control_step; CONTROL_VARIANTS=ik1,dt5ms: only those, in that order, beside the default)
 #   grad          one end-to-end gradient step, 64 arms x 1000 points, jax.checkpoint on and off (bench.sim_grad)
 #   grad_cb       the same with command buffers over loops and the writer's inner loops unrolled
 #   throughput    end-to-end gradient steps over batch, points and writer knobs (bench.sim_throughput)
@@ -121,7 +122,8 @@ section kernel_sweep 50 python3 -m bench.pallas_gpu --batch 1 1024 --sweep --no-
 section matvec 45 python3 -m bench.matvec --batch 1 64 1024 --repeats 20
 section train_step 75 python3 -m bench.train_step --kernels pallas gather --steps 5
 section sim 120 python3 -m bench.sim --batches ${SIM_BATCHES:-1,1024,4096,16384} --steps 10 $XML
-section control_step 300 python3 -m bench.control_step --batch 1024 64 --variants --variant-batch 1024 --out "$OUT" $XML
+section control_step 300 python3 -m bench.control_step --batch 1024 64 --variants "${CONTROL_VARIANTS:-all}" \
+  --variant-batch 1024 --out "$OUT" $XML
 section grad 200 "${grad[@]}"
 section grad_cb 200 "${with_cb[@]}" "${grad[@]}" --unroll
 section throughput 420 bash -c throughput

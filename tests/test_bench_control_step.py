@@ -102,7 +102,8 @@ def test_quick_grid_with_the_variants(tmp_path):
     assert by["stacked", "grad"]["hlo_kernels_run"] > by["default", "grad"]["hlo_kernels_run"]
 
 
-@pytest.mark.parametrize("bad", [["--batch", "0"], ["--scan", "0"], ["--repeats", "0"], ["--batch", "2", "-1"]])
+@pytest.mark.parametrize("bad", [["--batch", "0"], ["--scan", "0"], ["--repeats", "0"], ["--batch", "2", "-1"],
+                                 ["--variants", "ik1,ik2"], ["--variants", "default"]])
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, bad):
     out = tmp_path / "out"
     assert main([*bad, "--out", str(out)]) == 2
