@@ -20,8 +20,9 @@ default writer at the same batch always beside them): at ``--variant-batch`` arm
 ``unroll=True``, ``ik_iterations=1``, ``timestep=0.005`` (2 substeps), ``mjx_step=True`` (the physics of
 ``mjx.step`` itself, MJX's generic kinematics inside: the reference of the default's straight-line
 kinematics), ``remat_substeps=False`` (``stacked``: the substeps' internals stacked for the backward
-pass instead of recomputed in it) and, for ``grad`` only (the forward is the same program), a ``jax.checkpoint`` per control
-step (``remat``). One JSON record per measurement
+pass instead of recomputed in it), ``fast`` (one IK iteration and 2 substeps of 5 ms together) and, for
+``grad`` only (the forward is the same program), a ``jax.checkpoint`` per control step (``remat``;
+``fast_remat`` with ``fast``'s writer). One JSON record per measurement
 is appended to ``--out DIR/control_step.jsonl`` as it is measured (default ``$OUT`` if set, else
 ``runs/bench``); a Markdown table is printed at the end. A failed measurement (out of memory, say) is
 kept with its error and the exit status is 1. ``--quick``: batch 2 and 4 (variants: 2), K = 3, one repeat,

@@ -20,6 +20,8 @@ VARIANTS: dict[str, tuple[dict, bool]] = {
     "dt5ms": ({"timestep": 0.005}, False),
     "remat": ({}, True),
     "mjx_step": ({"mjx_step": True}, False),
+    "fast": ({"ik_iterations": 1, "timestep": 0.005}, False),  # ik1 and dt5ms together
+    "fast_remat": ({"ik_iterations": 1, "timestep": 0.005}, True),
 }
 
 

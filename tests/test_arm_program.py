@@ -50,7 +50,10 @@ def test_every_step_runs_and_the_study_holds_every_label_and_seed(study):
     assert got == {(label, seed) for label in ("kinematic", "ff", "ff_ens", "end_to_end", "noise_control",
                                                "ff_end_to_end") for seed in (0, 2)}
     assert s["sigmas"] == [0.0, 0.01] and s["points"] == 49 and len(s["controls"]) == 2
-    assert "end_to_end" in (study / "results_sim.md").read_text()
+    report = (study / "results_sim.md").read_text()
+    assert "end_to_end" in report
+    # per σ: FF end to end's own row, and end_to_end − ff_end_to_end among the paired differences
+    assert sum("| ff_end_to_end |" in line for line in report.splitlines()) == 2 * len(s["sigmas"])
     steps = [json.loads(line)["what"] for line in (study / "timing.jsonl").read_text().splitlines()]
     assert steps[0] == "start" and steps[-1] == "report written"
 

@@ -93,9 +93,10 @@ def test_quick_grid_with_the_variants(tmp_path):
     assert got == [("default", m, b) for b in (2, 4) for m in ("fwd", "grad")] + [
         ("stacked", "fwd", 2), ("stacked", "grad", 2), ("unroll", "fwd", 2), ("unroll", "grad", 2), ("ik1", "fwd", 2), ("ik1", "grad", 2),
         ("dt5ms", "fwd", 2), ("dt5ms", "grad", 2), ("remat", "grad", 2), ("mjx_step", "fwd", 2),
-        ("mjx_step", "grad", 2)]
+        ("mjx_step", "grad", 2), ("fast", "fwd", 2), ("fast", "grad", 2), ("fast_remat", "grad", 2)]
     by = {(x["variant"], x["mode"]): x for x in recs if x["batch"] == 2}
     assert (by["dt5ms", "fwd"]["substeps"], by["ik1", "fwd"]["ik_iterations"], by["unroll", "fwd"]["unroll"]) == (2, 1, True)
+    assert (by["fast", "grad"]["substeps"], by["fast", "grad"]["ik_iterations"], by["fast_remat", "grad"]["remat"]) == (2, 1, True)
     assert by["remat", "grad"]["remat"] and by["remat", "grad"]["hlo_instructions"] != by["default", "grad"]["hlo_instructions"]
     assert all(by["mjx_step", m]["hlo_instructions"] > by["default", m]["hlo_instructions"] for m in ("fwd", "grad"))
     # the substeps recomputed in the backward pass run fewer kernels than stacked for it

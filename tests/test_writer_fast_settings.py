@@ -47,10 +47,11 @@ def test_one_ik_iteration_tracks_the_s_like_two():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("overrides,tol", [(dict(ik_iterations=1), 1e-3), (dict(timestep=0.005), 0.1)])
+@pytest.mark.parametrize("overrides,tol", [(dict(ik_iterations=1), 1e-3), (dict(timestep=0.005), 0.1),
+                                           (dict(ik_iterations=1, timestep=0.005), 0.1)])
 def test_fast_writer_replays_the_demos_like_the_reference(overrides, tol):
     """Pen traces (LASA units, 1 unit = 3 mm) of 7 demos x 241 points; measured at 1000 points:
-    4.8e-4 (IK) and 0.038 (2 substeps)."""
+    4.8e-4 (IK), 0.038 (2 substeps) and 0.038 (both)."""
     from esl_mjx.sim.benchmarks import writer_agreement
 
     demos = lasa.load("S").pos[:, :241]
