@@ -5,7 +5,7 @@
 // x (*G, *M, N) float32, idx/val (*G, N, k): the matrix's leading group axes G come from
 // vmap (size 1 where unbatched), M are the state's own batch axes. XLA:CPU's gather costs
 // ~0.7 ns per element with its per-element index arithmetic; here one state is an AVX-512
-// gathered loop (a portable SIMD loop without AVX-512), and a batch gathers 16 states at once
+// gathered loop (a scalar four-accumulator loop without AVX-512), and a batch gathers 16 states at once
 // from a transposed (N, 16) block, so every stored entry is one contiguous 64-byte load and one
 // FMA per 16 states.
 
@@ -60,14 +60,26 @@ void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, 
   }
 }
 #else
+// Without AVX-512 (AVX2's 8-lane gather is slower than scalar loads on the AMD EPYC this was measured on):
+// scalar loads, four independent accumulators, not auto-vectorised (GCC turns the loop into gathers
+// and lane shuffles otherwise). x (N floats) stays in L1; each entry is three loads and one FMA.
+#if defined(__GNUC__) && !defined(__clang__)
+__attribute__((optimize("no-tree-vectorize")))
+#endif
 void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, int64_t k, float* out) {
+  const int64_t k4 = k - k % 4;
   for (int64_t i = 0; i < n; ++i) {
     const int32_t* ri = idx + i * k;
     const float* rv = val + i * k;
-    float s = 0.f;
-#pragma omp simd reduction(+ : s)
-    for (int64_t j = 0; j < k; ++j) s += rv[j] * x[ri[j]];
-    out[i] = s;
+    float a0 = 0.f, a1 = 0.f, a2 = 0.f, a3 = 0.f;
+    for (int64_t j = 0; j < k4; j += 4) {
+      a0 += rv[j] * x[ri[j]];
+      a1 += rv[j + 1] * x[ri[j + 1]];
+      a2 += rv[j + 2] * x[ri[j + 2]];
+      a3 += rv[j + 3] * x[ri[j + 3]];
+    }
+    for (int64_t j = k4; j < k; ++j) a0 += rv[j] * x[ri[j]];
+    out[i] = (a0 + a1) + (a2 + a3);
   }
 }
 #endif
