@@ -35,6 +35,7 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("metrics", ("--oracle-pairs", "5"), (), ("similaritymeasures",)),
     Benchmark("matvec", ("--quick",), ()),
     Benchmark("ridge", ("--quick",), ()),
+    Benchmark("ridge_lambdas", ("--quick",), ()),
     Benchmark("latency", ("--quick",), ()),
     Benchmark("bandwidth", ("--quick",), ()),
     Benchmark("train_step", ("--quick",), ()),
