@@ -63,3 +63,29 @@ def test_bad_hyperparameters_raise(kw):
 def test_large_radius_warns():
     with pytest.warns(R.EchoStatePropertyWarning):
         R.build_reservoir(0, n=50, p=0.1, spectral_radius=1.5)
+
+
+def test_a_common_ell_width_pads_the_same_matrix():
+    """Seeds' own widths differ (each seed's programs compile again); padded to one width they are the
+    same matrices, the same product and gradient, and share shapes."""
+    own = [R.build_reservoir(s, 400, 0.05) for s in (0, 1, 2)]
+    widths = [R.ell_width(s, 400, 0.05) for s in (0, 1, 2)]
+    assert widths == [max(r.w.indices.shape[1], r.w.t_indices.shape[1]) for r in own]
+    assert len(set(widths)) > 1  # else the padding below would check nothing
+    k = max(widths)
+    x = jax.random.normal(jax.random.key(0), (3, 400))
+    f = lambda x, w: jnp.sum(jnp.sin(R.ell_matvec(x, w)))
+    for s, r in enumerate(own):
+        p = R.build_reservoir(s, 400, 0.05, min_width=k)
+        assert p.w.indices.shape == p.w.t_indices.shape == (400, k)
+        np.testing.assert_array_equal(R.ell_to_dense(p.w), R.ell_to_dense(r.w))
+        np.testing.assert_allclose(R.ell_matvec(x, p.w), R.ell_matvec(x, r.w), atol=1e-6)
+        np.testing.assert_allclose(jax.grad(f)(x, p.w), jax.grad(f)(x, r.w), atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [-1, 2.5, True])
+def test_bad_ell_width_is_a_typed_error_naming_it(bad):
+    from esl_mjx.learn.config import ReservoirConfig
+
+    with pytest.raises(InvalidConfigError, match="ell_width"):
+        ReservoirConfig(ell_width=bad)

@@ -64,10 +64,15 @@ class ReservoirConfig:
     input_scale: float = 0.1
     topology: str = "bernoulli"  # the paper's Bernoulli(p) adjacency; "fixed": k permutations
     searched: str = ""  # where the reservoir values came from (grid search record)
+    # >0: the ELL layouts padded to at least this width (the same matrix), so runs of several seeds share
+    # their compiled programs (esl_mjx.models.reservoir.ell_width); 0: the seed's own width
+    ell_width: int = 0
 
     def __post_init__(self):
         if self.topology not in ("bernoulli", "fixed"):
             _bad(self, "topology", "must be 'bernoulli' or 'fixed'")
+        if isinstance(self.ell_width, bool) or not isinstance(self.ell_width, int) or self.ell_width < 0:
+            _bad(self, "ell_width", "must be an integer >= 0")
 
 
 @dataclasses.dataclass(frozen=True)

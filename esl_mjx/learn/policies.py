@@ -6,6 +6,8 @@ The models know nothing of run configs (:mod:`esl_mjx.models`); this is where th
 
 from __future__ import annotations
 
+import functools
+
 from flax import nnx
 
 from esl_mjx.data.windows import CHUNK, Normaliser, denormalise, normalise
@@ -25,7 +27,8 @@ def build_model(cfg: RunConfig) -> nnx.Module:
         return build_feedforward(cfg.reservoir.n_nodes, cfg.hidden, CHUNK, 2, seed=cfg.seed)
     r = cfg.reservoir
     res = build_reservoir(cfg.seed, r.n_nodes, r.connectivity, spectral_radius=r.spectral_radius, leak=r.leak,
-                          input_scale=r.input_scale, weight_range=r.weight_range, topology=r.topology)
+                          input_scale=r.input_scale, weight_range=r.weight_range, topology=r.topology,
+                          min_width=r.ell_width)
     if cfg.model == "esn":
         return build_esn(res, CHUNK, 2)
     rngs = nnx.Rngs(cfg.seed)
@@ -37,8 +40,15 @@ def build_model(cfg: RunConfig) -> nnx.Module:
 
 
 def make_policy(cfg: RunConfig, graphdef: nnx.GraphDef) -> Policy:
-    """The :class:`Policy` of ``cfg.model`` over modules of structure ``graphdef``."""
+    """The :class:`Policy` of ``cfg.model`` over modules of structure ``graphdef``: one object per
+    structure, so the jitted rollouts keyed by it (:func:`esl_mjx.learn.rollout.make_rollout`) serve every
+    seed and fold of that structure (their arrays are arguments) instead of compiling again for each."""
+    ens = (cfg.ens_period, cfg.ens_m) if cfg.model == "ff_ens" else None
+    return _policy(cfg.model, graphdef, ens)
 
+
+@functools.lru_cache(maxsize=64)
+def _policy(name: str, graphdef: nnx.GraphDef, ens: tuple | None) -> Policy:
     def cell_init(params, batch_shape):
         return nnx.merge(graphdef, params["trainable"], params["fixed"]).initialize_carry(tuple(batch_shape))
 
@@ -47,9 +57,9 @@ def make_policy(cfg: RunConfig, graphdef: nnx.GraphDef) -> Policy:
         carry, y = model(carry, normalise(position, params["norm"]))
         return carry, denormalise(y, params["norm"])  # (..., 48, 2) dataset units
 
-    if cfg.model != "ff_ens":
-        return Policy(cfg.model, cell_init, cell_step, CHUNK)
-    return with_temporal_ensembling(cell_init, cell_step, cfg.ens_period, cfg.ens_m)
+    if ens is None:
+        return Policy(name, cell_init, cell_step, CHUNK)
+    return with_temporal_ensembling(cell_init, cell_step, *ens)
 
 
 def init_policy(cfg: RunConfig, norm: Normaliser) -> tuple[Policy, Params, nnx.GraphDef]:

@@ -9,6 +9,7 @@ of every window of every demo, after dropping ``washout`` leading windows per de
 
 from __future__ import annotations
 
+import functools
 import os
 
 import jax
@@ -192,13 +193,24 @@ def spectral_ridge(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
     return np.stack([v @ (vtr / (e + lam)[:, None]) for lam in lams])
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _harvest(graphdef: nnx.GraphDef, backend: str, state: nnx.State, inputs: jax.Array) -> jax.Array:
+    """:func:`harvest_states` compiled once per structure and shapes: every fit of a λ selection (its
+    inner folds, and other seeds of one ELL width) reuses it, where an eager ``lax.scan`` compiles its
+    new body each call. ``backend``: the reservoir's matvec, read while tracing, so part of the key."""
+    return harvest_states(nnx.merge(graphdef, state), inputs)
+
+
 def readout_rows(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array,
                  washout: int = 0) -> tuple[jax.Array, jax.Array]:
     """What the readout is fitted on: teacher-forced states x (S, N) and chunk targets y (S, chunk·d) of
     windows inputs (D, W, d), targets (D, W, chunk, d), ``washout`` leading windows per demo dropped."""
     if not 0 <= washout < inputs.shape[1]:
         raise InvalidConfigError(f"washout={washout} must be in [0, {inputs.shape[1]}) windows")
-    xs = harvest_states(layer, inputs)[:, washout:]  # (D, W', N)
+    from esl_mjx.models.reservoir import matvec_backend
+
+    graphdef, state = nnx.split(layer)
+    xs = _harvest(graphdef, matvec_backend(), state, jnp.asarray(inputs))[:, washout:]  # (D, W', N)
     ys = targets[:, washout:].reshape(*xs.shape[:2], -1)  # (D, W', chunk*d)
     return xs.reshape(-1, xs.shape[-1]), ys.reshape(-1, ys.shape[-1])
 

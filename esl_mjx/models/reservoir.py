@@ -64,6 +64,7 @@ __all__ = [
     "ell_from_csr",
     "ell_to_dense",
     "build_reservoir",
+    "ell_width",
     "ell_matvec",
     "leaky_step",
     "set_matvec_backend",
@@ -199,11 +200,11 @@ def estimate_spectral_radius(w: sp.spmatrix, dense_below: int = 32) -> float:
     return float(np.abs(vals).max())
 
 
-def _ell_rows(m: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
+def _ell_rows(m: sp.csr_matrix, min_width: int = 0) -> tuple[np.ndarray, np.ndarray]:
     m = m.tocsr()
     m.sort_indices()
     counts = np.diff(m.indptr)
-    k = max(1, int(counts.max()))
+    k = max(1, int(counts.max()), min_width)
     n = m.shape[0]
     idx = np.zeros((n, k), np.int32)
     val = np.zeros((n, k), np.float32)
@@ -214,10 +215,10 @@ def _ell_rows(m: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
     return idx, val
 
 
-def ell_from_csr(m: sp.csr_matrix) -> Ell:
-    """ELL layout of ``m`` and of its transpose."""
-    idx, val = _ell_rows(m)
-    t_idx, t_val = _ell_rows(m.T.tocsr())
+def ell_from_csr(m: sp.csr_matrix, min_width: int = 0) -> Ell:
+    """ELL layout of ``m`` and of its transpose, each at least ``min_width`` entries wide (more padding)."""
+    idx, val = _ell_rows(m, min_width)
+    t_idx, t_val = _ell_rows(m.T.tocsr(), min_width)
     e = Ell(jnp.asarray(idx), jnp.asarray(val), jnp.asarray(t_idx), jnp.asarray(t_val))
     register_host(e)
     return e
@@ -231,8 +232,9 @@ def ell_to_dense(e: Ell) -> jax.Array:
 
 def build_reservoir(seed: int, n: int = 5000, p: float = 0.01, *, spectral_radius: float = 0.2,
                     leak: float = 0.25, input_scale: float = 0.1, in_dim: int = 2,
-                    weight_range=(-0.5, 0.5), topology: str = "bernoulli") -> Reservoir:
-    """The paper's reservoir, deterministic in ``seed`` (defaults: App. C tables)."""
+                    weight_range=(-0.5, 0.5), topology: str = "bernoulli", min_width: int = 0) -> Reservoir:
+    """The paper's reservoir, deterministic in ``seed`` (defaults: App. C tables); ``min_width``: both ELL
+    layouts padded to at least that many entries per row (the same matrix; see :func:`ell_width`)."""
     check_hyperparameters(n, p, leak, spectral_radius, input_scale)
     rng = np.random.default_rng(seed)
     w = sample_matrix(rng, n, p, weight_range, topology)
@@ -241,7 +243,22 @@ def build_reservoir(seed: int, n: int = 5000, p: float = 0.01, *, spectral_radiu
         raise InvalidConfigError(f"sampled reservoir (n={n}, p={p}, seed={seed}) is nilpotent: radius {rho}")
     w = w * (spectral_radius / rho)
     w_in = rng.uniform(-input_scale, input_scale, size=(n, in_dim)).astype(np.float32)
-    return Reservoir(ell_from_csr(w), jnp.asarray(w_in), jnp.asarray(leak, jnp.float32))
+    return Reservoir(ell_from_csr(w, min_width), jnp.asarray(w_in), jnp.asarray(leak, jnp.float32))
+
+
+def ell_width(seed: int, n: int = 5000, p: float = 0.01, weight_range=(-0.5, 0.5), topology: str = "bernoulli") -> int:
+    """The ELL width :func:`build_reservoir` gives ``seed``: its matrix's fullest row or column.
+
+    A Bernoulli reservoir's width is its own (75-84 at N = 5000), so each seed's programs have their
+    own shapes and compile again; seeds built with ``min_width`` = the largest of theirs share them.
+    Only the matrix is sampled (the first draws of ``seed``'s generator), not its spectral radius.
+
+    >>> r = build_reservoir(3, 300, 0.05)
+    >>> ell_width(3, 300, 0.05) == max(r.w.indices.shape[1], r.w.t_indices.shape[1])
+    True
+    """
+    m = sample_matrix(np.random.default_rng(seed), n, p, weight_range, topology).tocsr()
+    return max(1, int(np.diff(m.indptr).max()), int(np.diff(m.tocsc().indptr).max()))
 
 
 def _gather_matvec(x, idx, val):

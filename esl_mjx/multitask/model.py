@@ -72,7 +72,7 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     if run.model == "esn":
         res = build_reservoir(run.seed, r.n_nodes, r.connectivity, spectral_radius=r.spectral_radius, leak=r.leak,
                               input_scale=r.input_scale, in_dim=2 + n_tasks, weight_range=r.weight_range,
-                              topology=r.topology)
+                              topology=r.topology, min_width=r.ell_width)
         return EchoStateLayer(res, ZeroEmbedding(r.n_nodes), LinearReadout(r.n_nodes, CHUNK, 2, rngs=nnx.Rngs(0)))
     rngs = nnx.Rngs(run.seed)
     embed = MultiTaskConditioner(r.n_nodes, cfg.d_model, cfg.heads, cfg.depth, cfg.widths, rngs=rngs)
@@ -85,7 +85,8 @@ def build_multitask_model(cfg: MultiTaskConfig) -> nnx.Module:
     if run.model in ("ff", "ff_ens"):
         return FeedForward(embed, readout)
     res = build_reservoir(run.seed, r.n_nodes, r.connectivity, spectral_radius=r.spectral_radius, leak=r.leak,
-                          input_scale=r.input_scale, weight_range=r.weight_range, topology=r.topology)
+                          input_scale=r.input_scale, weight_range=r.weight_range, topology=r.topology,
+                          min_width=r.ell_width)
     return EchoStateLayer(res, embed, readout)
 
 
