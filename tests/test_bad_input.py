@@ -92,6 +92,8 @@ CASES = [
     ("fit-time-kinematic", "studies", ["arm", "fit-time", "--kinematic", "bogus"], "kinematic 'bogus'", False),
     ("fit-time-seed", "studies", ["arm", "fit-time", "--seed", "-1"], "seed=-1", False),
     ("fit-time-shape", "studies", ["arm", "fit-time", "--shape", "Zzz"], "Zzz", False),
+    ("fit-time-seeds", "studies", ["arm", "fit-time", "--seeds", "1,x"], "--seeds '1,x'", False),
+    ("fit-time-width", "studies", ["arm", "fit-time", "--common-width"], "--common-width needs --seeds", False),
     ("study-unknown", "studies", ["bogus"], "unknown command 'bogus'", False),
     ("study-command-unknown", "studies", ["arm", "bogus"], "unknown command 'bogus'", False),
     ("floor-shapes", "studies", ["heldout_floor", "--shapes", "Zzz", "--out", "{tmp}/floor.json"], "Zzz", False),
