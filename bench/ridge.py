@@ -25,15 +25,16 @@ from esl_mjx.learn.evaluation import device_name
 from esl_mjx.models.esn import ridge_path
 from esl_mjx.run.cli import parser, run_cli
 
-__all__ = ["main"]
+__all__ = ["main", "median_time", "size_args"]
 
 
 def main(argv=None) -> int:
     return run_cli(_main, argv)
 
 
-def _timed(fn, repeats: int) -> tuple[float, object]:
-    out = fn()  # compile (device) and warm the caches
+def median_time(fn, repeats: int) -> tuple[float, object]:
+    """``(median seconds of repeats calls, the last result)`` after one untimed call (compile, caches)."""
+    out = fn()
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -42,20 +43,27 @@ def _timed(fn, repeats: int) -> tuple[float, object]:
     return float(np.median(times)), out
 
 
-def _main(argv=None) -> None:
-    p = parser("bench.ridge", __doc__)
-    p.add_argument("--rows", type=int, nargs="+", default=[20000, 100000])
-    p.add_argument("--nodes", type=int, default=5000)
-    p.add_argument("--lams", type=int, default=7, help="penalties per call (1e-3 ... 1e3 in decades)")
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--quick", action="store_true", help="8000 rows of 2000 nodes, 1 repeat")
-    args = p.parse_args(argv)
+def size_args(prog: str, doc: str, rows: list[int], lams: int, lams_help: str, quick_help: str, argv):
+    """The parsed ``--rows --nodes --lams --repeats --quick`` of a ridge benchmark; a size below 1 is refused."""
     from esl_mjx.errors import InvalidConfigError
 
+    p = parser(prog, doc)
+    p.add_argument("--rows", type=int, nargs="+", default=rows)
+    p.add_argument("--nodes", type=int, default=5000)
+    p.add_argument("--lams", type=int, default=lams, help=lams_help)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--quick", action="store_true", help=quick_help)
+    args = p.parse_args(argv)
     for flag, vals in (("--rows", args.rows), ("--nodes", [args.nodes]), ("--lams", [args.lams]),
                        ("--repeats", [args.repeats])):
         if any(v < 1 for v in vals):
             raise InvalidConfigError(f"{flag} must be >= 1, got {vals}")
+    return args
+
+
+def _main(argv=None) -> None:
+    args = size_args("bench.ridge", __doc__, [20000, 100000], 7, "penalties per call (1e-3 ... 1e3 in decades)",
+                     "8000 rows of 2000 nodes, 1 repeat", argv)
     rows, nodes, repeats = ([8000], 2000, 1) if args.quick else (args.rows, args.nodes, args.repeats)
     lams = tuple(10.0 ** k for k in range(-3, -3 + args.lams))
     table = []
@@ -66,8 +74,8 @@ def _main(argv=None) -> None:
                      + 0.1 * jax.random.normal(k2, (s, nodes)))
         y = jax.random.normal(k1, (s, 96))
         jax.block_until_ready((x, y))
-        t_host, host = _timed(lambda: ridge_path(x, y, lams, on_device=False), repeats)
-        t_dev, dev = _timed(lambda: ridge_path(x, y, lams, on_device=True), repeats)
+        t_host, host = median_time(lambda: ridge_path(x, y, lams, on_device=False), repeats)
+        t_dev, dev = median_time(lambda: ridge_path(x, y, lams, on_device=True), repeats)
         xa = np.concatenate([np.asarray(x[:4096], np.float64), np.ones((min(s, 4096), 1))], 1)  # a sample of rows
         diff = max(np.abs(xa @ np.concatenate([wd - wh, (bd - bh)[None]])).max()
                    / np.abs(xa @ np.concatenate([wh, bh[None]])).max() for (wh, bh), (wd, bd) in zip(host, dev))

@@ -15,14 +15,13 @@ difference of the fitted values ``X W`` between the two, relative to their scale
 
 from __future__ import annotations
 
-import time
-
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 import numpy as np
 import scipy.linalg
 
+from bench.ridge import median_time, size_args
 from esl_mjx.models.esn import spectral_ridge
-from esl_mjx.run.cli import parser, run_cli
+from esl_mjx.run.cli import run_cli
 
 __all__ = ["main", "cholesky_path"]
 
@@ -44,16 +43,6 @@ def cholesky_path(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
                      for lam in lams])
 
 
-def _median_s(fn, repeats: int):
-    out = fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times)), out
-
-
 def _states(s: int, nodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)  # tanh of correlated drives: a Gram matrix as ill-conditioned as theirs
     x = np.tanh(rng.standard_normal((s, 64)) @ rng.standard_normal((64, nodes)) * 0.3
@@ -63,19 +52,8 @@ def _states(s: int, nodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _main(argv=None) -> None:
-    p = parser("bench.ridge_lambdas", __doc__)
-    p.add_argument("--rows", type=int, nargs="+", default=[3570, 4284, 20000])
-    p.add_argument("--nodes", type=int, default=5000)
-    p.add_argument("--lams", type=int, default=5, help="penalties per fit (0.1 ... in decades)")
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--quick", action="store_true", help="600 and 1500 rows of 1000 nodes, 1 repeat")
-    args = p.parse_args(argv)
-    from esl_mjx.errors import InvalidConfigError
-
-    for flag, vals in (("--rows", args.rows), ("--nodes", [args.nodes]), ("--lams", [args.lams]),
-                       ("--repeats", [args.repeats])):
-        if any(v < 1 for v in vals):
-            raise InvalidConfigError(f"{flag} must be >= 1, got {vals}")
+    args = size_args("bench.ridge_lambdas", __doc__, [3570, 4284, 20000], 5, "penalties per fit (0.1 ... in decades)",
+                     "600 and 1500 rows of 1000 nodes, 1 repeat", argv)
     rows, nodes, repeats = ([600, 1500], 1000, 1) if args.quick else (args.rows, args.nodes, args.repeats)
     lams = tuple(10.0 ** k for k in range(-1, -1 + args.lams))
     print(f"| rows × {nodes} nodes | system | unknowns | λ | Gram (s) | cholesky (s) | eigh (s) | eigh ÷ cholesky "
@@ -83,10 +61,10 @@ def _main(argv=None) -> None:
     for s in rows:
         xa, y = _states(s, nodes, s)
         dual = s < xa.shape[1]
-        t_gram, gram = _median_s(lambda: xa @ xa.T if dual else xa.T @ xa, repeats)
+        t_gram, gram = median_time(lambda: xa @ xa.T if dual else xa.T @ xa, repeats)
         rhs = y if dual else xa.T @ y
-        t_cho, w_cho = _median_s(lambda: cholesky_path(gram, rhs, lams), repeats)
-        t_eig, w_eig = _median_s(lambda: spectral_ridge(gram, rhs, lams), repeats)
+        t_cho, w_cho = median_time(lambda: cholesky_path(gram, rhs, lams), repeats)
+        t_eig, w_eig = median_time(lambda: spectral_ridge(gram, rhs, lams), repeats)
         fitted = lambda w: gram @ w if dual else xa @ w  # X W: X Xᵀ α (dual) or X W (primal)
         diff = max(np.abs(fitted(a) - fitted(b)).max() / np.abs(fitted(a)).max() for a, b in zip(w_cho, w_eig))
         print(f"| {s} | {'dual' if dual else 'primal'} | {gram.shape[0]} | {len(lams)} | {t_gram:.2f} | {t_cho:.2f} | "

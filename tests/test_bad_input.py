@@ -127,6 +127,7 @@ CASES = [
     ("bench-train-step", "bench.train_step", ["--steps", "0"], "0", False),
     ("bench-matvec", "bench.matvec", ["--batch", "0"], "0", False),
     ("bench-ridge", "bench.ridge", ["--rows", "0"], "0", False),
+    ("bench-ridge-lambdas", "bench.ridge_lambdas", ["--lams", "0"], "--lams must be >= 1", False),
     ("bench-latency-unroll", "bench.latency", ["--unroll", "0"], "0", True),
     ("bench-metrics", "bench.metrics", ["--repeats", "-1"], "-1", False),
     ("bench-run", "bench.run", ["--only", "bogus"], "bogus", False),
