@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 import numpy as np
-import scipy.linalg
 
 from bench.ridge import median_time, size_args
-from esl_mjx.models.esn import spectral_ridge
+from esl_mjx.models.esn import spd_solve, spectral_ridge
 from esl_mjx.run.cli import run_cli
 
 __all__ = ["main", "cholesky_path"]
@@ -31,16 +30,14 @@ def main(argv=None) -> int:
 
 
 def cholesky_path(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
-    """``(G + λ I)⁻¹ R`` for every λ, one Cholesky each: (L, P, K).
+    """``(G + λ I)⁻¹ R`` for every λ, one Cholesky each (:func:`esl_mjx.models.esn.spd_solve`, the solve of
+    :func:`~esl_mjx.models.esn.ridge_path`): (L, P, K).
 
     >>> g = np.array([[2.0, 1.0], [1.0, 2.0]]); r = np.array([[1.0], [0.0]])
     >>> bool(np.allclose(cholesky_path(g, r, (1.0,))[0], np.linalg.solve(g + np.eye(2), r)))
     True
     """
-    eye = np.eye(gram.shape[0])
-    return np.stack([scipy.linalg.cho_solve(scipy.linalg.cho_factor(gram + lam * eye, overwrite_a=True,
-                                                                    check_finite=False), rhs, check_finite=False)
-                     for lam in lams])
+    return np.stack([spd_solve(gram.copy(), lam, rhs) for lam in lams])
 
 
 def _states(s: int, nodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

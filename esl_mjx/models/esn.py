@@ -20,10 +20,10 @@ from flax import nnx
 
 from esl_mjx.errors import InvalidConfigError
 from esl_mjx.models.esl import EchoStateLayer, ridge_linear
-from esl_mjx.models.reservoir import Reservoir
+from esl_mjx.models.reservoir import Reservoir, matvec_backend
 
-__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "ridge", "ridge_path", "spectral_ridge",
-           "readout_rows", "fit_readout", "fit_readout_path", "set_readout", "ROW_CHUNK"]
+__all__ = ["ZeroEmbedding", "LinearReadout", "build_esn", "harvest_states", "harvest", "ridge", "ridge_path",
+           "spd_solve", "spectral_ridge", "readout_rows", "fit_readout", "fit_readout_path", "set_readout", "ROW_CHUNK"]
 
 
 class ZeroEmbedding(nnx.Module):
@@ -99,7 +99,7 @@ def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarr
     rhs = y if dual else xa.T @ y
     out = []
     for i, lam in enumerate(lams):  # the solve overwrites its Gram: the last λ may take the original
-        w = _spd_solve(gram if i == len(lams) - 1 else gram.copy(), lam, rhs)
+        w = spd_solve(gram if i == len(lams) - 1 else gram.copy(), lam, rhs)
         w = xa.T @ w if dual else w
         out.append((w[:-1], w[-1]))
     return out
@@ -131,7 +131,7 @@ def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.
     :data:`ROW_CHUNK`: the states never exist in float64 whole), the dual one is ``Xₐ Xₐᵀ``; one
     Cholesky solve per λ. Float64 products take no TF32 shortcut, so the fit is the host's to
     rounding (``tests/test_precision.py``). Where Cholesky fails (not positive definite in floating
-    point: ``λ = 0``, rank-deficient) that λ is solved on the host (:func:`_spd_solve`). Why: a multi-task inner fold
+    point: ``λ = 0``, rank-deficient) that λ is solved on the host (:func:`spd_solve`). Why: a multi-task inner fold
     fits ~10⁵ states of 5000 nodes, 2.5·10¹² flops for the host's float64 Gram, which a GPU's float64
     units form without the host (``bench/ridge.py`` measures both)."""
     rows = rows or ROW_CHUNK
@@ -151,13 +151,13 @@ def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.
         for lam in lams:
             w = _device_solve(gram, jnp.float64(lam), rhs)
             if not bool(jnp.isfinite(w).all()):  # Cholesky failed: the host's solve, LU where Cholesky fails there too
-                w = jnp.asarray(_spd_solve(np.array(gram), lam, np.asarray(rhs)))
+                w = jnp.asarray(spd_solve(np.array(gram), lam, np.asarray(rhs)))
             w = np.asarray(xa.T @ w if dual else w)
             out.append((w[:-1], w[-1]))
     return out
 
 
-def _spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
+def spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
     """``(gram + lam I)⁻¹ rhs`` for a Gram matrix (overwritten)."""
     gram[np.diag_indices_from(gram)] += lam
     try:
@@ -193,12 +193,17 @@ def spectral_ridge(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
     return np.stack([v @ (vtr / (e + lam)[:, None]) for lam in lams])
 
 
+def harvest(graphdef: nnx.GraphDef, states: tuple, inputs: jax.Array) -> jax.Array:
+    """:func:`harvest_states` of ``nnx.merge(graphdef, *states)``, compiled once per structure, matvec
+    backend and shapes: every fit of a λ selection (its inner folds, and other seeds of one ELL width)
+    reuses it, where an eager ``lax.scan`` compiles its new body each call. The backend is read while
+    tracing, so it is part of the key."""
+    return _harvest(graphdef, matvec_backend(), tuple(states), jnp.asarray(inputs))
+
+
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _harvest(graphdef: nnx.GraphDef, backend: str, state: nnx.State, inputs: jax.Array) -> jax.Array:
-    """:func:`harvest_states` compiled once per structure and shapes: every fit of a λ selection (its
-    inner folds, and other seeds of one ELL width) reuses it, where an eager ``lax.scan`` compiles its
-    new body each call. ``backend``: the reservoir's matvec, read while tracing, so part of the key."""
-    return harvest_states(nnx.merge(graphdef, state), inputs)
+def _harvest(graphdef: nnx.GraphDef, backend: str, states: tuple, inputs: jax.Array) -> jax.Array:
+    return harvest_states(nnx.merge(graphdef, *states), inputs)
 
 
 def readout_rows(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array,
@@ -207,10 +212,8 @@ def readout_rows(layer: EchoStateLayer, inputs: jax.Array, targets: jax.Array,
     windows inputs (D, W, d), targets (D, W, chunk, d), ``washout`` leading windows per demo dropped."""
     if not 0 <= washout < inputs.shape[1]:
         raise InvalidConfigError(f"washout={washout} must be in [0, {inputs.shape[1]}) windows")
-    from esl_mjx.models.reservoir import matvec_backend
-
     graphdef, state = nnx.split(layer)
-    xs = _harvest(graphdef, matvec_backend(), state, jnp.asarray(inputs))[:, washout:]  # (D, W', N)
+    xs = harvest(graphdef, (state,), inputs)[:, washout:]  # (D, W', N)
     ys = targets[:, washout:].reshape(*xs.shape[:2], -1)  # (D, W', chunk*d)
     return xs.reshape(-1, xs.shape[-1]), ys.reshape(-1, ys.shape[-1])
 

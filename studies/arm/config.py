@@ -33,7 +33,7 @@ from esl_mjx.learn.config import RunConfig
 from train.configs import get_config
 from train.configs.variants import VARIANTS, variant
 
-__all__ = ["LASA_LABELS", "LIGHT_EVAL", "study_config"]
+__all__ = ["LASA_LABELS", "LIGHT_EVAL", "study_config", "with_common_width"]
 
 LASA_LABELS = {"kinematic": "esl_cv", "ff": "ff", "ff_ens": "ff_ens"}  # label -> config (model or variant)
 LIGHT_EVAL = dict(noise_scales=(0.0,), noise_repeats=1, latency_repeats=1,  # as train.sweep --light-eval,
@@ -59,3 +59,24 @@ def study_config(label: str, shape: str, seed: int, fold: int, steps: int | None
         run = dataclasses.replace(run, optimiser=dataclasses.replace(run.optimiser, steps=steps, warmup_steps=warm,
                                                                      decay_steps=max(steps - warm, 1)))
     return run
+
+
+def with_common_width(cfgs: list[RunConfig]) -> list[RunConfig]:
+    """``cfgs`` (one per seed) with every reservoir padded to the widest ELL layout among their seeds
+    (``ReservoirConfig.ell_width``), so the seeds share their compiled programs; models without a
+    reservoir unchanged.
+
+    >>> cs = with_common_width([study_config(label, "Sshape", s, 0) for label, s in (("kinematic", 1),
+    ...                         ("kinematic", 2), ("ff", 1))])
+    >>> [c.reservoir.ell_width for c in cs]  # seed 1's own width is 82, seed 2's 80
+    [82, 82, 0]
+    """
+    from esl_mjx.models.reservoir import ell_width
+
+    with_res = [c for c in cfgs if c.model in ("esl", "esn")]
+    if not with_res:
+        return list(cfgs)
+    width = max(ell_width(c.seed, c.reservoir.n_nodes, c.reservoir.connectivity, c.reservoir.weight_range,
+                          c.reservoir.topology) for c in with_res)
+    return [dataclasses.replace(c, reservoir=dataclasses.replace(c.reservoir, ell_width=width))
+            if c.model in ("esl", "esn") else c for c in cfgs]

@@ -40,9 +40,8 @@ def _main(argv):
     from esl_mjx.data.lasa import resolve_name
     from esl_mjx.errors import InvalidConfigError
     from esl_mjx.learn.pipeline import train_and_evaluate
-    from esl_mjx.models.reservoir import ell_width
     from esl_mjx.run import compile_log
-    from studies.arm.config import study_config
+    from studies.arm.config import study_config, with_common_width
 
     try:
         seeds = [int(s) for s in a.seeds.split(",")] if a.seeds else [a.seed]
@@ -51,13 +50,10 @@ def _main(argv):
     if a.common_width and not a.seeds:
         raise InvalidConfigError("--common-width needs --seeds")
     cfgs = [study_config(a.label, resolve_name(a.shape), s, a.fold, kinematic=a.kinematic) for s in seeds]
-    width = 0
     if a.common_width:
-        r = cfgs[0].reservoir
-        width = max(ell_width(s, r.n_nodes, r.connectivity, r.weight_range, r.topology) for s in seeds)
+        cfgs = with_common_width(cfgs)
     compile_log.start()
     for seed, cfg in zip(seeds, cfgs):
-        cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, ell_width=width))
         if a.push:
             cfg = dataclasses.replace(cfg, evaluation=dataclasses.replace(cfg.evaluation, push_radii=(2.0, 5.0, 10.0)))
         load, before = os.getloadavg(), compile_log.totals()
@@ -67,7 +63,8 @@ def _main(argv):
             warm = json.loads((pathlib.Path(wd) / "warm_start.json").read_text()).get("seconds", {})
         built = {k: v - before[k] for k, v in compile_log.totals().items() if k in ("compiles", "compile_s", "trace_s")}
         print(json.dumps(dict(label=a.label, kinematic=a.kinematic, shape=cfg.shape, seed=seed, fold=a.fold,
-                              push=a.push, ell_width=width, wall_s=round(time.perf_counter() - t, 1),
+                              push=a.push, ell_width=cfg.reservoir.ell_width,
+                              wall_s=round(time.perf_counter() - t, 1),
                               compiles=built["compiles"], compile_s=round(built["compile_s"], 2),
                               trace_s=round(built["trace_s"], 2), selection_s=round(warm.get("selection", 0.0), 1),
                               ridge_fits_s=round(warm.get("ridge_fits", 0.0), 1), ridge_fits=warm.get("fits", 0),

@@ -32,7 +32,8 @@ from studies.arm.study_file import arm_scores, paired_scores
 __all__ = ["BEGIN", "END", "COMPARISONS", "label_summary", "bar_checks", "format_report", "write_report"]
 
 BEGIN, END = "<!-- sim_study:begin (python -m studies.arm report) -->", "<!-- sim_study:end -->"
-COMPARISONS = ("kinematic", "noise_control", "ff", "ff_ens", "ff_end_to_end")  # end_to_end - each (where the study has it)
+# end_to_end - each, where the study has it
+COMPARISONS = ("kinematic", "noise_control", "ff", "ff_ens", "ff_end_to_end")
 _BAR_BELOW = ((0.005, "kinematic"), (0.005, "noise_control"), (0.01, "kinematic"), (0.01, "noise_control"),
               (0.01, "ff"))
 _NAMES = dict(frechet_on_board="on-board Fréchet", off_board_rate="off-board rate", median_jerk="median jerk")

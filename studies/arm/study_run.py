@@ -8,7 +8,7 @@ import pathlib
 import shutil
 import time
 
-from studies.arm.config import study_config
+from studies.arm.config import study_config, with_common_width
 
 __all__ = ["LASA_ORDER", "run_study"]
 
@@ -31,23 +31,19 @@ def _note(out: pathlib.Path, t_start: float, what: str, **extra) -> None:
 def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER) -> dict[tuple[str, int], pathlib.Path]:
     from esl_mjx.data.lasa import resolve_name
     from esl_mjx.learn.pipeline import train_and_evaluate
-    from esl_mjx.models.reservoir import ell_width
 
-    def config(label, s, width=0):
+    def config(label, s):
         cfg = study_config(label, resolve_name(a.shape), s, a.fold, a.lasa_steps, a.kinematic)
-        return dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=a.nodes or cfg.reservoir.n_nodes,
-                                                                      ell_width=width))
+        return dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir,
+                                                                      n_nodes=a.nodes or cfg.reservoir.n_nodes))
 
     # every seed's reservoir padded to the widest of them: one set of programs for all seeds, not one each
-    first = config(labels[0], seeds[0])
-    r, width = first.reservoir, 0
-    if first.model in ("esl", "esn"):
-        width = max(ell_width(s, r.n_nodes, r.connectivity, r.weight_range, r.topology) for s in seeds)
+    cfgs = {label: dict(zip(seeds, with_common_width([config(label, s) for s in seeds]))) for label in labels}
     dirs = {}
     for s in seeds:
         for label in labels:
             wd = runs / f"{label}_{s}"
-            m = train_and_evaluate(config(label, s, width), wd, progress=False)
+            m = train_and_evaluate(cfgs[label][s], wd, progress=False)
             note(f"{label} seed {s} trained", lasa_frechet=m["frechet_mean"], steps=m["steps"])
             dirs[label, s] = wd
     return dirs

@@ -25,14 +25,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
-from flax import nnx
 
 from esl_mjx.data import lasa
 from esl_mjx.data.windows import WINDOW, CHUNK, fit_normaliser, make_windows, normalise
 from esl_mjx.learn.corrective import corrective_windows, push_plan
 from esl_mjx.learn.policies import init_policy
 from esl_mjx.learn.protocol import split
-from esl_mjx.models.esn import harvest_states
+from esl_mjx.models.esn import harvest
 from train.configs import get_config
 
 from studies.recovery.recipes import COPIES, LAMBDAS, NOISE_COPIES, PUSH_WINDOWS, Setting
@@ -65,12 +64,11 @@ class OuterFold:
             cfg = dataclasses.replace(cfg, reservoir=dataclasses.replace(cfg.reservoir, n_nodes=self.n_nodes))
         self.cfg = cfg
         self.policy, self.params, self.graphdef = init_policy(cfg, self.norm)
-        graphdef = self.graphdef
-        self._harvest = jax.jit(lambda tr, fx, u: harvest_states(nnx.merge(graphdef, tr, fx), u))
 
     def states(self, inputs) -> jax.Array:
         """Teacher-forced states (B, W, N) of normalised window inputs (B, W, 2)."""
-        return self._harvest(self.params["trainable"], self.params["fixed"], jnp.asarray(inputs, jnp.float32))
+        states = (self.params["trainable"], self.params["fixed"])
+        return harvest(self.graphdef, states, jnp.asarray(inputs, jnp.float32))
 
 
 def demo_rows(fold: OuterFold, setting: Setting, g: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
