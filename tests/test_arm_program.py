@@ -15,7 +15,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 # The GPU script's program section at toy sizes: its environment variables, then the flags it passes on.
 TOY = dict(SEEDS="0,2", E2E_STEPS="3", E2E_ARMS="2", E2E_POINTS="49", SELECT_ARMS="2", SELECT_EVERY="2",
            MATCH_ARMS="2", MATCH_POINTS="49", REPEATS="2", POINTS="49", SIGMAS="0,0.01", UNTIL="100000", CAP="1500",
-           EXTRA="--nodes 100 --lasa-steps 2 --resamples 200 --ff-e2e")
+           EXTRA="--nodes 100 --lasa-steps 2 --resamples 200 --ff-e2e --no-compile-ahead")
 
 
 def _gpu_script(out: pathlib.Path, timeout=1600, extra=None):
@@ -106,11 +106,13 @@ def test_later_labels_are_drawn_by_the_programs_the_first_compiled(study):
 
 @pytest.fixture(scope="module")
 def from_control(tmp_path_factory):
-    """The same toy study with the fine-tune started from the noise control (``E2E_INIT=noise_control``) and
-    the default ``esl`` as the kinematic ESL (``KINEMATIC=esl``)."""
+    """The same toy study with the fine-tune started from the noise control (``E2E_INIT=noise_control``), the
+    default ``esl`` as the kinematic ESL (``KINEMATIC=esl``), the fine-tunes through the fast writer and
+    their steps compiled ahead (the study above compiles them where they start: its compile counts are
+    its own thread's)."""
     out = tmp_path_factory.mktemp("program_from_control")
-    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", KINEMATIC="esl",
-                                    EXTRA="--nodes 100 --lasa-steps 2 --resamples 200"))
+    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", KINEMATIC="esl", E2E_IK="1", E2E_DT="0.005",
+                                    EXTRA="--nodes 100 --lasa-steps 2 --resamples 200 --ff-e2e"))
     assert r.returncode == 0, r.stdout[-4000:] + (out / "log.txt").read_text()[-4000:]
     return out
 
@@ -118,8 +120,9 @@ def from_control(tmp_path_factory):
 def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_control):
     """With ``--e2e-init noise_control`` the control is trained before the fine-tune, matched to the planned
     steps, and the fine-tune's frozen readout is the control's (a ridge refit on noisy windows: not the
-    kinematic ESL's); the kinematic ESL and its control are the default ``esl``'s recipe; every label is
-    still drawn."""
+    kinematic ESL's); the kinematic ESL and its control are the default ``esl``'s recipe; the fine-tune
+    trains through the fast writer it was given (``E2E_IK=1 E2E_DT=0.005``), the rest keep the reference;
+    every label is still drawn."""
     from esl_mjx.learn.run_dir import load_policy
     from studies.arm.study_file import read_study
 
@@ -128,6 +131,8 @@ def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_c
     assert order.index("noise_control seed 2 trained") < order.index("end to end starts from noise_control") < first_step
     for seed in (0, 2):
         runs = from_control / "runs"
+        e2e_config = json.loads((runs / f"e2e_{seed}" / "config.json").read_text())
+        assert (e2e_config["ik_iterations"], e2e_config["timestep"]) == (1, 0.005)
         match = json.loads((runs / f"noise_control_{seed}" / "noise_match.json").read_text())
         assert match["sim_steps"] == 3 and match["end_to_end"] == str(runs / f"e2e_{seed}")
         _, e2e, _ = load_policy(runs / f"e2e_{seed}")
@@ -143,4 +148,8 @@ def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_c
             moved.append(float(np.max(np.abs(np.asarray(b) - np.asarray(c)))))
         assert max(moved) > 1e-3, moved  # the control's refit readout, not the kinematic ESL's
     got = {r["label"] for r in read_study(from_control / "study.json")["records"]}
-    assert got == {"kinematic", "ff", "ff_ens", "end_to_end", "noise_control"}
+    assert got == {"kinematic", "ff", "ff_ens", "end_to_end", "noise_control", "ff_end_to_end"}
+    # both fine-tunes ran the steps compiled ahead (from the first seed's kinematic and FF runs)
+    assert order.index("e2e (esl): step compiled ahead") < first_step
+    assert "ff_e2e (ff): step compiled ahead" in order
+    assert not [w for w in order if "compiling it" in w or "failed" in w], order

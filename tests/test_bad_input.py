@@ -87,6 +87,8 @@ CASES = [
      "'readout' is not a trained module (embed)", False),
     ("program-e2e-init", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-init", "ff"],
      "--e2e-init 'ff': must be kinematic or noise_control", False),
+    ("program-timestep", "studies", ["arm", "program", "--out", "{tmp}/prog", "--e2e-timestep", "0.003"],
+     "--e2e-timestep 0.003: ", False),
     ("program-kinematic", "studies", ["arm", "program", "--out", "{tmp}/prog", "--kinematic", "ff"],
      "--kinematic 'ff': not an ESL variant", False),
     ("fit-time-kinematic", "studies", ["arm", "fit-time", "--kinematic", "bogus"], "kinematic 'bogus'", False),
@@ -158,7 +160,7 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
                "recovery-shape": ["rec"], "recovery-folds": ["rec"], "recovery-recipes": ["rec"], "program-sigma": ["prog"],
                "program-segment": ["prog"], "templates-name": ["tpl.json"], "templates-folds": ["tpl.json"], "program-seeds": ["prog"], "program-arms": ["prog"],
-               "program-lr-scale": ["prog"], "program-e2e-init": ["prog"]}
+               "program-lr-scale": ["prog"], "program-e2e-init": ["prog"], "program-timestep": ["prog"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

@@ -46,7 +46,7 @@ from esl_mjx.sim.step_log import StepLog
 from esl_mjx.sim.training import NOISE_STREAM, make_batch
 
 __all__ = ["train_and_evaluate", "preflight", "resolve_run", "demo_split", "train_kinematic", "start_policy", "sim_optimizer",
-           "resume", "stop_now", "train_end_to_end", "run_metrics"]
+           "resume", "stop_now", "train_end_to_end", "run_metrics", "schedule_run"]
 
 VALIDATION_STREAM = 99  # fold_in(key(seed), 99): the fixed validation batch of select_batch
 
@@ -142,12 +142,12 @@ def sim_optimizer(config: SimConfig, trainable) -> optax.GradientTransformation:
     """AdamW after global-norm clipping, warmup 1e-2 x peak -> ``lr_peak`` -> cosine to ``lr_floor``
     over the remaining steps, on ``config.train_modules`` only (all when empty), each module's update
     times its ``config.lr_scale`` factor."""
-    tx = train_only(make_optimizer(_schedule_run(config)), trainable, config.train_modules)
+    tx = train_only(make_optimizer(schedule_run(config)), trainable, config.train_modules)
     scales = config.module_lr_scales
     return optax.chain(tx, scale_by_module(scales)) if scales else tx
 
 
-def _schedule_run(config: SimConfig):
+def schedule_run(config: SimConfig):
     """``config.run`` with the sim's optimiser knobs: what :func:`sim_optimizer` (and ``train/lr``) use."""
     opt = dataclasses.replace(config.run.optimiser, lr_init=config.lr_peak * 1e-2, lr_peak=config.lr_peak,
                               lr_end=config.lr_floor, warmup_steps=config.warmup_steps,
@@ -192,7 +192,7 @@ def train_end_to_end(config: SimConfig, wd: pathlib.Path, programs: SimPrograms,
         val_batch = shard_batch(make_batch(train_pos, config.select_batch, config.points, val_key, stride), mesh)
     start, arm_steps = int(state.step), config.batch * queries * policy.stride
     log = StepLog(wd, f"e2e {config.model} {data.name} seed {config.seed}", start, config.steps, progress)
-    lr = make_schedule(_schedule_run(config))  # the base rate of update i (train/lr)
+    lr = make_schedule(schedule_run(config))  # the base rate of update i (train/lr)
     t0, step_seconds = time.perf_counter(), []
     history = TrainHistory.resume(wd / HISTORY, start)  # the steps before ``start`` ran in an earlier process
     selection = Selection(config, wd, history.best)

@@ -34,12 +34,12 @@ from esl_mjx.sim import seed_stack as ss
 from esl_mjx.sim.closed_loop import sim_queries
 from esl_mjx.sim.config import SimConfig
 from esl_mjx.sim.data_parallel import make_mesh
-from esl_mjx.sim.pipeline import VALIDATION_STREAM, demo_split, resolve_run, run_metrics, sim_optimizer
+from esl_mjx.sim.pipeline import VALIDATION_STREAM, demo_split, resolve_run, run_metrics, schedule_run, sim_optimizer
 from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir
 from esl_mjx.sim.selection import improves
 from esl_mjx.sim.training import NOISE_STREAM, SimSetup, make_batch
 
-__all__ = ["PROGRAM", "prepare_workdirs", "train_seeds"]
+__all__ = ["PROGRAM", "Precompiled", "precompile", "prepare_workdirs", "train_seeds"]
 
 PROGRAM = "program"  # <name>_program: the stacked state's checkpoints and curves, under the workdir
 _CURVES = "curves.json"
@@ -72,40 +72,139 @@ def prepare_workdirs(configs: list[SimConfig], workdir: pathlib.Path, name: str 
     return wd
 
 
-def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, until: float | None = None,
-                log=print, name: str = "e2e") -> list[pathlib.Path]:
-    """Fine-tunes ``configs`` (end_to_end, one per seed, ``init_run`` each) in one program; their run folders
-    ``workdir/<name>_<seed>``, the program's own state in ``workdir/<name>_program``."""
-    _check(configs)
-    configs = [resolve_run(c) for c in configs]
-    wd = prepare_workdirs(configs, workdir, name)
+@dataclasses.dataclass
+class _Program:
+    """What one stacked fine-tune needs, built from its configs and the runs they start from."""
+
+    configs: list[SimConfig]
+    setup: SimSetup
+    mesh: Any
+    start: Any  # the stacked TrainState before step 0 (on the host)
+    norms: Any
+    shared: Any
+    wparams: Any
+    val: Any  # the fixed validation batch (None: select on nothing)
+    train_pos: np.ndarray
+    stride: int | None
+
+    def batch(self, keys: np.ndarray, i: int):
+        """Step ``i``'s stacked training batch; ``keys``: every seed's state key (its raw data)."""
+        c0 = self.configs[0]
+        return ss.shard_seeds(ss.stack([make_batch(self.train_pos, c0.batch, c0.points, jax.random.fold_in(
+            jax.random.wrap_key_data(keys[s]), i), self.stride) for s in range(len(self.configs))]), self.mesh)
+
+
+def _check_writer(configs: list[SimConfig], writer: Any) -> None:
+    """The writer has the settings the configs train with (an ideal writer without physics settings, e.g.
+    :class:`~esl_mjx.sim.point_writer.PointWriter`, counts as the reference's)."""
+    wc = getattr(writer, "config", None)
+    got = SimConfig().writer_overrides if wc is None else dict(ik_iterations=wc.ik_iterations, timestep=wc.timestep)
+    if got != configs[0].writer_overrides:
+        raise InvalidConfigError(f"the writer trains with {got}, the configs ask for {configs[0].writer_overrides}")
+
+
+def _program(configs: list[SimConfig], writer: Any, init_runs: list[str]) -> _Program:
     c0, data = configs[0], lasa.load(configs[0].shape)
     train_pos, _ = demo_split(c0, data)
-    loaded = [load_policy(c.init_run, expect_model=c.model)[:2] for c in configs]
+    loaded = [load_policy(r, expect_model=c.model)[:2] for c, r in zip(configs, init_runs)]
     policy = loaded[0][0]
     txs = [sim_optimizer(c, p["trainable"]) for c, (_, p) in zip(configs, loaded)]
-    queries = sim_queries(c0.points, policy.stride)
-    setup = SimSetup(policy, writer, txs[0], queries, c0.remat)
+    setup = SimSetup(policy, writer, txs[0], sim_queries(c0.points, policy.stride), c0.remat)
     mesh = make_mesh()
-    store = CheckpointStore(wd)
     start = ss.stack([init_train_state(c.run, p["trainable"], tx, NOISE_STREAM)
                       for c, (_, p), tx in zip(configs, loaded, txs)])
     norms = ss.stack([p["norm"] for _, p in loaded])
+    shared = ss.replicate_seeds({"fixed": ss.stack([p["fixed"] for _, p in loaded]), "norm": norms}, mesh)
+    wparams = ss.replicate_seeds(writer.params(qpos_noise=c0.noise, ctrl_noise=c0.ctrl_noise), mesh)
+    stride = policy.stride if c0.segments else None
+    val = None
+    if c0.select_batch:
+        val = ss.shard_seeds(ss.stack([make_batch(train_pos, c0.select_batch, c0.points, jax.random.fold_in(
+            jax.random.key(c.seed), VALIDATION_STREAM), stride) for c in configs]), mesh)
+    return _Program(configs, setup, mesh, start, norms, shared, wparams, val, train_pos, stride)
+
+
+@dataclasses.dataclass
+class Precompiled:
+    """The stacked step and validation loss compiled ahead of a fine-tune (:func:`precompile`); ``key``:
+    what they were compiled for (the configs without their starting runs, the policy's structure)."""
+
+    key: tuple
+    train_step: Any
+    batch_loss: Any | None
+
+
+def _key(configs: list[SimConfig], setup: SimSetup) -> tuple:
+    """What a compiled step is for: the configs apart from the runs they start from, the optimiser those
+    runs' recipes give (:func:`~esl_mjx.sim.pipeline.schedule_run`, its unused step count aside), and the
+    policy's structure (one :class:`~esl_mjx.learn.policy.Policy` object per structure), writer and queries."""
+    opts = tuple(dataclasses.replace(schedule_run(c).optimiser, steps=0) for c in configs)
+    own = tuple({k: v for k, v in dataclasses.asdict(c).items() if k not in ("run", "init_run")} for c in configs)
+    return (repr(own), opts, setup.policy, setup.writer, setup.queries, setup.remat)
+
+
+def precompile(configs: list[SimConfig], writer: Any, init_run: str | pathlib.Path) -> Precompiled:
+    """Compiles :func:`train_seeds`'s step for ``configs`` before their starting runs exist, from one run of
+    the same structure standing in for every seed (``init_run``: the first seed's, e.g. its kinematic fit):
+    the arrays' shapes, not their values, make the program. Nothing is written. A study runs it in a thread
+    beside its other fits, so the fine-tune's compile is off the critical path."""
+    _check(configs)
+    _check_writer(configs, writer)
+    recipe = resolve_run(dataclasses.replace(configs[0], init_run=str(init_run))).run  # its seed: configs[0]'s
+    configs = [dataclasses.replace(c, run=dataclasses.replace(recipe, seed=c.seed)) for c in configs]
+    pr = _program(configs, writer, [str(init_run)] * len(configs))
+    state = ss.replicate_seeds(pr.start, pr.mesh)
+    progs = ss.SeedPrograms()
+    step = progs.train_step.lower(state, pr.shared, pr.wparams, pr.batch(np.asarray(pr.start.key), 0),
+                                  setup=pr.setup).compile()
+    loss = None if pr.val is None else progs.batch_loss.lower(state.trainable, pr.shared, pr.wparams, pr.val,
+                                                              setup=pr.setup).compile()
+    return Precompiled(_key(configs, pr.setup), step, loss)
+
+
+def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, until: float | None = None,
+                log=print, name: str = "e2e", precompiled: Precompiled | None = None) -> list[pathlib.Path]:
+    """Fine-tunes ``configs`` (end_to_end, one per seed, ``init_run`` each) in one program; their run folders
+    ``workdir/<name>_<seed>``, the program's own state in ``workdir/<name>_program``. ``precompiled``
+    (:func:`precompile` for the same configs) is used where it takes the inputs; else the step compiles."""
+    _check(configs)
+    _check_writer(configs, writer)
+    configs = [resolve_run(c) for c in configs]
+    wd = prepare_workdirs(configs, workdir, name)
+    c0 = configs[0]
+    pr = _program(configs, writer, [c.init_run for c in configs])
+    store = CheckpointStore(wd)
+    start = pr.start
     _, saved = store.restore_newest_valid({"state": start, "best": start.trainable})
     curves = read_json(wd / _CURVES) if saved is not None else dict(loss=[], diverged=[], clipped=[], val=[], best=[None] * len(configs))
     state, best_params = (saved["state"], saved["best"]) if saved else (start, jax.tree.map(jnp.copy, start.trainable))
     first = int(np.asarray(state.step)[0])
     curves = {k: v[:first] if k in ("loss", "diverged", "clipped") else v for k, v in curves.items()}
     curves["val"] = [v for v in curves["val"] if v["step"] < first]
-    shared = ss.replicate_seeds({"fixed": ss.stack([p["fixed"] for _, p in loaded]), "norm": norms}, mesh)
-    wparams = ss.replicate_seeds(writer.params(qpos_noise=c0.noise, ctrl_noise=c0.ctrl_noise), mesh)
-    state = ss.replicate_seeds(state, mesh)
-    stride = policy.stride if c0.segments else None
-    val = None
-    if c0.select_batch:
-        val = ss.shard_seeds(ss.stack([make_batch(train_pos, c0.select_batch, c0.points, jax.random.fold_in(
-            jax.random.key(c.seed), VALIDATION_STREAM), stride) for c in configs]), mesh)
+    state = ss.replicate_seeds(state, pr.mesh)
     programs = ss.SeedPrograms()
+    setup, shared, wparams = pr.setup, pr.shared, pr.wparams
+    pre = precompiled if precompiled is not None and precompiled.key == _key(configs, setup) else None
+    if precompiled is not None and pre is None:
+        log("end to end: the precompiled step is for another setup; compiling it")
+
+    def step(state, batch):
+        nonlocal pre
+        if pre is not None:
+            try:
+                return pre.train_step(state, shared, wparams, batch)
+            except (TypeError, ValueError) as e:  # raised before any buffer is donated
+                log(f"end to end: the precompiled step does not take these inputs ({str(e).splitlines()[0]}); compiling it")
+                pre = None
+        return programs.train_step(state, shared, wparams, batch, setup=setup)
+
+    def val_loss(trainable):
+        if pre is not None and pre.batch_loss is not None:
+            try:
+                return pre.batch_loss(trainable, shared, wparams, pr.val)
+            except (TypeError, ValueError) as e:
+                log(f"end to end: the precompiled validation loss does not take these inputs ({str(e).splitlines()[0]})")
+        return programs.batch_loss(trainable, shared, wparams, pr.val, setup=setup)
 
     def save(step: int) -> None:
         store.save(step, {"state": state, "best": best_params})
@@ -116,11 +215,9 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
         if until is not None and i > first and time.time() > until:
             log(f"end to end: no step after the deadline; stopping at step {i} of {c0.steps}")
             break
-        keys = np.asarray(state.key)
-        batch = ss.shard_seeds(ss.stack([make_batch(train_pos, c0.batch, c0.points, jax.random.fold_in(
-            jax.random.wrap_key_data(keys[s]), i), stride) for s in range(len(configs))]), mesh)
-        if val is not None and i % c0.select_every == 0:  # the parameters before step i's update compete
-            _, vm = programs.batch_loss(state.trainable, shared, wparams, val, setup=setup)
+        batch = pr.batch(np.asarray(state.key), i)
+        if pr.val is not None and i % c0.select_every == 0:  # the parameters before step i's update compete
+            _, vm = val_loss(state.trainable)
             vm = {k: np.asarray(v, float) for k, v in vm.items()}
             new = [improves(i, {k: float(v[s]) for k, v in vm.items()}, b, c0.diverged_penalty)
                    for s, b in enumerate(curves["best"])]  # each seed by the rule of a run of its own
@@ -131,7 +228,7 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
                 curves["best"] = [b if n is None else n for n, b in zip(new, curves["best"])]
             curves["val"].append(dict(step=i, loss=vm["loss"].tolist(), diverged=vm["diverged_arms"].tolist()))
         ts = time.perf_counter()
-        state, m = programs.train_step(state, shared, wparams, batch, setup=setup)
+        state, m = step(state, batch)
         m = {k: np.asarray(v, float).tolist() for k, v in m.items()}
         curves["loss"].append(m["loss"])
         curves["diverged"].append([int(x) for x in m["diverged_arms"]])
@@ -144,7 +241,7 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
     save(steps)
     store.close()
     seconds = time.perf_counter() - t0
-    return [_write_seed(c, pathlib.Path(workdir) / f"{name}_{c.seed}", s, state, best_params, norms, curves, steps,
+    return [_write_seed(c, pathlib.Path(workdir) / f"{name}_{c.seed}", s, state, best_params, pr.norms, curves, steps,
                         seconds) for s, c in enumerate(configs)]
 
 

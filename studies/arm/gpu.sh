@@ -7,7 +7,9 @@
 #   end-to-end fine-tune of every seed ($SEEDS) as one compiled program: $E2E_STEPS steps of $E2E_ARMS arms per
 #   seed on $E2E_POINTS-point segments, joint noise $E2E_NOISE, modules $E2E_TRAIN at peak lr $E2E_LR (times
 #   the per-module factors $E2E_LR_SCALE, e.g. readout=0.1), started from $E2E_INIT (kinematic, the default, or
-#   noise_control, then trained first; the kinematic ESL is the variant $KINEMATIC, default esl_cv), parameters
+#   noise_control, then trained first; the kinematic ESL is the variant $KINEMATIC, default esl_cv), through a
+#   writer of $E2E_IK IK iterations and a $E2E_DT s physics timestep (default 2 and 0.002: the reference; every
+#   evaluation keeps it), parameters
 #   kept on $SELECT_ARMS fixed validation arms every $SELECT_EVERY steps; no step after $UNTIL s, then the noise
 #   control and the evaluation (sigma $SIGMAS, $REPEATS draws, $POINTS points). Into $OUT as it goes: study.json,
 #   results_sim.md, e2e_curves.json, timing.jsonl, log.txt. The run folders stay in $W (not returned; one per
@@ -211,7 +213,7 @@ program() {
   # One runs folder per fine-tune recipe: a warm machine's earlier call of another recipe is never resumed
   # (the program refuses it, but only once the kinematic fits are done); the compilation cache is shared.
   OUT="${OUT:-runs/gpu_program}"
-  W=${W:-runs/arm_program/${KINEMATIC:+${KINEMATIC}_}lr${E2E_LR:-1e-5}_${E2E_TRAIN:-embed}_${E2E_LR_SCALE:-x1}${E2E_INIT:+_from_$E2E_INIT}}; mkdir -p "$OUT" "$W"
+  W=${W:-runs/arm_program/${KINEMATIC:+${KINEMATIC}_}lr${E2E_LR:-1e-5}_${E2E_TRAIN:-embed}_${E2E_LR_SCALE:-x1}${E2E_INIT:+_from_$E2E_INIT}${E2E_IK:+_ik$E2E_IK}${E2E_DT:+_dt$E2E_DT}}; mkdir -p "$OUT" "$W"
   [ -f "${PREV:-}" ] && cp "$PREV" "$OUT/study.json"  # an earlier call's evaluations, kept (its runs are in $W)
   XML="${ESL_MJX_WRITER_XML:+--model-xml $ESL_MJX_WRITER_XML}"
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader > "$OUT/device.txt" 2>&1 \
@@ -220,7 +222,8 @@ program() {
     --kinematic "${KINEMATIC:-esl_cv}" --sigma "${SIGMAS:-0,0.005,0.01}" --repeats "${REPEATS:-8}" --points "${POINTS:-1000}" \
     --e2e-steps "${E2E_STEPS:-200}" --e2e-arms "${E2E_ARMS:-32}" --e2e-points "${E2E_POINTS:-97}" \
     --e2e-noise "${E2E_NOISE:-0.01}" --e2e-lr "${E2E_LR:-1e-5}" --e2e-train "${E2E_TRAIN:-embed}" \
-    --e2e-lr-scale "${E2E_LR_SCALE:-}" --e2e-init "${E2E_INIT:-kinematic}" --select-arms "${SELECT_ARMS:-32}" --select-every "${SELECT_EVERY:-10}" \
+    --e2e-lr-scale "${E2E_LR_SCALE:-}" --e2e-init "${E2E_INIT:-kinematic}" \
+    --e2e-ik-iterations "${E2E_IK:-2}" --e2e-timestep "${E2E_DT:-0.002}" --select-arms "${SELECT_ARMS:-32}" --select-every "${SELECT_EVERY:-10}" \
     --until "${UNTIL:-400}" --match-arms "${MATCH_ARMS:-12}" --match-points "${MATCH_POINTS:-1000}" \
     --compilation-cache "${CACHE_DIR:-runs/arm_program/jaxcache}" $XML ${EXTRA:-} \
     2>&1 | grep --line-buffered -v "absl\|warp\|Very slow compile\|cuda_timer\|^note:" > "$OUT/log.txt"

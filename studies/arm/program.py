@@ -4,7 +4,8 @@
         [--kinematic esl_cv] [--sigma 0,0.005,0.01] [--repeats 8] [--points 1000] [--lasa-steps N] [--nodes N]
         [--e2e-steps 200] [--e2e-arms 32] [--e2e-points 97] [--e2e-noise 0.01] [--e2e-lr 1e-5]
         [--e2e-train embed] [--e2e-lr-scale readout=0.1] [--e2e-init kinematic|noise_control]
-        [--select-arms 32] [--select-every 5] [--ff-e2e] [--until SECONDS]
+        [--e2e-ik-iterations 2] [--e2e-timestep 0.002] [--select-arms 32] [--select-every 5] [--ff-e2e]
+        [--no-compile-ahead] [--until SECONDS]
         [--match-arms 12] [--match-points 1000] [--resamples 10000] [--model-xml PATH] [--compilation-cache DIR]
 
 In order, each step's output in ``DIR`` as soon as it exists (a GPU call cut off keeps what it reached;
@@ -20,7 +21,12 @@ same way in a second program, for as many steps as the ESL's took (``--until`` d
 evaluated (``ff_end_to_end``); the report ``results_sim.md``. With ``--e2e-init noise_control`` the
 control is trained right after the kinematic fits (its steps matched to ``--e2e-steps``, the planned
 fine-tune) and the ESL's fine-tune starts from it instead of the kinematic ESL, so ``end_to_end − noise_control``
-is what training through the arm adds to the control. Every evaluation draws the held-out demo
+is what training through the arm adds to the control. ``--e2e-ik-iterations`` and ``--e2e-timestep`` set the
+writer the fine-tunes train and select through (``SimConfig.ik_iterations``, ``.timestep``: 1 and 0.005 cut the
+control step's gradient to 0.30× on the H100, docs/benchmarks.md); every evaluation, and the control's noise
+match, keep the reference writer. Each fine-tune's stacked step is compiled in a thread as soon as the first seed's
+starting run exists (:func:`studies.arm.e2e_seeds.precompile`), beside the other seeds' fits, the controls
+and the evaluations before it (``--no-compile-ahead``: where it starts). Every evaluation draws the held-out demo
 ``--repeats`` times per sigma with the seed's noise keys, the seeds of one architecture in one compiled
 program (:mod:`studies.arm.scoring`). A rerun resumes every step. Bad input (a sigma list that is not
 increasing, a segment longer than the drawing, a seed listed twice, arms that do not split over the
@@ -60,11 +66,15 @@ def _parser():
     p.add_argument("--e2e-lr", type=float, default=1e-5)
     p.add_argument("--e2e-train", default="embed", help="modules fine-tuned, comma-separated ('' = all)")
     p.add_argument("--e2e-lr-scale", default="", help="per-module rates, e.g. readout=0.1 (comma-separated)")
+    p.add_argument("--e2e-ik-iterations", type=int, default=2, help="IK iterations of the writer the fine-tune trains through")
+    p.add_argument("--e2e-timestep", type=float, default=0.002, help="physics timestep (s) of that writer (0.005: 2 substeps)")
     p.add_argument("--select-arms", type=int, default=32, help="arms of the fixed validation batch per seed")
     p.add_argument("--select-every", type=int, default=5)
     p.add_argument("--e2e-init", default="kinematic",
                    help="the policy the ESL's fine-tune starts from (noise_control: trained first, for --e2e-steps)")
     p.add_argument("--ff-e2e", action="store_true", help="also FF fine-tuned end to end through the same program")
+    p.add_argument("--no-compile-ahead", dest="compile_ahead", action="store_false",
+                   help="compile each fine-tune's step where it starts, not in a thread beside the fits before it")
     p.add_argument("--until", type=float, default=None, help="seconds after the start when no e2e step starts")
     p.add_argument("--match-arms", type=int, default=12)
     p.add_argument("--match-points", type=int, default=1000)
@@ -115,6 +125,10 @@ def _checked(a):
                   lr_scale=tuple(m for m in a.e2e_lr_scale.split(",") if m))
     except InvalidConfigError as e:
         raise InvalidConfigError(f"--e2e-train {a.e2e_train!r} --e2e-lr-scale {a.e2e_lr_scale!r}: {e}") from None
+    try:  # the training writer's settings, as the fine-tune's config will check them
+        SimConfig(ik_iterations=a.e2e_ik_iterations, timestep=a.e2e_timestep)
+    except InvalidConfigError as e:
+        raise InvalidConfigError(f"--e2e-ik-iterations {a.e2e_ik_iterations} --e2e-timestep {a.e2e_timestep}: {e}") from None
     return seeds, sigmas, data
 
 

@@ -28,7 +28,8 @@ def _note(out: pathlib.Path, t_start: float, what: str, **extra) -> None:
         f.write(json.dumps(rec) + "\n")
 
 
-def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER) -> dict[tuple[str, int], pathlib.Path]:
+def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER, first=None) -> dict[tuple[str, int], pathlib.Path]:
+    """Every seed's LASA run of ``labels``; ``first(label, run)`` is called once the first seed's is done."""
     from esl_mjx.data.lasa import resolve_name
     from esl_mjx.learn.pipeline import train_and_evaluate
 
@@ -46,6 +47,8 @@ def _lasa_runs(a, seeds, runs: pathlib.Path, note, labels=LASA_ORDER) -> dict[tu
             m = train_and_evaluate(cfgs[label][s], wd, progress=False)
             note(f"{label} seed {s} trained", lasa_frechet=m["frechet_mean"], steps=m["steps"])
             dirs[label, s] = wd
+            if first is not None and s == seeds[0]:
+                first(label, wd)
     return dirs
 
 
@@ -60,7 +63,44 @@ def _e2e_configs(a, inits: dict[int, pathlib.Path], model: str = "esl", steps: i
                            train_modules=modules, lr_scale=tuple(m for m in a.e2e_lr_scale.split(",") if m),
                            steps=steps or a.e2e_steps, warmup_steps=min(4, steps or a.e2e_steps),
                            select_batch=a.select_arms, select_every=a.select_every, checkpoint_every=10,
+                           ik_iterations=a.e2e_ik_iterations, timestep=a.e2e_timestep,
                            eval_noise=(), model_xml=a.model_xml) for s, init in inits.items()]
+
+
+class _Ahead:
+    """A fine-tune's step compiled in a thread beside the fits that come before it
+    (:func:`studies.arm.e2e_seeds.precompile`): XLA's compile leaves the interpreter free for them, so the
+    fine-tune finds its program built. ``get()`` waits for it; a failure is logged and the step compiles
+    where it is first called instead."""
+
+    def __init__(self, configs, writer, init_run, note, what: str):
+        import threading
+
+        from studies.arm.e2e_seeds import precompile
+
+        self.result = None
+
+        def work():
+            try:
+                self.result = precompile(configs, writer, init_run)
+                note(f"{what}: step compiled ahead")
+            except Exception as e:  # noqa: BLE001  (reported; the fine-tune compiles its own)
+                note(f"{what}: compiling ahead failed ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})")
+
+        self.thread = threading.Thread(target=work, name=f"precompile {what}", daemon=True)
+        self.thread.start()
+
+    def get(self):
+        self.thread.join()
+        return self.result
+
+
+def _fine_tune_done(runs: pathlib.Path, name: str, steps: int) -> bool:
+    """Whether ``runs/<name>_program`` already holds ``steps`` steps (a rerun need not compile them)."""
+    from studies.arm.e2e_seeds import PROGRAM
+
+    path = runs / f"{name}_{PROGRAM}" / "curves.json"
+    return path.is_file() and len(json.loads(path.read_text())["loss"]) >= steps
 
 
 def _evaluated(out: pathlib.Path, sigmas, a) -> set:
@@ -113,6 +153,7 @@ def _controls(a, seeds, runs: pathlib.Path, kin: dict, train_pos, sim_steps: lis
 
 def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None:
     from esl_mjx.run import compile_log
+    from esl_mjx.sim.config import SimConfig
     from esl_mjx.sim.pipeline import demo_split, resolve_run
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
@@ -136,8 +177,20 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
             _evaluate(out, todo, sigmas, a, programs)
         note(f"{what} evaluated on the arm", kept=len(dirs) - len(todo))
 
+    # The fine-tunes train (and select) through their configs' writer; every evaluation keeps the reference.
+    overrides = SimConfig(ik_iterations=a.e2e_ik_iterations, timestep=a.e2e_timestep).writer_overrides
+    train_writer = writer if overrides == SimConfig().writer_overrides else build_writer(a.model_xml, **overrides)
+    ahead = {}
+
+    def compile_ahead(model: str, label: str, name: str):  # from the first seed's run, beside the other fits
+        def start(lab, run):
+            if lab == label and a.compile_ahead and not _fine_tune_done(runs, name, a.e2e_steps):
+                ahead[model] = _Ahead(_e2e_configs(a, {s: runs / f"{label}_{s}" for s in seeds}, model),
+                                      train_writer, run, note, f"{name} ({model})")
+        return start
+
     # The comparison the study is for comes first (kinematic, end to end), so a call cut short holds it.
-    kin = _lasa_runs(a, seeds, runs, note, ("kinematic",))
+    kin = _lasa_runs(a, seeds, runs, note, ("kinematic",), first=compile_ahead("esl", "kinematic", "e2e"))
     until = None if a.until is None else t_start + a.until
     configs = _e2e_configs(a, {s: kin["kinematic", s] for s in seeds})
     train_pos, _ = demo_split(resolve_run(configs[0]), data)
@@ -147,14 +200,16 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
                         [str(runs / f"e2e_{s}") for s in seeds], programs, note)
         configs = _e2e_configs(a, dict(zip(seeds, ncs)))
     note(f"end to end starts from {a.e2e_init}")
-    e2e = train_seeds(configs, runs, writer, until, log=lambda s: note(s))
+    e2e = train_seeds(configs, runs, train_writer, until, log=lambda s: note(s),
+                      precompiled=ahead["esl"].get() if "esl" in ahead else None)
     shutil.copyfile(runs / f"e2e_{PROGRAM}" / "curves.json", out / "e2e_curves.json")
     e2e_steps = json.loads((e2e[0] / "metrics.json").read_text())["steps"]
     note("end to end trained", steps=e2e_steps)
     evaluate_lasa(kin, "kinematic")
     _evaluate(out, e2e, sigmas, a, programs)  # always: a resumed fine-tune may have kept other parameters
     note("end_to_end evaluated on the arm")
-    ff = _lasa_runs(a, seeds, runs, note, ("ff", "ff_ens"))
+    ff = _lasa_runs(a, seeds, runs, note, ("ff", "ff_ens"),
+                    first=compile_ahead("ff", "ff", "ff_e2e") if a.ff_e2e else None)
     evaluate_lasa(ff, "ff, ff_ens")
     kin.update(ff)
     if ncs is None:  # matched to the steps the fine-tune took
@@ -163,8 +218,8 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     _evaluate(out, ncs, sigmas, a, programs)
     note("noise_control evaluated on the arm")
     if a.ff_e2e:  # FF through the same program, as many steps as the ESL's (no deadline: its own budget)
-        ffe = train_seeds(_e2e_configs(a, {s: kin["ff", s] for s in seeds}, "ff", e2e_steps), runs, writer, None, log=lambda s: note(s),
-                          name="ff_e2e")
+        ffe = train_seeds(_e2e_configs(a, {s: kin["ff", s] for s in seeds}, "ff", e2e_steps), runs, train_writer, None,
+                          log=lambda s: note(s), name="ff_e2e", precompiled=ahead["ff"].get() if "ff" in ahead else None)
         shutil.copyfile(runs / f"ff_e2e_{PROGRAM}" / "curves.json", out / "ff_e2e_curves.json")
         _evaluate(out, ffe, sigmas, a, programs)
         note("ff_end_to_end trained and evaluated on the arm")
