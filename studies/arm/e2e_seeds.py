@@ -79,7 +79,7 @@ class _Program:
     configs: list[SimConfig]
     setup: SimSetup
     mesh: Any
-    start: Any  # the stacked TrainState before step 0 (on the host)
+    start: Any  # the stacked TrainState before step 0
     norms: Any
     shared: Any
     wparams: Any
@@ -137,7 +137,7 @@ class Precompiled:
 def _key(configs: list[SimConfig], setup: SimSetup) -> tuple:
     """What a compiled step is for: the configs apart from the runs they start from, the optimiser those
     runs' recipes give (:func:`~esl_mjx.sim.pipeline.schedule_run`, its unused step count aside), and the
-    policy's structure (one :class:`~esl_mjx.learn.policy.Policy` object per structure), writer and queries."""
+    policy's structure (one :class:`~esl_mjx.models.policy.Policy` object per structure), writer and queries."""
     opts = tuple(dataclasses.replace(schedule_run(c).optimiser, steps=0) for c in configs)
     own = tuple({k: v for k, v in dataclasses.asdict(c).items() if k not in ("run", "init_run")} for c in configs)
     return (repr(own), opts, setup.policy, setup.writer, setup.queries, setup.remat)
