@@ -109,9 +109,10 @@ def from_control(tmp_path_factory):
     """The same toy study with the fine-tune started from the noise control (``E2E_INIT=noise_control``), the
     default ``esl`` as the kinematic ESL (``KINEMATIC=esl``), the fine-tunes through the fast writer and
     their steps compiled ahead (the study above compiles them where they start: its compile counts are
-    its own thread's)."""
+    its own thread's), and a deadline that cuts the ESL's fine-tune to its first step (so FF's, as many
+    steps, is compiled ahead for the steps it will take, not the planned ones)."""
     out = tmp_path_factory.mktemp("program_from_control")
-    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", KINEMATIC="esl", E2E_IK="1", E2E_DT="0.005",
+    r = _gpu_script(out, extra=dict(E2E_INIT="noise_control", KINEMATIC="esl", E2E_IK="1", E2E_DT="0.005", UNTIL="1",
                                     EXTRA="--nodes 100 --lasa-steps 2 --resamples 200 --ff-e2e"))
     assert r.returncode == 0, r.stdout[-4000:] + (out / "log.txt").read_text()[-4000:]
     return out
@@ -153,3 +154,5 @@ def test_a_fine_tune_from_the_control_loads_the_control_trained_before_it(from_c
     assert order.index("e2e (esl): step compiled ahead") < first_step
     assert "ff_e2e (ff): step compiled ahead" in order
     assert not [w for w in order if "compiling it" in w or "failed" in w], order
+    assert [json.loads((from_control / "runs" / f"{n}_0" / "metrics.json").read_text())["steps"]
+            for n in ("e2e", "ff_e2e")] == [1, 1]  # the deadline's one step, and FF's as many

@@ -182,10 +182,10 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     train_writer = writer if overrides == SimConfig().writer_overrides else build_writer(a.model_xml, **overrides)
     ahead = {}
 
-    def compile_ahead(model: str, label: str, name: str):  # from the first seed's run, beside the other fits
-        def start(lab, run):
-            if lab == label and a.compile_ahead and not _fine_tune_done(runs, name, a.e2e_steps):
-                ahead[model] = _Ahead(_e2e_configs(a, {s: runs / f"{label}_{s}" for s in seeds}, model),
+    def compile_ahead(model: str, label: str, name: str, steps: int | None = None):  # beside the other fits
+        def start(lab, run):  # from the first seed's run of ``label``
+            if lab == label and a.compile_ahead and not _fine_tune_done(runs, name, steps or a.e2e_steps):
+                ahead[model] = _Ahead(_e2e_configs(a, {s: runs / f"{label}_{s}" for s in seeds}, model, steps),
                                       train_writer, run, note, f"{name} ({model})")
         return start
 
@@ -209,7 +209,7 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     _evaluate(out, e2e, sigmas, a, programs)  # always: a resumed fine-tune may have kept other parameters
     note("end_to_end evaluated on the arm")
     ff = _lasa_runs(a, seeds, runs, note, ("ff", "ff_ens"),
-                    first=compile_ahead("ff", "ff", "ff_e2e") if a.ff_e2e else None)
+                    first=compile_ahead("ff", "ff", "ff_e2e", e2e_steps) if a.ff_e2e else None)
     evaluate_lasa(ff, "ff, ff_ens")
     kin.update(ff)
     if ncs is None:  # matched to the steps the fine-tune took
