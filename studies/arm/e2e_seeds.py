@@ -39,7 +39,7 @@ from esl_mjx.sim.run_dir import HISTORY, prepare_run_dir
 from esl_mjx.sim.selection import improves
 from esl_mjx.sim.training import NOISE_STREAM, SimSetup, make_batch
 
-__all__ = ["PROGRAM", "Precompiled", "precompile", "prepare_workdirs", "train_seeds"]
+__all__ = ["PROGRAM", "Precompiled", "precompile", "prepare_workdirs", "steps_done", "train_seeds"]
 
 PROGRAM = "program"  # <name>_program: the stacked state's checkpoints and curves, under the workdir
 _CURVES = "curves.json"
@@ -162,6 +162,13 @@ def precompile(configs: list[SimConfig], writer: Any, init_run: str | pathlib.Pa
     return Precompiled(_key(configs, pr.setup), step, loss)
 
 
+def steps_done(workdir: pathlib.Path, name: str = "e2e") -> int:
+    """The steps the program ``workdir/<name>_program`` has saved (0 where it has none): a rerun that finds
+    them all has nothing to compile."""
+    path = pathlib.Path(workdir) / f"{name}_{PROGRAM}" / _CURVES
+    return len(read_json(path)["loss"]) if path.is_file() else 0
+
+
 def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, until: float | None = None,
                 log=print, name: str = "e2e", precompiled: Precompiled | None = None) -> list[pathlib.Path]:
     """Fine-tunes ``configs`` (end_to_end, one per seed, ``init_run`` each) in one program; their run folders
@@ -188,23 +195,16 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
     if precompiled is not None and pre is None:
         log("end to end: the precompiled step is for another setup; compiling it")
 
-    def step(state, batch):
+    def run(which: str, *args):  # ``which`` of the precompiled programs where they take these inputs, else jit's
         nonlocal pre
-        if pre is not None:
+        if pre is not None and getattr(pre, which) is not None:
             try:
-                return pre.train_step(state, shared, wparams, batch)
+                return getattr(pre, which)(*args)
             except (TypeError, ValueError) as e:  # raised before any buffer is donated
-                log(f"end to end: the precompiled step does not take these inputs ({str(e).splitlines()[0]}); compiling it")
+                log(f"end to end: the precompiled {which} does not take these inputs ({str(e).splitlines()[0]}); "
+                    "compiling it")
                 pre = None
-        return programs.train_step(state, shared, wparams, batch, setup=setup)
-
-    def val_loss(trainable):
-        if pre is not None and pre.batch_loss is not None:
-            try:
-                return pre.batch_loss(trainable, shared, wparams, pr.val)
-            except (TypeError, ValueError) as e:
-                log(f"end to end: the precompiled validation loss does not take these inputs ({str(e).splitlines()[0]})")
-        return programs.batch_loss(trainable, shared, wparams, pr.val, setup=setup)
+        return getattr(programs, which)(*args, setup=setup)
 
     def save(step: int) -> None:
         store.save(step, {"state": state, "best": best_params})
@@ -217,7 +217,7 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
             break
         batch = pr.batch(np.asarray(state.key), i)
         if pr.val is not None and i % c0.select_every == 0:  # the parameters before step i's update compete
-            _, vm = val_loss(state.trainable)
+            _, vm = run("batch_loss", state.trainable, shared, wparams, pr.val)
             vm = {k: np.asarray(v, float) for k, v in vm.items()}
             new = [improves(i, {k: float(v[s]) for k, v in vm.items()}, b, c0.diverged_penalty)
                    for s, b in enumerate(curves["best"])]  # each seed by the rule of a run of its own
@@ -228,7 +228,7 @@ def train_seeds(configs: list[SimConfig], workdir: pathlib.Path, writer: Any, un
                 curves["best"] = [b if n is None else n for n, b in zip(new, curves["best"])]
             curves["val"].append(dict(step=i, loss=vm["loss"].tolist(), diverged=vm["diverged_arms"].tolist()))
         ts = time.perf_counter()
-        state, m = step(state, batch)
+        state, m = run("train_step", state, shared, wparams, batch)
         m = {k: np.asarray(v, float).tolist() for k, v in m.items()}
         curves["loss"].append(m["loss"])
         curves["diverged"].append([int(x) for x in m["diverged_arms"]])

@@ -95,14 +95,6 @@ class _Ahead:
         return self.result
 
 
-def _fine_tune_done(runs: pathlib.Path, name: str, steps: int) -> bool:
-    """Whether ``runs/<name>_program`` already holds ``steps`` steps (a rerun need not compile them)."""
-    from studies.arm.e2e_seeds import PROGRAM
-
-    path = runs / f"{name}_{PROGRAM}" / "curves.json"
-    return path.is_file() and len(json.loads(path.read_text())["loss"]) >= steps
-
-
 def _evaluated(out: pathlib.Path, sigmas, a) -> set:
     """The (label, seed) pairs that ``out``'s study.json already holds at these sigmas, repeats and points."""
     path = out / STUDY
@@ -158,7 +150,7 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     from esl_mjx.sim.programs import SimPrograms
     from esl_mjx.sim.writer import build_writer
     from studies.arm.control import end_to_end_steps, kinematic_config
-    from studies.arm.e2e_seeds import PROGRAM, train_seeds
+    from studies.arm.e2e_seeds import PROGRAM, steps_done, train_seeds
     from studies.arm.report import format_report, write_report
 
     def note(what, **extra):
@@ -184,7 +176,7 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
 
     def compile_ahead(model: str, label: str, name: str, steps: int | None = None):  # beside the other fits
         def start(lab, run):  # from the first seed's run of ``label``
-            if lab == label and a.compile_ahead and not _fine_tune_done(runs, name, steps or a.e2e_steps):
+            if lab == label and a.compile_ahead and steps_done(runs, name) < (steps or a.e2e_steps):
                 ahead[model] = _Ahead(_e2e_configs(a, {s: runs / f"{label}_{s}" for s in seeds}, model, steps),
                                       train_writer, run, note, f"{name} ({model})")
         return start
