@@ -7,14 +7,14 @@
 // ~0.7 ns per element with its per-element index arithmetic; here one state is an AVX-512
 // gathered loop (a scalar four-accumulator loop without AVX-512), and a batch gathers 16 states at once
 // from a transposed (N, 16) block, so every stored entry is one contiguous 64-byte load and one
-// FMA per 16 states.
+// FMA per 16 states (two 8-lane FMAs with AVX2).
 
 #include <algorithm>
 #include <cstdint>
 #include <thread>
 #include <vector>
 
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) || defined(__AVX2__)
 #include <immintrin.h>
 #endif
 
@@ -84,33 +84,81 @@ void MatvecOne(const float* x, const int32_t* idx, const float* val, int64_t n, 
 }
 #endif
 
+// Block kBlock states of x (M, N) starting at state b (w of them; the rest of the block 0) into
+// xt (N, kBlock): column c of the block is one contiguous 64-byte row.
+void Transpose(const float* x, int64_t n, int64_t b, int64_t w, float* xt) {
+  for (int64_t c = 0; c < n; ++c) {
+    float* col = xt + c * kBlock;
+    for (int64_t r = 0; r < kBlock; ++r) col[r] = r < w ? x[(b + r) * n + c] : 0.f;
+  }
+}
+
+#if defined(__AVX2__) && defined(__FMA__) && !defined(__AVX512F__)
+// AVX2: a stored entry (i, c) is a broadcast of val and two 8-lane FMAs with the block's row c;
+// four entries in flight (eight accumulators) hide the FMA latency. GCC lowers the 64-byte
+// vector type of the loop below to 16-byte halves through the stack here, 4-5x slower.
+void BlockRows(const float* xt, const int32_t* idx, const float* val, int64_t n, int64_t k, float* acc) {
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t* ri = idx + i * k;
+    const float* rv = val + i * k;
+    __m256 a[4][2];
+    for (auto& s : a) s[0] = s[1] = _mm256_setzero_ps();
+    int64_t j = 0;
+    for (; j + 4 <= k; j += 4) {
+      for (int s = 0; s < 4; ++s) {
+        const float* p = xt + static_cast<int64_t>(ri[j + s]) * kBlock;
+        const __m256 v = _mm256_broadcast_ss(rv + j + s);
+        a[s][0] = _mm256_fmadd_ps(v, _mm256_load_ps(p), a[s][0]);
+        a[s][1] = _mm256_fmadd_ps(v, _mm256_load_ps(p + 8), a[s][1]);
+      }
+    }
+    for (; j < k; ++j) {
+      const float* p = xt + static_cast<int64_t>(ri[j]) * kBlock;
+      const __m256 v = _mm256_broadcast_ss(rv + j);
+      a[0][0] = _mm256_fmadd_ps(v, _mm256_load_ps(p), a[0][0]);
+      a[0][1] = _mm256_fmadd_ps(v, _mm256_load_ps(p + 8), a[0][1]);
+    }
+    for (int h = 0; h < 2; ++h) {
+      _mm256_store_ps(acc + i * kBlock + 8 * h,
+                      _mm256_add_ps(_mm256_add_ps(a[0][h], a[1][h]), _mm256_add_ps(a[2][h], a[3][h])));
+    }
+  }
+}
+#else
+// One 16-lane vector per stored entry (one AVX-512 register; other targets as the compiler splits
+// it); four partial sums per row hide the FMA latency.
+void BlockRows(const float* xt, const int32_t* idx, const float* val, int64_t n, int64_t k, float* acc) {
+  const Float16* xv = reinterpret_cast<const Float16*>(xt);
+  const int64_t k4 = k - k % 4;
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t* ri = idx + i * k;
+    const float* rv = val + i * k;
+    Float16 a0 = {}, a1 = {}, a2 = {}, a3 = {};
+    for (int64_t j = 0; j < k4; j += 4) {
+      a0 += rv[j] * xv[ri[j]];
+      a1 += rv[j + 1] * xv[ri[j + 1]];
+      a2 += rv[j + 2] * xv[ri[j + 2]];
+      a3 += rv[j + 3] * xv[ri[j + 3]];
+    }
+    for (int64_t j = k4; j < k; ++j) a0 += rv[j] * xv[ri[j]];
+    *reinterpret_cast<Float16*>(acc + i * kBlock) = (a0 + a1) + (a2 + a3);
+  }
+}
+#endif
+
 // States [b0, b1) of x (M, N) -> out (M, N), kBlock at a time: the block is transposed to
-// (N, kBlock), so a stored entry (i, c) adds val * xt[c] (one load, one FMA for all states);
-// four partial sums per row hide the FMA latency.
+// (N, kBlock), so a stored entry (i, c) adds val * xt[c] (one load, one FMA for all states).
 void MatvecRows(const float* x, const int32_t* idx, const float* val, int64_t n, int64_t k, int64_t b0,
                 int64_t b1, float* out) {
-  std::vector<Float16> xt(static_cast<size_t>(n));
-  const int64_t k4 = k - k % 4;
+  std::vector<Float16> xt(static_cast<size_t>(n)), acc(static_cast<size_t>(n));  // 64-byte aligned rows
+  float* xf = reinterpret_cast<float*>(xt.data());
+  float* af = reinterpret_cast<float*>(acc.data());
   for (int64_t b = b0; b < b1; b += kBlock) {
     const int64_t w = std::min(kBlock, b1 - b);
-    for (int64_t c = 0; c < n; ++c) {
-      Float16 col = {};
-      for (int64_t r = 0; r < w; ++r) col[r] = x[(b + r) * n + c];
-      xt[c] = col;
-    }
-    for (int64_t i = 0; i < n; ++i) {
-      const int32_t* ri = idx + i * k;
-      const float* rv = val + i * k;
-      Float16 a0 = {}, a1 = {}, a2 = {}, a3 = {};
-      for (int64_t j = 0; j < k4; j += 4) {
-        a0 += rv[j] * xt[ri[j]];
-        a1 += rv[j + 1] * xt[ri[j + 1]];
-        a2 += rv[j + 2] * xt[ri[j + 2]];
-        a3 += rv[j + 3] * xt[ri[j + 3]];
-      }
-      for (int64_t j = k4; j < k; ++j) a0 += rv[j] * xt[ri[j]];
-      const Float16 acc = (a0 + a1) + (a2 + a3);
-      for (int64_t r = 0; r < w; ++r) out[(b + r) * n + i] = acc[r];
+    Transpose(x, n, b, w, xf);
+    BlockRows(xf, idx, val, n, k, af);
+    for (int64_t r = 0; r < w; ++r) {
+      for (int64_t i = 0; i < n; ++i) out[(b + r) * n + i] = af[i * kBlock + r];
     }
   }
 }
