@@ -92,17 +92,21 @@ def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarr
         on_device = env == "1" if env in ("0", "1") else jax.default_backend() != "cpu"
     if on_device:
         return _ridge_path_on_device(x, y, lams)
-    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-    xa = np.concatenate([x, np.ones((x.shape[0], 1))], axis=1)  # (S, N+1)
+    x, y = np.asarray(x), np.asarray(y, np.float64)
+    xa = np.empty((x.shape[0], x.shape[1] + 1))  # (S, N+1) float64, filled in place: one pass, no concatenated copy
+    xa[:, :-1], xa[:, -1] = x, 1.0
     dual = xa.shape[0] < xa.shape[1]  # dual: W = Xᵀ (X Xᵀ + λ I)⁻¹ Y
     gram = xa @ xa.T if dual else xa.T @ xa
     rhs = y if dual else xa.T @ y
-    out = []
-    for i, lam in enumerate(lams):  # the solve overwrites its Gram: the last λ may take the original
-        w = spd_solve(gram if i == len(lams) - 1 else gram.copy(), lam, rhs)
-        w = xa.T @ w if dual else w
-        out.append((w[:-1], w[-1]))
-    return out
+    work = np.empty_like(gram)  # one buffer for every λ's factorisation (fresh pages per λ cost a copy's time again)
+    sols = []
+    for lam in lams:
+        np.copyto(work, gram)
+        sols.append(spd_solve(work, lam, rhs, original=gram))
+    w = np.concatenate(sols, axis=1)  # (P, L K): the dual's Xᵀ product once for every λ
+    w = xa.T @ w if dual else w
+    k = y.shape[1]
+    return [(w[:-1, i * k:(i + 1) * k], w[-1, i * k:(i + 1) * k]) for i in range(len(lams))]
 
 
 ROW_CHUNK = 8192  # rows of X per accumulated Gram block on the device: 8192 × 5001 float64 is 330 MB
@@ -157,14 +161,24 @@ def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.
     return out
 
 
-def spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray) -> np.ndarray:
-    """``(gram + lam I)⁻¹ rhs`` for a Gram matrix (overwritten)."""
+def spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray, original: np.ndarray | None = None) -> np.ndarray:
+    """``(gram + lam I)⁻¹ rhs`` for a symmetric Gram matrix (overwritten by its factor).
+
+    LAPACK factors the transpose in place: of a C-ordered symmetric matrix it is the same matrix,
+    Fortran-ordered, so no copy is made (``scipy.linalg.cho_factor`` copies a C-ordered one first).
+    Where Cholesky fails (not positive definite in floating point) an LU solve of ``original +
+    lam I`` (``original``: the Gram matrix before it was overwritten; default a copy kept here).
+    """
+    keep = gram.copy() if original is None else None
     gram[np.diag_indices_from(gram)] += lam
-    try:
-        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(gram, overwrite_a=False, check_finite=False), rhs,
-                                      check_finite=False)
-    except np.linalg.LinAlgError:  # not positive definite in floating point
-        return np.linalg.solve(gram, rhs)
+    factor, info = scipy.linalg.lapack.dpotrf(gram.T, lower=1, overwrite_a=1, clean=0)
+    if info == 0:
+        out, info = scipy.linalg.lapack.dpotrs(factor, rhs, lower=1)
+        if info == 0:
+            return out
+    a = (original if keep is None else keep).copy()
+    a[np.diag_indices_from(a)] += lam
+    return np.linalg.solve(a, rhs)
 
 
 def spectral_ridge(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
