@@ -67,6 +67,8 @@ CASES = [
      "empty_gather' holds no finished run", False),
     ("multi-val-demos", "train.lasa_multi", ["--model", "esl", "--shapes", "S", "--workdir", "{tmp}/mv", "--protocol",
                                              "heldout", "--fold", "0", "--val-demos", "6"], "val_demos=6", False),
+    ("multi-legacy-both", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/ml",
+                                               "--legacy-heldout", "--no-heldout"], "not allowed with", True),
     ("multi-bptt-lrs-ff", "train.lasa_multi", ["--model", "ff", "--shapes", "S", "--workdir", "{tmp}/mv",
                                                "--bptt-lrs", "1e-4"], "model='ff'", False),
     ("recipe-compare-disjoint", "studies.bptt_recipe",

@@ -156,7 +156,10 @@ def test_start_perturbation_on_shape_demo_batches():
 def test_default_config_carries_the_protocol_and_refuses_bad_input():
     c = default_config("ff", "C,L", 0, 5, protocol="heldout", fold=2)
     assert (c.run.protocol, c.run.fold, c.heldout) == ("heldout", 2, False)  # a fold is itself held out
-    assert default_config("ff", "C,L", 0, 5).heldout and default_config("ff", "C,L", 0, 5).run.protocol == "train"
+    train = default_config("ff", "C,L", 0, 5)
+    assert (train.run.protocol, train.heldout) == ("train", False)  # the legacy demo-6 model only when asked
+    assert default_config("ff", "C,L", 0, 5, heldout=True).heldout
+    assert not default_config("ff", "C,L", 0, 5, heldout=True, protocol="heldout", fold=1).heldout
     for kw, match in ((dict(protocol="loo"), "protocol='loo'"), (dict(protocol="heldout", fold=7), "fold=7"),
                       (dict(fold=2), "fold=2: a fold needs protocol 'heldout'")):
         with pytest.raises(InvalidConfigError, match=match):

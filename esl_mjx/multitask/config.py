@@ -46,8 +46,9 @@ class MultiTaskConfig:
     demos_per_step: int = 1  # demos of every shape per training step (7: the full batch)
     zero_conditioner: bool = True  # ESL readout "linear+mlp": zero the conditioner's output layer at init
     # run.protocol "train" only: also train on demos 0-5 of every shape and draw demo 6 (the legacy held-out
-    # model, kept as it was: its character images show all 7 demos); run.protocol "heldout" is the clean one
-    heldout: bool = True
+    # model, kept as it was: its character images show all 7 demos, so it is no clean fold; run.protocol
+    # "heldout" is the clean one). Off by default: it doubles a run's time for a number no table uses
+    heldout: bool = False
     # BPTT recipe chosen on an inner validation demo (esl_mjx/multitask/recipe_selection.py): peak rates tried
     # (the run's whole schedule scaled to each), scored every ``val_every`` steps up to ``run.optimiser.steps``;
     # empty: run.optimiser.lr_peak and .steps as they are
@@ -108,6 +109,7 @@ class MultiTaskConfig:
         the flat layout written before ``run`` was nested is read as the run it described."""
         if "run" not in d:
             d = _from_flat(d)
+        d = {"heldout": True, **d}  # written before the field existed: those runs trained the legacy model
         run = d["run"] if isinstance(d["run"], RunConfig) else RunConfig.from_dict(d["run"])
         return config_from_dict(cls, {**d, "run": run})
 

@@ -47,14 +47,14 @@ LATENCY_REPEATS = 20  # drawings timed per run (median)
 
 
 def default_config(model: str = "esl", shapes: str = "paper", seed: int = 0, steps: int | None = None,
-                   heldout: bool = True, protocol: str = "train", fold: int | None = None,
+                   heldout: bool = False, protocol: str = "train", fold: int | None = None,
                    refit_every: int = 0, val_demos: int = 1, bptt_lrs: tuple[float, ...] | None = None
                    ) -> MultiTaskConfig:
     """The run of ``model`` on ``shapes`` (``"paper"``, ``"all"`` or names); ``steps`` ``None``: the
     model's default (2010; the ESL's at most 600, chosen on a validation demo; ``steps=0``: the ESL's
     warm start alone). A shorter run keeps the schedule's shape: it decays over the steps left after
     the warmup. ``protocol``, ``fold``: :mod:`esl_mjx.learn.protocol` (refused at construction when
-    bad); ``heldout`` (the legacy demo-6 model) applies to the train protocol only. ``refit_every`` (ESL):
+    bad); ``heldout`` (the legacy demo-6 model, off by default) applies to the train protocol only. ``refit_every`` (ESL):
     refit its frozen linear path every that many BPTT steps (:attr:`MultiTaskConfig.refit_every`; 0, the
     default: never). ``val_demos``, ``bptt_lrs`` (ESL): the recipe's validation demos
     (:attr:`MultiTaskConfig.val_demos`) and peak rates (``None``: :data:`BPTT_LRS`)."""
