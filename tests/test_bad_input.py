@@ -124,6 +124,8 @@ CASES = [
     ("policy-run", "eval.policy", ["--run", "/nonexistent/run"], "/nonexistent/run", False),
     ("policy-noise", "eval.policy", ["--run", "{tmp}/x", "--noise", "nan"], "nan", False),
     ("bench-compile-ahead", "bench.compile_ahead", ["--rounds", "0"], "--rounds 0: must be >= 1", False),
+    ("bench-native-batched", "bench.native_batched", ["--steps", "0"], "--steps 0", False),
+    ("bench-native-batched-show", "bench.native_batched", ["--show", "{tmp}/missing.json"], "missing.json", False),
     ("bench-compile-ahead-show", "bench.compile_ahead", ["--show", "{tmp}/missing.json"], "not a bench.compile_ahead record",
      False),
     ("bench-latency", "bench.latency", ["--nodes", "-5"], "-5", False),
