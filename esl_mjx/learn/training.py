@@ -34,7 +34,7 @@ from esl_mjx.models.reservoir import input_drive, leaky_step
 from esl_mjx.learn.config import RunConfig
 from esl_mjx.learn.inner_folds import inner_fold_loss
 
-__all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "mix_demos", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
+__all__ = ["TrainState", "make_schedule", "make_optimizer", "scale_by_module", "hold_frozen", "mix_demos", "train_only", "loss_fn", "teacher_forced_outputs", "make_train_step", "init_train_state"]
 
 
 class TrainState(NamedTuple):
@@ -73,15 +73,32 @@ def scale_by_module(factors: dict[str, float]) -> optax.GradientTransformation:
     >>> [float(x.sum()) for x in jax.tree.leaves(u)]
     [2.0, 0.0, 0.5]
     """
-    def factor(path) -> float:
-        name = ".".join(_key_name(p) for p in path)
-        hits = [k for k in factors if name == k or name.startswith(k + ".")]
-        return factors[max(hits, key=len)] if hits else 1.0
-
     def update(updates, state, params=None):
-        return jax.tree_util.tree_map_with_path(lambda path, u: u * factor(path), updates), state
+        return jax.tree_util.tree_map_with_path(lambda path, u: u * _module_factor(factors, path), updates), state
 
     return optax.GradientTransformation(lambda params: optax.EmptyState(), update)
+
+
+def _module_factor(factors: dict[str, float], path) -> float:
+    """The factor of the longest dotted-path prefix in ``factors`` naming the leaf at ``path`` (1 if none)."""
+    name = ".".join(_key_name(p) for p in path)
+    hits = [k for k in factors if name == k or name.startswith(k + ".")]
+    return factors[max(hits, key=len)] if hits else 1.0
+
+
+def hold_frozen(tree, factors: dict[str, float]):
+    """``tree`` with every leaf whose module factor (:func:`scale_by_module`'s) is 0 through
+    ``lax.stop_gradient``: a loss of it has an exactly zero gradient there, which the backward pass
+    then never forms (a frozen 5000-wide readout's weight gradient is a product the size of a forward).
+
+    >>> import jax.numpy as jnp
+    >>> t = {"readout": {"linear": jnp.ones(2), "mlp": jnp.ones(2)}}
+    >>> g = jax.grad(lambda t: sum(x.sum() for x in jax.tree.leaves(hold_frozen(t, {"readout.linear": 0.0}))))(t)
+    >>> [float(x.sum()) for x in jax.tree.leaves(g)]
+    [0.0, 2.0]
+    """
+    return jax.tree_util.tree_map_with_path(
+        lambda path, x: jax.lax.stop_gradient(x) if _module_factor(factors, path) == 0 else x, tree)
 
 
 def train_only(tx: optax.GradientTransformation, trainable, modules) -> optax.GradientTransformation:

@@ -32,7 +32,7 @@ from esl_mjx.multitask.model import model_inputs, task_inputs
 from esl_mjx.multitask.config import MultiTaskConfig
 from esl_mjx.models.reservoir import Reservoir, input_drive, leaky_step
 from esl_mjx.learn.config import NOISE_COPIES
-from esl_mjx.learn.training import make_optimizer, make_schedule, scale_by_module
+from esl_mjx.learn.training import hold_frozen, make_optimizer, make_schedule
 from esl_mjx.data.windows import Normaliser, fit_normaliser, noisy_copies, normalise
 
 __all__ = ["MultiTaskData", "train_demo_ids", "prepare_data", "demo_images", "training_demos", "CUT_MAX_LEAK_RADIUS",
@@ -130,15 +130,27 @@ def reservoir_scan(res: Reservoir, drive: jax.Array, cut: bool = True) -> jax.Ar
 def chunks_teacher_forced(model: nnx.Module, name: str, inputs: jax.Array, images: jax.Array,
                           cut: bool = True) -> jax.Array:
     """Predicted chunks (S, D, W, 48, 2) for window inputs (S, D, W, 2), model units; ``cut``:
-    :func:`reservoir_scan`'s."""
-    task = task_inputs(name, model, images)[:, None]  # (S, 1, 1, k): one encoding per shape
+    :func:`reservoir_scan`'s.
+
+    The windows are laid out time-major as rows (W·S·D, ...) before any layer: the scan wants time
+    first, and XLA:CPU runs a dense layer (bias included) and its gradient about 3x faster on rows than
+    on (S, D, W, ...) arrays (docs/benchmarks.md, "The multi-task step")."""
+    s, d, w = inputs.shape[:3]
+    task = task_inputs(name, model, images)[:, 0]  # (S, k): one encoding per shape
+
+    def rows(a):  # (S, D, W, ...) -> (W·S·D, ...)
+        return jnp.moveaxis(a, 2, 0).reshape(w * s * d, *a.shape[3:])
+
+    u, task = rows(inputs), rows(jnp.broadcast_to(task[:, None, None], (s, d, w, task.shape[-1])))
     if name in ("ff", "ff_ens"):
-        return model.readout(jnp.tanh(model.embed(inputs, task)))
-    res = model.reservoir()
-    u, t = model_inputs(name, inputs, task)
-    drive = input_drive(res, u) + model.embed(u, t)  # (S, D, W, N), all windows in one call
-    xs = reservoir_scan(res, jnp.moveaxis(drive, 2, 0), cut)  # (W, S, D, N)
-    return model.readout(jnp.moveaxis(xs, 0, 2))
+        y = model.readout(jnp.tanh(model.embed(u, task)))
+    else:
+        res = model.reservoir()
+        u, t = model_inputs(name, u, task)
+        drive = input_drive(res, u) + model.embed(u, t)  # (W·S·D, N), all windows in one call
+        xs = reservoir_scan(res, drive.reshape(w, s * d, -1), cut)  # (W, S·D, N)
+        y = model.readout(xs.reshape(w * s * d, -1))
+    return jnp.moveaxis(y.reshape(w, s, d, *y.shape[1:]), 0, 2)
 
 
 def loss_fn(trainable: nnx.State, fixed: nnx.State, graphdef: nnx.GraphDef, name: str, inputs: jax.Array,
@@ -168,9 +180,10 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
     tx, run, demos_per_step = make_optimizer(cfg.run), cfg.run, cfg.demos_per_step
     cut = cuts_w_gradient(run)
     schedule = make_schedule(run)
-    # a frozen module's gradient is zeroed before the optimiser too, so global-norm clipping (and the
-    # grad_norm metric) is over the trained leaves alone; the update's factor 0 then also stops weight decay
-    frozen = scale_by_module({k: 0.0 for k, f in run.optimiser.module_lr if f == 0.0})
+    # a frozen module enters the loss as a constant: its gradient is exactly 0 (and never formed), so
+    # global-norm clipping (and the grad_norm metric) is over the trained leaves alone; the update's
+    # factor 0 then also stops weight decay
+    factors = dict(run.optimiser.module_lr)
 
     def train_step(state, fixed, inputs, targets, images, lr_scale=None):
         key, k_pick, k_noise = jax.random.split(jax.random.wrap_key_data(state.key), 3)
@@ -179,10 +192,9 @@ def make_train_step(graphdef: nnx.GraphDef, cfg: MultiTaskConfig, with_metrics: 
             pick = jax.vmap(lambda k: jax.random.permutation(k, d)[:demos_per_step])(jax.random.split(k_pick, s))
             inputs = jnp.take_along_axis(inputs, pick[:, :, None, None], axis=1)
             targets = jnp.take_along_axis(targets, pick[:, :, None, None, None], axis=1)
-        loss, grads = jax.value_and_grad(loss_fn)(state.trainable, fixed, graphdef, run.model, inputs,
-                                                  targets, images, k_noise, run.data.input_noise,
-                                                  run.data.noise_from_window, cut)
-        grads = frozen.update(grads, optax.EmptyState())[0]
+        loss, grads = jax.value_and_grad(lambda tr: loss_fn(hold_frozen(tr, factors), fixed, graphdef, run.model,
+                                                            inputs, targets, images, k_noise, run.data.input_noise,
+                                                            run.data.noise_from_window, cut))(state.trainable)
         updates, opt_state = tx.update(grads, state.opt_state, state.trainable)
         lr = schedule(state.step)  # the rate of this update
         if lr_scale is not None:  # AdamW's update is linear in its rate: the whole schedule scaled, one compile
