@@ -19,24 +19,11 @@ from __future__ import annotations
 import json
 import os
 import statistics
-import time
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
 from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["measure", "show", "main"]
-
-
-def _median_s(f, repeats: int) -> float:
-    import jax
-
-    jax.block_until_ready(f())
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(f())
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def measure(batches: list[int], steps: int) -> dict:
@@ -49,6 +36,7 @@ def measure(batches: list[int], steps: int) -> dict:
     from bench.matvec import _fresh_scan
     from bench.train_step import time_step
     from esl_mjx.data import lasa
+    from esl_mjx.learn.evaluation import median_ms
     from esl_mjx.learn.training import init_train_state
     from esl_mjx.models import reservoir
     from esl_mjx.multitask import model as mt
@@ -63,7 +51,7 @@ def measure(batches: list[int], steps: int) -> dict:
     matvec = {}
     for b in batches:
         x = jnp.full((b, 5000), 0.1, jnp.float32)
-        matvec[str(b)] = 1e3 * _median_s(lambda: run(x, res.w), 20)
+        matvec[str(b)] = median_ms(run, x, res.w, repeats=20)
 
     cfg = chosen_config(default_config("esl", "paper", 0), {"ridge": 1.0})
     data = mtt.prepare_data(cfg)
@@ -75,7 +63,7 @@ def measure(batches: list[int], steps: int) -> dict:
         box[0], loss = step(box[0], fixed, data.inputs, data.targets, data.images)
         return loss
 
-    multitask_s = _median_s(one, steps)
+    multitask_s = 1e-3 * median_ms(one, repeats=steps)
     base = get_config("esl", lasa.load("S").name, 0)
     base = dataclasses.replace(base, data=dataclasses.replace(base.data, window_stride=48, n_windows=21))
     lasa_s = time_step(base, ["native"], steps)[0]["step_s"]

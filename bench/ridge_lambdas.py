@@ -37,7 +37,7 @@ def cholesky_path(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
     >>> bool(np.allclose(cholesky_path(g, r, (1.0,))[0], np.linalg.solve(g + np.eye(2), r)))
     True
     """
-    return np.stack([spd_solve(gram.copy(), lam, rhs, original=gram) for lam in lams])
+    return np.stack([spd_solve(gram, lam, rhs) for lam in lams])
 
 
 def _states(s: int, nodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

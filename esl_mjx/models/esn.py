@@ -99,10 +99,7 @@ def ridge_path(x, y, lams, on_device: bool | None = None) -> list[tuple[np.ndarr
     gram = xa @ xa.T if dual else xa.T @ xa
     rhs = y if dual else xa.T @ y
     work = np.empty_like(gram)  # one buffer for every λ's factorisation (fresh pages per λ cost a copy's time again)
-    sols = []
-    for lam in lams:
-        np.copyto(work, gram)
-        sols.append(spd_solve(work, lam, rhs, original=gram))
+    sols = [spd_solve(gram, lam, rhs, work) for lam in lams]
     w = np.concatenate(sols, axis=1)  # (P, L K): the dual's Xᵀ product once for every λ
     w = xa.T @ w if dual else w
     k = y.shape[1]
@@ -161,24 +158,25 @@ def _ridge_path_on_device(x, y, lams, rows: int | None = None) -> list[tuple[np.
     return out
 
 
-def spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray, original: np.ndarray | None = None) -> np.ndarray:
-    """``(gram + lam I)⁻¹ rhs`` for a symmetric Gram matrix (overwritten by its factor).
+def spd_solve(gram: np.ndarray, lam: float, rhs: np.ndarray, work: np.ndarray | None = None) -> np.ndarray:
+    """``(gram + lam I)⁻¹ rhs`` for a symmetric Gram matrix, which is left as it is.
 
-    LAPACK factors the transpose in place: of a C-ordered symmetric matrix it is the same matrix,
+    ``gram + lam I`` is factored in ``work`` (a C-ordered array of its shape, overwritten; default a new
+    one), by LAPACK on its transpose in place: of a C-ordered symmetric matrix that is the same matrix,
     Fortran-ordered, so no copy is made (``scipy.linalg.cho_factor`` copies a C-ordered one first).
-    Where Cholesky fails (not positive definite in floating point) an LU solve of ``original +
-    lam I`` (``original``: the Gram matrix before it was overwritten; default a copy kept here).
+    Where Cholesky fails (not positive definite in floating point) an LU solve of ``gram + lam I``.
     """
-    keep = gram.copy() if original is None else None
-    gram[np.diag_indices_from(gram)] += lam
-    factor, info = scipy.linalg.lapack.dpotrf(gram.T, lower=1, overwrite_a=1, clean=0)
+    work = np.empty_like(gram, order="C") if work is None else work
+    np.copyto(work, gram)
+    work[np.diag_indices_from(work)] += lam
+    factor, info = scipy.linalg.lapack.dpotrf(work.T, lower=1, overwrite_a=1, clean=0)
     if info == 0:
         out, info = scipy.linalg.lapack.dpotrs(factor, rhs, lower=1)
         if info == 0:
             return out
-    a = (original if keep is None else keep).copy()
-    a[np.diag_indices_from(a)] += lam
-    return np.linalg.solve(a, rhs)
+    np.copyto(work, gram)
+    work[np.diag_indices_from(work)] += lam
+    return np.linalg.solve(work, rhs)
 
 
 def spectral_ridge(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
