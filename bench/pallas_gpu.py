@@ -37,27 +37,31 @@ def _with_backend(name, fn, *args):
         R.set_matvec_backend(old)
 
 
+def _ours(r, x, d, a):
+    loss = lambda x, d, a: jnp.sum(jnp.sin(R.leaky_step(r._replace(leak=a), x, d)))
+    return (R.ell_matvec(x, r.w), jax.grad(lambda x: jnp.sum(jnp.sin(R.ell_matvec(x, r.w))))(x),
+            R.leaky_step(r._replace(leak=a), x, d), *jax.grad(loss, (0, 1, 2))(x, d, a))
+
+
+def _by_dense(dense, x, d, a):
+    mv = lambda x: jnp.matmul(x, dense.T, precision=HI)
+    step = lambda x, d, a: (1 - a) * x + a * jnp.tanh(d + mv(x))
+    return (mv(x), jax.grad(lambda x: jnp.sum(jnp.sin(mv(x))))(x), step(x, d, a),
+            *jax.grad(lambda x, d, a: jnp.sum(jnp.sin(step(x, d, a))), (0, 1, 2))(x, d, a))
+
+
 def check(res, batch: int) -> dict:
-    """Max abs differences of Pallas vs gather and vs dense for product, leaky step and their gradients."""
+    """Max abs differences of Pallas vs gather and vs dense for product, leaky step and their gradients.
+
+    The matrices enter every program as arguments: closed over, XLA constant-folds the (N, N) dense
+    reference and its padding at compile time, which took minutes at N = 5000 on a GPU."""
     n = res.w.indices.shape[0]
     kx, kd = jax.random.split(jax.random.key(batch))
     x, d = jax.random.normal(kx, (batch, n)), jax.random.normal(kd, (batch, n))
     dense = R.ell_to_dense(res.w)
-
-    def ours(x, d, a):
-        r = res._replace(leak=a)
-        loss = lambda x, d, a: jnp.sum(jnp.sin(R.leaky_step(r._replace(leak=a), x, d)))
-        return (R.ell_matvec(x, r.w), jax.grad(lambda x: jnp.sum(jnp.sin(R.ell_matvec(x, r.w))))(x),
-                R.leaky_step(r, x, d), *jax.grad(loss, (0, 1, 2))(x, d, a))
-
-    def by_dense(x, d, a):
-        mv = lambda x: jnp.matmul(x, dense.T, precision=HI)
-        step = lambda x, d, a: (1 - a) * x + a * jnp.tanh(d + mv(x))
-        return (mv(x), jax.grad(lambda x: jnp.sum(jnp.sin(mv(x))))(x), step(x, d, a),
-                *jax.grad(lambda x, d, a: jnp.sum(jnp.sin(step(x, d, a))), (0, 1, 2))(x, d, a))
-
-    got, ref = _with_backend("pallas", ours, x, d, res.leak), _with_backend("gather", ours, x, d, res.leak)
-    den = jax.block_until_ready(jax.jit(by_dense)(x, d, res.leak))
+    got = _with_backend("pallas", _ours, res, x, d, res.leak)
+    ref = _with_backend("gather", _ours, res, x, d, res.leak)
+    den = jax.block_until_ready(jax.jit(_by_dense)(dense, x, d, res.leak))
     names = ("Wx", "W^T g", "leaky", "d/dx", "d/ddrive", "d/dleak")
     err = lambda a, b: float(jnp.max(jnp.abs(a - b)) / (1.0 if a.ndim else max(1.0, float(jnp.abs(b)))))
     return {name: {"vs_gather": err(g, r), "vs_dense": err(g, q)} for name, g, r, q in zip(names, got, ref, den)}
@@ -93,6 +97,7 @@ def _main(argv=None) -> int:
                 out["checks"].append({"topology": topo, "batch": b, "quantity": name, **e})
                 print(f"| {topo} ({res.w.indices.shape[1]}) | {b} | {name} | {e['vs_gather']:.2e} | "
                       f"{e['vs_dense']:.2e} |", flush=True)
+            _save(args.json, out, worst, args.atol)  # as it goes: a time cap keeps the checks done
         if args.sweep and topo == "bernoulli":
             for b in args.batch:
                 out["sweep"] += sweep(res, b, args.repeats)
@@ -101,13 +106,17 @@ def _main(argv=None) -> int:
         for r in out["sweep"]:
             ms = r["ms"] if isinstance(r["ms"], str) else f"{r['ms']:.3f}"
             print(f"| {r['batch']} | {r['kernel']} | {r['blocks']} | {ms} |")
-    out["worst_error"], out["ok"] = worst, worst <= args.atol
+    _save(args.json, out, worst, args.atol)
     print(f"\nworst error {worst:.2e} (tolerance {args.atol:g}): {'ok' if out['ok'] else 'FAILED'}")
-    if args.json:
+    return 0 if out["ok"] else 1
+
+
+def _save(path, out: dict, worst: float, atol: float) -> None:
+    out["worst_error"], out["ok"] = worst, worst <= atol
+    if path:
         from esl_mjx.run.atomic_write import write_json
 
-        write_json(args.json, out)
-    return 0 if out["ok"] else 1
+        write_json(path, out)
 
 
 if __name__ == "__main__":
