@@ -52,8 +52,14 @@ def test_every_step_runs_and_the_study_holds_every_label_and_seed(study):
     assert s["sigmas"] == [0.0, 0.01] and s["points"] == 49 and len(s["controls"]) == 2
     report = (study / "results_sim.md").read_text()
     assert "end_to_end" in report
+    lines = report.splitlines()
     # per σ: FF end to end's own row, and end_to_end − ff_end_to_end among the paired differences
-    assert sum("| ff_end_to_end |" in line for line in report.splitlines()) == 2 * len(s["sigmas"])
+    assert sum("| ff_end_to_end |" in ln and not ln.startswith("| ff_end_to_end |") for ln in lines) == 2 * len(s["sigmas"])
+    # the curves table: one row per fine-tune and seed, in the program's seed order, from the curve files
+    curves = [ln for ln in lines if ln.startswith(("| end_to_end |", "| ff_end_to_end |"))]
+    assert [ln.split("|")[1:3] for ln in curves] == [[f" {lab} ", f" {seed} "] for lab in ("end_to_end", "ff_end_to_end")
+                                                      for seed in (0, 2)]
+    assert all(ln.split("|")[3].strip() == "3" for ln in curves)  # the steps each fine-tune took
     steps = [json.loads(line)["what"] for line in (study / "timing.jsonl").read_text().splitlines()]
     assert steps[0] == "start" and steps[-1] == "report written"
 

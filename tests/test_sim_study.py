@@ -181,6 +181,32 @@ def test_report_checks_the_bar(tmp_path):
     assert "not met" in text and "NOT met: σ=0.005: end_to_end below kinematic on off-board rate" in text
 
 
+def test_report_curves_table_from_the_kept_one_call_run(tmp_path):
+    """The curves table of the kept H100 run, against a plain-Python reading of its curve files."""
+    import shutil
+
+    from studies.arm.report import curve_summary, format_report, read_curves
+
+    src = "docs/sim/program_h100_one_call"
+    for f in ("study.json", "e2e_curves.json"):  # FF's curves left out: only what lies beside is read
+        shutil.copy(f"{src}/{f}", tmp_path / f)
+    curves = read_curves(tmp_path / "study.json")
+    assert list(curves) == ["end_to_end"]
+    c = json.load(open(f"{src}/e2e_curves.json"))
+    rows = curve_summary(c)
+    for i, r in enumerate(rows):
+        v0 = [v for v in c["val"] if v["step"] == 0][0]["loss"][i]
+        col = [step[i] for step in c["loss"]]
+        assert r["val0"] == v0 and r["kept_step"] == c["best"][i]["step"]
+        assert r["change"] == pytest.approx(c["best"][i]["loss"] / v0 - 1, rel=1e-12)
+        assert r["first"] == pytest.approx(sum(col[:20]) / 20, rel=1e-12)
+        assert r["last"] == pytest.approx(sum(col[-20:]) / 20, rel=1e-12)
+    assert all(r["change"] < 0 and r["last"] < r["first"] for r in rows)  # the record's finding: every seed trained
+    text = format_report(study_file.read_study(tmp_path / "study.json"), resamples=200, curves=curves)
+    assert f"| end_to_end | 4 | 200 | {rows[4]['val0']:.4f} | {rows[4]['kept_step']} |" in text
+    assert "ff_end_to_end | 0 |" not in text
+
+
 # ------------------------------------------------------------------ noise matching
 def test_noise_matching_arithmetic_on_a_known_case():
     # RMS feedback error 5 at sigma, 3 at 0: the noise causes sqrt(25 - 9) = 4 LASA units, sqrt(8) per

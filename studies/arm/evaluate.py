@@ -95,14 +95,14 @@ def _report(argv: list[str] | None) -> None:
     p.add_argument("--resamples", type=int, default=10000)
     p.add_argument("--seed", type=int, default=0, help="the report's bootstrap seed")
     args = p.parse_args(argv)
-    from studies.arm.report import format_report, write_report
+    from studies.arm.report import format_report, read_curves, write_report
     from studies.arm.study_file import read_study
 
     if args.resamples < 100:
         raise InvalidConfigError(f"--resamples {args.resamples}: must be >= 100")
     study = read_study(args.study)
     out = _out(args.out)
-    text = format_report(study, args.resamples, args.seed)
+    text = format_report(study, args.resamples, args.seed, read_curves(args.study))
     write_report(out, text)
     print(text, end="")
 

@@ -1,4 +1,4 @@
-"""The arm study's report (``docs/results/sim.md``), printed from ``study.json`` alone.
+"""The arm study's report (``docs/results/sim.md``), printed from ``study.json`` and the fine-tunes' curves.
 
 Per sigma: each label's on-board Fréchet (mean over the arms that stayed on the board), off-board
 rate (left the board or diverged) and median jerk (over the arms that drew), pooled over seeds;
@@ -10,9 +10,17 @@ seed-level bootstrap CIs (:mod:`studies.arm.bootstrap`); and the study's bar, ch
 * at sigma 0.01, the same below FF;
 * the clean drawing (sigma 0) no more than 10% worse than kinematic's (on-board Fréchet means).
 
+Where the fine-tunes' curves are given (``e2e_curves.json``, ``ff_e2e_curves.json``: the stacked
+program's, one column per seed), a table says whether each trained: per seed, the validation loss at
+step 0 (its starting policy), the step kept and its change, and the training loss averaged over the
+first and the last ``n`` steps (:func:`curve_summary`).
+
 The report replaces the part of its output file between :data:`BEGIN` and :data:`END` (or goes in
 after the file's title, or makes the file), so the rest of ``docs/results/sim.md`` stays.
 
+>>> curve_summary(dict(loss=[[4.0], [3.0], [2.0], [1.0]], val=[dict(step=0, loss=[2.0])],
+...                    best=[dict(step=2, loss=1.5)]), n=2)
+[{'seed_index': 0, 'val0': 2.0, 'kept_step': 2, 'kept_val': 1.5, 'change': -0.25, 'first': 3.5, 'last': 1.5, 'steps': 4}]
 >>> label_summary(ArmScores(np.array([[1.0, 3.0, np.nan]]), np.array([[True, False, False]]), np.array([[2.0, 4.0, np.nan]])))
 {'frechet_on_board': 1.0, 'off_board_rate': 0.6666666666666666, 'median_jerk': 3.0, 'arms': 3}
 """
@@ -29,7 +37,8 @@ from studies.arm.bootstrap import STATS, ArmScores, seed_bootstrap
 from studies.arm.records import LABELS
 from studies.arm.study_file import arm_scores, paired_scores
 
-__all__ = ["BEGIN", "END", "COMPARISONS", "label_summary", "bar_checks", "format_report", "write_report"]
+__all__ = ["BEGIN", "END", "COMPARISONS", "CURVE_FILES", "label_summary", "curve_summary", "bar_checks",
+           "format_report", "write_report", "read_curves"]
 
 BEGIN, END = "<!-- sim_study:begin (python -m studies.arm report) -->", "<!-- sim_study:end -->"
 # end_to_end - each, where the study has it
@@ -37,6 +46,52 @@ COMPARISONS = ("kinematic", "noise_control", "ff", "ff_ens", "ff_end_to_end")
 _BAR_BELOW = ((0.005, "kinematic"), (0.005, "noise_control"), (0.01, "kinematic"), (0.01, "noise_control"),
               (0.01, "ff"))
 _NAMES = dict(frechet_on_board="on-board Fréchet", off_board_rate="off-board rate", median_jerk="median jerk")
+# the fine-tune label -> the program's curve file, beside study.json
+CURVE_FILES = {"end_to_end": "e2e_curves.json", "ff_end_to_end": "ff_e2e_curves.json"}
+
+
+def curve_summary(curves: dict, n: int = 20) -> list[dict]:
+    """Per seed (column) of a stacked fine-tune's curves: did it train.
+
+    ``val0`` is the validation loss at step 0 (the starting policy), ``kept_step`` / ``kept_val`` the
+    parameters kept, ``change = kept_val / val0 - 1``; ``first`` / ``last`` the training loss averaged
+    over the first and the last ``n`` steps (fewer where the run is shorter)."""
+    loss = np.asarray(curves["loss"], dtype=float)
+    v0 = next((v["loss"] for v in curves["val"] if v["step"] == 0), None)
+    out = []
+    for i, b in enumerate(curves["best"]):
+        val0 = float(v0[i]) if v0 is not None else float("nan")
+        kept = b or {}
+        kv = float(kept.get("loss", float("nan")))
+        k = min(n, len(loss))
+        out.append(dict(seed_index=i, val0=val0, kept_step=kept.get("step"), kept_val=kv, change=kv / val0 - 1,
+                        first=float(loss[:k, i].mean()) if k else float("nan"),
+                        last=float(loss[-k:, i].mean()) if k else float("nan"), steps=len(loss)))
+    return out
+
+
+def read_curves(study_path: str | os.PathLike) -> dict:
+    """The fine-tunes' curve files that lie beside ``study_path``, by label."""
+    from esl_mjx.run.run_dir import read_json
+
+    d = pathlib.Path(study_path).parent
+    return {label: read_json(d / f) for label, f in CURVE_FILES.items() if (d / f).is_file()}
+
+
+def _curve_lines(curves: dict, study: dict) -> list[str]:
+    if not curves:
+        return []
+    out = ["The fine-tunes' curves (validation: the fixed batch of training-demo arms; step 0 is the starting "
+           "policy; training loss: the mean of the first and of the last 20 steps):", "",
+           "| fine-tune | seed | steps | validation at step 0 | kept step | kept validation | change | "
+           "training loss first → last |", "|---|---|---|---|---|---|---|---|"]
+    for label, c in curves.items():
+        seeds = [r["seed"] for r in study.get("runs", []) if r["label"] == label]  # the program's seed order
+        for r in curve_summary(c):
+            seed = seeds[r["seed_index"]] if r["seed_index"] < len(seeds) else f"column {r['seed_index']}"
+            out.append(f"| {label} | {seed} | {r['steps']} | {r['val0']:.4f} | {r['kept_step']} | {r['kept_val']:.4f} | "
+                       f"{r['change']:+.1%} | {r['first']:.4f} → {r['last']:.4f} |")
+    return out + [""]
 
 
 def label_summary(s: ArmScores) -> dict:
@@ -97,8 +152,8 @@ def bar_checks(study: dict, comparisons: dict) -> list[tuple[bool | None, str]]:
     return lines
 
 
-def format_report(study: dict, resamples: int = 10000, seed: int = 0) -> str:
-    """The Markdown section of the study (see the module docstring)."""
+def format_report(study: dict, resamples: int = 10000, seed: int = 0, curves: dict | None = None) -> str:
+    """The Markdown section of the study (see the module docstring); ``curves``: :func:`read_curves`."""
     comps = _comparisons(study, resamples, seed)
     seeds = sorted({r["seed"] for r in study["records"]})
     out = [BEGIN, "## The arm study: every label on the held-out demo", "",
@@ -118,6 +173,7 @@ def format_report(study: dict, resamples: int = 10000, seed: int = 0) -> str:
                        f"{c.get('input_noise', float('nan')):.4f} ({c.get('base_input_noise', float('nan')):g}) | "
                        f"{c.get('steps', '?')} ({c.get('sim_steps', '?')}) |")
         out.append("")
+    out += _curve_lines(curves or {}, study)
     out += ["Per label, pooled over seeds (on-board Fréchet: the arms that never left the board; off-board rate: "
             "left the board or diverged; median jerk: mean squared jerk of the arms that drew):", "",
             "| sigma | label | seeds | arms | on-board Fréchet | off-board rate | median jerk |", "|---|---|---|---|---|---|---|"]

@@ -151,7 +151,7 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
     from esl_mjx.sim.writer import build_writer
     from studies.arm.control import end_to_end_steps, kinematic_config
     from studies.arm.e2e_seeds import PROGRAM, steps_done, train_seeds
-    from studies.arm.report import format_report, write_report
+    from studies.arm.report import format_report, read_curves, write_report
 
     def note(what, **extra):
         _note(out, t_start, what, **extra)
@@ -217,5 +217,5 @@ def run_study(a, seeds, sigmas, data, out: pathlib.Path, t_start: float) -> None
         note("ff_end_to_end trained and evaluated on the arm")
     from studies.arm.study_file import read_study
 
-    write_report(out / REPORT, format_report(read_study(out / STUDY), a.resamples, 0))
+    write_report(out / REPORT, format_report(read_study(out / STUDY), a.resamples, 0, read_curves(out / STUDY)))
     note("report written")
