@@ -6,6 +6,7 @@
     python -m studies.arm report STUDY.json --out docs/results/sim.md ...          # the report
     python -m studies.arm program --out DIR ...                                    # all of it, one process
     python -m studies.arm fit-time [--label kinematic] ...                         # one LASA run's time and compiles
+    python -m studies.arm feedback --runs DIR... --out F.json                      # drawings fed a pen off their chunk
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ __all__ = ["COMMANDS", "main"]
 
 COMMANDS = {"train": "studies.arm.train:main", "evaluate": "studies.arm.evaluate:evaluate_main",
             "merge": "studies.arm.evaluate:merge_main", "report": "studies.arm.evaluate:report_main",
-            "program": "studies.arm.program:main", "fit-time": "studies.arm.fit_time:main"}
+            "program": "studies.arm.program:main", "fit-time": "studies.arm.fit_time:main",
+            "feedback": "studies.arm.feedback:main"}
 
 
 def main(argv: list[str] | None = None) -> int:
