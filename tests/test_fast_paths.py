@@ -88,6 +88,35 @@ def test_native_kernel_batches_of_any_size_match_dense(gather_then_host):
         np.testing.assert_allclose(R.ell_matvec(x, res.w), np.asarray(x) @ dense.T, atol=1e-5)
 
 
+def test_native_kernel_on_ragged_rows(gather_then_host):
+    """Rows of every length around the loops' group of four, rows holding column 0 (where the padding
+    points), an empty row and the fullest row, against the dense product, one state and a batch (both
+    loops) and the transpose; x at column 0 is large, so a padding entry counted with a non-zero
+    weight, or a stored entry dropped, shows."""
+    import scipy.sparse as sp
+
+    n, rows = 40, {}
+    for i, length in enumerate([0, 1, 2, 3, 4, 5, 7, 8, 9, 12, 13, 39, 40]):
+        rows[i] = list(range(length))  # columns 0.. (length - 1): column 0 real, at slot 0
+    for i, length in enumerate([1, 3, 4, 5, 8, 9], start=20):
+        rows[i] = list(range(1, length + 1))  # no column 0
+    r, c = zip(*[(i, j) for i, cols in rows.items() for j in cols])
+    rng = np.random.default_rng(0)
+    m = sp.csr_matrix((rng.uniform(0.5, 1.5, len(r)), (r, c)), shape=(n, n))
+    w = R.ell_from_csr(m)
+    assert w.indices.shape[1] == 40  # the fullest row: every other row padded
+    dense = m.toarray()
+    R.set_matvec_backend("native")
+    for shape in ((n,), (20, n)):
+        x = rng.normal(size=shape).astype(np.float32)
+        x[..., 0] = 1e3
+        np.testing.assert_allclose(R.ell_matvec(jnp.asarray(x), w), x @ dense.T, rtol=1e-5, atol=1e-3)
+        v = rng.normal(size=shape).astype(np.float32)
+        v[..., 0] = 1e3  # the transpose's column 0 (its rows' padding column) large as well
+        g = jax.vjp(lambda x: R.ell_matvec(x, w), jnp.asarray(x))[1](jnp.asarray(v))[0]  # W^T v: the transpose's rows
+        np.testing.assert_allclose(g, v @ dense, rtol=1e-5, atol=1e-3)
+
+
 def test_auto_backend_without_a_compiler_falls_back_to_scipy(tmp_path, monkeypatch, gather_then_host):
     # No C++ compiler and no cached library: one warning, then SciPy for a batch and the gather
     # for one state; asking for "native" by name is a typed error naming the compiler's failure.
