@@ -225,25 +225,34 @@ def test_warm_started_esl_is_the_fitted_esn():
     assert count_trainable(ppl) == 200 * 96 + 96 + (2 * 8 + 8 + 8 * 200 + 200) + (200 * 8 + 8 + 8 * 96 + 96)
 
 
-def test_warm_start_finetune_lowers_training_loss():
+@pytest.mark.parametrize("backend", ["gather", "native"])
+def test_warm_start_finetune_lowers_training_loss(backend):
     # noise-free, so the loss is deterministic: the ridge fit is the linear path's least-squares
-    # optimum and BPTT (AdamW, peak 1e-5) still lowers it through f_θ and the MLP branch.
+    # optimum and BPTT (AdamW, peak 1e-5) still lowers it through f_θ and the MLP branch. The linear
+    # path is frozen, as in the multi-task default: at its optimum its gradient is rounding noise,
+    # which AdamW scales to full-size steps, so training it too made the result depend on the
+    # product's summation order (measured 0.957x with the gather, 1.022x with the native kernel).
     # (With input noise, or the paper's peak 1e-3, it does not: docs/results/esl_recipe.md.)
+    from esl_mjx.models.reservoir import set_matvec_backend
     out, win, _ = _warm_esl_and_esn(noise=0.0)
     _, params, gd, cfg = out["esl"]
     cfg = dataclasses.replace(cfg, optimiser=dataclasses.replace(cfg.optimiser, steps=60, warmup_steps=2, decay_steps=58,
-                                                                 lr_peak=1e-5))
+                                                                 lr_peak=1e-5, module_lr=(("readout.linear", 0.0),)))
     state = init_train_state(cfg, params["trainable"])
-    step = jax.jit(make_train_step(gd, cfg))
+    old = set_matvec_backend(backend)
+    try:
+        step = jax.jit(make_train_step(gd, cfg))
 
-    def loss(tr):
-        return float(loss_fn(tr, params["fixed"], gd, win.inputs, win.targets, jax.random.key(0), "teacher", 0.0, 1))
-    before = loss(state.trainable)
-    for _ in range(cfg.optimiser.steps):
-        state, _ = step(state, params["fixed"], win.inputs, win.targets)
-    after = loss(state.trainable)
+        def loss(tr):
+            return float(loss_fn(tr, params["fixed"], gd, win.inputs, win.targets, jax.random.key(0), "teacher", 0.0, 1))
+        before = loss(state.trainable)
+        for _ in range(cfg.optimiser.steps):
+            state, _ = step(state, params["fixed"], win.inputs, win.targets)
+        after = loss(state.trainable)
+    finally:
+        set_matvec_backend(old)
     assert before == pytest.approx(4.09e-3, rel=0.05)  # reference: this reservoir's ESN fit
-    assert after < 0.97 * before, (before, after)  # measured 3.90e-3
+    assert after < 0.97 * before, (before, after)  # measured 0.954x (gather), 0.958x (native)
 
 
 def test_fit_esn_readout_leaves_params_and_earlier_fits_untouched():
