@@ -9,20 +9,26 @@ a bias column, 96 targets, the system with fewer unknowns (dual ``X Xᵀ`` below
 else primal ``Xᵀ X``). Timed apart, median of ``--repeats`` after one untimed call: forming the
 Gram matrix; ``cholesky``, one LAPACK Cholesky factorisation and solve per λ (what
 :func:`esl_mjx.models.esn.ridge_path` does); ``eigh``, one symmetric eigendecomposition and a
-diagonal rescale per λ (:func:`esl_mjx.models.esn.spectral_ridge`). The last column is the largest
-difference of the fitted values ``X W`` between the two, relative to their scale.
+diagonal rescale per λ (:func:`esl_mjx.models.esn.spectral_ridge`). Beside them, the rates in
+GFLOP/s: the Gram matrix ``s P²`` (symmetric: half a product's), a Cholesky ``P³ / 3`` per λ (the copy and
+the solves it also times not counted), and this BLAS's own rate on a float64 product of two ``P × P`` matrices (``2 P³``,
+median of ``--repeats``); each ``÷ product's`` is the median over the repeats of the rate over the
+rate of a product timed right after it: how close the fit is to the floor of its arithmetic here. The last column
+is the largest difference of the fitted values ``X W`` between the two, relative to their scale.
 """
 
 from __future__ import annotations
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
+import time
+
 import numpy as np
 
 from bench.ridge import median_time, size_args
 from esl_mjx.models.esn import spd_solve, spectral_ridge
 from esl_mjx.run.cli import run_cli
 
-__all__ = ["main", "cholesky_path"]
+__all__ = ["main", "cholesky_path", "gflops", "paired_time"]
 
 
 def main(argv=None) -> int:
@@ -40,6 +46,32 @@ def cholesky_path(gram: np.ndarray, rhs: np.ndarray, lams) -> np.ndarray:
     return np.stack([spd_solve(gram, lam, rhs) for lam in lams])
 
 
+def paired_time(fn, ref, repeats: int) -> tuple[float, object, list[tuple[float, float]]]:
+    """``(median seconds of fn, its last result, [(fn's, ref's seconds)] per repeat)``: each timed call of
+    ``fn`` followed by one of ``ref``, after one untimed call of each."""
+    out = fn()
+    ref()
+    pairs = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        t1 = time.perf_counter()
+        ref()
+        pairs.append((t1 - t, time.perf_counter() - t1))
+    return float(np.median([a for a, _ in pairs])), out, pairs
+
+
+def gflops(rows: int, unknowns: int, lams: int, t_gram: float, t_cho: float, t_gemm: float) -> tuple[float, float, float]:
+    """GFLOP/s of the Gram matrix (``rows · P²``), of ``lams`` Choleskys (``P³ / 3`` each) and of a
+    ``P × P`` product (``2 P³``) from their times in seconds.
+
+    >>> gflops(1000, 1000, 3, 1.0, 1.0, 2.0)
+    (1.0, 1.0, 1.0)
+    """
+    p = float(unknowns)
+    return rows * p * p / t_gram / 1e9, lams * p ** 3 / 3 / t_cho / 1e9, 2 * p ** 3 / t_gemm / 1e9
+
+
 def _states(s: int, nodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)  # tanh of correlated drives: a Gram matrix as ill-conditioned as theirs
     x = np.tanh(rng.standard_normal((s, 64)) @ rng.standard_normal((64, nodes)) * 0.3
@@ -54,18 +86,29 @@ def _main(argv=None) -> None:
     rows, nodes, repeats = ([600, 1500], 1000, 1) if args.quick else (args.rows, args.nodes, args.repeats)
     lams = tuple(10.0 ** k for k in range(-1, -1 + args.lams))
     print(f"| rows × {nodes} nodes | system | unknowns | λ | Gram (s) | cholesky (s) | eigh (s) | eigh ÷ cholesky "
-          "| largest fit difference (relative) |\n|---|---|---|---|---|---|---|---|---|", flush=True)
+          "| Gram GFLOP/s | ÷ product's | cholesky GFLOP/s | ÷ product's | P × P product GFLOP/s "
+          "| largest fit difference (relative) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", flush=True)
     for s in rows:
         xa, y = _states(s, nodes, s)
         dual = s < xa.shape[1]
-        t_gram, gram = median_time(lambda: xa @ xa.T if dual else xa.T @ xa, repeats)
+        square = np.random.default_rng(0).standard_normal((xa.shape[1] if not dual else s,) * 2)
+        product = lambda: square @ square
+        t_gram, gram, r_gram = paired_time(lambda: xa @ xa.T if dual else xa.T @ xa, product, repeats)
         rhs = y if dual else xa.T @ y
-        t_cho, w_cho = median_time(lambda: cholesky_path(gram, rhs, lams), repeats)
+        t_cho, w_cho, r_cho = paired_time(lambda: cholesky_path(gram, rhs, lams), product, repeats)
         t_eig, w_eig = median_time(lambda: spectral_ridge(gram, rhs, lams), repeats)
+        t_gemm, _ = median_time(product, repeats)
+        g_gram, g_cho, g_gemm = gflops(s, gram.shape[0], len(lams), t_gram, t_cho, t_gemm)
+        # the rates against the product timed right after each call: this machine's speed drifts by
+        # tens of percent between calls, so a rate is compared with its neighbour's
+        p3 = 2.0 * gram.shape[0] ** 3
+        rel = [float(np.median([gflops(s, gram.shape[0], len(lams), a, a, b)[k] / (p3 / b / 1e9) for a, b in r]))
+               for k, r in ((0, r_gram), (1, r_cho))]
+        rates = (g_gram, rel[0], g_cho, rel[1], g_gemm)
         fitted = lambda w: gram @ w if dual else xa @ w  # X W: X Xᵀ α (dual) or X W (primal)
         diff = max(np.abs(fitted(a) - fitted(b)).max() / np.abs(fitted(a)).max() for a, b in zip(w_cho, w_eig))
         print(f"| {s} | {'dual' if dual else 'primal'} | {gram.shape[0]} | {len(lams)} | {t_gram:.2f} | {t_cho:.2f} | "
-              f"{t_eig:.2f} | {t_eig / t_cho:.2f} | {diff:.1e} |", flush=True)
+              f"{t_eig:.2f} | {t_eig / t_cho:.2f} | " + " | ".join(f"{r:.2f}" if i in (1, 3) else f"{r:.1f}" for i, r in enumerate(rates)) + f" | {diff:.1e} |", flush=True)
 
 
 if __name__ == "__main__":
