@@ -126,6 +126,9 @@ CASES = [
     ("bench-compile-ahead", "bench.compile_ahead", ["--rounds", "0"], "--rounds 0: must be >= 1", False),
     ("bench-native-batched", "bench.native_batched", ["--steps", "0"], "--steps 0", False),
     ("bench-native-batched-show", "bench.native_batched", ["--show", "{tmp}/missing.json"], "missing.json", False),
+    ("bench-hugepages-rounds", "bench.hugepages", ["step", "--rounds", "0", "--json", "{tmp}/hp.json"], "--rounds 0",
+     False),
+    ("bench-hugepages-show", "bench.hugepages", ["--show", "{tmp}/missing.json"], "missing.json", False),
     ("arm-feedback-gains", "studies", ["arm", "feedback", "--runs", "{tmp}", "--out", "{tmp}/fb.json", "--gains", "1.5"],
      "--gains must be in (0, 1]", False),
     ("arm-feedback-show", "studies", ["arm", "feedback", "--show", "{tmp}/missing.json"], "missing.json", False),
@@ -170,7 +173,8 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "score-sensitivity-run": ["ss.json"], "step-probe-opt": ["sp.json"], "floor-shapes": ["floor.json"],
                "recovery-shape": ["rec"], "recovery-folds": ["rec"], "recovery-recipes": ["rec"], "program-sigma": ["prog"],
                "program-segment": ["prog"], "templates-name": ["tpl.json"], "templates-folds": ["tpl.json"], "program-seeds": ["prog"], "program-arms": ["prog"],
-               "program-lr-scale": ["prog"], "program-e2e-init": ["prog"], "program-timestep": ["prog"]}
+               "program-lr-scale": ["prog"], "program-e2e-init": ["prog"], "program-timestep": ["prog"],
+               "bench-hugepages-rounds": ["hp.json"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 
