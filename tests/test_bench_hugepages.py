@@ -77,3 +77,10 @@ def test_show_of_the_kept_default_record_and_its_runs_same_choices():
     last = hp.show(DEFAULT).splitlines()[-1]
     assert last == (f"on ÷ off: wall {on['wall_s'] / off['wall_s']:.2f}, recipe selection "
                     f"{on['stages_s']['recipe_selection'] / off['stages_s']['recipe_selection']:.2f}")
+
+
+@pytest.mark.parametrize("record", [STEP, DEFAULT])
+def test_benchmarks_md_quotes_the_tables_show_prints(record):
+    doc = pathlib.Path("docs/benchmarks.md").read_text()
+    for line in hp.show(record).splitlines()[1:]:
+        assert line in doc, line
