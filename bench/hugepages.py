@@ -36,6 +36,7 @@ import sys
 import time
 from collections.abc import Sequence
 
+from bench.records import print_kept
 from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["child_env", "run_child", "stages", "show", "main"]
@@ -125,8 +126,9 @@ def _commit() -> str | None:
 
 
 def _header(what: str) -> dict:
-    return {"what": what, "commit": _commit(), "date": time.strftime("%Y-%m-%d"), "machine": _cpu_model(), "cpu_count": os.cpu_count(), "glibc": "-".join(platform.libc_ver()),
-            "thp": _thp(), "nothing_else_running": True}
+    return {"what": what, "commit": _commit(), "date": time.strftime("%Y-%m-%d"), "machine": _cpu_model(),
+            "cpu_count": os.cpu_count(), "glibc": "-".join(platform.libc_ver()), "thp": _thp(),
+            "nothing_else_running": True}
 
 
 def _cpu_model() -> str:
@@ -233,10 +235,7 @@ def _main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     from esl_mjx.errors import InvalidConfigError
 
-    if a.show is not None:
-        if not os.path.isfile(a.show):
-            raise InvalidConfigError(f"--show {a.show!r}: no such file")
-        print(show(a.show))
+    if print_kept(a.show, show):
         return
     if a.what is None or a.json is None:
         raise InvalidConfigError("give step or default, and --json F (or --show F)")

@@ -21,6 +21,7 @@ import os
 import statistics
 
 import esl_mjx  # noqa: F401  (XLA CPU flag)
+from bench.records import print_kept
 from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["measure", "show", "main"]
@@ -105,10 +106,7 @@ def _main(argv=None) -> None:
     a = p.parse_args(argv)
     from esl_mjx.errors import InvalidConfigError
 
-    if a.show is not None:
-        if not os.path.isfile(a.show):
-            raise InvalidConfigError(f"--show {a.show!r}: no such file")
-        print(show(a.show))
+    if print_kept(a.show, show):
         return
     if a.steps < 1 or any(b < 1 for b in a.batches):
         raise InvalidConfigError(f"--steps {a.steps} and --batches {a.batches} must be >= 1")

@@ -16,7 +16,8 @@ import traceback
 from collections.abc import Callable, Iterable
 from typing import Any
 
-__all__ = ["append_jsonl", "read_jsonl", "read_rows", "attempt", "cell", "row", "header", "table", "markdown_tables"]
+__all__ = ["append_jsonl", "read_jsonl", "read_rows", "print_kept", "attempt", "cell", "row", "header", "table",
+           "markdown_tables"]
 
 
 def append_jsonl(path: str | os.PathLike, record: dict) -> None:
@@ -44,6 +45,19 @@ def read_rows(paths: Iterable[str | os.PathLike], what: str) -> list[dict]:
     if bad:
         raise RunFileError(f"{bad[0]} is not a {what} --json file (no 'rows' list)")
     return [r for _, f in files for r in f["rows"]]
+
+
+def print_kept(path: str | None, show: Callable[[str], str]) -> bool:
+    """``--show F``: prints ``show(F)`` (the tables of a kept record) and returns True; False without ``F``;
+    a missing ``F`` is an :class:`~esl_mjx.errors.InvalidConfigError` naming it (exit 2)."""
+    from esl_mjx.errors import InvalidConfigError
+
+    if path is None:
+        return False
+    if not os.path.isfile(path):
+        raise InvalidConfigError(f"--show {path!r}: no such file")
+    print(show(path))
+    return True
 
 
 def attempt(measure: Callable[[], Any], label: str) -> tuple[Any, Exception | None]:
