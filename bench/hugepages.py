@@ -16,8 +16,9 @@ faults and peak resident memory come from ``wait4``.
   multi-task and single-task training steps, the native kernel), off and on in each round, the order
   alternating (off first in even rounds).
 * ``default``: ``python -m train.lasa_multi --model esl --shapes paper --seed 0 --protocol train``
-  once off (``DIR/off``) and once on (``DIR/on``), its log's stage times (:func:`stages`) and its
-  choices (``metrics.json``).
+  once off (``DIR/off``) and once on (``DIR/on``) (``--sides on``: on alone), its log's stage times
+  (:func:`stages`) and its choices (``metrics.json``), with the machine's float64 product rate right
+  before and after each run (:func:`dgemm_gflops`).
 
 Both write ``--json F`` after each child (a cut run keeps the finished ones) with the machine and the
 1-minute load average before and after each child. ``--show F`` prints the tables of a kept record.
@@ -39,7 +40,7 @@ from collections.abc import Sequence
 from bench.records import print_kept
 from esl_mjx.run.cli import parser, run_cli
 
-__all__ = ["child_env", "run_child", "stages", "show", "main"]
+__all__ = ["child_env", "run_child", "stages", "dgemm_gflops", "show", "main"]
 
 TUNABLE = "glibc.malloc.hugetlb"
 STEP_COMMAND = ("-m", "bench.native_batched", "--batches", "1", "70", "--steps", "7")
@@ -117,6 +118,21 @@ def stages(log: list[list], wall_s: float) -> dict[str, float]:
             "inner_folds_sum": float(sum(folds))}
 
 
+def dgemm_gflops(n: int = 3000, repeats: int = 3) -> float:
+    """This machine's float64 ``n``³ product rate now (GFLOP/s, the median of ``repeats``): a probe of its
+    speed beside each child, since a shared machine's speed drifts between calls."""
+    import numpy as np
+
+    a = np.random.default_rng(0).random((n, n))
+    a @ a
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        a @ a
+        times.append(time.perf_counter() - t)
+    return round(2 * n**3 / statistics.median(times) / 1e9, 1)
+
+
 def _commit() -> str | None:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -171,11 +187,13 @@ def _step(rounds: int, path: str) -> dict:
     return rec
 
 
-def _default(workdir: pathlib.Path, path: str) -> dict:
+def _default(workdir: pathlib.Path, path: str, sides: Sequence[bool] = (False, True)) -> dict:
     rec = {**_header("default"), "command": "python " + " ".join(DEFAULT_COMMAND) + " --workdir DIR", "runs": []}
-    for on in (False, True):
+    for on in sides:
         wd = workdir / ("on" if on else "off")
+        probe = dgemm_gflops()
         r = run_child([*DEFAULT_COMMAND, "--workdir", str(wd)], on)
+        r["dgemm_gflops_before_after"] = [probe, dgemm_gflops()]
         if r["returncode"] != 0:
             raise RuntimeError(f"huge pages {on}: exit {r['returncode']}\n"
                                + "\n".join(line for _, line in r["log"][-20:]))
@@ -218,7 +236,11 @@ def show(path: str) -> str:
             c = r["chosen"]
             out.append(f"\n{'on' if r['hugepages'] else 'off'} chose: reservoir {c['reservoir']}, λ {c['ridge']:g}, "
                        f"peak {c['lr_peak']:g}, {c['bptt_steps']} steps; Fréchet {r['frechet_mean']:.5f}")
-        if len(rec["runs"]) == 2:
+        probes = [(r["hugepages"], r["dgemm_gflops_before_after"]) for r in rec["runs"] if "dgemm_gflops_before_after" in r]
+        if probes:
+            out.append("\nfloat64 3000³ product before, after each run: " + "; ".join(
+                f"{'on' if h else 'off'} {b:.0f}, {a:.0f} GFLOP/s" for h, (b, a) in probes))
+        if [r["hugepages"] for r in rec["runs"]] == [False, True]:
             off, on = rec["runs"]
             out.append(f"\non ÷ off: wall {on['wall_s'] / off['wall_s']:.2f}, recipe selection "
                        f"{on['stages_s']['recipe_selection'] / off['stages_s']['recipe_selection']:.2f}")
@@ -230,6 +252,7 @@ def _main(argv: list[str] | None = None) -> None:
     p.add_argument("what", nargs="?", choices=("step", "default"))
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--workdir", default=None, help="default: the two runs' folders go in DIR/off and DIR/on")
+    p.add_argument("--sides", default="off,on", help="default: which runs, in order (off,on; on; off)")
     p.add_argument("--json", default=None, metavar="F", help="the record, rewritten after each child")
     p.add_argument("--show", default=None, metavar="F", help="print the tables of a kept record")
     a = p.parse_args(argv)
@@ -241,13 +264,16 @@ def _main(argv: list[str] | None = None) -> None:
         raise InvalidConfigError("give step or default, and --json F (or --show F)")
     if a.rounds < 1:
         raise InvalidConfigError(f"--rounds {a.rounds} must be >= 1")
+    sides = [{"off": False, "on": True}.get(x) for x in a.sides.split(",")]
+    if None in sides or len(set(sides)) < len(sides):
+        raise InvalidConfigError(f"--sides {a.sides!r}: off and/or on, each once")
     if a.what == "default":
         if a.workdir is None:
             raise InvalidConfigError("default needs --workdir DIR")
         workdir = pathlib.Path(a.workdir)
         if workdir.exists() and any(workdir.iterdir()):
             raise InvalidConfigError(f"--workdir {a.workdir!r} is not empty (a resumed run would not be timed whole)")
-        _default(workdir, a.json)
+        _default(workdir, a.json, sides)
     else:
         _step(a.rounds, a.json)
     print(show(a.json))
