@@ -129,6 +129,8 @@ CASES = [
     ("bench-hugepages-rounds", "bench.hugepages", ["step", "--rounds", "0", "--json", "{tmp}/hp.json"], "--rounds 0",
      False),
     ("bench-hugepages-show", "bench.hugepages", ["--show", "{tmp}/missing.json"], "missing.json", False),
+    ("bench-hugepages-sides", "bench.hugepages", ["default", "--sides", "on,bogus", "--workdir", "{tmp}/hpd", "--json",
+                                                  "{tmp}/hpd.json"], "--sides 'on,bogus'", False),
     ("arm-feedback-gains", "studies", ["arm", "feedback", "--runs", "{tmp}", "--out", "{tmp}/fb.json", "--gains", "1.5"],
      "--gains must be in (0, 1]", False),
     ("arm-feedback-show", "studies", ["arm", "feedback", "--show", "{tmp}/missing.json"], "missing.json", False),
@@ -174,7 +176,7 @@ NOT_WRITTEN = {"lasa-cut-config": ["cut_lasa/checkpoints", "cut_lasa/metrics.jso
                "recovery-shape": ["rec"], "recovery-folds": ["rec"], "recovery-recipes": ["rec"], "program-sigma": ["prog"],
                "program-segment": ["prog"], "templates-name": ["tpl.json"], "templates-folds": ["tpl.json"], "program-seeds": ["prog"], "program-arms": ["prog"],
                "program-lr-scale": ["prog"], "program-e2e-init": ["prog"], "program-timestep": ["prog"],
-               "bench-hugepages-rounds": ["hp.json"]}
+               "bench-hugepages-rounds": ["hp.json"], "bench-hugepages-sides": ["hpd", "hpd.json"]}
 XFAIL: dict[str, str] = {}  # case id -> reason, for a CLI known to fail its check
 
 

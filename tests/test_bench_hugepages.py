@@ -53,6 +53,7 @@ def test_stages_of_a_kept_run_equal_its_recorded_stage_times():
 
 STEP = "docs/data/benchmarks/hugepages_step.json"
 DEFAULT = "docs/data/benchmarks/multitask_default_hugepages.json"
+RERUN = "docs/data/benchmarks/multitask_default_hugepages_rerun.json"
 
 
 def test_show_of_the_kept_step_record_divides_each_rounds_own_numbers():
@@ -79,7 +80,15 @@ def test_show_of_the_kept_default_record_and_its_runs_same_choices():
                     f"{on['stages_s']['recipe_selection'] / off['stages_s']['recipe_selection']:.2f}")
 
 
-@pytest.mark.parametrize("record", [STEP, DEFAULT])
+def test_the_rerun_chose_and_drew_the_same_and_kept_its_probes():
+    (run,) = json.load(open(RERUN))["runs"]
+    off, _ = json.load(open(DEFAULT))["runs"]
+    assert run["hugepages"] and run["chosen"] == off["chosen"] and run["frechet_mean"] == off["frechet_mean"]
+    assert hp.stages(run["log"], run["wall_s"]) == run["stages_s"]
+    assert all(20 < g < 500 for g in run["dgemm_gflops_before_after"])  # GFLOP/s of a 2-core float64 product
+
+
+@pytest.mark.parametrize("record", [STEP, DEFAULT, RERUN])
 def test_benchmarks_md_quotes_the_tables_show_prints(record):
     doc = pathlib.Path("docs/benchmarks.md").read_text()
     for line in hp.show(record).splitlines()[1:]:
