@@ -38,6 +38,8 @@ import time
 from collections.abc import Sequence
 
 from bench.records import print_kept
+from bench.runner import load_average
+from esl_mjx.run.atomic_write import write_json
 from esl_mjx.run.cli import parser, run_cli
 
 __all__ = ["child_env", "run_child", "stages", "dgemm_gflops", "show", "main"]
@@ -68,27 +70,20 @@ def child_env(hugepages: bool, env: dict[str, str] | None = None) -> dict[str, s
     return out
 
 
-def _load() -> float | None:
-    try:
-        return round(os.getloadavg()[0], 2)
-    except OSError:
-        return None
-
-
-def run_child(args: Sequence[str], hugepages: bool, cwd: str | None = None) -> dict:
+def run_child(args: Sequence[str], hugepages: bool) -> dict:
     """Runs ``python args`` with huge pages on or off (:func:`child_env`) and returns ``hugepages``,
     ``returncode``, ``wall_s``, ``minor_faults`` and ``max_rss_mb`` (from ``wait4``), ``load_before``,
     ``load_after`` and ``log``: its output lines, each ``[seconds since start, line]``."""
-    load = _load()
+    load = load_average()
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         env=child_env(hugepages), cwd=cwd)
+                         env=child_env(hugepages))
     log = [[round(time.perf_counter() - t0, 1), line.rstrip("\n")] for line in p.stdout]
     _, status, usage = os.wait4(p.pid, 0)
     p.returncode = os.waitstatus_to_exitcode(status)
     return {"hugepages": hugepages, "returncode": p.returncode, "wall_s": round(time.perf_counter() - t0, 1),
             "minor_faults": usage.ru_minflt, "max_rss_mb": usage.ru_maxrss // 1024,
-            "load_before": load, "load_after": _load(), "log": log}
+            "load_before": load, "load_after": load_average(), "log": log}
 
 
 def stages(log: list[list], wall_s: float) -> dict[str, float]:
@@ -123,14 +118,10 @@ def dgemm_gflops(n: int = 3000, repeats: int = 3) -> float:
     speed beside each child, since a shared machine's speed drifts between calls."""
     import numpy as np
 
+    from bench.ridge import median_time
+
     a = np.random.default_rng(0).random((n, n))
-    a @ a
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        a @ a
-        times.append(time.perf_counter() - t)
-    return round(2 * n**3 / statistics.median(times) / 1e9, 1)
+    return round(2 * n**3 / median_time(lambda: a @ a, repeats)[0] / 1e9, 1)
 
 
 def _commit() -> str | None:
@@ -162,12 +153,6 @@ def _thp() -> str | None:
         return None
 
 
-def _write(path: str, record: dict) -> None:
-    tmp = pathlib.Path(path + ".tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    tmp.replace(path)
-
-
 def _step(rounds: int, path: str) -> dict:
     rec = {**_header("step"), "command": "python " + " ".join(STEP_COMMAND), "rounds": []}
     for i in range(rounds):
@@ -183,7 +168,7 @@ def _step(rounds: int, path: str) -> dict:
             print(f"round {i} huge pages {'on' if on else 'off'}: multi-task step {out['multitask_step_s']:.3f} s, "
                   f"minor faults {r['minor_faults']:,}", flush=True)
         rec["rounds"].append(rd)
-        _write(path, rec)
+        write_json(path, rec)
     return rec
 
 
@@ -204,7 +189,7 @@ def _default(workdir: pathlib.Path, path: str, sides: Sequence[bool] = (False, T
                          "bptt_steps": m["bptt_steps"]})
         rec["runs"].append(r)
         print(f"huge pages {'on' if on else 'off'}: {r['wall_s']:.0f} s, {r['stages_s']}", flush=True)
-        _write(path, rec)
+        write_json(path, rec)
     return rec
 
 
